@@ -1,0 +1,172 @@
+"""The ``surfview`` command: one entry point, each subcommand importing only what it needs.
+
+Exit codes: 0 the command did its work, 2 bad input (the message names the key, the value and
+what is allowed), 3 the run diverged or left its domain, 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import time
+from pathlib import Path
+
+EXIT_OK = 0
+EXIT_BAD_INPUT = 2
+EXIT_DIVERGED = 3
+EXIT_INTERRUPTED = 130
+
+
+def _add_scene_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scene", help="a bundled scene name (see `surfview scenes`) or a YAML file")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a dotted key, e.g. --set physics.sound_speed=30 (repeatable)")
+
+
+def _load(args) -> "SceneConfig":  # noqa: F821
+    from .scene.loader import load_scene
+
+    overrides = list(args.overrides)
+    if getattr(args, "duration", None) is not None:
+        overrides.append(f"run.duration={args.duration!r}")
+    if getattr(args, "allow_unstable", False):
+        overrides.append("time.allow_unstable=true")
+    if getattr(args, "no_record", False):
+        overrides.append("run.record=false")
+    return load_scene(args.scene, overrides)
+
+
+def cmd_scenes(args) -> int:
+    from .scene.loader import bundled_scenes, read_yaml
+
+    for name, path in bundled_scenes().items():
+        info = read_yaml(path).get("scene", {}) or {}
+        print(f"{name:16s} {info.get('description', '')}")
+    return EXIT_OK
+
+
+def cmd_config(args) -> int:
+    from .scene.loader import dump_yaml
+
+    sys.stdout.write(dump_yaml(_load(args), describe=args.describe))
+    return EXIT_OK
+
+
+def cmd_check(args) -> int:
+    from .physics.neighbours import FLUID
+    from .run import timestep
+    from .scene.build import build_particles, count_particles
+
+    config = _load(args)
+    counts = count_particles(config)
+    state = build_particles(config)
+    lim = timestep.estimate_limits(config, state.pos, state.vel, state.kind == FLUID)
+    print(f"scene {config.scene.name}: {counts['fluid']} fluid + {counts['wall']} wall particles "
+          f"= {counts['total']}")
+    print(f"time step limits (u_max ~ {lim.u_max:.2f} m/s, a_max ~ {lim.a_max:.2f} m/s^2):")
+    name, value = lim.binding
+    for key in ("courant", "force", "viscous"):
+        mark = "  <- binding" if key == name else ""
+        print(f"  {key:8s} {getattr(lim, key):.4g} s{mark}")
+    if counts["fluid"] == 0:
+        print("not runnable: the scene has no fluid", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if config.time.stepping == "adaptive":
+        print(f"stepping adaptive: first dt = {value:.4g} s")
+        return EXIT_OK
+    dt = config.time.dt
+    print(f"stepping fixed: dt = {dt:g} s = {dt / value:.2f} x the {name} limit")
+    try:
+        timestep.check_fixed_step(config, lim)
+    except timestep.UnstableTimeStep as err:
+        print(f"not runnable: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if dt > value:
+        print("runs anyway: time.allow_unstable is set")
+    return EXIT_OK
+
+
+def cmd_run(args) -> int:
+    import numba
+
+    from .run import watchdog
+    from .run.loop import Simulation, run
+    from .run.outputs import RunDirectory
+    from .run.progress import ProgressBar
+
+    config = _load(args)
+    if args.threads:
+        numba.set_num_threads(args.threads)
+    out = Path(args.out) if args.out else Path("runs") / (
+        f"{config.scene.name}-{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}")
+    sim = Simulation(config)
+    writer = RunDirectory(out)
+    observers = [writer]
+    if not args.quiet:
+        observers.append(ProgressBar(config.run.duration))
+    result = run(sim, config.run.duration, observers)
+    summary = writer.summary
+    print(f"{result.status}: {result.steps} steps, t = {result.sim_time:.4f} s in "
+          f"{result.wall_time_s:.1f} s wall, {result.particle_steps_per_s / 1e6:.2f} M "
+          f"particle-steps/s" + (f" ({result.reason})" if result.reason else ""))
+    for key, value in summary["scene_figures"].items():
+        if isinstance(value, (int, float)):
+            print(f"  {key} = {value:.4g}")
+    print(f"outputs in {out}/ (summary.json, timeseries.csv)")
+    if result.status == watchdog.INTERRUPTED:
+        return EXIT_INTERRUPTED
+    if result.status != watchdog.COMPLETED:
+        return EXIT_DIVERGED
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="surfview", description=__doc__.splitlines()[0])
+    parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("scenes", help="list the bundled scenes")
+    p.set_defaults(func=cmd_scenes)
+
+    p = sub.add_parser("config", help="print a scene's fully resolved configuration as YAML")
+    _add_scene_args(p)
+    p.add_argument("--describe", action="store_true", help="add unit, range and meaning of each key")
+    p.set_defaults(func=cmd_config)
+
+    p = sub.add_parser("check", help="particle counts and time-step limits; exit 2 if not runnable")
+    _add_scene_args(p)
+    p.set_defaults(func=cmd_check)
+
+    p = sub.add_parser("run", help="run a scene headless and write its outputs")
+    _add_scene_args(p)
+    p.add_argument("--duration", type=float, metavar="SECONDS", help="simulated time (run.duration)")
+    p.add_argument("--out", metavar="DIR", help="output folder (default runs/<scene>-<UTC time>)")
+    p.add_argument("--no-record", action="store_true", help="do not write a rerun recording")
+    p.add_argument("--allow-unstable", action="store_true",
+                   help="run a fixed time step even above its stability limit")
+    p.add_argument("--threads", type=int, metavar="N", help="numba threads (default: all cores)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
+                        format="%(levelname)s %(name)s: %(message)s")
+    from .run.timestep import UnstableTimeStep
+    from .scene.loader import ConfigError
+
+    try:
+        return args.func(args)
+    except (ConfigError, UnstableTimeStep) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,73 @@
+"""The cubic spline kernel of the paper (Eq. 3), in 3-D.
+
+    W(r, h) = 1/(pi h^3) * { 1 - 3/2 q^2 + 3/4 q^3      0 <= q < 1
+                           { 1/4 (2 - q)^3              1 <= q < 2
+                           { 0                          q >= 2,      q = |r|/h
+
+which is the paper's (1/4pi)[(2-q)^3 - 4(1-q)^3] expanded; support radius 2h (Monaghan &
+Lattanzio 1985). The gradient is grad W = (dW/dr) r/|r| with
+
+    dW/dr = 1/(pi h^4) * { -3 q + 9/4 q^2     0 <= q < 1
+                         { -3/4 (2 - q)^2     1 <= q < 2
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+SUPPORT = 2.0  # kernel support radius in units of h
+
+
+@nb.njit(inline="always", cache=True, fastmath=True)
+def cubic_w(r: float, h: float) -> float:
+    """Kernel value W(r, h) [1/m^3]."""
+    q = r / h
+    sigma = 1.0 / (math.pi * h * h * h)
+    if q < 1.0:
+        return sigma * (1.0 - 1.5 * q * q + 0.75 * q * q * q)
+    if q < 2.0:
+        t = 2.0 - q
+        return sigma * 0.25 * t * t * t
+    return 0.0
+
+
+@nb.njit(inline="always", cache=True, fastmath=True)
+def cubic_dwdr_over_r(r: float, h: float) -> float:
+    """(dW/dr)/r [1/m^5], so that grad_i W_ij = (r_i - r_j) * cubic_dwdr_over_r(|r_ij|, h).
+
+    Returns 0 at r = 0 (the self term has no gradient) and beyond the support.
+    """
+    q = r / h
+    if q <= 0.0 or q >= 2.0:
+        return 0.0
+    sigma = 1.0 / (math.pi * h * h * h * h)
+    if q < 1.0:
+        dw = sigma * (-3.0 * q + 2.25 * q * q)
+    else:
+        t = 2.0 - q
+        dw = -sigma * 0.75 * t * t
+    return dw / r
+
+
+@nb.njit(cache=True)
+def kernel_values(r: np.ndarray, h: float) -> np.ndarray:
+    """W at an array of distances (for tests and interpolation)."""
+    out = np.empty_like(r)
+    for i in range(r.size):
+        out[i] = cubic_w(r[i], h)
+    return out
+
+
+@nb.njit(cache=True)
+def kernel_gradients(rij: np.ndarray, h: float) -> np.ndarray:
+    """grad W for an [n, 3] array of separation vectors r_i - r_j."""
+    out = np.empty_like(rij)
+    for k in range(rij.shape[0]):
+        r = math.sqrt(rij[k, 0] ** 2 + rij[k, 1] ** 2 + rij[k, 2] ** 2)
+        f = cubic_dwdr_over_r(r, h)
+        for d in range(3):
+            out[k, d] = f * rij[k, d]
+    return out

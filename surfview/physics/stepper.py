@@ -1,0 +1,160 @@
+"""One WCSPH time step: neighbour search, forces, and a semi-implicit (symplectic) Euler update.
+
+The update, per step of length dt, from positions x^n, velocities u^n, densities rho^n:
+
+    a^n      = a(x^n, rho^n, u^n)                 momentum (Eq. 11) + viscosity + gravity
+    u^{n+1}  = u^n + dt a^n                       kick
+    rho^{n+1}= rho^n + dt drho(x^n, u^{n+1})      continuity (Eq. 10) with the *new* velocities
+    x^{n+1}  = x^n + dt u^{n+1}                   drift
+
+Evaluating the density rate with the kicked velocities makes the pressure-velocity coupling
+symplectic (it is the leapfrog of the pair (rho, x) against u): an acoustic mode of frequency
+omega is stable for omega*dt < 2 and its amplitude does not grow, so a closed tank stays still.
+Computing both rates from the same old state (forward Euler on that coupling) amplifies every
+acoustic mode by sqrt(1 + (omega dt)^2) per step and blows up within tens of steps at the paper's
+dt. The price is one extra pass over the neighbour list per step, not a second neighbour search.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+
+from . import fluid
+from .neighbours import FLUID, NeighbourGrid
+
+
+@dataclass
+class FluidParameters:
+    """Constants of the fluid model; the names follow the paper."""
+
+    h: float
+    rho0: float
+    sound_speed: float
+    gamma: float
+    gravity: np.ndarray  # [3]
+    viscosity_alpha: float
+    viscosity_beta: float
+    diffusion: int  # fluid.DIFFUSION_* code
+    delta: float
+
+    @property
+    def tait_b(self) -> float:
+        """B = c^2 rho0 / gamma of the Tait EOS (paper Eq. 12)."""
+        return self.sound_speed**2 * self.rho0 / self.gamma
+
+
+@dataclass
+class ParticleState:
+    """Every particle of a run, in flat arrays.
+
+    pos [n, 3] m, vel [n, 3] m/s, rho [n] kg/m^3, mass [n] kg, kind [n] int8
+    (neighbours.FLUID, neighbours.WALL), ids [n] int64 (index at creation: arrays are reordered
+    in memory for locality, ids follow).
+    """
+
+    pos: np.ndarray
+    vel: np.ndarray
+    rho: np.ndarray
+    mass: np.ndarray
+    kind: np.ndarray
+    ids: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return self.pos.shape[0]
+
+    def reorder(self, order: np.ndarray) -> None:
+        for name in ("pos", "vel", "rho", "mass", "kind", "ids"):
+            setattr(self, name, np.ascontiguousarray(getattr(self, name)[order]))
+
+
+@dataclass
+class StepStats:
+    """What one step saw in the fluid, for the time-step control and the watchdog."""
+
+    max_speed: float
+    max_acceleration: float
+    min_density: float
+    max_density: float
+    not_finite: int
+    outside: int
+
+
+class FluidStepper:
+    """Advances a :class:`ParticleState` one step at a time.
+
+    ``lower``/``upper`` bound the domain; the neighbour grid covers it. Arrays are reordered into
+    cell order every ``reorder_every`` steps so that neighbours are near in memory.
+    """
+
+    def __init__(self, state: ParticleState, params: FluidParameters, lower, upper,
+                 reorder_every: int = 20):
+        self.state = state
+        self.params = params
+        self.lower = np.asarray(lower, dtype=np.float64)
+        self.upper = np.asarray(upper, dtype=np.float64)
+        self.grid = NeighbourGrid(self.lower, self.upper, params.h, state.n)
+        self.reorder_every = reorder_every
+        self.steps = 0
+        self._allocate()
+        fluid.pressure_terms(state.rho, params.rho0, params.tait_b, params.gamma, self.p_over_rho2)
+
+    def _allocate(self) -> None:
+        n = self.state.n
+        self.acc = np.zeros((n, 3))
+        self.drho = np.zeros(n)
+        self.p_over_rho2 = np.zeros(n)
+
+    def reorder(self) -> None:
+        """Put particles in cell order (after a neighbour build) for cache locality."""
+        order = self.grid.order.copy()
+        self.state.reorder(order)
+        self.p_over_rho2 = np.ascontiguousarray(self.p_over_rho2[order])
+
+    def pressure(self) -> np.ndarray:
+        """Pressure of every particle from the Tait EOS [Pa]."""
+        p = self.params
+        return p.tait_b * ((self.state.rho / p.rho0) ** p.gamma - 1.0)
+
+    def compute_forces(self) -> None:
+        """Neighbour search and accelerations at the current state (into ``self.acc``)."""
+        s, p = self.state, self.params
+        if self.steps % self.reorder_every == 0:
+            self.grid.build(s.pos, s.kind)
+            self.reorder()
+        self.grid.build(s.pos, s.kind)
+        fluid.momentum(s.pos, s.vel, s.rho, s.mass, s.kind, self.p_over_rho2,
+                       self.grid.neighbours, self.grid.count, p.h, p.sound_speed,
+                       p.viscosity_alpha, p.viscosity_beta, p.gravity, self.acc)
+
+    def advance(self, dt: float) -> StepStats:
+        """Kick, continuity with the new velocities, drift (see the module docstring)."""
+        s, p = self.state, self.params
+        fluid.kick(s.vel, self.acc, s.kind, dt)
+        fluid.continuity(s.pos, s.vel, s.rho, s.mass, s.kind, self.grid.neighbours,
+                         self.grid.count, p.h, p.sound_speed, p.rho0, p.tait_b, p.gamma,
+                         p.gravity, p.diffusion, p.delta, self.drho)
+        chunks = 4 * nb.get_num_threads()
+        raw = fluid.drift_and_update(s.pos, s.vel, self.acc, s.rho, self.drho, s.kind,
+                                     self.p_over_rho2, dt, p.rho0, p.tait_b, p.gamma,
+                                     self.lower, self.upper, chunks)
+        self.steps += 1
+        return StepStats(
+            max_speed=float(np.sqrt(raw[:, fluid.STAT_MAX_SPEED2].max())),
+            max_acceleration=float(np.sqrt(raw[:, fluid.STAT_MAX_ACC2].max())),
+            min_density=float(raw[:, fluid.STAT_MIN_RHO].min()),
+            max_density=float(raw[:, fluid.STAT_MAX_RHO].max()),
+            not_finite=int(raw[:, fluid.STAT_NOT_FINITE].sum()),
+            outside=int(raw[:, fluid.STAT_OUTSIDE].sum()),
+        )
+
+    def step(self, dt: float) -> StepStats:
+        self.compute_forces()
+        return self.advance(dt)
+
+    @property
+    def fluid_mask(self) -> np.ndarray:
+        return self.state.kind == FLUID

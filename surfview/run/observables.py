@@ -1,0 +1,134 @@
+"""What a run measures: time-series observables sampled from the state, and the scene's figures.
+
+Only what the scene asks for (``observe`` section) is measured:
+
+* always: ``kinetic_energy`` [J], ``max_speed`` [m/s], ``min_density``/``max_density`` [kg/m^3];
+* ``observe.surge_front``: ``front_x`` [m], the distance of the surge front from the wall behind
+  the first fluid block (the outermost fluid particle's centre plus half a spacing, so that the
+  column at rest reads exactly its width a), and ``column_height`` [m] at that wall; figures
+  compare ``front_x``/a with Martin & Moyce (1952) in T = t sqrt(2g/a);
+* ``observe.pressure_probes``: ``p_probe<k>`` [Pa], the Shepard-normalised SPH interpolation
+  sum_j p_j W_j V_j / sum_j W_j V_j over fluid particles; with ``observe.hydrostatic_check`` the
+  figures compare the mean over the last quarter of the run with rho0 g (H - y).
+"""
+
+from __future__ import annotations
+
+import csv
+from importlib import resources
+
+import numpy as np
+
+from ..physics.kernel import kernel_values
+from ..physics.neighbours import FLUID
+from ..physics.stepper import FluidStepper
+from ..scene.schema import SceneConfig
+
+
+def martin_moyce() -> np.ndarray:
+    """The experiment's surge front as rows (T, Z), from the bundled CSV."""
+    text = resources.files("surfview.data").joinpath("martin_moyce_1952_surge_front.csv").read_text()
+    rows = [r for r in csv.reader(line for line in text.splitlines() if not line.startswith("#"))]
+    return np.array([[float(a), float(b)] for a, b in rows[1:]])
+
+
+class Observables:
+    """Samples the observables a scene names; ``columns`` lists them in output order."""
+
+    def __init__(self, config: SceneConfig):
+        self.config = config
+        obs = config.observe
+        self.columns = ["kinetic_energy", "max_speed", "min_density", "max_density"]
+        if obs.surge_front:
+            if not config.fluid:
+                raise ValueError("observe.surge_front needs at least one fluid block")
+            self.columns += ["front_x", "column_height"]
+        self.probes = np.asarray(obs.pressure_probes, dtype=np.float64).reshape(-1, 3)
+        self.columns += [f"p_probe{k}" for k in range(len(self.probes))]
+
+    def sample(self, stepper: FluidStepper) -> dict[str, float]:
+        s = stepper.state
+        fluid = s.kind == FLUID
+        vel = s.vel[fluid]
+        rho = s.rho[fluid]
+        speed2 = (vel**2).sum(axis=1)
+        out = {
+            "kinetic_energy": float(0.5 * (s.mass[fluid] * speed2).sum()),
+            "max_speed": float(np.sqrt(speed2.max())) if speed2.size else 0.0,
+            "min_density": float(rho.min()) if rho.size else float("nan"),
+            "max_density": float(rho.max()) if rho.size else float("nan"),
+        }
+        if self.config.observe.surge_front:
+            out.update(self._surge_front(s.pos[fluid]))
+        if len(self.probes):
+            p = stepper.pressure()
+            for k, probe in enumerate(self.probes):
+                out[f"p_probe{k}"] = self._interpolate(probe, s.pos[fluid], p[fluid],
+                                                       s.mass[fluid] / rho)
+        return out
+
+    def _surge_front(self, pos: np.ndarray) -> dict[str, float]:
+        dx = self.config.physics.h
+        wall_x = self.config.fluid[0].min[0]
+        if not len(pos):
+            return {"front_x": float("nan"), "column_height": float("nan")}
+        front = float(pos[:, 0].max() + 0.5 * dx - wall_x)
+        near_wall = pos[:, 0] < wall_x + dx
+        floor_y = self.config.fluid[0].min[1]
+        height = float(pos[near_wall, 1].max() + 0.5 * dx - floor_y) if near_wall.any() else 0.0
+        return {"front_x": front, "column_height": height}
+
+    def _interpolate(self, point, pos, values, volume) -> float:
+        h = self.config.physics.h
+        r = np.sqrt(((pos - point) ** 2).sum(axis=1))
+        near = r < 2.0 * h
+        if not near.any():
+            return float("nan")
+        w = kernel_values(r[near], h) * volume[near]
+        total = w.sum()
+        return float((values[near] * w).sum() / total) if total > 0 else float("nan")
+
+
+def scene_figures(config: SceneConfig, times: np.ndarray, series: dict[str, np.ndarray]) -> dict:
+    """Figures of merit of the scene from its sampled time series."""
+    figures: dict = {}
+    if config.observe.surge_front and len(times):
+        figures.update(_dambreak_figures(config, times, series))
+    if config.observe.hydrostatic_check and len(config.observe.pressure_probes) and len(times):
+        figures.update(_hydrostatic_figures(config, times, series))
+    return figures
+
+
+def _dambreak_figures(config: SceneConfig, times, series) -> dict:
+    block = config.fluid[0]
+    a = block.max[0] - block.min[0]
+    g = float(np.linalg.norm(config.physics.gravity))
+    T = times * np.sqrt(2.0 * g / a)
+    Z = series["front_x"] / a
+    exp = martin_moyce()
+    usable = exp[(exp[:, 0] <= min(3.0, T[-1])) & (exp[:, 0] >= T[0])]
+    comparison = []
+    for T_exp, Z_exp in usable:
+        Z_sim = float(np.interp(T_exp, T, Z))
+        comparison.append(dict(T=float(T_exp), Z_experiment=float(Z_exp), Z_simulated=Z_sim,
+                               relative_error=abs(Z_sim - Z_exp) / Z_exp))
+    figures = dict(column_width=a, column_height_initial=block.max[1] - block.min[1],
+                   front_vs_martin_moyce=comparison)
+    if comparison:
+        figures["front_max_relative_error_T_le_3"] = max(c["relative_error"] for c in comparison)
+    return figures
+
+
+def _hydrostatic_figures(config: SceneConfig, times, series) -> dict:
+    rho0 = config.physics.rho0
+    g = float(np.linalg.norm(config.physics.gravity))
+    surface = config.fluid[0].max[1]
+    late = times >= times[0] + 0.75 * (times[-1] - times[0])
+    probes = []
+    for k, probe in enumerate(config.observe.pressure_probes):
+        expected = rho0 * g * (surface - probe[1])
+        measured = float(np.nanmean(series[f"p_probe{k}"][late]))
+        probes.append(dict(point=list(probe), expected_pa=expected, measured_pa=measured,
+                           relative_error=abs(measured - expected) / expected))
+    return dict(free_surface_y=surface, pressure_probes=probes,
+                hydrostatic_max_relative_error=max(p["relative_error"] for p in probes))

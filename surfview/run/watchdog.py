@@ -1,0 +1,49 @@
+"""Checks that stop a failing run at the step where it failed.
+
+A run ends with one of the statuses below; ``completed`` is the only good one. The checks read the
+statistics that every step already computes (:class:`surfview.physics.stepper.StepStats`), so they
+cost nothing extra.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..physics.stepper import StepStats
+from ..scene.schema import SceneConfig
+
+COMPLETED = "completed"
+DIVERGED = "diverged"
+LEFT_DOMAIN = "left_domain"
+INTERRUPTED = "interrupted"
+STATUSES = (COMPLETED, DIVERGED, LEFT_DOMAIN, INTERRUPTED)
+
+
+@dataclass
+class Failure:
+    status: str
+    reason: str
+
+
+def check(stats: StepStats, config: SceneConfig) -> Failure | None:
+    """The first failed check, or None when the step is sane."""
+    ph, wd = config.physics, config.watchdog
+    if stats.not_finite:
+        return Failure(DIVERGED, f"{stats.not_finite} fluid particle(s) with NaN or infinite state")
+    lo, hi = ph.rho0 * (1 - wd.density_band), ph.rho0 * (1 + wd.density_band)
+    if stats.min_density < lo or stats.max_density > hi:
+        return Failure(
+            DIVERGED,
+            f"fluid density {stats.min_density:.1f}..{stats.max_density:.1f} kg/m^3 left the band "
+            f"{lo:.0f}..{hi:.0f} (watchdog.density_band = {wd.density_band:g})",
+        )
+    limit = wd.max_speed_fraction * ph.sound_speed
+    if stats.max_speed > limit:
+        return Failure(
+            DIVERGED,
+            f"particle speed {stats.max_speed:.2f} m/s exceeds {limit:.2f} m/s "
+            f"({wd.max_speed_fraction:g} c): weak compressibility no longer holds",
+        )
+    if stats.outside:
+        return Failure(LEFT_DOMAIN, f"{stats.outside} particle coordinate(s) outside domain.min..max")
+    return None

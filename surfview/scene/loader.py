@@ -1,0 +1,315 @@
+"""Read a scene from YAML (safe loader only), apply dotted overrides, validate against the schema.
+
+Every failure raises :class:`ConfigError` with one line naming the key, the value and what is
+allowed, so the CLI can print it without a traceback.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import typing
+from functools import cache
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from . import schema
+from .schema import SceneConfig, describe_range, in_range
+
+
+class ConfigError(ValueError):
+    """A scene file or override that cannot be used; the message says why and what would do."""
+
+
+SCENES_PACKAGE = "surfview.scene.scenes"
+
+
+def bundled_scenes() -> dict[str, Path]:
+    """Names of the scenes shipped with the package, mapped to their files."""
+    root = resources.files(SCENES_PACKAGE)
+    return {
+        Path(entry.name).stem: Path(str(entry))
+        for entry in sorted(root.iterdir(), key=lambda e: e.name)
+        if entry.name.endswith(".yaml")
+    }
+
+
+def resolve_scene_path(scene: str) -> Path:
+    """A bundled scene name or a path to a YAML file."""
+    scenes = bundled_scenes()
+    if scene in scenes:
+        return scenes[scene]
+    path = Path(scene)
+    if path.is_file():
+        return path
+    hint = difflib.get_close_matches(scene, scenes, n=1)
+    did_you_mean = f"; did you mean '{hint[0]}'?" if hint else ""
+    raise ConfigError(
+        f"scene '{scene}' is neither a bundled scene ({', '.join(scenes)}) nor a file{did_you_mean}"
+    )
+
+
+def read_yaml(path: Path) -> dict:
+    """Parse a scene file with the safe loader; tags that build Python objects are refused."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as err:
+        raise ConfigError(f"cannot read scene file {path}: {err.strerror}") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        where = ""
+        mark = getattr(err, "problem_mark", None)
+        if mark is not None:
+            where = f" at line {mark.line + 1}, column {mark.column + 1}"
+        problem = getattr(err, "problem", None) or str(err).splitlines()[0]
+        raise ConfigError(f"scene file {path}: invalid YAML{where}: {problem}") from None
+    if data is None:
+        raise ConfigError(f"scene file {path} is empty: it needs at least a 'scene' section")
+    if not isinstance(data, dict):
+        raise ConfigError(
+            f"scene file {path}: the top level must be a mapping of sections, got {type(data).__name__}"
+        )
+    return data
+
+
+def load_scene(scene: str, overrides: list[str] | tuple[str, ...] = ()) -> SceneConfig:
+    """Load a bundled scene or YAML file, apply ``KEY=VALUE`` overrides, and validate it."""
+    data = read_yaml(resolve_scene_path(scene))
+    for item in overrides:
+        key, value = parse_override(item)
+        set_dotted(data, key, value)
+    return build(SceneConfig, data, "")
+
+
+def parse_override(item: str) -> tuple[str, Any]:
+    """Split ``physics.sound_speed=30`` into its key and its YAML-parsed value."""
+    key, sep, text = item.partition("=")
+    key = key.strip()
+    if not sep or not key:
+        raise ConfigError(f"override '{item}' must look like KEY=VALUE, e.g. run.duration=0.5")
+    try:
+        value = yaml.safe_load(text) if text.strip() else None
+    except yaml.YAMLError:
+        raise ConfigError(f"override {key}: cannot read value '{text}' as YAML") from None
+    if value is None:
+        raise ConfigError(f"override {key}: empty value; write {key}=VALUE")
+    return key, value
+
+
+@cache
+def _hints(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def _is_section(tp: Any) -> bool:
+    return dataclasses.is_dataclass(tp)
+
+
+def _list_item_type(tp: Any) -> Any:
+    if typing.get_origin(tp) is list:
+        (item,) = typing.get_args(tp)
+        return item
+    return None
+
+
+def _unknown_key(key: str, name: str, allowed: list[str]) -> ConfigError:
+    hint = difflib.get_close_matches(name, allowed, n=1)
+    did_you_mean = f" did you mean '{hint[0]}'?" if hint else ""
+    return ConfigError(f"unknown key '{key}';{did_you_mean} allowed here: {', '.join(allowed)}")
+
+
+def set_dotted(data: dict, key: str, value: Any) -> None:
+    """Set ``a.b.0.c`` in the raw scene mapping, checking each step against the schema."""
+    parts = key.split(".")
+    node: Any = data
+    tp: Any = SceneConfig
+    for depth, name in enumerate(parts):
+        here = ".".join(parts[: depth + 1])
+        last = depth == len(parts) - 1
+        item_tp = _list_item_type(tp)
+        if item_tp is not None and _is_section(item_tp):
+            if not name.isdigit():
+                raise ConfigError(f"'{here}': '{name}' must be a list index (0, 1, ...)")
+            index = int(name)
+            if not isinstance(node, list) or index >= len(node):
+                size = len(node) if isinstance(node, list) else 0
+                raise ConfigError(f"'{here}': index {index} is out of range; the list has {size} item(s)")
+            if last:
+                node[index] = value
+                return
+            node, tp = node[index], item_tp
+            continue
+        if not _is_section(tp):
+            raise ConfigError(f"'{here}': '{'.'.join(parts[:depth])}' is a value, not a section")
+        hints = _hints(tp)
+        if name not in hints:
+            raise _unknown_key(here, name, list(hints))
+        if last:
+            node[name] = value
+            return
+        child = node.get(name)
+        if child is None:
+            child = [] if _list_item_type(hints[name]) is not None else {}
+            node[name] = child
+        node, tp = child, hints[name]
+
+
+def build(cls: type, data: Any, prefix: str) -> Any:
+    """Turn a raw mapping into the section ``cls``, validating every key and value."""
+    where = prefix.rstrip(".") or "the scene"
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"'{where}' must be a mapping of keys, got {_show(data)}")
+    hints = _hints(cls)
+    for name in data:
+        if name not in hints:
+            raise _unknown_key(f"{prefix}{name}", str(name), list(hints))
+    fields = schema.fields_of(cls)
+    values = {}
+    for name, tp in hints.items():
+        key = f"{prefix}{name}"
+        if name not in data:
+            continue
+        values[name] = _convert(key, data[name], tp, fields[name].metadata)
+    return cls(**values)
+
+
+def _show(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _convert(key: str, value: Any, tp: Any, meta: dict) -> Any:
+    if _is_section(tp):
+        return build(tp, value, key + ".")
+    item_tp = _list_item_type(tp)
+    if item_tp is not None:
+        if not isinstance(value, list):
+            raise ConfigError(f"{key} = {_show(value)}: must be a list")
+        if _is_section(item_tp):
+            return [build(item_tp, v, f"{key}.{i}.") for i, v in enumerate(value)]
+        return [_convert(f"{key}.{i}", v, item_tp, meta) for i, v in enumerate(value)]
+    if typing.get_origin(tp) is tuple:
+        n = len(typing.get_args(tp))
+        if not isinstance(value, (list, tuple)) or len(value) != n:
+            raise ConfigError(f"{key} = {_show(value)}: must be a list of {n} numbers [x, y, z]")
+        return tuple(_number(f"{key}.{i}", v, meta) for i, v in enumerate(value))
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key} = {_show(value)}: must be true or false")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{key} = {_show(value)}: must be a string ({describe_range(meta)})")
+        choices = meta.get("choices")
+        if choices and value not in choices:
+            hint = difflib.get_close_matches(value, choices, n=1)
+            did_you_mean = f"; did you mean '{hint[0]}'?" if hint else ""
+            raise ConfigError(f"{key} = '{value}': must be one of {', '.join(choices)}{did_you_mean}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{key} = {_show(value)}: must be a whole number ({describe_range(meta)})")
+        _check_range(key, value, meta)
+        return value
+    if tp is float:
+        return _number(key, value, meta)
+    raise TypeError(f"schema type {tp!r} of {key} is not supported")  # a bug in schema.py
+
+
+def _number(key: str, value: Any, meta: dict) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{key} = {_show(value)}: must be a number ({describe_range(meta)})")
+    value = float(value)
+    _check_range(key, value, meta)
+    return value
+
+
+def _check_range(key: str, value: float, meta: dict) -> None:
+    if not math.isfinite(value):
+        raise ConfigError(f"{key} = {value}: must be a finite number ({describe_range(meta)})")
+    if not in_range(value, meta):
+        unit = f" {meta['unit']}" if meta.get("unit") else ""
+        raise ConfigError(f"{key} = {value:g}: must be {describe_range(meta)}{unit}")
+
+
+# --------------------------------------------------------------------------------------------
+# Printing the resolved configuration
+# --------------------------------------------------------------------------------------------
+
+
+def to_plain(config: Any) -> Any:
+    """A configuration as plain dicts, lists and scalars, ready for YAML or JSON."""
+    if dataclasses.is_dataclass(config):
+        return {f.name: to_plain(getattr(config, f.name)) for f in dataclasses.fields(config)}
+    if isinstance(config, (list, tuple)):
+        return [to_plain(v) for v in config]
+    return config
+
+
+def dump_yaml(config: SceneConfig, describe: bool = False) -> str:
+    """The fully resolved configuration as YAML; with ``describe``, each key carries a comment
+    giving its unit, admissible range and meaning."""
+    lines: list[str] = []
+    _dump_section(config, 0, describe, lines)
+    return "\n".join(lines) + "\n"
+
+
+def _scalar(value: Any) -> str:
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_scalar(v) for v in value) + "]"
+    text = yaml.safe_dump(value, default_flow_style=True, width=10_000).strip()
+    return text.removesuffix("\n...").removesuffix("...").strip()
+
+
+def _comment(meta: dict) -> str:
+    unit = f"[{meta['unit']}] " if meta.get("unit") else ""
+    return f"  # {unit}{describe_range(meta)}; {meta.get('doc', '')}"
+
+
+def _dump_section(obj: Any, indent: int, describe: bool, lines: list[str]) -> None:
+    pad = "  " * indent
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        note = f"  # {f.metadata.get('doc', '')}" if describe and f.metadata.get("doc") else ""
+        if dataclasses.is_dataclass(value):
+            lines.append(f"{pad}{f.name}:{note}")
+            _dump_section(value, indent + 1, describe, lines)
+        elif isinstance(value, list) and value and dataclasses.is_dataclass(value[0]):
+            lines.append(f"{pad}{f.name}:{note}")
+            for item in value:
+                sub: list[str] = []
+                _dump_section(item, indent + 2, describe, sub)
+                first = sub[0].lstrip()
+                lines.append(f"{pad}  - {first}")
+                lines.extend(sub[1:])
+        else:
+            comment = _comment(f.metadata) if describe else ""
+            lines.append(f"{pad}{f.name}: {_scalar(value)}{comment}")
+
+
+def parameter_table() -> list[dict]:
+    """Every declared parameter with its dotted key pattern, unit, range and meaning."""
+    rows: list[dict] = []
+
+    def walk(cls: type, prefix: str) -> None:
+        for name, tp in _hints(cls).items():
+            meta = schema.fields_of(cls)[name].metadata
+            key = prefix + name
+            item = _list_item_type(tp)
+            if _is_section(tp):
+                walk(tp, key + ".")
+            elif item is not None and _is_section(item):
+                walk(item, key + ".N.")
+            else:
+                rows.append(dict(key=key, unit=meta.get("unit", ""), range=describe_range(meta),
+                                 doc=meta.get("doc", "")))
+
+    walk(SceneConfig, "")
+    return rows

@@ -1,0 +1,34 @@
+# Water at rest in an open tank: after settling, the pressure must be p = rho0*g*(H - y).
+# 0.3 m of water in a 0.4 m x 0.2 m tank; at h = 0.02 m: 3,000 fluid particles.
+# Cost: about 15 s of CPU on 2 cores for the default 1 s.
+scene:
+  name: still-tank
+  description: "Water at rest in a tank: hydrostatic pressure p = rho0 g (H - y)"
+physics:
+  h: 0.02
+  sound_speed: 20.0
+  viscosity_alpha: 0.05
+  density_diffusion: fourtakas
+time:
+  stepping: fixed
+  dt: 0.0005
+run:
+  duration: 1.0
+domain:
+  min: [-0.1, -0.1, -0.1]
+  max: [0.5, 0.6, 0.3]
+fluid:
+  - min: [0.0, 0.0, 0.0]
+    max: [0.4, 0.3, 0.2]
+walls:
+  - kind: tank
+    min: [0.0, 0.0, 0.0]
+    max: [0.4, 0.4, 0.2]
+observe:
+  sample_interval: 0.01
+  pressure_probes:
+    - [0.2, 0.05, 0.1]
+    - [0.2, 0.10, 0.1]
+    - [0.2, 0.15, 0.1]
+    - [0.2, 0.20, 0.1]
+  hydrostatic_check: true

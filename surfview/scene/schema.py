@@ -1,0 +1,223 @@
+"""The typed scene configuration: every parameter declared once, with unit, range and meaning.
+
+The YAML loader, the command-line ``--set`` overrides and ``surfview config --describe`` all
+read these declarations; nothing else defines what a key means or which values it admits.
+
+A section is a dataclass whose fields are made with :func:`param`; a field whose type is another
+section nests it, and ``list[Section]`` holds any number of them (fluid blocks, walls). The
+dotted key of a parameter mirrors the YAML: ``physics.sound_speed``, ``fluid.0.max``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+Vec3 = tuple[float, float, float]
+
+
+def param(
+    default: Any,
+    *,
+    doc: str,
+    unit: str = "",
+    gt: float | None = None,
+    ge: float | None = None,
+    lt: float | None = None,
+    le: float | None = None,
+    choices: tuple[str, ...] | None = None,
+) -> Any:
+    """Declare one parameter: its default, meaning, unit and admissible range.
+
+    ``gt``/``ge``/``lt``/``le`` bound numbers (and each component of a vector); ``choices`` lists
+    the names a string may take.
+    """
+    meta = dict(doc=doc, unit=unit, gt=gt, ge=ge, lt=lt, le=le, choices=choices)
+    if isinstance(default, (list, dict)):
+        return field(default_factory=lambda: _copy(default), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+def section(cls: type, *, doc: str) -> Any:
+    """Declare a nested section (a dataclass) with its default instance."""
+    return field(default_factory=cls, metadata=dict(doc=doc, section=True))
+
+
+def _copy(value: Any) -> Any:
+    if isinstance(value, list):
+        return [_copy(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _copy(v) for k, v in value.items()}
+    return value
+
+
+def describe_range(meta: dict) -> str:
+    """A human-readable statement of what a parameter admits, e.g. ``> 0`` or ``one of a, b``."""
+    if meta.get("choices"):
+        return "one of " + ", ".join(meta["choices"])
+    parts = []
+    for key, sym in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")):
+        if meta.get(key) is not None:
+            parts.append(f"{sym} {meta[key]:g}")
+    return " and ".join(parts) if parts else "any finite value"
+
+
+def in_range(value: float, meta: dict) -> bool:
+    """True when ``value`` satisfies the numeric bounds declared in ``meta``."""
+    if not math.isfinite(value):
+        return False
+    checks = (
+        ("gt", lambda b: value > b),
+        ("ge", lambda b: value >= b),
+        ("lt", lambda b: value < b),
+        ("le", lambda b: value <= b),
+    )
+    return all(meta.get(k) is None or ok(meta[k]) for k, ok in checks)
+
+
+# --------------------------------------------------------------------------------------------
+# Sections
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class SceneInfo:
+    name: str = param("unnamed", doc="short name of the scene, used in output file names")
+    description: str = param("", doc="one line saying what the scene shows")
+
+
+@dataclass
+class PhysicsConfig:
+    h: float = param(
+        0.02, unit="m", gt=0.0, le=1.0,
+        doc="smoothing length of the cubic spline (support 2h); particles sit on a grid of "
+        "spacing h, as in the paper (h/dx = 1)",
+    )
+    rho0: float = param(1000.0, unit="kg/m^3", gt=0.0, doc="reference density of the fluid (Tait EOS)")
+    sound_speed: float = param(
+        20.0, unit="m/s", gt=0.0, le=1.0e4,
+        doc="artificial speed of sound c of the Tait EOS; keep it >= 10x the fastest flow",
+    )
+    gamma: float = param(7.0, gt=1.0, le=20.0, doc="Tait exponent; 7 for water-like fluids")
+    gravity: Vec3 = param([0.0, -9.81, 0.0], unit="m/s^2", doc="body force per unit mass (y is up)")
+    viscosity_alpha: float = param(
+        0.05, ge=0.0, le=1.0,
+        doc="Monaghan artificial viscosity alpha (linear term); the paper's fluid is inviscid "
+        "apart from this numerical viscosity",
+    )
+    viscosity_beta: float = param(
+        0.0, ge=0.0, le=2.0, doc="Monaghan artificial viscosity beta (quadratic term, for shocks)"
+    )
+    density_diffusion: str = param(
+        "fourtakas", choices=("none", "molteni", "fourtakas"),
+        doc="delta-SPH density diffusion in the continuity equation: none, Molteni & Colagrossi "
+        "(2009), or Fourtakas et al. (2019), which leaves a hydrostatic column untouched",
+    )
+    delta: float = param(0.1, ge=0.0, le=1.0, doc="delta-SPH coefficient")
+
+
+@dataclass
+class TimeConfig:
+    stepping: str = param(
+        "fixed", choices=("fixed", "adaptive"),
+        doc="fixed: use time.dt every step (reproduction); adaptive: the largest step the "
+        "Courant, force and viscous limits allow, times time.cfl",
+    )
+    dt: float = param(0.0005, unit="s", gt=0.0, le=0.1, doc="fixed time step (the paper's tau)")
+    cfl: float = param(
+        0.6, gt=0.0, le=2.0,
+        doc="Courant coefficient C: the acoustic limit is C*h/(c + u_max). Its default comes from "
+        "the stability study in README",
+    )
+    allow_unstable: bool = param(
+        False, doc="run a fixed dt even when it exceeds a stability limit (for stiff tests)"
+    )
+
+
+@dataclass
+class RunConfig:
+    duration: float = param(1.0, unit="s", gt=0.0, le=1.0e4, doc="simulated time of the run")
+    record: bool = param(True, doc="write a rerun recording of the run")
+
+
+@dataclass
+class WatchdogConfig:
+    density_band: float = param(
+        0.2, gt=0.0, lt=1.0,
+        doc="the run stops as diverged when a fluid density leaves rho0*(1 +/- band)",
+    )
+    max_speed_fraction: float = param(
+        0.5, gt=0.0, le=1.0,
+        doc="the run stops as diverged when a particle moves faster than this fraction of c "
+        "(weak compressibility no longer holds)",
+    )
+    every: int = param(1, ge=1, le=100000, doc="steps between watchdog checks")
+
+
+@dataclass
+class DomainConfig:
+    min: Vec3 = param([-1.0, -1.0, -1.0], unit="m", doc="lower corner of the simulated domain")
+    max: Vec3 = param([1.0, 1.0, 1.0], unit="m", doc="upper corner of the simulated domain")
+
+
+@dataclass
+class FluidBlock:
+    min: Vec3 = param([0.0, 0.0, 0.0], unit="m", doc="lower corner of the block of fluid")
+    max: Vec3 = param([0.1, 0.1, 0.1], unit="m", doc="upper corner of the block of fluid")
+    velocity: Vec3 = param([0.0, 0.0, 0.0], unit="m/s", doc="initial velocity of the block")
+    hydrostatic: bool = param(
+        True, doc="start with the hydrostatic density for the block's own free surface"
+    )
+
+
+@dataclass
+class Wall:
+    kind: str = param(
+        "tank", choices=("tank", "box", "slab"),
+        doc="tank: floor and four sides around min..max, open top; box: all six faces; "
+        "slab: a solid block filling min..max",
+    )
+    min: Vec3 = param([0.0, 0.0, 0.0], unit="m", doc="lower corner of the inner (wetted) space")
+    max: Vec3 = param([1.0, 1.0, 1.0], unit="m", doc="upper corner of the inner (wetted) space")
+    layers: int = param(
+        2, ge=1, le=6, doc="boundary particle layers; two cover the kernel support 2h"
+    )
+
+
+@dataclass
+class ObserveConfig:
+    sample_interval: float = param(
+        0.005, unit="s", gt=0.0, le=100.0, doc="simulated time between rows of timeseries.csv"
+    )
+    surge_front: bool = param(
+        False,
+        doc="dam break observables: front_x (front distance from the wall behind the first "
+        "fluid block) and column_height (height of the fluid at that wall)",
+    )
+    pressure_probes: list[Vec3] = param(
+        [], unit="m", doc="points [x, y, z] where the SPH-interpolated pressure is sampled"
+    )
+    hydrostatic_check: bool = param(
+        False,
+        doc="compare the probes, averaged over the last quarter of the run, with "
+        "rho0*g*(H - y), H the top of the first fluid block",
+    )
+
+
+@dataclass
+class SceneConfig:
+    scene: SceneInfo = section(SceneInfo, doc="name and description")
+    physics: PhysicsConfig = section(PhysicsConfig, doc="fluid model (paper Eqs. 3, 10-12)")
+    time: TimeConfig = section(TimeConfig, doc="time stepping and stability limits")
+    run: RunConfig = section(RunConfig, doc="length of the run and its outputs")
+    watchdog: WatchdogConfig = section(WatchdogConfig, doc="checks that stop a failing run")
+    domain: DomainConfig = section(DomainConfig, doc="box that every particle must stay in")
+    fluid: list[FluidBlock] = param([], doc="blocks of fluid particles")
+    walls: list[Wall] = param([], doc="fixed boundary particles (dynamic boundary conditions)")
+    observe: ObserveConfig = section(ObserveConfig, doc="what the run measures")
+
+
+def fields_of(cls: type) -> dict[str, dataclasses.Field]:
+    return {f.name: f for f in dataclasses.fields(cls)}
