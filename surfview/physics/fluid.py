@@ -18,8 +18,10 @@ r_ij = r_i - r_j, grad_i W_ij = r_ij (dW/dr)/r.
       D_i = 2 delta h c sum_j (rho_j - rho_i - rho^H_ji) (r_ji . grad_i W_ij)/|r_ij|^2 m_j/rho_j
   Molteni & Colagrossi (2009) has rho^H_ji = 0; Fourtakas et al. (2019) subtracts the
   hydrostatic density difference rho^H_ji = rho0 ((1 + rho0 g . r_ji / B)^(1/gamma) - 1),
-  B = c^2 rho0/gamma, so that water at rest is not diffused toward uniform density. The term acts
-  between fluid particles only, as in DualSPHysics.
+  B = c^2 rho0/gamma, so that water at rest is not diffused toward uniform density. Over a
+  kernel support rho0 g . r_ji / B is below 1e-2, so we use its first-order form
+  rho^H_ji = rho0 g . r_ji / c^2 (relative difference < 1e-3 of a term that is itself small),
+  which saves a power per pair. The term acts between fluid particles only, as in DualSPHysics.
 * Walls are dynamic boundary particles (Crespo et al. 2007): fixed in place, their density follows
   the continuity equation from the fluid around them and their pressure the same EOS, so an
   approaching fluid particle compresses the wall and is pushed back by ordinary SPH pressure. A
@@ -50,11 +52,12 @@ def tait_pressure(rho: float, rho0: float, b: float, gamma: float) -> float:
 
 
 @nb.njit(cache=True, nogil=True, parallel=True, fastmath=True)
-def pressure_terms(rho, rho0, b, gamma, out):
-    """out_i = p_i / rho_i^2, the quantity the symmetric momentum equation sums."""
+def pressure_terms(rho, mass, rho0, b, gamma, p_over_rho2, volume):
+    """p_i / rho_i^2, which the symmetric momentum equation sums, and the volume m_i / rho_i."""
     for i in nb.prange(rho.shape[0]):
         r = rho[i]
-        out[i] = tait_pressure(r, rho0, b, gamma) / (r * r)
+        p_over_rho2[i] = tait_pressure(r, rho0, b, gamma) / (r * r)
+        volume[i] = mass[i] / r
 
 
 @nb.njit(cache=True, nogil=True, parallel=True, fastmath=True)
@@ -83,10 +86,10 @@ def momentum(pos, vel, rho, mass, kind, p_over_rho2, neighbours, count, h, c, al
             r2 = dx * dx + dy * dy + dz * dz
             f = cubic_dwdr_over_r(math.sqrt(r2), h)
             vr = (ui - vel[j, 0]) * dx + (vi - vel[j, 1]) * dy + (wi - vel[j, 2]) * dz
-            s = pi + p_over_rho2[j]
-            if vr < 0.0:
-                mu = h * vr / (r2 + eta2)
-                s += (-alpha * c * mu + beta * mu * mu) / (0.5 * (rho_i + rho[j]))
+            # Viscosity acts only on approaching pairs: min(vr, 0) instead of a branch that
+            # would mispredict half the time.
+            mu = h * min(vr, 0.0) / (r2 + eta2)
+            s = pi + p_over_rho2[j] + (-alpha * c * mu + beta * mu * mu) * 2.0 / (rho_i + rho[j])
             s *= mass[j] * f
             ax -= s * dx
             ay -= s * dy
@@ -97,17 +100,23 @@ def momentum(pos, vel, rho, mass, kind, p_over_rho2, neighbours, count, h, c, al
 
 
 @nb.njit(cache=True, nogil=True, parallel=True, fastmath=True)
-def continuity(pos, vel, rho, mass, kind, neighbours, count, h, c, rho0, b, gamma, gravity,
-               diffusion, delta, drho):
-    """Density rate of every fluid and wall particle (paper Eq. 10 plus delta-SPH)."""
+def continuity(pos, vel, rho, volume, kind, neighbours, count, h, c, rho0, gravity, diffusion,
+               delta, drho):
+    """Density rate of every fluid and wall particle (paper Eq. 10 plus delta-SPH).
+
+    ``volume`` is m/rho of every particle, computed once per step.
+    """
     eta2 = 0.01 * h * h
     diff_coef = 2.0 * delta * h * c
-    inv_gamma = 1.0 / gamma
+    hydro = rho0 / (c * c)
+    gx, gy, gz = gravity[0] * hydro, gravity[1] * hydro, gravity[2] * hydro
+    if diffusion != DIFFUSION_FOURTAKAS:
+        gx, gy, gz = 0.0, 0.0, 0.0
     for i in nb.prange(pos.shape[0]):
         xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
         ui, vi, wi = vel[i, 0], vel[i, 1], vel[i, 2]
         rho_i = rho[i]
-        fluid_i = kind[i] == FLUID
+        diffuse = diffusion != DIFFUSION_NONE and kind[i] == FLUID
         div = 0.0
         diff = 0.0
         for k in range(count[i]):
@@ -117,17 +126,14 @@ def continuity(pos, vel, rho, mass, kind, neighbours, count, h, c, rho0, b, gamm
             dz = zi - pos[j, 2]
             r2 = dx * dx + dy * dy + dz * dz
             f = cubic_dwdr_over_r(math.sqrt(r2), h)
-            vol_j = mass[j] / rho[j]
+            vf = volume[j] * f
             vr = (ui - vel[j, 0]) * dx + (vi - vel[j, 1]) * dy + (wi - vel[j, 2]) * dz
-            div += vol_j * vr * f
-            if diffusion != DIFFUSION_NONE and fluid_i and kind[j] == FLUID:
-                drho_ji = rho[j] - rho_i
-                if diffusion == DIFFUSION_FOURTAKAS:
-                    # g . r_ji with r_ji = r_j - r_i = -(dx, dy, dz)
-                    g_r = -(gravity[0] * dx + gravity[1] * dy + gravity[2] * dz)
-                    drho_ji -= rho0 * ((1.0 + rho0 * g_r / b) ** inv_gamma - 1.0)
-                # (r_ji . grad_i W)/|r|^2 = -f r2/(r2 + eta2)
-                diff -= drho_ji * f * r2 / (r2 + eta2) * vol_j
+            div += vr * vf
+            if diffuse:
+                # rho_j - rho_i (- rho0 g . r_ji / c^2 for Fourtakas, r_ji = -(dx, dy, dz)),
+                # times (r_ji . grad_i W)/|r|^2 = -f r2/(r2 + eta2); fluid pairs only.
+                drho_ji = rho[j] - rho_i + gx * dx + gy * dy + gz * dz
+                diff -= (kind[j] == FLUID) * drho_ji * vf * r2 / (r2 + eta2)
         drho[i] = rho_i * div + diff_coef * diff
 
 
@@ -152,9 +158,10 @@ N_STATS = 6
 
 
 @nb.njit(cache=True, nogil=True, parallel=True, fastmath=False)
-def drift_and_update(pos, vel, acc, rho, drho, kind, p_over_rho2, dt, rho0, b, gamma, lower,
-                     upper, n_chunks):
-    """rho <- rho + dt drho (walls kept >= rho0), x <- x + dt u for fluid, and the new p/rho^2.
+def drift_and_update(pos, vel, acc, rho, drho, mass, kind, p_over_rho2, volume, dt, rho0, b,
+                     gamma, lower, upper, n_chunks):
+    """rho <- rho + dt drho (walls kept >= rho0), x <- x + dt u for fluid, the new p/rho^2 and
+    volume m/rho.
 
     Returns per-chunk statistics [n_chunks, N_STATS] over the fluid: max speed^2, max |a|^2,
     min and max density, the number of non-finite values and of particles outside the domain.
@@ -174,11 +181,11 @@ def drift_and_update(pos, vel, acc, rho, drho, kind, p_over_rho2, dt, rho0, b, g
             r = rho[i] + dt * drho[i]
             if kind[i] == WALL:
                 r = max(r, rho0)
-                rho[i] = r
-                p_over_rho2[i] = tait_pressure(r, rho0, b, gamma) / (r * r)
-                continue
             rho[i] = r
             p_over_rho2[i] = tait_pressure(r, rho0, b, gamma) / (r * r)
+            volume[i] = mass[i] / r
+            if kind[i] != FLUID:
+                continue
             s2 = 0.0
             a2 = 0.0
             for d in range(3):

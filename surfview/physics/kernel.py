@@ -40,16 +40,14 @@ def cubic_dwdr_over_r(r: float, h: float) -> float:
 
     Returns 0 at r = 0 (the self term has no gradient) and beyond the support.
     """
+    # Branch-free (neighbour loops would mispredict the q < 1 test half the time):
+    # W = sigma [t2^3/4 - t1^3] with t2 = max(2 - q, 0), t1 = max(1 - q, 0), so
+    # dW/dq = sigma [3 t1^2 - 3/4 t2^2]; the guard on r keeps the self pair at zero.
     q = r / h
-    if q <= 0.0 or q >= 2.0:
-        return 0.0
-    sigma = 1.0 / (math.pi * h * h * h * h)
-    if q < 1.0:
-        dw = sigma * (-3.0 * q + 2.25 * q * q)
-    else:
-        t = 2.0 - q
-        dw = -sigma * 0.75 * t * t
-    return dw / r
+    t2 = max(2.0 - q, 0.0)
+    t1 = max(1.0 - q, 0.0)
+    dw = (3.0 * t1 * t1 - 0.75 * t2 * t2) / (math.pi * h * h * h * h)
+    return dw / max(r, 1e-30 * h) if r > 0.0 else 0.0
 
 
 @nb.njit(cache=True)

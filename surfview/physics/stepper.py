@@ -17,6 +17,7 @@ dt. The price is one extra pass over the neighbour list per step, not a second n
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import numba as nb
@@ -99,48 +100,66 @@ class FluidStepper:
         self.grid = NeighbourGrid(self.lower, self.upper, params.h, state.n)
         self.reorder_every = reorder_every
         self.steps = 0
+        self.profile: dict[str, float] | None = None  # set to {} to time each phase
         self._allocate()
-        fluid.pressure_terms(state.rho, params.rho0, params.tait_b, params.gamma, self.p_over_rho2)
+        fluid.pressure_terms(state.rho, state.mass, params.rho0, params.tait_b, params.gamma,
+                             self.p_over_rho2, self.volume)
 
     def _allocate(self) -> None:
         n = self.state.n
         self.acc = np.zeros((n, 3))
         self.drho = np.zeros(n)
         self.p_over_rho2 = np.zeros(n)
+        self.volume = np.zeros(n)
 
     def reorder(self) -> None:
         """Put particles in cell order (after a neighbour build) for cache locality."""
         order = self.grid.order.copy()
         self.state.reorder(order)
         self.p_over_rho2 = np.ascontiguousarray(self.p_over_rho2[order])
+        self.volume = np.ascontiguousarray(self.volume[order])
 
     def pressure(self) -> np.ndarray:
         """Pressure of every particle from the Tait EOS [Pa]."""
         p = self.params
         return p.tait_b * ((self.state.rho / p.rho0) ** p.gamma - 1.0)
 
+    def _lap(self, phase: str) -> None:
+        """Accumulate the wall time since the last lap under ``phase`` (when profiling)."""
+        if self.profile is not None:
+            now = time.perf_counter()
+            self.profile[phase] = self.profile.get(phase, 0.0) + now - self._last_lap
+            self._last_lap = now
+
     def compute_forces(self) -> None:
         """Neighbour search and accelerations at the current state (into ``self.acc``)."""
         s, p = self.state, self.params
+        self._last_lap = time.perf_counter()
         if self.steps % self.reorder_every == 0:
             self.grid.build(s.pos, s.kind)
             self.reorder()
+            self._lap("reorder")
         self.grid.build(s.pos, s.kind)
+        self._lap("neighbours")
         fluid.momentum(s.pos, s.vel, s.rho, s.mass, s.kind, self.p_over_rho2,
                        self.grid.neighbours, self.grid.count, p.h, p.sound_speed,
                        p.viscosity_alpha, p.viscosity_beta, p.gravity, self.acc)
+        self._lap("momentum")
 
     def advance(self, dt: float) -> StepStats:
         """Kick, continuity with the new velocities, drift (see the module docstring)."""
         s, p = self.state, self.params
+        self._last_lap = time.perf_counter()
         fluid.kick(s.vel, self.acc, s.kind, dt)
-        fluid.continuity(s.pos, s.vel, s.rho, s.mass, s.kind, self.grid.neighbours,
-                         self.grid.count, p.h, p.sound_speed, p.rho0, p.tait_b, p.gamma,
-                         p.gravity, p.diffusion, p.delta, self.drho)
+        fluid.continuity(s.pos, s.vel, s.rho, self.volume, s.kind, self.grid.neighbours,
+                         self.grid.count, p.h, p.sound_speed, p.rho0, p.gravity, p.diffusion,
+                         p.delta, self.drho)
+        self._lap("continuity")
         chunks = 4 * nb.get_num_threads()
-        raw = fluid.drift_and_update(s.pos, s.vel, self.acc, s.rho, self.drho, s.kind,
-                                     self.p_over_rho2, dt, p.rho0, p.tait_b, p.gamma,
-                                     self.lower, self.upper, chunks)
+        raw = fluid.drift_and_update(s.pos, s.vel, self.acc, s.rho, self.drho, s.mass, s.kind,
+                                     self.p_over_rho2, self.volume, dt, p.rho0, p.tait_b,
+                                     p.gamma, self.lower, self.upper, chunks)
+        self._lap("update")
         self.steps += 1
         return StepStats(
             max_speed=float(np.sqrt(raw[:, fluid.STAT_MAX_SPEED2].max())),

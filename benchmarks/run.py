@@ -1,0 +1,108 @@
+"""Stepping speed of the WCSPH engine: particle-steps per second and real-time factor.
+
+    python benchmarks/run.py [--cases dambreak,block24k,block50k] [--threads 1,2] [--steps 100]
+                             [--json FILE]
+
+Each case is built from a bundled scene with overrides, stepped a few times to compile (JIT time
+is excluded), then timed over ``--repeats`` blocks of ``--steps`` steps at the paper's fixed
+dt = 0.0005 s in float64; the fastest block is reported.
+``block24k`` is the 29^3 = 24,389-particle collapsing block of SPlisHSPlasH's peer benchmark
+(``../shared/tools/peer-splash/run.sh``); ``block50k`` the same with 37^3 = 50,653 particles.
+Particle-steps count fluid particles (the peer has no boundary particles); the wall particles'
+work is included in the time and their count is printed beside it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numba
+
+from surfview.run.loop import Simulation
+from surfview.scene.loader import load_scene
+
+
+def _block(edge: float) -> list[str]:
+    """A cube of water of side ``edge`` against one corner of a tank twice as long."""
+    e = round(edge, 6)
+    return [
+        "scene.name=block",
+        "run.duration=10",
+        f"fluid=[{{min: [0, 0, 0], max: [{e}, {e}, {e}]}}]",
+        f"walls=[{{kind: tank, min: [0, 0, 0], max: [{2 * e}, {1.2 * e}, {e}]}}]",
+        f"domain.min=[-0.1, -0.1, -0.1]",
+        f"domain.max=[{2 * e + 0.1}, {1.5 * e + 0.1}, {e + 0.1}]",
+        "observe.surge_front=false",
+    ]
+
+
+CASES = {
+    "dambreak": ("dambreak", []),
+    "block24k": ("dambreak", _block(29 * 0.02)),
+    "block50k": ("dambreak", _block(37 * 0.02)),
+}
+
+
+def measure(case: str, threads: int, steps: int, repeats: int = 3, warmup: int = 5) -> dict:
+    """Time ``repeats`` blocks of ``steps`` steps and keep the fastest block: on a shared machine
+    the other blocks measure the neighbours' load, not the code."""
+    scene, overrides = CASES[case]
+    numba.set_num_threads(threads)
+    sim = Simulation(load_scene(scene, overrides))
+    for _ in range(warmup):
+        sim.step()
+    elapsed, phases = float("inf"), {}
+    for _ in range(repeats):
+        sim.stepper.profile = {}
+        start = time.perf_counter()
+        for _ in range(steps):
+            sim.step()
+        block = time.perf_counter() - start
+        if block < elapsed:
+            elapsed = block
+            phases = {k: round(100 * v / block, 1) for k, v in sim.stepper.profile.items()}
+    fluid = sim.counts["fluid"]
+    return dict(
+        case=case, threads=threads, particles=fluid, wall_particles=sim.counts["wall"],
+        steps=steps, ms_per_step=1e3 * elapsed / steps,
+        particle_steps_per_s=fluid * steps / elapsed,
+        all_particle_steps_per_s=sim.counts["total"] * steps / elapsed,
+        real_time_factor=sim.config.time.dt * steps / elapsed, precision="float64",
+        percent_of_step=phases,
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cases", default="dambreak,block24k,block50k")
+    parser.add_argument("--threads", default="1,2")
+    parser.add_argument("--steps", type=int, default=50, help="steps per timed block")
+    parser.add_argument("--repeats", type=int, default=3, help="timed blocks; the fastest counts")
+    parser.add_argument("--json", metavar="FILE", help="write the records as a JSON list")
+    args = parser.parse_args()
+    records = []
+    header = (f"{'case':10s} {'threads':>7s} {'fluid':>7s} {'walls':>7s} {'ms/step':>8s} "
+              f"{'M p-steps/s':>11s} {'(all)':>7s} {'RT factor':>9s}")
+    print(header)
+    print("-" * len(header))
+    for case in args.cases.split(","):
+        for threads in (int(t) for t in args.threads.split(",")):
+            r = measure(case, threads, args.steps, args.repeats)
+            records.append(r)
+            print(f"{r['case']:10s} {r['threads']:7d} {r['particles']:7d} {r['wall_particles']:7d} "
+                  f"{r['ms_per_step']:8.2f} {r['particle_steps_per_s'] / 1e6:11.2f} "
+                  f"{r['all_particle_steps_per_s'] / 1e6:7.2f} {r['real_time_factor']:9.3f}",
+                  flush=True)
+    print("\nshare of the step (%):")
+    for r in records:
+        print(f"  {r['case']:10s} {r['threads']} threads: "
+              + ", ".join(f"{k} {v:.0f}" for k, v in r["percent_of_step"].items()))
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as fh:
+            json.dump(records, fh, indent=2)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,18 @@
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def run_cli(*args: str, timeout: float = 600, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    """Run ``surfview ARGS`` as a user would, in a subprocess."""
+    return subprocess.run([sys.executable, "-m", "surfview", *args], capture_output=True,
+                          text=True, timeout=timeout, cwd=cwd or REPO)
+
+
+@pytest.fixture
+def cli():
+    return run_cli
