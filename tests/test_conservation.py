@@ -1,8 +1,8 @@
-"""Invariants of the discrete equations: momentum of an isolated fluid, stillness of a tank."""
+"""Invariants of the discrete equations: momentum of an isolated fluid."""
 
 import numpy as np
 
-from surfview.run.loop import Simulation, run
+from surfview.run.loop import Simulation
 from surfview.scene.loader import load_scene
 
 
@@ -27,19 +27,3 @@ def test_total_momentum_conserved_without_gravity(tmp_path):
     assert np.abs(p1 - p0).max() < 1e-12 * scale * 200
     assert np.abs(sim.state.vel).max() > 0.1  # the blob really moved
 
-
-def test_still_tank_stays_still():
-    """Started hydrostatic, the semi-implicit Euler keeps the water at rest: after 1 s at the
-    paper's dt no particle moves faster than 2 % of sqrt(g H)."""
-    sim = Simulation(load_scene("still-tank", ["run.duration=1.0"]))
-    rows = []
-
-    class Keep:
-        def on_start(self, sim): ...
-        def on_sample(self, sim, row): rows.append(row)
-        def on_end(self, sim, result): self.result = result
-
-    keep = Keep()
-    run(sim, 1.0, [keep])
-    assert keep.result.status == "completed"
-    assert max(r["max_speed"] for r in rows[len(rows) // 2:]) < 0.02 * np.sqrt(9.81 * 0.3)

@@ -15,6 +15,8 @@ import time
 from dataclasses import dataclass
 from typing import Callable, Protocol
 
+import numpy as np
+
 
 from ..physics.neighbours import FLUID
 from ..physics.stepper import FluidStepper, StepStats
@@ -36,6 +38,15 @@ class Simulation:
         if not (self.state.kind == FLUID).any():
             raise ConfigError("fluid = []: the scene has no fluid; add at least one block under 'fluid'")
         self.counts = count_particles(config)
+        lower, upper = np.asarray(config.domain.min), np.asarray(config.domain.max)
+        outside = ~np.all((self.state.pos >= lower) & (self.state.pos <= upper), axis=1)
+        if outside.any():
+            lo, hi = self.state.pos.min(axis=0), self.state.pos.max(axis=0)
+            raise ConfigError(
+                f"domain.min = {list(config.domain.min)}, domain.max = {list(config.domain.max)}: "
+                f"{int(outside.sum())} particle(s) of the scene start outside; the particles span "
+                f"{np.round(lo, 3).tolist()} .. {np.round(hi, 3).tolist()}, so the domain must "
+                f"contain that box")
         fluid = self.state.kind == FLUID
         self.limits = timestep.estimate_limits(config, self.state.pos, self.state.vel, fluid)
         timestep.check_fixed_step(config, self.limits)
@@ -58,8 +69,11 @@ class Simulation:
     def step(self) -> StepStats:
         dt = self.next_dt()
         stats = self.stepper.step(dt)
-        self.time += dt
         self.steps += 1
+        if self.config.time.stepping == "fixed":
+            self.time = self.steps * dt  # no round-off accumulates over long runs
+        else:
+            self.time += dt
         self.last_stats = stats
         return stats
 

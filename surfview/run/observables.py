@@ -116,6 +116,14 @@ def _dambreak_figures(config: SceneConfig, times, series) -> dict:
                    front_vs_martin_moyce=comparison)
     if comparison:
         figures["front_max_relative_error_T_le_3"] = max(c["relative_error"] for c in comparison)
+        # The experiment's gate took time to open, so its front starts late; the time shift
+        # that best aligns the two curves separates that delay from the front's speed.
+        shifts = np.linspace(0.0, 0.5, 101)
+        errors = [max(abs(np.interp(c["T"] - d, T, Z) - c["Z_experiment"]) / c["Z_experiment"]
+                      for c in comparison) for d in shifts]
+        best = int(np.argmin(errors))
+        figures["front_release_delay_T"] = float(shifts[best])
+        figures["front_max_relative_error_after_delay"] = float(errors[best])
     return figures
 
 

@@ -1,0 +1,80 @@
+"""The command line as a user meets it: a subprocess, its exit code, its words, its files."""
+
+import csv
+import json
+
+import yaml
+
+
+def test_scenes_lists_each_bundled_scene_on_one_line(cli):
+    proc = cli("scenes")
+    assert proc.returncode == 0
+    names = [line.split()[0] for line in proc.stdout.splitlines()]
+    assert {"dambreak", "still-tank"} <= set(names)
+
+
+def test_config_prints_every_key_resolved(cli):
+    proc = cli("config", "dambreak", "--set", "run.duration=0.25")
+    assert proc.returncode == 0, proc.stderr
+    data = yaml.safe_load(proc.stdout)
+    assert data["run"]["duration"] == 0.25
+    assert data["physics"]["h"] == 0.02 and data["time"]["dt"] == 0.0005
+    assert set(data) == {"scene", "physics", "time", "run", "watchdog", "domain", "fluid",
+                         "walls", "observe"}
+
+
+def test_config_describe(cli):
+    proc = cli("config", "still-tank", "--describe")
+    assert proc.returncode == 0
+    assert "# [s]" in proc.stdout and "simulated time" in proc.stdout
+
+
+def test_check_runnable_and_not(cli):
+    ok = cli("check", "dambreak")
+    assert ok.returncode == 0, ok.stderr
+    assert "2000 fluid" in ok.stdout and "courant" in ok.stdout and "binding" in ok.stdout
+    bad = cli("check", "dambreak", "--set", "time.dt=0.002")
+    assert bad.returncode == 2
+    assert "time.dt = 0.002" in bad.stderr and "use time.dt=" in bad.stderr
+
+
+def test_run_writes_summary_and_timeseries(cli, tmp_path):
+    out = tmp_path / "run"
+    proc = cli("run", "dambreak", "--duration", "0.02", "--out", str(out), "--no-record")
+    assert proc.returncode == 0, proc.stderr
+    assert "completed" in proc.stdout
+    summary = json.loads((out / "summary.json").read_text())
+    for key in ("scene", "status", "steps", "sim_time", "wall_time_s", "particles",
+                "particle_steps_per_s", "parameters", "scene_figures"):
+        assert key in summary
+    assert summary["status"] == "completed" and summary["steps"] == 40
+    assert summary["sim_time"] == 0.02
+    assert summary["scene_figures"]["column_width"] == 0.2
+    assert summary["parameters"]["run"]["record"] is False
+    with open(out / "timeseries.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert {"t", "front_x", "column_height"} <= set(rows[0])
+    assert float(rows[0]["front_x"]) == 0.2  # the column at rest reads its width
+    assert float(rows[-1]["t"]) == 0.02
+
+
+def test_diverging_run_exits_3_and_keeps_outputs(cli, tmp_path):
+    out = tmp_path / "boom"
+    proc = cli("run", "dambreak", "--set", "time.dt=0.004", "--allow-unstable",
+               "--duration", "0.5", "--out", str(out), "--quiet")
+    assert proc.returncode == 3, proc.stdout + proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "diverged"
+    assert summary["failed_at"]["step"] < 125
+    assert (out / "timeseries.csv").read_text().count("\n") >= 2
+
+
+def test_bad_input_is_one_line_without_traceback(cli, tmp_path):
+    broken = tmp_path / "broken.yaml"
+    broken.write_text("scene: {name: x\n")
+    for args in (["run", str(broken)], ["check", "dambreak", "--set", "physics.gama=7"],
+                 ["config", "nosuchscene"], ["run", "dambreak", "--set", "run.duration=-1"]):
+        proc = cli(*args)
+        assert proc.returncode == 2, args
+        assert "Traceback" not in proc.stderr
+        assert proc.stderr.startswith("error: ") and proc.stderr.count("\n") == 1, proc.stderr

@@ -1,0 +1,101 @@
+"""The typed configuration: every bad input is one line naming the key, the value and the fix."""
+
+import pytest
+import yaml
+
+from surfview.scene.loader import ConfigError, dump_yaml, load_scene, parameter_table, to_plain
+
+
+def write(tmp_path, text, name="scene.yaml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return str(path)
+
+
+def test_bundled_scenes_load():
+    for name in ("dambreak", "still-tank"):
+        config = load_scene(name)
+        assert config.scene.name == name
+        assert config.fluid
+
+
+def test_override_reaches_the_value():
+    config = load_scene("dambreak", ["physics.sound_speed=30", "fluid.0.max=[0.2, 0.3, 0.2]"])
+    assert config.physics.sound_speed == 30.0
+    assert config.fluid[0].max == (0.2, 0.3, 0.2)
+
+
+@pytest.mark.parametrize(
+    "override, words",
+    [
+        ("physics.sound_sped=3", ["physics.sound_sped", "did you mean 'sound_speed'"]),
+        ("physics.sound_speed=-3", ["physics.sound_speed = -3", "> 0"]),
+        ("physics.sound_speed=fast", ["physics.sound_speed", "'fast'", "must be a number"]),
+        ("physics.h=.nan", ["physics.h", "finite"]),
+        ("physics.h=.inf", ["physics.h", "finite"]),
+        ("time.stepping=adaptve", ["time.stepping = 'adaptve'", "fixed, adaptive", "adaptive"]),
+        ("run.record=maybe", ["run.record", "true or false"]),
+        ("watchdog.every=1.5", ["watchdog.every", "whole number"]),
+        ("fluid.3.min=[0,0,0]", ["fluid.3", "out of range"]),
+        ("physics.gravity=[0, -9.81]", ["physics.gravity", "3 numbers"]),
+        ("physics", ["KEY=VALUE"]),
+        ("physics.h=", ["physics.h", "empty value"]),
+    ],
+)
+def test_bad_override_names_key_value_and_allowed(override, words):
+    with pytest.raises(ConfigError) as err:
+        load_scene("dambreak", [override])
+    message = str(err.value)
+    assert "\n" not in message
+    for w in words:
+        assert w in message, message
+
+
+def test_unknown_key_in_file_suggests_nearest(tmp_path):
+    path = write(tmp_path, "scene: {name: x}\nphysiks: {h: 0.02}\n")
+    with pytest.raises(ConfigError, match="unknown key 'physiks'; did you mean 'physics'"):
+        load_scene(path)
+
+
+def test_invalid_yaml_names_the_line(tmp_path):
+    path = write(tmp_path, "scene:\n  name: x\nphysics: {h: 0.02\n")
+    with pytest.raises(ConfigError, match=r"invalid YAML at line \d+"):
+        load_scene(path)
+
+
+def test_empty_file_is_an_error(tmp_path):
+    with pytest.raises(ConfigError, match="is empty"):
+        load_scene(write(tmp_path, ""))
+
+
+def test_python_tags_are_refused(tmp_path):
+    """The safe loader never builds Python objects from a scene file."""
+    path = write(tmp_path, "scene: !!python/object/apply:os.system ['echo owned']\n")
+    with pytest.raises(ConfigError, match="invalid YAML"):
+        load_scene(path)
+
+
+def test_unknown_scene_name():
+    with pytest.raises(ConfigError, match="did you mean 'dambreak'"):
+        load_scene("dambrake")
+
+
+def test_resolved_yaml_round_trips():
+    config = load_scene("still-tank", ["physics.delta=0.2"])
+    text = dump_yaml(config)
+    data = yaml.safe_load(text)
+    assert data == to_plain(config)  # every key, every value
+    assert data["physics"]["delta"] == 0.2
+
+
+def test_describe_adds_unit_range_and_meaning():
+    text = dump_yaml(load_scene("dambreak"), describe=True)
+    line = next(l for l in text.splitlines() if l.strip().startswith("sound_speed:"))
+    assert "[m/s]" in line and "> 0" in line and "speed of sound" in line
+    assert yaml.safe_load(text)["physics"]["sound_speed"] == 20.0
+
+
+def test_every_parameter_is_documented():
+    for row in parameter_table():
+        assert row["doc"], row["key"]
+        assert row["range"], row["key"]

@@ -1,0 +1,112 @@
+"""Time-step checks before a run and the watchdog during it."""
+
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+
+from surfview.run import timestep
+from surfview.run.loop import Simulation, run
+from surfview.run.outputs import RunDirectory
+from surfview.scene.loader import ConfigError, load_scene
+
+
+def test_courant_limit_formula():
+    lim = timestep.limits(h=0.02, c=20.0, alpha=0.05, cfl=0.6, u_max=2.0, a_max=9.81)
+    assert lim.courant == pytest.approx(0.6 * 0.02 / 22.0)
+    assert lim.force == pytest.approx(0.25 * math.sqrt(0.02 / 9.81))
+    assert lim.viscous == pytest.approx(0.125 * 0.02**2 / (0.05 * 0.02 * 20.0 / 10))
+    assert lim.binding[0] == "courant"
+
+
+def test_paper_time_step_is_admitted():
+    Simulation(load_scene("dambreak"))  # dt = 0.0005 s passes the check
+
+
+def test_fixed_step_above_courant_limit_is_refused():
+    with pytest.raises(timestep.UnstableTimeStep) as err:
+        Simulation(load_scene("dambreak", ["time.dt=0.001"]))
+    message = str(err.value)
+    assert "time.dt = 0.001" in message and "courant limit" in message
+    safe = float(message.split("use time.dt=")[1].split()[0])
+    Simulation(load_scene("dambreak", [f"time.dt={safe}"]))  # the suggested step is accepted
+
+
+def test_larger_sound_speed_tightens_the_limit():
+    with pytest.raises(timestep.UnstableTimeStep):
+        Simulation(load_scene("dambreak", ["physics.sound_speed=40"]))
+
+
+def test_override_runs_an_unstable_step():
+    sim = Simulation(load_scene("dambreak", ["time.dt=0.001", "time.allow_unstable=true"]))
+    sim.step()
+
+
+def test_adaptive_step_follows_the_flow():
+    sim = Simulation(load_scene("dambreak", ["time.stepping=adaptive"]))
+    first = sim.next_dt()
+    assert first == pytest.approx(sim.limits.courant)
+    for _ in range(50):
+        sim.step()
+    # at rest-to-slow flow the measured u_max is below the free-fall estimate: a larger step
+    assert sim.next_dt() > first
+
+
+class InjectNaN:
+    """An observer that corrupts one fluid particle at the third sample."""
+
+    def __init__(self):
+        self.samples = 0
+
+    def on_start(self, sim): ...
+
+    def on_sample(self, sim, row):
+        self.samples += 1
+        if self.samples == 3:
+            sim.state.vel[np.flatnonzero(sim.state.kind == 0)[0], 1] = np.nan
+
+    def on_end(self, sim, result): ...
+
+
+def test_injected_nan_ends_the_run_as_diverged_with_outputs_kept(tmp_path):
+    sim = Simulation(load_scene("dambreak", ["observe.sample_interval=0.005"]))
+    writer = RunDirectory(tmp_path)
+    result = run(sim, 0.1, [InjectNaN(), writer])
+    assert result.status == "diverged"
+    assert "NaN" in result.reason
+    # the NaN was set after the sample at t = 0.01 s and found by the very next step
+    assert result.failed_at["step"] == 21
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["status"] == "diverged"
+    assert summary["failed_at"]["time"] == pytest.approx(0.0105)
+    with open(tmp_path / "timeseries.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [float(r["t"]) for r in rows[:3]] == pytest.approx([0.0, 0.005, 0.01])
+    assert len(rows) == 4  # the three good samples and the state where it failed
+
+
+def test_density_band_stops_a_compressed_run():
+    sim = Simulation(load_scene("dambreak", ["watchdog.density_band=0.001"]))
+    result = run(sim, 0.05)
+    assert result.status == "diverged" and "density" in result.reason
+
+
+def test_scene_starting_outside_its_domain_is_refused():
+    with pytest.raises(ConfigError, match=r"domain.min = .* particle\(s\) of the scene start outside"):
+        Simulation(load_scene("dambreak", ["domain.max=[1.1, 0.35, 0.3]"]))
+
+
+def test_particles_leaving_the_domain(tmp_path):
+    scene = tmp_path / "rising.yaml"
+    scene.write_text(
+        "scene: {name: rising}\nphysics: {gravity: [0, 0, 0]}\n"
+        "domain: {min: [-0.1, -0.1, -0.1], max: [0.2, 0.15, 0.2]}\n"
+        "fluid:\n  - {min: [0, 0, 0], max: [0.1, 0.1, 0.1], velocity: [0, 1.0, 0], hydrostatic: false}\n"
+    )
+    sim = Simulation(load_scene(str(scene)))
+    result = run(sim, 0.2)
+    assert result.status == "left_domain"
+    # the top layer (y = 0.09 m) crosses y = 0.15 m after 0.06 s
+    assert result.failed_at["time"] == pytest.approx(0.06, abs=0.002)

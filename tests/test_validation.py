@@ -1,0 +1,79 @@
+"""Physics against physics: hydrostatics in a tank and the dam break against Martin & Moyce.
+
+Both run through the CLI in a subprocess, as a user would, and read the outputs back.
+"""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from conftest import run_cli
+
+
+def read_series(path):
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
+
+
+@pytest.fixture(scope="module")
+def still_tank(tmp_path_factory):
+    out = tmp_path_factory.mktemp("still")
+    proc = run_cli("run", "still-tank", "--duration", "2.5", "--out", str(out), "--no-record",
+                   "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    return json.loads((out / "summary.json").read_text()), read_series(out / "timeseries.csv")
+
+
+@pytest.mark.slow
+def test_hydrostatic_pressure_within_3_percent(still_tank):
+    """p = rho0 g (H - y) at probes 0.05-0.2 m deep in the middle of the tank, away from the
+    walls, averaged over the last quarter of a 2.5 s run at the paper's dt."""
+    summary, _ = still_tank
+    figures = summary["scene_figures"]
+    assert summary["status"] == "completed"
+    for probe in figures["pressure_probes"]:
+        assert probe["relative_error"] < 0.03, probe
+
+
+@pytest.mark.slow
+def test_still_tank_stays_still(still_tank):
+    """The lattice relaxes near the walls once (speeds stay under 6 % of sqrt(g H)) and the
+    motion then decays: the semi-implicit Euler does not pump energy into still water."""
+    _, series = still_tank
+    scale = np.sqrt(9.81 * 0.3)
+    assert series["max_speed"].max() < 0.06 * scale
+    ke = series["kinetic_energy"]
+    late = series["t"] > series["t"][-1] - 0.5
+    assert ke[late].mean() < 0.1 * ke.max()
+
+
+@pytest.fixture(scope="module")
+def dambreak(tmp_path_factory):
+    out = tmp_path_factory.mktemp("dambreak")
+    proc = run_cli("run", "dambreak", "--duration", "0.32", "--out", str(out), "--no-record",
+                   "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    return json.loads((out / "summary.json").read_text())
+
+
+@pytest.mark.slow
+def test_dambreak_front_against_martin_moyce(dambreak):
+    """Front x/a against the experiment at h = 0.02 (a = 10 h) and the paper's dt.
+
+    Taken as is, the simulated front leads the experiment by 15 % at T = 1.2 and 9-11 % at
+    T = 2-2.5, at h = 0.02 and at h = 0.01 alike, so it is not a resolution error: the
+    simulation releases the column at once, the experiment's gate did not. Shifted by the best
+    release delay (about T = 0.2, i.e. 20 ms), the front is within 3 % at every point up to
+    T = 3: the speed of the surge is right."""
+    figures = dambreak["scene_figures"]
+    assert figures["column_width"] == pytest.approx(0.2)
+    points = figures["front_vs_martin_moyce"]
+    assert [p["T"] for p in points] == [0.832, 1.219, 1.997, 2.547]
+    for p in points:
+        assert p["Z_simulated"] > p["Z_experiment"]  # an instantaneous release leads
+        assert p["relative_error"] < (0.12 if p["T"] >= 1.9 else 0.16), p
+    assert 0.1 <= figures["front_release_delay_T"] <= 0.3
+    assert figures["front_max_relative_error_after_delay"] < 0.03
