@@ -45,7 +45,7 @@ CASES = {
 }
 
 
-def measure(case: str, threads: int, steps: int, repeats: int = 3, warmup: int = 5) -> dict:
+def measure(case: str, threads: int, steps: int, repeats: int = 8, warmup: int = 5) -> dict:
     """Time ``repeats`` blocks of ``steps`` steps and keep the fastest block: on a shared machine
     the other blocks measure the neighbours' load, not the code."""
     scene, overrides = CASES[case]
@@ -78,8 +78,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cases", default="dambreak,block24k,block50k")
     parser.add_argument("--threads", default="1,2")
-    parser.add_argument("--steps", type=int, default=50, help="steps per timed block")
-    parser.add_argument("--repeats", type=int, default=3, help="timed blocks; the fastest counts")
+    parser.add_argument("--steps", type=int, default=20, help="steps per timed block")
+    parser.add_argument("--repeats", type=int, default=8, help="timed blocks; the fastest counts")
     parser.add_argument("--json", metavar="FILE", help="write the records as a JSON list")
     args = parser.parse_args()
     records = []

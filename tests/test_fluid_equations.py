@@ -79,7 +79,8 @@ def test_momentum_matches_naive(particles):
     P, volume = np.zeros(len(pos)), np.zeros(len(pos))
     fluid.pressure_terms(rho, mass, RHO0, B, GAMMA, P, volume)
     acc = np.zeros_like(pos)
-    fluid.momentum(pos, vel, rho, mass, kind, P, grid.neighbours, grid.count, H, C, 0.1, 0.2, G, acc)
+    fluid.momentum(pos, vel, rho, mass, kind, P, grid.order, grid.pairs, grid.count, grid.chunk_len,
+                   H, C, 0.1, 0.2, G, acc)
     expected = naive_momentum(pos, vel, rho, mass, kind, 0.1, 0.2)
     assert np.allclose(acc, expected, rtol=1e-9, atol=1e-9 * np.abs(expected).max())
 
@@ -90,8 +91,8 @@ def test_continuity_matches_naive(particles, diffusion):
     grid = NeighbourGrid(pos.min(0), pos.max(0), H, len(pos))
     grid.build(pos, kind)
     drho = np.zeros(len(pos))
-    fluid.continuity(pos, vel, rho, mass / rho, kind, grid.neighbours, grid.count, H, C, RHO0, G,
-                     fluid.DIFFUSION_CODES[diffusion], 0.1, drho)
+    fluid.continuity(pos, vel, rho, mass / rho, kind, grid.order, grid.pairs, grid.count,
+                     grid.chunk_len, H, C, RHO0, G, fluid.DIFFUSION_CODES[diffusion], 0.1, drho)
     expected = naive_continuity(pos, vel, rho, mass, kind, diffusion, 0.1)
     # The kernel uses the first-order form of Fourtakas' hydrostatic density difference.
     tol = 1e-3 if diffusion == "fourtakas" else 1e-9

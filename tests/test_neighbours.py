@@ -8,7 +8,9 @@ H = 0.02
 
 
 def listed(grid: NeighbourGrid, i: int) -> set[int]:
-    return set(grid.neighbours[i, : grid.count[i]].tolist())
+    if not hasattr(grid, "_sets"):
+        grid._sets = grid.neighbour_sets()
+    return grid._sets[i]
 
 
 def test_random_fluid_points_match_brute_force():
@@ -32,7 +34,7 @@ def test_points_outside_the_grid_lose_no_pair():
     assert all(listed(grid, i) == reference[i] for i in range(len(pos)))
 
 
-def test_walls_list_only_fluid_neighbours():
+def test_walls_pair_only_with_fluid():
     rng = np.random.default_rng(3)
     pos = rng.uniform(0.0, 0.2, size=(800, 3))
     kind = np.where(rng.random(len(pos)) < 0.5, FLUID, WALL).astype(np.int8)
@@ -54,3 +56,23 @@ def test_capacity_grows_instead_of_dropping_neighbours():
     assert grid.capacity > 8
     reference = brute_force_neighbours(pos, 2 * H)
     assert all(listed(grid, i) == reference[i] for i in range(len(pos)))
+
+
+def test_each_pair_listed_once_and_chunks_cover_every_pair():
+    """Pairs are found by their lower slot only, and no pair spans more than one chunk edge."""
+    rng = np.random.default_rng(5)
+    pos = rng.uniform(0.0, 0.25, size=(1000, 3))
+    kind = np.full(len(pos), FLUID, dtype=np.int8)
+    grid = NeighbourGrid([0, 0, 0], [0.25, 0.25, 0.25], H, len(pos))
+    grid.build(pos, kind)
+    slot_of = np.empty(len(pos), dtype=np.int64)
+    slot_of[grid.order] = np.arange(len(pos))
+    seen = set()
+    for s in range(len(pos)):
+        for j in grid.pairs[s, : grid.count[s]]:
+            t = slot_of[j]
+            assert t > s and t - s < grid.chunk_len
+            pair = (int(grid.order[s]), int(j))
+            assert pair not in seen and pair[::-1] not in seen
+            seen.add(pair)
+    assert len(seen) == sum(len(n) for n in brute_force_neighbours(pos, 2 * H)) // 2

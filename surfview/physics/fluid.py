@@ -61,80 +61,115 @@ def pressure_terms(rho, mass, rho0, b, gamma, p_over_rho2, volume):
 
 
 @nb.njit(cache=True, nogil=True, parallel=True, fastmath=True)
-def momentum(pos, vel, rho, mass, kind, p_over_rho2, neighbours, count, h, c, alpha, beta,
-             gravity, acc):
-    """Acceleration of every fluid particle (paper Eq. 11 plus artificial viscosity)."""
+def momentum(pos, vel, rho, mass, kind, p_over_rho2, order, pairs, count, chunk_len, h, c, alpha,
+             beta, gravity, acc):
+    """Acceleration of every fluid particle (paper Eq. 11 plus artificial viscosity).
+
+    Each listed pair (i, j) is evaluated once: with S_ij = p_i/rho_i^2 + p_j/rho_j^2 + Pi_ij,
+    symmetric in i and j, and grad_j W_ji = -grad_i W_ij, particle i receives
+    -m_j S_ij grad_i W_ij and j receives +m_i S_ij grad_i W_ij (walls receive nothing).
+    Slots run in coloured chunks (see :mod:`surfview.physics.neighbours`).
+    """
+    n = pos.shape[0]
+    for i in nb.prange(n):
+        fluid_i = kind[i] == FLUID
+        acc[i, 0] = gravity[0] if fluid_i else 0.0
+        acc[i, 1] = gravity[1] if fluid_i else 0.0
+        acc[i, 2] = gravity[2] if fluid_i else 0.0
     eta2 = 0.01 * h * h
-    for i in nb.prange(pos.shape[0]):
-        if kind[i] != FLUID:
-            acc[i, 0] = 0.0
-            acc[i, 1] = 0.0
-            acc[i, 2] = 0.0
-            continue
-        xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
-        ui, vi, wi = vel[i, 0], vel[i, 1], vel[i, 2]
-        rho_i = rho[i]
-        pi = p_over_rho2[i]
-        ax = 0.0
-        ay = 0.0
-        az = 0.0
-        for k in range(count[i]):
-            j = neighbours[i, k]
-            dx = xi - pos[j, 0]
-            dy = yi - pos[j, 1]
-            dz = zi - pos[j, 2]
-            r2 = dx * dx + dy * dy + dz * dz
-            f = cubic_dwdr_over_r(math.sqrt(r2), h)
-            vr = (ui - vel[j, 0]) * dx + (vi - vel[j, 1]) * dy + (wi - vel[j, 2]) * dz
-            # Viscosity acts only on approaching pairs: min(vr, 0) instead of a branch that
-            # would mispredict half the time.
-            mu = h * min(vr, 0.0) / (r2 + eta2)
-            s = pi + p_over_rho2[j] + (-alpha * c * mu + beta * mu * mu) * 2.0 / (rho_i + rho[j])
-            s *= mass[j] * f
-            ax -= s * dx
-            ay -= s * dy
-            az -= s * dz
-        acc[i, 0] = ax + gravity[0]
-        acc[i, 1] = ay + gravity[1]
-        acc[i, 2] = az + gravity[2]
+    n_chunks = (n + chunk_len - 1) // chunk_len
+    for colour in range(2):
+        for q in nb.prange((n_chunks - colour + 1) // 2):
+            chunk = 2 * q + colour
+            for s in range(chunk * chunk_len, min(n, (chunk + 1) * chunk_len)):
+                i = order[s]
+                xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
+                ui, vi, wi = vel[i, 0], vel[i, 1], vel[i, 2]
+                rho_i = rho[i]
+                pi = p_over_rho2[i]
+                m_i = mass[i]
+                ax = 0.0
+                ay = 0.0
+                az = 0.0
+                for k in range(count[s]):
+                    j = pairs[s, k]
+                    dx = xi - pos[j, 0]
+                    dy = yi - pos[j, 1]
+                    dz = zi - pos[j, 2]
+                    r2 = dx * dx + dy * dy + dz * dz
+                    f = cubic_dwdr_over_r(math.sqrt(r2), h)
+                    vr = (ui - vel[j, 0]) * dx + (vi - vel[j, 1]) * dy + (wi - vel[j, 2]) * dz
+                    # Viscosity acts only on approaching pairs: min(vr, 0), not a branch that
+                    # would mispredict half the time.
+                    mu = h * min(vr, 0.0) / (r2 + eta2)
+                    sij = (pi + p_over_rho2[j]
+                           + (-alpha * c * mu + beta * mu * mu) * 2.0 / (rho_i + rho[j])) * f
+                    sj = mass[j] * sij
+                    ax -= sj * dx
+                    ay -= sj * dy
+                    az -= sj * dz
+                    if kind[j] == FLUID:
+                        si = m_i * sij
+                        acc[j, 0] += si * dx
+                        acc[j, 1] += si * dy
+                        acc[j, 2] += si * dz
+                if kind[i] == FLUID:
+                    acc[i, 0] += ax
+                    acc[i, 1] += ay
+                    acc[i, 2] += az
 
 
 @nb.njit(cache=True, nogil=True, parallel=True, fastmath=True)
-def continuity(pos, vel, rho, volume, kind, neighbours, count, h, c, rho0, gravity, diffusion,
-               delta, drho):
+def continuity(pos, vel, rho, volume, kind, order, pairs, count, chunk_len, h, c, rho0, gravity,
+               diffusion, delta, drho):
     """Density rate of every fluid and wall particle (paper Eq. 10 plus delta-SPH).
 
-    ``volume`` is m/rho of every particle, computed once per step.
+    ``volume`` is m/rho of every particle, computed once per step. Each pair is evaluated once:
+    u_ij . grad_i W_ij and the diffusion factor psi_ij = (r_ji . grad_i W_ij)/|r_ij|^2 are the
+    same seen from j, so i gains rho_i V_j u_ij.grad W + D-term and j gains rho_j V_i u_ij.grad W
+    with the opposite density difference.
     """
+    n = pos.shape[0]
+    for i in nb.prange(n):
+        drho[i] = 0.0
     eta2 = 0.01 * h * h
     diff_coef = 2.0 * delta * h * c
-    hydro = rho0 / (c * c)
+    hydro = rho0 / (c * c) if diffusion == DIFFUSION_FOURTAKAS else 0.0
     gx, gy, gz = gravity[0] * hydro, gravity[1] * hydro, gravity[2] * hydro
-    if diffusion != DIFFUSION_FOURTAKAS:
-        gx, gy, gz = 0.0, 0.0, 0.0
-    for i in nb.prange(pos.shape[0]):
-        xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
-        ui, vi, wi = vel[i, 0], vel[i, 1], vel[i, 2]
-        rho_i = rho[i]
-        diffuse = diffusion != DIFFUSION_NONE and kind[i] == FLUID
-        div = 0.0
-        diff = 0.0
-        for k in range(count[i]):
-            j = neighbours[i, k]
-            dx = xi - pos[j, 0]
-            dy = yi - pos[j, 1]
-            dz = zi - pos[j, 2]
-            r2 = dx * dx + dy * dy + dz * dz
-            f = cubic_dwdr_over_r(math.sqrt(r2), h)
-            vf = volume[j] * f
-            vr = (ui - vel[j, 0]) * dx + (vi - vel[j, 1]) * dy + (wi - vel[j, 2]) * dz
-            div += vr * vf
-            if diffuse:
-                # rho_j - rho_i (- rho0 g . r_ji / c^2 for Fourtakas, r_ji = -(dx, dy, dz)),
-                # times (r_ji . grad_i W)/|r|^2 = -f r2/(r2 + eta2); fluid pairs only.
-                drho_ji = rho[j] - rho_i + gx * dx + gy * dy + gz * dz
-                diff -= (kind[j] == FLUID) * drho_ji * vf * r2 / (r2 + eta2)
-        drho[i] = rho_i * div + diff_coef * diff
+    n_chunks = (n + chunk_len - 1) // chunk_len
+    for colour in range(2):
+        for q in nb.prange((n_chunks - colour + 1) // 2):
+            chunk = 2 * q + colour
+            for s in range(chunk * chunk_len, min(n, (chunk + 1) * chunk_len)):
+                i = order[s]
+                xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
+                ui, vi, wi = vel[i, 0], vel[i, 1], vel[i, 2]
+                rho_i = rho[i]
+                vol_i = volume[i]
+                fluid_i = kind[i] == FLUID
+                diffuse = diffusion != DIFFUSION_NONE and fluid_i
+                div_i = 0.0
+                diff_i = 0.0
+                for k in range(count[s]):
+                    j = pairs[s, k]
+                    dx = xi - pos[j, 0]
+                    dy = yi - pos[j, 1]
+                    dz = zi - pos[j, 2]
+                    r2 = dx * dx + dy * dy + dz * dz
+                    f = cubic_dwdr_over_r(math.sqrt(r2), h)
+                    vrf = ((ui - vel[j, 0]) * dx + (vi - vel[j, 1]) * dy
+                           + (wi - vel[j, 2]) * dz) * f
+                    div_i += volume[j] * vrf
+                    rate_j = rho[j] * vol_i * vrf
+                    if diffuse and kind[j] == FLUID:
+                        # rho_j - rho_i (- rho0 g . r_ji / c^2 for Fourtakas, r_ji = -(dx, dy, dz))
+                        # times psi_ij = -f r2/(r2 + eta2)
+                        psi = -f * r2 / (r2 + eta2)
+                        d_ji = (rho[j] - rho_i + gx * dx + gy * dy + gz * dz) * psi
+                        diff_i += d_ji * volume[j]
+                        rate_j -= diff_coef * d_ji * vol_i
+                    drho[j] += rate_j
+                drho[i] += rho_i * div_i + diff_coef * diff_i
 
 
 @nb.njit(cache=True, nogil=True, parallel=True, fastmath=True)

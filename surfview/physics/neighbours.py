@@ -1,18 +1,26 @@
-"""Neighbour search: a uniform cell grid and a per-particle list of the pairs closer than 2h.
+"""Neighbour search: a uniform cell grid and a list of every interacting pair, each pair once.
 
-The cell side is the support 2h divided by ``cells_per_support`` = k (default 2, side h: 125
-candidate cells of total volume 125 h^3 instead of 27 cells of 216 h^3 for side 2h, so fewer
-distance tests per particle; measured about 25 % faster on a 50k block). Every step the
-particles are counting-sorted into cells (x fastest), so that the cells of a row
-``(ix-k .. ix+k, iy, iz)`` are one contiguous run of the sorted array; a particle's candidates
-are (2k+1)^2 such runs, read from a sorted copy of the positions. Pairs closer than 2h go into a
-fixed-capacity list ``neighbours[i, :count[i]]``. When a particle has more neighbours than the
-capacity the list is not truncated silently: :class:`NeighbourGrid` grows the capacity and builds
-again.
+Cells have side 2h/k (``cells_per_support`` k = 2 by default: side h, so a particle's candidates
+fill 125 h^3 instead of the 216 h^3 of cells of side 2h). Every step the particles are
+counting-sorted into cells, x fastest; a particle's place in that order is its *slot*. The
+cells of a row ``(ix-k .. ix+k, iy, iz)`` are then one contiguous run of slots, read from a
+sorted copy of the positions.
 
-Particles outside the grid are clamped to its edge cells. Clamping is monotone, so two particles
-within 2h are never more than k cells apart and no pair is lost; the watchdog stops a run whose
-particles leave the domain long before that matters for speed.
+Only the forward half of the stencil is searched: for the particle in slot s, the rest of its
+own row after s and the rows (jy, jz) that come after its own. Every pair within 2h is thus
+found exactly once, by its lower slot, and stored as ``pairs[s, :count[s]]`` (particle indices).
+The force loops then evaluate each pair once and apply it to both particles, which halves both
+the search and the arithmetic and conserves momentum pair by pair.
+
+Writing to the partner from a parallel loop is made race-free by colouring: slots are cut into
+chunks at least as long as the largest slot distance of a pair (``max_offset``), so a pair
+found in chunk c touches only chunks c and c+1; even chunks run in parallel, then odd ones.
+
+Wall-wall pairs are never listed (fixed particles do not interact). A pair count above the
+list capacity is not truncated silently: the capacity grows and the search runs again.
+Particles outside the grid are clamped into its edge cells; clamping is monotone, so two
+particles within 2h are never more than k cells apart and no pair is lost (the watchdog stops a
+run whose particles leave the domain).
 """
 
 from __future__ import annotations
@@ -26,20 +34,29 @@ FLUID = 0
 WALL = 1
 
 
+@nb.njit(cache=True, nogil=True, parallel=True)
+def _cell_indices(pos, origin, cell_size, dims, cell_of):
+    """Cell of every particle, clamped into the grid (x fastest, z slowest)."""
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    inv = 1.0 / cell_size
+    for i in nb.prange(pos.shape[0]):
+        ix = min(max(int(math.floor((pos[i, 0] - origin[0]) * inv)), 0), nx - 1)
+        iy = min(max(int(math.floor((pos[i, 1] - origin[1]) * inv)), 0), ny - 1)
+        iz = min(max(int(math.floor((pos[i, 2] - origin[2]) * inv)), 0), nz - 1)
+        cell_of[i] = (iz * ny + iy) * nx + ix
+
+
 @nb.njit(cache=True, nogil=True)
 def _bin_particles(pos, kind, origin, cell_size, dims, cell_of, cell_start, fluid_in_cell, order,
                    sorted_pos, sorted_kind):
-    """Counting sort of particles into cells; fills ``order`` (sorted slot -> particle)."""
+    """Counting sort of particles into cells; fills ``order`` (slot -> particle)."""
     n = pos.shape[0]
     nx, ny, nz = dims[0], dims[1], dims[2]
     cell_start[:] = 0
     fluid_in_cell[:] = 0
+    _cell_indices(pos, origin, cell_size, dims, cell_of)
     for i in range(n):
-        ix = min(max(int(math.floor((pos[i, 0] - origin[0]) / cell_size)), 0), nx - 1)
-        iy = min(max(int(math.floor((pos[i, 1] - origin[1]) / cell_size)), 0), ny - 1)
-        iz = min(max(int(math.floor((pos[i, 2] - origin[2]) / cell_size)), 0), nz - 1)
-        c = (iz * ny + iy) * nx + ix
-        cell_of[i] = c
+        c = cell_of[i]
         cell_start[c + 1] += 1
         if kind[i] == FLUID:
             fluid_in_cell[c] += 1
@@ -58,33 +75,35 @@ def _bin_particles(pos, kind, origin, cell_size, dims, cell_of, cell_start, flui
 
 
 @nb.njit(cache=True, nogil=True, parallel=True, fastmath=True)
-def _list_neighbours(kind, cell_of, cell_start, fluid_in_cell, order, sorted_pos, sorted_kind,
-                     dims, reach, radius, neighbours, count):
-    """Fill ``neighbours[i]`` with every particle within ``radius`` of particle i (self excluded).
+def _list_pairs(cell_of, cell_start, fluid_in_cell, order, sorted_pos, sorted_kind, dims, reach,
+                radius, pairs, count):
+    """Fill ``pairs[s]`` with the partners of slot s found in the forward half-stencil.
 
-    Fluid particles list every neighbour; wall particles list only fluid ones (wall-wall pairs
-    never interact). Returns the largest neighbour count seen, which may exceed the capacity.
+    Returns (largest count seen, which may exceed the capacity; largest slot distance t - s of a
+    listed pair).
     """
     n = order.shape[0]
-    capacity = neighbours.shape[1]
+    capacity = pairs.shape[1]
     nx, ny, nz = dims[0], dims[1], dims[2]
     r2max = radius * radius
-    most = np.zeros(n, dtype=np.int32)
+    most = np.zeros(n, dtype=np.int64)
+    offset = np.zeros(n, dtype=np.int64)
     for s in nb.prange(n):
-        i = order[s]
-        c = cell_of[i]
+        c = cell_of[order[s]]
         ix = c % nx
         iy = (c // nx) % ny
         iz = c // (nx * ny)
         x0 = sorted_pos[s, 0]
         y0 = sorted_pos[s, 1]
         z0 = sorted_pos[s, 2]
-        wall = kind[i] != FLUID
+        wall = sorted_kind[s] != FLUID
         x_lo = max(ix - reach, 0)
         x_hi = min(ix + reach, nx - 1)
         k = 0
-        for jz in range(max(iz - reach, 0), min(iz + reach + 1, nz)):
-            for jy in range(max(iy - reach, 0), min(iy + reach + 1, ny)):
+        far = 0
+        for jz in range(iz, min(iz + reach + 1, nz)):
+            jy_first = iy if jz == iz else max(iy - reach, 0)
+            for jy in range(jy_first, min(iy + reach + 1, ny)):
                 row = (jz * ny + jy) * nx
                 if wall:
                     has_fluid = 0
@@ -92,34 +111,40 @@ def _list_neighbours(kind, cell_of, cell_start, fluid_in_cell, order, sorted_pos
                         has_fluid += fluid_in_cell[row + jx]
                     if has_fluid == 0:
                         continue
-                for t in range(cell_start[row + x_lo], cell_start[row + x_hi + 1]):
+                first = s + 1 if (jz == iz and jy == iy) else cell_start[row + x_lo]
+                for t in range(first, cell_start[row + x_hi + 1]):
                     dx = sorted_pos[t, 0] - x0
                     dy = sorted_pos[t, 1] - y0
                     dz = sorted_pos[t, 2] - z0
-                    if dx * dx + dy * dy + dz * dz < r2max and t != s:
+                    if dx * dx + dy * dy + dz * dz < r2max:
                         if wall and sorted_kind[t] != FLUID:
                             continue
                         if k < capacity:
-                            neighbours[i, k] = order[t]
+                            pairs[s, k] = order[t]
                         k += 1
-        count[i] = min(k, capacity)
+                        far = max(far, t - s)
+        count[s] = min(k, capacity)
         most[s] = k
-    return most.max() if n > 0 else 0
+        offset[s] = far
+    if n == 0:
+        return 0, 0
+    return most.max(), offset.max()
 
 
 class NeighbourGrid:
-    """Cell grid over a box and the neighbour list it produces.
+    """Cell grid over a box and the pair list it produces.
 
-    Arrays: ``neighbours`` [n, capacity] int32 (particle indices), ``count`` [n] int32,
-    ``order`` [n] (cell-sorted slot -> particle index, used to reorder particles in memory).
+    Arrays: ``order`` [n] (slot -> particle index), ``pairs`` [n, capacity] int32 (particle
+    indices of the partners of each slot), ``count`` [n] int32 per slot; ``chunk_len`` is the
+    slot chunk length that makes the coloured force loops race-free.
     """
 
-    def __init__(self, lower, upper, h: float, n: int, capacity: int = 48,
+    def __init__(self, lower, upper, h: float, n: int, capacity: int = 24,
                  cells_per_support: int = 2):
         self.reach = cells_per_support
         self.cell_size = 2.0 * h / cells_per_support
         self.radius = 2.0 * h
-        margin = self.cell_size
+        margin = 2.0 * h
         self.origin = np.asarray(lower, dtype=np.float64) - margin
         extent = np.asarray(upper, dtype=np.float64) + margin - self.origin
         self.dims = np.maximum(np.ceil(extent / self.cell_size).astype(np.int64), 1)
@@ -127,6 +152,7 @@ class NeighbourGrid:
         self.cell_start = np.zeros(ncell + 1, dtype=np.int64)
         self.fluid_in_cell = np.zeros(ncell, dtype=np.int32)
         self.capacity = capacity
+        self.chunk_len = max(n, 1)
         self.resize(n)
 
     def resize(self, n: int) -> None:
@@ -136,24 +162,38 @@ class NeighbourGrid:
         self.sorted_pos = np.zeros((n, 3), dtype=np.float64)
         self.sorted_kind = np.zeros(n, dtype=np.int8)
         self.count = np.zeros(n, dtype=np.int32)
-        self.neighbours = np.zeros((n, self.capacity), dtype=np.int32)
+        self.pairs = np.zeros((n, self.capacity), dtype=np.int32)
 
     def build(self, pos: np.ndarray, kind: np.ndarray) -> None:
         """Bin the particles and list every pair closer than 2h; grows the capacity if needed."""
-        if pos.shape[0] != self.order.shape[0]:
-            self.resize(pos.shape[0])
+        n = pos.shape[0]
+        if n != self.order.shape[0]:
+            self.resize(n)
         _bin_particles(pos, kind, self.origin, self.cell_size, self.dims, self.cell_of,
                        self.cell_start, self.fluid_in_cell, self.order, self.sorted_pos,
                        self.sorted_kind)
         while True:
-            most = _list_neighbours(kind, self.cell_of, self.cell_start, self.fluid_in_cell,
-                                    self.order, self.sorted_pos, self.sorted_kind, self.dims,
-                                    self.reach, self.radius, self.neighbours, self.count)
+            most, max_offset = _list_pairs(self.cell_of, self.cell_start, self.fluid_in_cell,
+                                           self.order, self.sorted_pos, self.sorted_kind,
+                                           self.dims, self.reach, self.radius, self.pairs,
+                                           self.count)
             if most <= self.capacity:
-                return
-            # A compressed region has more neighbours than the list holds: grow and redo.
+                break
+            # A compressed region has more pairs than the list holds: grow and search again.
             self.capacity = int(most * 1.25) + 1
-            self.neighbours = np.zeros((pos.shape[0], self.capacity), dtype=np.int32)
+            self.pairs = np.zeros((n, self.capacity), dtype=np.int32)
+        # Many chunks balance the threads; none may be shorter than the longest pair.
+        self.chunk_len = max(int(max_offset) + 1, -(-n // (16 * nb.get_num_threads())), 1)
+
+    def neighbour_sets(self) -> list[set[int]]:
+        """Every particle's partners as a set (both directions of each pair), for tests."""
+        sets: list[set[int]] = [set() for _ in range(self.order.shape[0])]
+        for s in range(self.order.shape[0]):
+            i = int(self.order[s])
+            for j in self.pairs[s, : self.count[s]].tolist():
+                sets[i].add(j)
+                sets[j].add(i)
+        return sets
 
 
 def brute_force_neighbours(pos: np.ndarray, radius: float) -> list[set[int]]:

@@ -12,7 +12,7 @@ symplectic (it is the leapfrog of the pair (rho, x) against u): an acoustic mode
 omega is stable for omega*dt < 2 and its amplitude does not grow, so a closed tank stays still.
 Computing both rates from the same old state (forward Euler on that coupling) amplifies every
 acoustic mode by sqrt(1 + (omega dt)^2) per step and blows up within tens of steps at the paper's
-dt. The price is one extra pass over the neighbour list per step, not a second neighbour search.
+dt. The price is one extra pass over the pair list per step, not a second neighbour search.
 """
 
 from __future__ import annotations
@@ -141,9 +141,10 @@ class FluidStepper:
             self._lap("reorder")
         self.grid.build(s.pos, s.kind)
         self._lap("neighbours")
-        fluid.momentum(s.pos, s.vel, s.rho, s.mass, s.kind, self.p_over_rho2,
-                       self.grid.neighbours, self.grid.count, p.h, p.sound_speed,
-                       p.viscosity_alpha, p.viscosity_beta, p.gravity, self.acc)
+        g = self.grid
+        fluid.momentum(s.pos, s.vel, s.rho, s.mass, s.kind, self.p_over_rho2, g.order, g.pairs,
+                       g.count, g.chunk_len, p.h, p.sound_speed, p.viscosity_alpha,
+                       p.viscosity_beta, p.gravity, self.acc)
         self._lap("momentum")
 
     def advance(self, dt: float) -> StepStats:
@@ -151,9 +152,10 @@ class FluidStepper:
         s, p = self.state, self.params
         self._last_lap = time.perf_counter()
         fluid.kick(s.vel, self.acc, s.kind, dt)
-        fluid.continuity(s.pos, s.vel, s.rho, self.volume, s.kind, self.grid.neighbours,
-                         self.grid.count, p.h, p.sound_speed, p.rho0, p.gravity, p.diffusion,
-                         p.delta, self.drho)
+        g = self.grid
+        fluid.continuity(s.pos, s.vel, s.rho, self.volume, s.kind, g.order, g.pairs, g.count,
+                         g.chunk_len, p.h, p.sound_speed, p.rho0, p.gravity, p.diffusion, p.delta,
+                         self.drho)
         self._lap("continuity")
         chunks = 4 * nb.get_num_threads()
         raw = fluid.drift_and_update(s.pos, s.vel, self.acc, s.rho, self.drho, s.mass, s.kind,
