@@ -1,7 +1,7 @@
 """Stepping speed of the WCSPH engine: particle-steps per second and real-time factor.
 
-    python benchmarks/run.py [--cases dambreak,block24k,block50k] [--threads 1,2] [--steps 100]
-                             [--json FILE]
+    python benchmarks/run.py [--cases dambreak,block24k,block50k] [--threads 1,2] [--steps 20]
+                             [--repeats 8] [--json FILE]
 
 Each case is built from a bundled scene with overrides, stepped a few times to compile (JIT time
 is excluded), then timed over ``--repeats`` blocks of ``--steps`` steps at the paper's fixed
