@@ -24,7 +24,8 @@ def _add_scene_args(p: argparse.ArgumentParser) -> None:
                    help="override a dotted key, e.g. --set physics.sound_speed=30 (repeatable)")
 
 
-def _load(args) -> "SceneConfig":  # noqa: F821
+def _load(args):
+    """The scene named on the command line with its overrides, validated."""
     from .scene.loader import load_scene
 
     overrides = list(args.overrides)

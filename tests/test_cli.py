@@ -3,6 +3,7 @@
 import csv
 import json
 
+import pytest
 import yaml
 
 
@@ -78,3 +79,29 @@ def test_bad_input_is_one_line_without_traceback(cli, tmp_path):
         assert proc.returncode == 2, args
         assert "Traceback" not in proc.stderr
         assert proc.stderr.startswith("error: ") and proc.stderr.count("\n") == 1, proc.stderr
+
+
+def test_ctrl_c_ends_the_run_as_interrupted_with_outputs_kept(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from conftest import REPO
+
+    out = tmp_path / "stopped"
+    proc = subprocess.Popen([sys.executable, "-m", "surfview", "run", "dambreak", "--duration",
+                             "60", "--out", str(out), "--quiet"], cwd=REPO,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    series = out / "timeseries.csv"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and (not series.exists() or series.read_text().count("\n") < 5):
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "interrupted"
+    assert 0 < summary["sim_time"] < 60
+    rows = series.read_text().strip().splitlines()
+    assert float(rows[-1].split(",")[0]) == pytest.approx(summary["sim_time"])

@@ -24,7 +24,7 @@ import numba as nb
 import numpy as np
 
 from . import fluid
-from .neighbours import FLUID, NeighbourGrid
+from .neighbours import NeighbourGrid
 
 
 @dataclass
@@ -175,7 +175,3 @@ class FluidStepper:
     def step(self, dt: float) -> StepStats:
         self.compute_forces()
         return self.advance(dt)
-
-    @property
-    def fluid_mask(self) -> np.ndarray:
-        return self.state.kind == FLUID

@@ -13,7 +13,7 @@ import logging
 import math
 import time
 from dataclasses import dataclass
-from typing import Callable, Protocol
+from typing import Protocol
 
 import numpy as np
 
@@ -99,8 +99,7 @@ class Observer(Protocol):
     def on_end(self, sim: Simulation, result: RunResult) -> None: ...
 
 
-def run(sim: Simulation, duration: float, observers: list[Observer] = (),
-        should_stop: Callable[[], bool] | None = None) -> RunResult:
+def run(sim: Simulation, duration: float, observers: list[Observer] = ()) -> RunResult:
     """Advance ``sim`` by ``duration`` seconds of simulated time, or until a check fails.
 
     Ctrl-C ends the run as ``interrupted``; observers still receive ``on_end``.
@@ -142,9 +141,6 @@ def run(sim: Simulation, duration: float, observers: list[Observer] = (),
             if sim.time >= next_sample - 1e-12:
                 emit()
                 next_sample += interval * max(1, math.floor((sim.time - next_sample) / interval) + 1)
-            if should_stop is not None and should_stop():
-                status, reason = watchdog.INTERRUPTED, "stopped by request"
-                break
     except KeyboardInterrupt:
         status, reason = watchdog.INTERRUPTED, "interrupted (Ctrl-C)"
         failed_at = {"step": sim.steps, "time": sim.time}

@@ -73,6 +73,7 @@ class RunDirectory:
             "steps": result.steps,
             "sim_time": result.sim_time,
             "wall_time_s": result.wall_time_s,
+            "stepping_wall_time_s": result.stepping_wall_time_s,
             "started_utc": self.started,
             "particles": sim.counts,
             "particle_steps_per_s": result.particle_steps_per_s,
