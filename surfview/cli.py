@@ -60,11 +60,11 @@ def cmd_check(args) -> int:
     from .scene.build import build_particles, count_particles
 
     config = _load(args)
-    counts = count_particles(config)
     state = build_particles(config)
+    counts = count_particles(state)
     lim = timestep.estimate_limits(config, state.pos, state.vel, state.kind == FLUID)
-    print(f"scene {config.scene.name}: {counts['fluid']} fluid + {counts['wall']} wall particles "
-          f"= {counts['total']}")
+    parts = [f"{counts[k]} {k}" for k in ("fluid", "wall", "board") if counts[k]]
+    print(f"scene {config.scene.name}: {' + '.join(parts)} particles = {counts['total']}")
     print(f"time step limits (u_max ~ {lim.u_max:.2f} m/s, a_max ~ {lim.a_max:.2f} m/s^2):")
     name, value = lim.binding
     for key in ("courant", "force", "viscous"):

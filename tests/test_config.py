@@ -84,7 +84,8 @@ def test_resolved_yaml_round_trips():
     config = load_scene("still-tank", ["physics.delta=0.2"])
     text = dump_yaml(config)
     data = yaml.safe_load(text)
-    assert data == to_plain(config)  # every key, every value
+    present = {k: v for k, v in to_plain(config).items() if v is not None}
+    assert data == present  # every key, every value; absent optional parts are not printed
     assert data["physics"]["delta"] == 0.2
 
 

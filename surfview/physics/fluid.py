@@ -36,7 +36,7 @@ import numba as nb
 import numpy as np
 
 from .kernel import cubic_dwdr_over_r
-from .neighbours import FLUID, WALL
+from .neighbours import BODY, FLUID, GHOST
 
 DIFFUSION_NONE = 0
 DIFFUSION_MOLTENI = 1
@@ -60,14 +60,23 @@ def pressure_terms(rho, mass, rho0, b, gamma, p_over_rho2, volume):
         volume[i] = mass[i] / r
 
 
+@nb.njit(inline="always")
+def _feels_force(k) -> bool:
+    return k == FLUID or k == BODY
+
+
 @nb.njit(cache=True, nogil=True, parallel=True, fastmath=True)
 def momentum(pos, vel, rho, mass, kind, p_over_rho2, order, pairs, count, chunk_len, h, c, alpha,
-             beta, gravity, acc):
+             beta, gravity, acc, paper_coupling, body_pressure):
     """Acceleration of every fluid particle (paper Eq. 11 plus artificial viscosity).
 
     Each listed pair (i, j) is evaluated once: with S_ij = p_i/rho_i^2 + p_j/rho_j^2 + Pi_ij,
     symmetric in i and j, and grad_j W_ji = -grad_i W_ij, particle i receives
-    -m_j S_ij grad_i W_ij and j receives +m_i S_ij grad_i W_ij (walls receive nothing).
+    -m_j S_ij grad_i W_ij and j receives +m_i S_ij grad_i W_ij. Walls and ghosts receive nothing;
+    board particles receive the same SPH term (without gravity), so that the force on the board,
+    mass times that acceleration, is exactly the reaction of what the fluid receives from it.
+    With ``paper_coupling`` the board particles also collect, in ``body_pressure``, the sum
+    -sum_j m_j p_j/rho_j^2 grad_i W_ij over their fluid neighbours that paper Eq. 20 uses.
     Slots run in coloured chunks (see :mod:`surfview.physics.neighbours`).
     """
     n = pos.shape[0]
@@ -76,6 +85,10 @@ def momentum(pos, vel, rho, mass, kind, p_over_rho2, order, pairs, count, chunk_
         acc[i, 0] = gravity[0] if fluid_i else 0.0
         acc[i, 1] = gravity[1] if fluid_i else 0.0
         acc[i, 2] = gravity[2] if fluid_i else 0.0
+        if paper_coupling:
+            body_pressure[i, 0] = 0.0
+            body_pressure[i, 1] = 0.0
+            body_pressure[i, 2] = 0.0
     eta2 = 0.01 * h * h
     n_chunks = (n + chunk_len - 1) // chunk_len
     for colour in range(2):
@@ -108,12 +121,23 @@ def momentum(pos, vel, rho, mass, kind, p_over_rho2, order, pairs, count, chunk_
                     ax -= sj * dx
                     ay -= sj * dy
                     az -= sj * dz
-                    if kind[j] == FLUID:
+                    if _feels_force(kind[j]):
                         si = m_i * sij
                         acc[j, 0] += si * dx
                         acc[j, 1] += si * dy
                         acc[j, 2] += si * dz
-                if kind[i] == FLUID:
+                    if paper_coupling:
+                        if kind[i] == BODY:
+                            sp = mass[j] * p_over_rho2[j] * f
+                            body_pressure[i, 0] -= sp * dx
+                            body_pressure[i, 1] -= sp * dy
+                            body_pressure[i, 2] -= sp * dz
+                        elif kind[j] == BODY:
+                            sp = m_i * pi * f
+                            body_pressure[j, 0] += sp * dx
+                            body_pressure[j, 1] += sp * dy
+                            body_pressure[j, 2] += sp * dz
+                if _feels_force(kind[i]):
                     acc[i, 0] += ax
                     acc[i, 1] += ay
                     acc[i, 2] += az
@@ -195,8 +219,9 @@ N_STATS = 6
 @nb.njit(cache=True, nogil=True, parallel=True, fastmath=False)
 def drift_and_update(pos, vel, acc, rho, drho, mass, kind, p_over_rho2, volume, dt, rho0, b,
                      gamma, lower, upper, n_chunks):
-    """rho <- rho + dt drho (walls kept >= rho0), x <- x + dt u for fluid, the new p/rho^2 and
-    volume m/rho.
+    """rho <- rho + dt drho (walls and board kept >= rho0), x <- x + dt u for fluid and ghosts
+    (ghosts keep their density), the new p/rho^2 and volume m/rho. Board particles are placed
+    by the rigid body, not here.
 
     Returns per-chunk statistics [n_chunks, N_STATS] over the fluid: max speed^2, max |a|^2,
     min and max density, the number of non-finite values and of particles outside the domain.
@@ -213,9 +238,18 @@ def drift_and_update(pos, vel, acc, rho, drho, mass, kind, p_over_rho2, volume, 
         bad = 0.0
         outside = 0.0
         for i in range(ch * chunk, min(n, (ch + 1) * chunk)):
+            kd = kind[i]
+            if kd == GHOST:
+                # fixed density and velocity; it drifts and stays a neighbour
+                r = rho[i]
+                p_over_rho2[i] = tait_pressure(r, rho0, b, gamma) / (r * r)
+                volume[i] = mass[i] / r
+                for d in range(3):
+                    pos[i, d] += dt * vel[i, d]
+                continue
             r = rho[i] + dt * drho[i]
-            if kind[i] == WALL:
-                r = max(r, rho0)
+            if kd != FLUID:
+                r = max(r, rho0)  # walls and board push, never pull
             rho[i] = r
             p_over_rho2[i] = tait_pressure(r, rho0, b, gamma) / (r * r)
             volume[i] = mass[i] / r

@@ -16,7 +16,7 @@ Writing to the partner from a parallel loop is made race-free by colouring: slot
 chunks at least as long as the largest slot distance of a pair (``max_offset``), so a pair
 found in chunk c touches only chunks c and c+1; even chunks run in parallel, then odd ones.
 
-Wall-wall pairs are never listed (fixed particles do not interact). A pair count above the
+Pairs of two non-fluid particles (walls, board, ghosts) are never listed. A pair count above the
 list capacity is not truncated silently: the capacity grows and the search runs again.
 Particles outside the grid are clamped into its edge cells; clamping is monotone, so two
 particles within 2h are never more than k cells apart and no pair is lost (the watchdog stops a
@@ -30,8 +30,12 @@ import math
 import numba as nb
 import numpy as np
 
-FLUID = 0
-WALL = 1
+# Particle kinds. Only pairs with at least one fluid particle are listed: walls, the board and
+# ghosts do not interact with each other.
+FLUID = 0  # moves by the SPH equations
+WALL = 1  # fixed dynamic boundary particle
+BODY = 2  # boundary particle of a rigid body, moved by the body
+GHOST = 3  # outside the open boundary: fixed density and velocity, drifts, still a neighbour
 
 
 @nb.njit(cache=True, nogil=True, parallel=True)
@@ -96,7 +100,7 @@ def _list_pairs(cell_of, cell_start, fluid_in_cell, order, sorted_pos, sorted_ki
         x0 = sorted_pos[s, 0]
         y0 = sorted_pos[s, 1]
         z0 = sorted_pos[s, 2]
-        wall = sorted_kind[s] != FLUID
+        wall = sorted_kind[s] != FLUID  # pairs only with fluid
         x_lo = max(ix - reach, 0)
         x_hi = min(ix + reach, nx - 1)
         k = 0

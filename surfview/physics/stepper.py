@@ -51,9 +51,11 @@ class FluidParameters:
 class ParticleState:
     """Every particle of a run, in flat arrays.
 
-    pos [n, 3] m, vel [n, 3] m/s, rho [n] kg/m^3, mass [n] kg, kind [n] int8
-    (neighbours.FLUID, neighbours.WALL), ids [n] int64 (index at creation: arrays are reordered
-    in memory for locality, ids follow).
+    pos [n, 3] m, vel [n, 3] m/s, rho [n] kg/m^3, mass [n] kg (the SPH mass: rho0 dx^3 for
+    every particle, the board's included), kind [n] int8 (neighbours.FLUID, WALL, BODY, GHOST),
+    ids [n] int64 (unique, in order of creation: arrays are reordered in memory for locality and
+    particles come and go through open boundaries, ids follow them), local [n, 3] m (a board
+    particle's position in the body frame; zero for the others).
     """
 
     pos: np.ndarray
@@ -62,14 +64,32 @@ class ParticleState:
     mass: np.ndarray
     kind: np.ndarray
     ids: np.ndarray
+    local: np.ndarray
+
+    FIELDS = ("pos", "vel", "rho", "mass", "kind", "ids", "local")
 
     @property
     def n(self) -> int:
         return self.pos.shape[0]
 
     def reorder(self, order: np.ndarray) -> None:
-        for name in ("pos", "vel", "rho", "mass", "kind", "ids"):
+        for name in self.FIELDS:
             setattr(self, name, np.ascontiguousarray(getattr(self, name)[order]))
+
+    def keep(self, mask: np.ndarray) -> None:
+        """Drop the particles where ``mask`` is False."""
+        self.reorder(np.flatnonzero(mask))
+
+    def append(self, pos, vel, rho, mass, kind) -> None:
+        """Add particles (fluid or ghosts) with fresh ids."""
+        k = len(pos)
+        start = int(self.ids.max()) + 1 if self.n else 0
+        extra = dict(pos=pos, vel=vel, rho=rho, mass=mass, kind=kind,
+                     ids=np.arange(start, start + k, dtype=np.int64), local=np.zeros((k, 3)))
+        for name in self.FIELDS:
+            joined = np.concatenate([getattr(self, name), np.asarray(extra[name]).astype(
+                getattr(self, name).dtype)])
+            setattr(self, name, np.ascontiguousarray(joined))
 
 
 @dataclass
@@ -99,25 +119,28 @@ class FluidStepper:
         self.upper = np.asarray(upper, dtype=np.float64)
         self.grid = NeighbourGrid(self.lower, self.upper, params.h, state.n)
         self.reorder_every = reorder_every
+        self.paper_coupling = False  # collect paper Eq. 20's pressure sum on board particles
         self.steps = 0
         self.profile: dict[str, float] | None = None  # set to {} to time each phase
-        self._allocate()
-        fluid.pressure_terms(state.rho, state.mass, params.rho0, params.tait_b, params.gamma,
-                             self.p_over_rho2, self.volume)
+        self.particles_changed()
 
-    def _allocate(self) -> None:
+    def particles_changed(self) -> None:
+        """Resize the work arrays and recompute p/rho^2 and m/rho after particles were added,
+        removed, reordered or had their density set."""
         n = self.state.n
+        s, p = self.state, self.params
         self.acc = np.zeros((n, 3))
+        self.body_pressure = np.zeros((n, 3))
         self.drho = np.zeros(n)
         self.p_over_rho2 = np.zeros(n)
         self.volume = np.zeros(n)
+        fluid.pressure_terms(s.rho, s.mass, p.rho0, p.tait_b, p.gamma, self.p_over_rho2,
+                             self.volume)
 
     def reorder(self) -> None:
         """Put particles in cell order (after a neighbour build) for cache locality."""
-        order = self.grid.order.copy()
-        self.state.reorder(order)
-        self.p_over_rho2 = np.ascontiguousarray(self.p_over_rho2[order])
-        self.volume = np.ascontiguousarray(self.volume[order])
+        self.state.reorder(self.grid.order.copy())
+        self.particles_changed()
 
     def pressure(self) -> np.ndarray:
         """Pressure of every particle from the Tait EOS [Pa]."""
@@ -144,7 +167,8 @@ class FluidStepper:
         g = self.grid
         fluid.momentum(s.pos, s.vel, s.rho, s.mass, s.kind, self.p_over_rho2, g.order, g.pairs,
                        g.count, g.chunk_len, p.h, p.sound_speed, p.viscosity_alpha,
-                       p.viscosity_beta, p.gravity, self.acc)
+                       p.viscosity_beta, p.gravity, self.acc, self.paper_coupling,
+                       self.body_pressure)
         self._lap("momentum")
 
     def advance(self, dt: float) -> StepStats:

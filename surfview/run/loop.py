@@ -17,27 +17,33 @@ from typing import Protocol
 
 import numpy as np
 
-
 from ..physics.neighbours import FLUID
+from ..physics.open_boundary import InflowSpec, OpenBoundary
+from ..physics.rigid_body import RigidBody
 from ..physics.stepper import FluidStepper, StepStats
-from ..scene.build import build_particles, count_particles, fluid_parameters
+from ..scene.build import (board_orientation, board_points, build_particles, count_particles,
+                           fluid_parameters, hydrostatic_density)
 from ..scene.loader import ConfigError
 from ..scene.schema import SceneConfig
 from . import timestep, watchdog
+from .board import BoardSystem
 from .observables import Observables
 
 log = logging.getLogger(__name__)
 
 
 class Simulation:
-    """A scene's particles and stepper, with simulated time and step count."""
+    """A scene's particles, stepper, board and open boundaries, with simulated time.
+
+    Time is negative during the scene's relaxation (the board held, the controller idle) and the
+    board is released at t = 0.
+    """
 
     def __init__(self, config: SceneConfig):
         self.config = config
         self.state = build_particles(config)
         if not (self.state.kind == FLUID).any():
             raise ConfigError("fluid = []: the scene has no fluid; add at least one block under 'fluid'")
-        self.counts = count_particles(config)
         lower, upper = np.asarray(config.domain.min), np.asarray(config.domain.max)
         outside = ~np.all((self.state.pos >= lower) & (self.state.pos <= upper), axis=1)
         if outside.any():
@@ -47,15 +53,58 @@ class Simulation:
                 f"{int(outside.sum())} particle(s) of the scene start outside; the particles span "
                 f"{np.round(lo, 3).tolist()} .. {np.round(hi, 3).tolist()}, so the domain must "
                 f"contain that box")
+        self.open_boundary = self._open_boundary()
+        if self.open_boundary is not None and self.open_boundary.inflow is not None:
+            self.state.append(**self.open_boundary.initial_buffer())
         fluid = self.state.kind == FLUID
         self.limits = timestep.estimate_limits(config, self.state.pos, self.state.vel, fluid)
         timestep.check_fixed_step(config, self.limits)
         self.stepper = FluidStepper(self.state, fluid_parameters(config), config.domain.min,
                                     config.domain.max)
-        self.observables = Observables(config)
-        self.time = 0.0
+        self.board = self._board()
+        self.counts = count_particles(self.state)
+        self.observables = Observables(config, self.board)
+        self.start_time = -config.relaxation.duration if config.relaxation else 0.0
+        self.time = self.start_time
         self.steps = 0
+        self.particle_steps = 0
         self.last_stats: StepStats | None = None
+        self.relaxation: dict = {}
+
+    def _open_boundary(self) -> OpenBoundary | None:
+        c = self.config
+        if c.free_boundary is None:
+            if c.inflow is not None:
+                raise ConfigError("inflow needs a free_boundary section: the water it feeds "
+                                  "must be able to leave")
+            return None
+        inflow = None
+        if c.inflow is not None:
+            top = c.inflow.y[1]
+            inflow = InflowSpec(z=c.inflow.z, x_range=c.inflow.x, y_range=c.inflow.y,
+                                speed=c.inflow.speed,
+                                density=lambda y: hydrostatic_density(top - y, c))
+        dx = c.physics.h
+        return OpenBoundary(c.free_boundary.min, c.free_boundary.max, c.physics.h, dx,
+                            c.physics.rho0, c.physics.rho0 * dx**3, inflow)
+
+    def _board(self) -> BoardSystem | None:
+        c = self.config
+        if c.board is None:
+            for name in ("surfer", "controller"):
+                if getattr(c, name) is not None:
+                    raise ConfigError(f"{name} needs a board section to act on")
+            return None
+        if c.controller is not None and c.surfer is None:
+            raise ConfigError("controller acts through the surfer's weight: add a surfer section")
+        dx = c.physics.h
+        body = RigidBody(board_points(c), c.board.density * dx**3, c.board.center,
+                         board_orientation(c), planar=c.board.motion == "planar")
+        return BoardSystem(c, self.stepper, body)
+
+    @property
+    def released(self) -> bool:
+        return self.time >= -1e-12
 
     def next_dt(self) -> float:
         if self.config.time.stepping == "fixed":
@@ -68,14 +117,30 @@ class Simulation:
 
     def step(self) -> StepStats:
         dt = self.next_dt()
-        stats = self.stepper.step(dt)
+        if self.board is not None:
+            self.board.place_particles()
+        self.stepper.compute_forces()
+        if self.board is not None:
+            self.board.advance(dt, self.released)
+        stats = self.stepper.advance(dt)
+        if self.open_boundary is not None and self.open_boundary.update(self.state, dt):
+            self.stepper.particles_changed()
+        self.particle_steps += self.state.n
         self.steps += 1
         if self.config.time.stepping == "fixed":
-            self.time = self.steps * dt  # no round-off accumulates over long runs
+            # no round-off accumulates over long runs
+            self.time = self.start_time + self.steps * dt
         else:
             self.time += dt
         self.last_stats = stats
         return stats
+
+    def board_outside(self) -> bool:
+        if self.board is None:
+            return False
+        x = self.board.body.position
+        return bool(np.any(x < np.asarray(self.config.domain.min))
+                    or np.any(x > np.asarray(self.config.domain.max)))
 
     def sample(self) -> dict[str, float]:
         return self.observables.sample(self.stepper)
@@ -99,19 +164,52 @@ class Observer(Protocol):
     def on_end(self, sim: Simulation, result: RunResult) -> None: ...
 
 
+def _check(sim: Simulation, stats: StepStats) -> watchdog.Failure | None:
+    failure = watchdog.check(stats, sim.config)
+    if failure is None and sim.board_outside():
+        failure = watchdog.Failure(watchdog.BODY_LEFT_DOMAIN,
+                                   f"the board's centre {np.round(sim.board.body.position, 3).tolist()} "
+                                   f"left the domain")
+    return failure
+
+
+def relax(sim: Simulation) -> dict:
+    """Run the relaxation stage (t < 0, board held) and say how settled it ended.
+
+    Settled means the fluid's kinetic energy changed by less than 5 % over the last fifth of
+    the stage: the flow (still water, or the sheet on the ramp) has reached its steady state.
+    """
+    if sim.time >= 0:
+        return {}
+    energies = []
+    every = max(1, int(round(0.01 / sim.next_dt())))
+    while sim.time < -0.5 * sim.next_dt():
+        stats = sim.step()
+        failure = _check(sim, stats)
+        if failure is not None:
+            return {"failure": failure, "step": sim.steps, "time": sim.time}
+        if sim.steps % every == 0:
+            energies.append((sim.time, sim.observables.kinetic_energy(sim.stepper)))
+    duration = -sim.start_time
+    t = np.array([e[0] for e in energies])
+    ke = np.array([e[1] for e in energies])
+    late = t >= -0.2 * duration
+    change = float((ke[late].max() - ke[late].min()) / max(ke[late].mean(), 1e-30)) if late.any() else 0.0
+    return {"duration": duration, "kinetic_energy_change_last_fifth": change,
+            "settled": change < 0.05, "particles_at_release": sim.state.n}
+
+
 def run(sim: Simulation, duration: float, observers: list[Observer] = ()) -> RunResult:
-    """Advance ``sim`` by ``duration`` seconds of simulated time, or until a check fails.
+    """Relax the scene if it asks for it, then advance ``sim`` by ``duration`` seconds of
+    simulated time from the release at t = 0, or until a check fails.
 
     Ctrl-C ends the run as ``interrupted``; observers still receive ``on_end``.
     """
     config = sim.config
-    end_time = sim.time + duration
-    interval = config.observe.sample_interval
-    next_sample = sim.time
     status, reason, failed_at = watchdog.COMPLETED, "", None
     start = time.perf_counter()
     after_first = None
-    first_step = sim.steps
+    first_particle_steps = 0
     for obs in observers:
         obs.on_start(sim)
 
@@ -124,6 +222,13 @@ def run(sim: Simulation, duration: float, observers: list[Observer] = ()) -> Run
             obs.on_sample(sim, row)
 
     try:
+        sim.relaxation = relax(sim)
+        if "failure" in sim.relaxation:
+            failure = sim.relaxation.pop("failure")
+            raise _Stopped(failure.status, "during relaxation: " + failure.reason)
+        end_time = max(sim.time, 0.0) + duration
+        interval = config.observe.sample_interval
+        next_sample = sim.time
         emit()
         next_sample += interval
         # Stop half a step early so that rounding never adds a step past the end.
@@ -131,29 +236,37 @@ def run(sim: Simulation, duration: float, observers: list[Observer] = ()) -> Run
             stats = sim.step()
             if after_first is None:
                 after_first = time.perf_counter()
+                first_particle_steps = sim.particle_steps
             if sim.steps % config.watchdog.every == 0 or sim.time >= end_time:
-                failure = watchdog.check(stats, config)
+                failure = _check(sim, stats)
                 if failure is not None:
-                    status, reason = failure.status, failure.reason
-                    failed_at = {"step": sim.steps, "time": sim.time}
-                    log.warning("run stopped at step %d, t = %.4f s: %s", sim.steps, sim.time, reason)
-                    break
+                    raise _Stopped(failure.status, failure.reason)
             if sim.time >= next_sample - 1e-12:
                 emit()
                 next_sample += interval * max(1, math.floor((sim.time - next_sample) / interval) + 1)
+    except _Stopped as stop:
+        status, reason = stop.status, stop.reason
+        failed_at = {"step": sim.steps, "time": sim.time}
+        log.warning("run stopped at step %d, t = %.4f s: %s", sim.steps, sim.time, reason)
     except KeyboardInterrupt:
         status, reason = watchdog.INTERRUPTED, "interrupted (Ctrl-C)"
         failed_at = {"step": sim.steps, "time": sim.time}
     end = time.perf_counter()
     try:
-        if sim.time > last_emitted[0]:
+        if sim.time > last_emitted[0] and sim.time >= 0:
             emit()  # the state where the run ended, even between samples
     except Exception:  # a diverged state may not even be sampleable; keep what we have
         log.exception("could not sample the final state")
     stepping = end - after_first if after_first is not None else 0.0
-    steps_timed = sim.steps - first_step - 1
-    rate = sim.state.n * steps_timed / stepping if stepping > 0 and steps_timed > 0 else 0.0
+    timed = sim.particle_steps - first_particle_steps
+    rate = timed / stepping if stepping > 0 and timed > 0 else 0.0
     result = RunResult(status, reason, sim.steps, sim.time, end - start, stepping, rate, failed_at)
     for obs in observers:
         obs.on_end(sim, result)
     return result
+
+
+class _Stopped(Exception):
+    def __init__(self, status: str, reason: str):
+        super().__init__(reason)
+        self.status, self.reason = status, reason

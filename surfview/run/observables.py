@@ -35,10 +35,15 @@ def martin_moyce() -> np.ndarray:
 class Observables:
     """Samples the observables a scene names; ``columns`` lists them in output order."""
 
-    def __init__(self, config: SceneConfig):
+    def __init__(self, config: SceneConfig, board=None):
         self.config = config
+        self.board = board
         obs = config.observe
-        self.columns = ["kinetic_energy", "max_speed", "min_density", "max_density"]
+        self.columns = ["kinetic_energy", "max_speed", "min_density", "max_density", "particles"]
+        if board is not None:
+            self.columns += board.columns()
+            if self.floating:
+                self.columns += ["surface_y", "draft"]
         if obs.surge_front:
             if not config.fluid:
                 raise ValueError("observe.surge_front needs at least one fluid block")
@@ -57,7 +62,12 @@ class Observables:
             "max_speed": float(np.sqrt(speed2.max())) if speed2.size else 0.0,
             "min_density": float(rho.min()) if rho.size else float("nan"),
             "max_density": float(rho.max()) if rho.size else float("nan"),
+            "particles": float(s.n),
         }
+        if self.board is not None:
+            out.update(self.board.sample())
+            if self.floating:
+                out.update(self._draft(s.pos[fluid]))
         if self.config.observe.surge_front:
             out.update(self._surge_front(s.pos[fluid]))
         if len(self.probes):
@@ -66,6 +76,34 @@ class Observables:
                 out[f"p_probe{k}"] = self._interpolate(probe, s.pos[fluid], p[fluid],
                                                        s.mass[fluid] / rho)
         return out
+
+    @property
+    def floating(self) -> bool:
+        """A board in still water: its draft is measured."""
+        return self.board is not None and self.config.inflow is None
+
+    def kinetic_energy(self, stepper: FluidStepper) -> float:
+        s = stepper.state
+        fluid = s.kind == FLUID
+        return float(0.5 * (s.mass[fluid] * (s.vel[fluid] ** 2).sum(axis=1)).sum())
+
+    def _draft(self, pos: np.ndarray) -> dict[str, float]:
+        """Depth of the board's bottom below the free surface, the surface taken as the mean
+        top of the fluid columns more than 3h beyond the board's footprint."""
+        dx = self.config.physics.h
+        body = self.board.body
+        size = np.asarray(self.config.board.size)
+        reach = 0.5 * max(size[0], size[2]) + 3 * dx
+        far = np.hypot(pos[:, 0] - body.position[0], pos[:, 2] - body.position[2]) > reach
+        if not far.any():
+            return {"surface_y": float("nan"), "draft": float("nan")}
+        cols = np.floor(pos[far][:, [0, 2]] / dx).astype(np.int64)
+        _, inverse = np.unique(cols, axis=0, return_inverse=True)
+        tops = np.full(inverse.max() + 1, -np.inf)
+        np.maximum.at(tops, inverse.ravel(), pos[far][:, 1])
+        surface = float(tops.mean() + 0.5 * dx)
+        bottom = float(body.world(self.board.bottom_local())[:, 1].min())
+        return {"surface_y": surface, "draft": surface - bottom}
 
     def _surge_front(self, pos: np.ndarray) -> dict[str, float]:
         dx = self.config.physics.h
@@ -89,9 +127,13 @@ class Observables:
         return float((values[near] * w).sum() / total) if total > 0 else float("nan")
 
 
-def scene_figures(config: SceneConfig, times: np.ndarray, series: dict[str, np.ndarray]) -> dict:
-    """Figures of merit of the scene from its sampled time series."""
+def scene_figures(config: SceneConfig, times: np.ndarray, series: dict[str, np.ndarray],
+                  board=None) -> dict:
+    """Figures of merit of the scene from its sampled time series (and, for the paper's error
+    measure, the board's per-step record)."""
     figures: dict = {}
+    if board is not None and len(times):
+        figures.update(_board_figures(config, times, series, board))
     if config.observe.surge_front and len(times):
         figures.update(_dambreak_figures(config, times, series))
     if config.observe.hydrostatic_check and len(config.observe.pressure_probes) and len(times):
@@ -140,3 +182,22 @@ def _hydrostatic_figures(config: SceneConfig, times, series) -> dict:
                            relative_error=abs(measured - expected) / expected))
     return dict(free_surface_y=surface, pressure_probes=probes,
                 hydrostatic_max_relative_error=max(p["relative_error"] for p in probes))
+
+
+def _board_figures(config: SceneConfig, times, series, board) -> dict:
+    figures = dict(z_start=board.z_start, z_end=float(series["z"][-1]),
+                   displacement=float(series["z"][-1] - board.z_start),
+                   max_distance_from_start=float(np.abs(series["z"] - board.z_start).max()))
+    if board.controller is not None:
+        figures.update(z_target=board.controller.z_target, mean_abs_error=board.mean_abs_error,
+                       error_steps=board.error_steps)
+    if "draft" in series:
+        late = times >= times[0] + 0.75 * (times[-1] - times[0])
+        surfer = config.surfer.weight if config.surfer else 0.0
+        g = float(np.linalg.norm(config.physics.gravity))
+        width, _, length = board.extent
+        # Archimedes for the box of particles: rho0 g A d = M g + W
+        figures["draft"] = float(np.nanmean(series["draft"][late]))
+        figures["draft_archimedes"] = ((board.body.mass + surfer / g)
+                                       / (config.physics.rho0 * width * length))
+    return figures

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..scene.build import count_particles
 from ..scene.loader import to_plain
 from .loop import RunResult, Simulation
 from .observables import scene_figures
@@ -62,7 +63,7 @@ class RunDirectory:
         times = np.array([r["t"] for r in self.rows])
         series = {k: np.array([r[k] for r in self.rows]) for k in self.columns[1:]}
         try:
-            figures = scene_figures(sim.config, times, series)
+            figures = scene_figures(sim.config, times, series, sim.board)
         except Exception as err:  # a diverged run may leave NaN series; keep the summary
             figures = {"error": f"could not compute figures: {err}"}
         self.summary = {
@@ -76,9 +77,9 @@ class RunDirectory:
             "stepping_wall_time_s": result.stepping_wall_time_s,
             "started_utc": self.started,
             "particles": sim.counts,
+            "particles_at_end": count_particles(sim.state),
+            "relaxation": sim.relaxation,
             "particle_steps_per_s": result.particle_steps_per_s,
-            "fluid_particle_steps_per_s": result.particle_steps_per_s * sim.counts["fluid"]
-            / max(sim.counts["total"], 1),
             "time_step": {"stepping": sim.config.time.stepping, "dt": sim.config.time.dt,
                           **sim.limits.as_dict()},
             "scene_figures": figures,

@@ -15,8 +15,9 @@ from ..scene.schema import SceneConfig
 COMPLETED = "completed"
 DIVERGED = "diverged"
 LEFT_DOMAIN = "left_domain"
+BODY_LEFT_DOMAIN = "body_left_domain"
 INTERRUPTED = "interrupted"
-STATUSES = (COMPLETED, DIVERGED, LEFT_DOMAIN, INTERRUPTED)
+STATUSES = (COMPLETED, DIVERGED, LEFT_DOMAIN, BODY_LEFT_DOMAIN, INTERRUPTED)
 
 
 @dataclass

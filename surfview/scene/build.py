@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..physics import fluid as fluid_eqs
-from ..physics.neighbours import FLUID, WALL
+from ..physics.neighbours import BODY, FLUID, WALL
 from ..physics.stepper import FluidParameters, ParticleState
 from .schema import FluidBlock, SceneConfig, Wall
 
@@ -42,12 +42,27 @@ def fluid_block_points(block: FluidBlock, dx: float) -> np.ndarray:
     return lattice(block.min, block.max, dx)
 
 
+def ramp_surface(wall: Wall, z: np.ndarray) -> np.ndarray:
+    """Height of a ramp's surface: flat at max.y, rising at ``slope`` from z = rise_start."""
+    return wall.max[1] + np.tan(wall.slope) * np.maximum(z - wall.rise_start, 0.0)
+
+
 def wall_points(wall: Wall, dx: float) -> np.ndarray:
-    """Boundary particles of one wall: ``layers`` layers outside the inner box (or a full slab)."""
+    """Boundary particles of one wall: ``layers`` layers outside the inner box, a full slab, or
+    a ramp bed ``layers`` thick under its surface. Grid points are those of the fluid lattice
+    (centres at (k + 1/2) dx), so flat beds sit exactly one spacing below the first fluid layer."""
     lo = np.asarray(wall.min, dtype=np.float64)
     hi = np.asarray(wall.max, dtype=np.float64)
     if wall.kind == "slab":
         return lattice(lo, hi, dx)
+    if wall.kind == "ramp":
+        top = float(ramp_surface(wall, np.array([hi[2]]))[0])
+        bottom = min(wall.max[1], top) - wall.layers * dx
+        y0 = np.floor(bottom / dx) * dx
+        pts = lattice([lo[0], y0, lo[2]], [hi[0], np.ceil(max(top, wall.max[1]) / dx) * dx, hi[2]], dx)
+        surface = ramp_surface(wall, pts[:, 2])
+        keep = (pts[:, 1] < surface) & (pts[:, 1] > surface - wall.layers * dx)
+        return pts[keep]
     pad = wall.layers * dx
     outer_hi = hi + pad
     if wall.kind == "tank":
@@ -65,8 +80,24 @@ def hydrostatic_density(depth: np.ndarray, config: SceneConfig) -> np.ndarray:
     return ph.rho0 * (1.0 + ph.rho0 * g * np.maximum(depth, 0.0) / b) ** (1.0 / ph.gamma)
 
 
+def board_points(config: SceneConfig) -> np.ndarray:
+    """Body-frame positions of the board's particles: a box of the board's size on the grid,
+    centred on its centre of mass."""
+    size = np.asarray(config.board.size, dtype=np.float64)
+    return lattice(-0.5 * size, 0.5 * size, config.physics.h)
+
+
+def board_orientation(config: SceneConfig) -> np.ndarray:
+    """Unit quaternion (w, x, y, z) of the initial pitch: a rotation about +x by ``pitch``
+    (negative pitch lifts the nose, the +z end)."""
+    from ..physics.rigid_body import quat_from_axis_angle
+
+    return quat_from_axis_angle([1.0, 0.0, 0.0], config.board.pitch)
+
+
 def build_particles(config: SceneConfig) -> ParticleState:
-    """Fluid blocks then walls, as one :class:`ParticleState`."""
+    """Fluid blocks, walls and the board, as one :class:`ParticleState`; fluid particles that
+    overlap a wall or the board (closer than 3/4 of a spacing) are left out."""
     dx = config.physics.h
     rho0 = config.physics.rho0
     pos_parts, vel_parts, rho_parts, kind_parts = [], [], [], []
@@ -85,20 +116,54 @@ def build_particles(config: SceneConfig) -> ParticleState:
         vel_parts.append(np.zeros_like(pts))
         rho_parts.append(_wall_density(pts, config))
         kind_parts.append(np.full(len(pts), WALL, dtype=np.int8))
+    local_parts = [np.zeros_like(p) for p in pos_parts]
+    if config.board is not None:
+        from ..physics.rigid_body import quat_to_matrix
+
+        local = board_points(config)
+        world = np.asarray(config.board.center) + local @ quat_to_matrix(board_orientation(config)).T
+        pos_parts.append(world)
+        vel_parts.append(np.zeros_like(world))
+        rho_parts.append(np.full(len(world), rho0))
+        kind_parts.append(np.full(len(world), BODY, dtype=np.int8))
+        local_parts.append(local)
     if not pos_parts:
         pos = np.zeros((0, 3))
         return ParticleState(pos, pos.copy(), np.zeros(0), np.zeros(0), np.zeros(0, np.int8),
-                             np.zeros(0, np.int64))
+                             np.zeros(0, np.int64), pos.copy())
     pos = np.concatenate(pos_parts)
-    n = len(pos)
+    kind = np.concatenate(kind_parts)
+    keep = ~_overlapping_fluid(pos, kind, 0.75 * dx)
+    n = int(keep.sum())
     return ParticleState(
-        pos=np.ascontiguousarray(pos),
-        vel=np.ascontiguousarray(np.concatenate(vel_parts)),
-        rho=np.concatenate(rho_parts),
+        pos=np.ascontiguousarray(pos[keep]),
+        vel=np.ascontiguousarray(np.concatenate(vel_parts)[keep]),
+        rho=np.concatenate(rho_parts)[keep],
         mass=np.full(n, rho0 * dx**3),
-        kind=np.concatenate(kind_parts),
+        kind=kind[keep],
         ids=np.arange(n, dtype=np.int64),
+        local=np.ascontiguousarray(np.concatenate(local_parts)[keep]),
     )
+
+
+def _overlapping_fluid(pos: np.ndarray, kind: np.ndarray, distance: float) -> np.ndarray:
+    """Mask of fluid particles closer than ``distance`` (< 2h) to a non-fluid particle, from the
+    pair list of the neighbour search (which lists only pairs involving fluid)."""
+    from ..physics.neighbours import NeighbourGrid
+
+    out = np.zeros(len(pos), dtype=bool)
+    if not (kind != FLUID).any() or not (kind == FLUID).any():
+        return out
+    grid = NeighbourGrid(pos.min(axis=0), pos.max(axis=0), distance / 1.5, len(pos))
+    grid.build(pos, kind)
+    listed = np.arange(grid.pairs.shape[1])[None, :] < grid.count[:, None]
+    i = grid.order[np.nonzero(listed)[0]]
+    j = grid.pairs[listed]
+    close = ((pos[i] - pos[j]) ** 2).sum(axis=1) < distance**2
+    mixed = close & ((kind[i] == FLUID) != (kind[j] == FLUID))
+    fluid_end = np.where(kind[i[mixed]] == FLUID, i[mixed], j[mixed])
+    out[fluid_end] = True
+    return out
 
 
 def _wall_density(pts: np.ndarray, config: SceneConfig) -> np.ndarray:
@@ -116,9 +181,11 @@ def _wall_density(pts: np.ndarray, config: SceneConfig) -> np.ndarray:
     return hydrostatic_density(depth, config)
 
 
-def count_particles(config: SceneConfig) -> dict[str, int]:
-    """Particle counts by kind, without building the state."""
-    dx = config.physics.h
-    fluid_n = sum(len(fluid_block_points(b, dx)) for b in config.fluid)
-    wall_n = sum(len(wall_points(w, dx)) for w in config.walls)
-    return {"fluid": fluid_n, "wall": wall_n, "total": fluid_n + wall_n}
+def count_particles(state: ParticleState) -> dict[str, int]:
+    """Particle counts by kind."""
+    from ..physics.neighbours import GHOST
+
+    counts = {name: int((state.kind == code).sum())
+              for name, code in (("fluid", FLUID), ("wall", WALL), ("board", BODY), ("ghost", GHOST))}
+    counts["total"] = state.n
+    return counts

@@ -106,8 +106,22 @@ def _hints(cls: type) -> dict[str, Any]:
     return typing.get_type_hints(cls)
 
 
+def _optional_of(tp: Any) -> Any:
+    """The section type of ``Section | None``, else None."""
+    args = typing.get_args(tp)
+    if len(args) == 2 and type(None) in args:
+        (inner,) = [a for a in args if a is not type(None)]
+        if dataclasses.is_dataclass(inner):
+            return inner
+    return None
+
+
 def _is_section(tp: Any) -> bool:
-    return dataclasses.is_dataclass(tp)
+    return dataclasses.is_dataclass(tp) or _optional_of(tp) is not None
+
+
+def _section_type(tp: Any) -> Any:
+    return _optional_of(tp) or tp
 
 
 def _list_item_type(tp: Any) -> Any:
@@ -146,7 +160,7 @@ def set_dotted(data: dict, key: str, value: Any) -> None:
             continue
         if not _is_section(tp):
             raise ConfigError(f"'{here}': '{'.'.join(parts[:depth])}' is a value, not a section")
-        hints = _hints(tp)
+        hints = _hints(_section_type(tp))
         if name not in hints:
             raise _unknown_key(here, name, list(hints))
         if last:
@@ -156,7 +170,7 @@ def set_dotted(data: dict, key: str, value: Any) -> None:
         if child is None:
             child = [] if _list_item_type(hints[name]) is not None else {}
             node[name] = child
-        node, tp = child, hints[name]
+        node, tp = child, _section_type(hints[name])
 
 
 def build(cls: type, data: Any, prefix: str) -> Any:
@@ -187,7 +201,8 @@ def _show(value: Any) -> str:
 
 def _convert(key: str, value: Any, tp: Any, meta: dict) -> Any:
     if _is_section(tp):
-        return build(tp, value, key + ".")
+        # a named optional section with no keys ("surfer:") takes every default
+        return build(_section_type(tp), value, key + ".")
     item_tp = _list_item_type(tp)
     if item_tp is not None:
         if not isinstance(value, list):
@@ -198,7 +213,8 @@ def _convert(key: str, value: Any, tp: Any, meta: dict) -> Any:
     if typing.get_origin(tp) is tuple:
         n = len(typing.get_args(tp))
         if not isinstance(value, (list, tuple)) or len(value) != n:
-            raise ConfigError(f"{key} = {_show(value)}: must be a list of {n} numbers [x, y, z]")
+            shape = "[x, y, z]" if n == 3 else "[low, high]" if n == 2 else ""
+            raise ConfigError(f"{key} = {_show(value)}: must be a list of {n} numbers {shape}")
         return tuple(_number(f"{key}.{i}", v, meta) for i, v in enumerate(value))
     if tp is bool:
         if not isinstance(value, bool):
@@ -277,6 +293,8 @@ def _dump_section(obj: Any, indent: int, describe: bool, lines: list[str]) -> No
     pad = "  " * indent
     for f in dataclasses.fields(obj):
         value = getattr(obj, f.name)
+        if value is None:
+            continue  # an optional part this scene does not have
         note = f"  # {f.metadata.get('doc', '')}" if describe and f.metadata.get("doc") else ""
         if dataclasses.is_dataclass(value):
             lines.append(f"{pad}{f.name}:{note}")
@@ -304,7 +322,7 @@ def parameter_table() -> list[dict]:
             key = prefix + name
             item = _list_item_type(tp)
             if _is_section(tp):
-                walk(tp, key + ".")
+                walk(_section_type(tp), key + ".")
             elif item is not None and _is_section(item):
                 walk(item, key + ".N.")
             else:

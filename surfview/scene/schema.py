@@ -15,6 +15,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+Vec2 = tuple[float, float]
 Vec3 = tuple[float, float, float]
 
 
@@ -43,6 +44,11 @@ def param(
 def section(cls: type, *, doc: str) -> Any:
     """Declare a nested section (a dataclass) with its default instance."""
     return field(default_factory=cls, metadata=dict(doc=doc, section=True))
+
+
+def optional(cls: type, *, doc: str) -> Any:
+    """Declare a section that a scene may leave out (then it is None: nothing is built)."""
+    return field(default=None, metadata=dict(doc=doc, section=True, optional_of=cls))
 
 
 def _copy(value: Any) -> Any:
@@ -175,14 +181,94 @@ class FluidBlock:
 @dataclass
 class Wall:
     kind: str = param(
-        "tank", choices=("tank", "box", "slab"),
+        "tank", choices=("tank", "box", "slab", "ramp"),
         doc="tank: floor and four sides around min..max, open top; box: all six faces; "
-        "slab: a solid block filling min..max",
+        "slab: a solid block filling min..max; ramp: a bed over min.x..max.x, min.z..max.z "
+        "whose surface is at height max.y up to z = rise_start and rises toward +z at the "
+        "angle slope after it (layers thick; min.y unused)",
     )
     min: Vec3 = param([0.0, 0.0, 0.0], unit="m", doc="lower corner of the inner (wetted) space")
     max: Vec3 = param([1.0, 1.0, 1.0], unit="m", doc="upper corner of the inner (wetted) space")
     layers: int = param(
         2, ge=1, le=6, doc="boundary particle layers; two cover the kernel support 2h"
+    )
+    rise_start: float = param(0.0, unit="m", doc="ramp: z where the surface starts to rise")
+    slope: float = param(0.0, unit="rad", ge=-1.2, le=1.2, doc="ramp: rise angle toward +z")
+
+
+@dataclass
+class BoardConfig:
+    size: Vec3 = param(
+        [0.12, 0.04, 0.30], unit="m", gt=0.0,
+        doc="width (x), thickness (y) and length (z, nose at +z) of the board, filled with "
+        "particles on the grid of spacing h",
+    )
+    center: Vec3 = param([0.0, 0.0, 0.0], unit="m", doc="initial centre of the board")
+    pitch: float = param(
+        0.0, unit="rad", ge=-1.0, le=1.0,
+        doc="initial inclination of the long axis, negative with the nose up (the paper's sign)",
+    )
+    density: float = param(
+        100.0, unit="kg/m^3", gt=0.0, le=1.0e4, doc="density of the board material (paper: 100)"
+    )
+    coupling: str = param(
+        "momentum", choices=("momentum", "paper"),
+        doc="fluid -> board force: momentum (the board receives exactly what the fluid gives "
+        "up: Archimedes' buoyancy) or paper (Eq. 20 taken literally, c_V = h^3/V(E_i), which "
+        "gives one tenth of the pressure force)",
+    )
+    motion: str = param(
+        "planar", choices=("planar", "free"),
+        doc="planar: translation in y-z and pitch only; free: all six degrees of freedom",
+    )
+
+
+@dataclass
+class SurferConfig:
+    weight: float = param(2.0, unit="N", ge=0.0, le=1.0e4, doc="the surfer's weight W")
+    contact_inset: float = param(
+        0.02, unit="m", ge=0.0, le=10.0,
+        doc="distance of the nose and tail contact points from the board's ends, on its top",
+    )
+
+
+@dataclass
+class ControllerConfig:
+    sigma: float = param(
+        10.0, ge=0.0, le=1.0e4, doc="weight-ratio multiplier of Eq. 25 (paper's best: 10)"
+    )
+    z_target: float = param(-0.4, unit="m", doc="target position Z~ of the board along the flow")
+    mu: float = param(
+        5.0, gt=0.0, le=1.0e4, doc="plant gain of Eq. 22: a = 60/mu, b = 46/mu (paper: 5)"
+    )
+    theta_target: float = param(
+        -0.07, unit="rad", ge=-1.0, le=1.0, doc="trim inclination theta~ (paper: -0.07)"
+    )
+    theta_max: float = param(
+        0.2, unit="rad", ge=-1.0, le=1.0,
+        doc="largest target inclination passed to the weight shift, min(theta, theta_m)",
+    )
+
+
+@dataclass
+class InflowConfig:
+    z: float = param(0.0, unit="m", doc="inlet plane; water enters toward +z")
+    x: Vec2 = param([0.0, 0.2], unit="m", doc="extent of the inlet across the flow")
+    y: Vec2 = param([0.0, 0.1], unit="m", doc="extent of the inlet from the bed to the surface")
+    speed: float = param(2.5, unit="m/s", gt=0.0, le=100.0, doc="inflow speed V_f along +z")
+
+
+@dataclass
+class FreeBoundaryConfig:
+    min: Vec3 = param([-1.0, -1.0, -1.0], unit="m", doc="lower corner of the fluid region")
+    max: Vec3 = param([1.0, 1.0, 1.0], unit="m", doc="upper corner of the fluid region")
+
+
+@dataclass
+class RelaxationConfig:
+    duration: float = param(
+        0.5, unit="s", ge=0.0, le=100.0,
+        doc="time the scene runs with the board held before it is released at t = 0",
     )
 
 
@@ -217,6 +303,16 @@ class SceneConfig:
     fluid: list[FluidBlock] = param([], doc="blocks of fluid particles")
     walls: list[Wall] = param([], doc="fixed boundary particles (dynamic boundary conditions)")
     observe: ObserveConfig = section(ObserveConfig, doc="what the run measures")
+    # Optional parts: a scene has them only if it names them.
+    board: BoardConfig | None = optional(BoardConfig, doc="a rigid board made of particles")
+    surfer: SurferConfig | None = optional(SurferConfig, doc="the surfer's weight on the board")
+    controller: ControllerConfig | None = optional(
+        ControllerConfig, doc="the ODE controller and weight shift (paper Eqs. 22-25)")
+    inflow: InflowConfig | None = optional(InflowConfig, doc="water fed through an inlet plane")
+    free_boundary: FreeBoundaryConfig | None = optional(
+        FreeBoundaryConfig, doc="the paper's ghost-point free boundary around the fluid region")
+    relaxation: RelaxationConfig | None = optional(
+        RelaxationConfig, doc="settling with the board held before the run (paper Fig. 4)")
 
 
 def fields_of(cls: type) -> dict[str, dataclasses.Field]:

@@ -1,0 +1,165 @@
+"""A rigid body made of particles: the surfboard (paper Eqs. 13-19).
+
+Mass and inertia come from the particles, each of mass m_b = rho_b dx^3 at body-frame offset r_k
+from the centre of mass (paper Eqs. 13, 18, 19):
+
+    M = sum_k m_b,        J = sum_k m_b (|r_k|^2 I - r_k r_k^T)
+
+(diagonal terms J_11 = sum m_b (r_2^2 + r_3^2) ..., off-diagonal J_12 = -sum m_b r_1 r_2 ...).
+Translation follows Newton, M dU/dt = F (Eq. 15); rotation Euler's equations in the body frame
+(Eq. 16),
+
+    J dw/dt = K - w x (J w),     w, K the angular velocity and torque in body coordinates,
+
+and the orientation is a unit quaternion q (w, x, y, z order), advanced by the exponential map
+of the body-frame rotation. Each step the particles are placed from the pose,
+x_k = X + R(q) r_k, so the shape never drifts, and given the rigid velocity U + omega x (x_k - X).
+
+The board's pitch, as the paper reads it: the angle of its long axis (body z, nose at +z) to
+the horizontal, negative when the nose is higher than the tail.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of two quaternions in (w, x, y, z) order."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return np.array([
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    ])
+
+
+def quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    """Rotation matrix (body -> world) of a unit quaternion (w, x, y, z)."""
+    w, x, y, z = q
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def quat_from_axis_angle(axis, angle: float) -> np.ndarray:
+    axis = np.asarray(axis, dtype=np.float64)
+    axis = axis / np.linalg.norm(axis)
+    return np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * axis])
+
+
+def quat_exp(rotation_vector: np.ndarray) -> np.ndarray:
+    """The unit quaternion of a rotation by |v| about v (body frame)."""
+    angle = float(np.linalg.norm(rotation_vector))
+    if angle < 1e-15:
+        return np.array([1.0, *(0.5 * rotation_vector)])
+    return np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * rotation_vector / angle])
+
+
+def inertia_tensor(offsets: np.ndarray, particle_mass: float) -> np.ndarray:
+    """J = sum m (|r|^2 I - r r^T) over offsets from the centre of mass (paper Eqs. 18-19)."""
+    r2 = (offsets**2).sum(axis=1)
+    return particle_mass * (r2.sum() * np.eye(3) - offsets.T @ offsets)
+
+
+class RigidBody:
+    """Pose and motion of a rigid body whose shape is a set of particles.
+
+    ``local`` [N, 3] body-frame offsets from the centre of mass; ``planar`` keeps the motion in
+    the y-z plane (translation in y and z, rotation about x), as the symmetric board on a sheet
+    wave would be without numerical noise.
+    """
+
+    def __init__(self, local: np.ndarray, particle_mass: float, position, orientation,
+                 planar: bool = False):
+        self.local = np.asarray(local, dtype=np.float64)
+        self.particle_mass = float(particle_mass)
+        self.mass = self.particle_mass * len(self.local)
+        self.inertia = inertia_tensor(self.local, self.particle_mass)
+        self.inertia_inv = np.linalg.inv(self.inertia)
+        self.position = np.asarray(position, dtype=np.float64).copy()
+        self.velocity = np.zeros(3)
+        self.orientation = np.asarray(orientation, dtype=np.float64).copy()
+        self.omega_body = np.zeros(3)
+        self.planar = planar
+        self.held = False
+
+    @classmethod
+    def from_points(cls, points: np.ndarray, particle_mass: float, orientation=(1, 0, 0, 0),
+                    planar: bool = False) -> "RigidBody":
+        """A body whose particles sit at world ``points`` (equal masses) with the given
+        orientation; the body frame is centred on their centre of mass."""
+        points = np.asarray(points, dtype=np.float64)
+        centre = points.mean(axis=0)
+        q = np.asarray(orientation, dtype=np.float64)
+        local = (points - centre) @ quat_to_matrix(q)  # R^T (x - X), row-wise
+        return cls(local, particle_mass, centre, q, planar)
+
+    @property
+    def rotation(self) -> np.ndarray:
+        return quat_to_matrix(self.orientation)
+
+    @property
+    def omega(self) -> np.ndarray:
+        """Angular velocity in world coordinates."""
+        return self.rotation @ self.omega_body
+
+    def world(self, local: np.ndarray) -> np.ndarray:
+        """World positions of body-frame points [n, 3]."""
+        return self.position + local @ self.rotation.T
+
+    def point_velocity(self, world_points: np.ndarray) -> np.ndarray:
+        return self.velocity + np.cross(self.omega, world_points - self.position)
+
+    def angular_momentum(self) -> np.ndarray:
+        """L = R J w (world frame)."""
+        return self.rotation @ (self.inertia @ self.omega_body)
+
+    def axis(self) -> np.ndarray:
+        """The long axis (body z, toward the nose) in world coordinates."""
+        return self.rotation[:, 2]
+
+    def pitch(self) -> float:
+        """Observed inclination: angle of the long axis to the horizontal, < 0 nose up."""
+        d = self.axis()
+        return float(-np.arctan2(d[1], np.hypot(d[0], d[2])))
+
+    def _euler_rate(self, w: np.ndarray, torque_body: np.ndarray) -> np.ndarray:
+        return self.inertia_inv @ (torque_body - np.cross(w, self.inertia @ w))
+
+    def step(self, force: np.ndarray, torque: np.ndarray, dt: float) -> None:
+        """Advance by dt under a world-frame force and torque about the centre of mass.
+
+        Semi-implicit like the fluid: velocities first (Newton; Euler's equations by RK4 with the
+        torque held over the step), then the pose from the new velocities. A held body does not
+        move.
+        """
+        if self.held:
+            self.velocity[:] = 0.0
+            self.omega_body[:] = 0.0
+            return
+        force = np.asarray(force, dtype=np.float64)
+        torque = np.asarray(torque, dtype=np.float64)
+        if self.planar:
+            force = force * np.array([0.0, 1.0, 1.0])
+            torque = torque * np.array([1.0, 0.0, 0.0])
+        self.velocity = self.velocity + dt * force / self.mass
+        k_body = self.rotation.T @ torque
+        w0 = self.omega_body
+        if self.planar:
+            # rotation about world x only, which stays body x
+            w1 = np.array([w0[0] + dt * k_body[0] / self.inertia[0, 0], 0.0, 0.0])
+        else:
+            k1 = self._euler_rate(w0, k_body)
+            k2 = self._euler_rate(w0 + 0.5 * dt * k1, k_body)
+            k3 = self._euler_rate(w0 + 0.5 * dt * k2, k_body)
+            k4 = self._euler_rate(w0 + dt * k3, k_body)
+            w1 = w0 + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        self.omega_body = w1
+        self.position = self.position + dt * self.velocity
+        q = quat_multiply(self.orientation, quat_exp(0.5 * (w0 + w1) * dt))
+        self.orientation = q / np.linalg.norm(q)

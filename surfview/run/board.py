@@ -1,0 +1,147 @@
+"""The board in the run: couples the fluid forces, the surfer's weight and the controller to the
+rigid body, once per step.
+
+Per step (paper Fig. 3): the fluid forces on the board particles, computed with the rest of the
+SPH step, are summed into a force and a torque; the controller (Eq. 22) advances theta from the
+observed Z and V; the weight shift (Eq. 25) splits the surfer's weight W between the nose and
+tail contacts; the rigid body moves; its particles are placed from the new pose before the next
+step.
+
+Fluid -> board force on a board particle k (``board.coupling``):
+
+* ``momentum`` (default): F_k = m_k a_k with a_k the SPH acceleration the particle receives from
+  its fluid neighbours by the same pairwise terms that act on the fluid, so the board receives
+  exactly the opposite of what the fluid receives from it and a submerged body feels
+  Archimedes' buoyancy.
+* ``paper``: Eq. 20 read literally, F_k = -m_k c_V sum_j m_j (p_j/rho_j^2) grad W_kj with
+  m_k = 0.008 kg and c_V = h^3/V(E_k), V(E_k) = m_k/rho_b, i.e. m_k c_V = rho_b h^3: only the
+  fluid's own pressure terms, scaled to the board's density, one tenth of the reaction at
+  rho_b = 100.
+
+Both add the board's weight M g with M = rho_b x (board volume).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..control.ode_controller import OdeController
+from ..control.weight_shift import weight_ratio
+from ..physics.neighbours import BODY
+from ..physics.rigid_body import RigidBody
+from ..physics.stepper import FluidStepper
+from ..scene.schema import SceneConfig
+
+
+class BoardSystem:
+    """The rigid board, the surfer on it and, if the scene has one, the controller."""
+
+    def __init__(self, config: SceneConfig, stepper: FluidStepper, body: RigidBody):
+        self.config = config
+        self.stepper = stepper
+        self.body = body
+        self.gravity = np.asarray(config.physics.gravity, dtype=np.float64)
+        g = np.linalg.norm(self.gravity)
+        self.down = self.gravity / g if g > 0 else np.array([0.0, -1.0, 0.0])
+        self.paper = config.board.coupling == "paper"
+        stepper.paper_coupling = self.paper
+        dx = config.physics.h
+        self.paper_mass = config.board.density * dx**3  # m_k c_V of Eq. 20
+        # the box the particles fill: whole spacings, as the lattice rounds the size
+        self.extent = np.round(np.asarray(config.board.size) / dx) * dx
+        top = 0.5 * self.extent[1]
+        inset = config.surfer.contact_inset if config.surfer else 0.0
+        half_length = 0.5 * self.extent[2]
+        self.nose_local = np.array([0.0, top, half_length - inset])
+        self.tail_local = np.array([0.0, top, -half_length + inset])
+        c = config.controller
+        self.controller = (OdeController(c.z_target, c.theta_target, c.mu, c.theta_target)
+                           if c is not None else None)
+        self.weight_ratio = 0.5
+        self.force = np.zeros(3)
+        self.torque = np.zeros(3)
+        self.error_sum = 0.0
+        self.error_steps = 0
+        self.z_start = float(body.position[2])
+
+    def bottom_local(self) -> np.ndarray:
+        """Body-frame corners of the board's bottom face [4, 3]."""
+        w, t, l = 0.5 * self.extent
+        return np.array([[sx * w, -t, sz * l] for sx in (-1, 1) for sz in (-1, 1)])
+
+    # -- placement ---------------------------------------------------------------------------
+
+    def indices(self) -> np.ndarray:
+        return np.flatnonzero(self.stepper.state.kind == BODY)
+
+    def place_particles(self) -> None:
+        """Put the board particles where the pose says, with the rigid-body velocity."""
+        s = self.stepper.state
+        idx = self.indices()
+        world = self.body.world(s.local[idx])
+        s.pos[idx] = world
+        s.vel[idx] = self.body.point_velocity(world)
+
+    # -- one step ----------------------------------------------------------------------------
+
+    def fluid_force(self) -> tuple[np.ndarray, np.ndarray]:
+        """Total fluid force and torque (about the centre of mass) on the board."""
+        s = self.stepper.state
+        idx = self.indices()
+        if self.paper:
+            per_particle = self.paper_mass * self.stepper.body_pressure[idx]
+        else:
+            per_particle = s.mass[idx, None] * self.stepper.acc[idx]
+        arm = s.pos[idx] - self.body.position
+        return per_particle.sum(axis=0), np.cross(arm, per_particle).sum(axis=0)
+
+    def advance(self, dt: float, released: bool) -> None:
+        """Controller, weight shift and rigid-body step, from the forces of this step."""
+        force, torque = self.fluid_force()
+        force = force + self.body.mass * self.gravity
+        if self.config.surfer is not None:
+            w = self.config.surfer.weight
+            pitch = self.body.pitch()
+            if self.controller is not None and released:
+                z, v = float(self.body.position[2]), float(self.body.velocity[2])
+                self.controller.step(z, v, dt)
+                c = self.config.controller
+                self.weight_ratio = weight_ratio(c.sigma, pitch, self.controller.theta, c.theta_max)
+            for local, share in ((self.nose_local, self.weight_ratio),
+                                 (self.tail_local, 1.0 - self.weight_ratio)):
+                f = share * w * self.down
+                point = self.body.world(local[None, :])[0]
+                force = force + f
+                torque = torque + np.cross(point - self.body.position, f)
+        self.force, self.torque = force, torque
+        self.body.held = not released
+        self.body.step(force, torque, dt)
+        if released and self.controller is not None:
+            self.error_sum += abs(float(self.body.position[2]) - self.controller.z_target)
+            self.error_steps += 1
+
+    # -- what the run reports ----------------------------------------------------------------
+
+    @property
+    def mean_abs_error(self) -> float:
+        """Mean of |Z - Z~| over every step since release (the paper's error measure)."""
+        return self.error_sum / self.error_steps if self.error_steps else float("nan")
+
+    def sample(self) -> dict[str, float]:
+        out = {
+            "z": float(self.body.position[2]),
+            "y": float(self.body.position[1]),
+            "v": float(self.body.velocity[2]),
+            "theta_observed": self.body.pitch(),
+        }
+        if self.controller is not None:
+            out["theta_target"] = float(self.controller.theta)
+            out["T"] = float(self.weight_ratio)
+            out["abs_error"] = abs(out["z"] - self.controller.z_target)
+        return out
+
+    def columns(self) -> list[str]:
+        cols = ["z", "y", "v", "theta_observed"]
+        if self.controller is not None:
+            cols += ["theta_target", "T", "abs_error"]
+        return cols
