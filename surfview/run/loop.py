@@ -176,8 +176,9 @@ def _check(sim: Simulation, stats: StepStats) -> watchdog.Failure | None:
 def relax(sim: Simulation) -> dict:
     """Run the relaxation stage (t < 0, board held) and say how settled it ended.
 
-    Settled means the fluid's kinetic energy changed by less than 5 % over the last fifth of
-    the stage: the flow (still water, or the sheet on the ramp) has reached its steady state.
+    Settled means that over the last fifth of the stage the fluid's kinetic energy changed by
+    less than 5 % (a flow such as the sheet on the ramp has reached its steady state) or stayed
+    below 1e-4 J/kg (water at rest: rms speed under 1 cm/s).
     """
     if sim.time >= 0:
         return {}
@@ -194,9 +195,14 @@ def relax(sim: Simulation) -> dict:
     t = np.array([e[0] for e in energies])
     ke = np.array([e[1] for e in energies])
     late = t >= -0.2 * duration
-    change = float((ke[late].max() - ke[late].min()) / max(ke[late].mean(), 1e-30)) if late.any() else 0.0
+    if not late.any():
+        return {"duration": duration, "settled": False, "particles_at_release": sim.state.n}
+    change = float((ke[late].max() - ke[late].min()) / max(ke[late].mean(), 1e-30))
+    fluid = sim.state.kind == FLUID
+    per_kg = float(ke[late].max() / sim.state.mass[fluid].sum())
     return {"duration": duration, "kinetic_energy_change_last_fifth": change,
-            "settled": change < 0.05, "particles_at_release": sim.state.n}
+            "kinetic_energy_per_kg": per_kg, "settled": change < 0.05 or per_kg < 1e-4,
+            "particles_at_release": sim.state.n}
 
 
 def run(sim: Simulation, duration: float, observers: list[Observer] = ()) -> RunResult:

@@ -1,0 +1,48 @@
+"""The paper's ODE controller (Eq. 22) and the weight shift (Eq. 25)."""
+
+import numpy as np
+import pytest
+
+from surfview.control.ode_controller import OdeController, closed_loop_matrix
+from surfview.control.weight_shift import weight_ratio
+
+
+@pytest.mark.parametrize("mu", [0.1, 1.0, 5.0, 50.0, 1000.0])
+def test_closed_loop_eigenvalues_are_minus_6_and_minus_3_plus_minus_i(mu):
+    eig = np.sort_complex(np.linalg.eigvals(closed_loop_matrix(mu)))
+    assert np.allclose(eig, np.sort_complex(np.array([-6, -3 - 1j, -3 + 1j])), atol=1e-8)
+
+
+def test_response_on_the_paper_plant_matches_the_exact_solution():
+    """dZ/dt = V, dV/dt = -mu (theta - theta~), theta from the controller: the discrete loop
+    follows exp(A t) x0 (A from closed_loop_matrix)."""
+    mu, z_target, theta_target = 5.0, -0.4, -0.07
+    ctrl = OdeController(z_target, theta_target, mu, theta=theta_target)
+    z, v = -0.1, 0.0
+    dt, steps = 1e-4, 30000
+    for _ in range(steps):
+        theta = ctrl.step(z, v, dt)
+        v += dt * (-mu * (theta - theta_target))
+        z += dt * v
+    A = closed_loop_matrix(mu)
+    w, P = np.linalg.eig(A)
+    x0 = np.array([-0.1 - z_target, 0.0, 0.0])
+    exact = (P @ np.diag(np.exp(w * dt * steps)) @ np.linalg.solve(P, x0)).real
+    assert z - z_target == pytest.approx(exact[0], abs=1e-3 * abs(x0[0]))
+    assert ctrl.theta - theta_target == pytest.approx(exact[2], abs=1e-3)
+    assert abs(z - z_target) < 0.01 * abs(x0[0])  # it converged, as -3 +/- i promise
+
+
+def test_positive_position_error_turns_theta_toward_nose_down():
+    ctrl = OdeController(z_target=-0.4, theta_target=-0.07, mu=5.0, theta=-0.07)
+    assert ctrl.rate(z=-0.3, v=0.0) > 0  # theta grows: nose down (theta < 0 is nose up)
+    assert ctrl.rate(z=-0.5, v=0.0) < 0
+
+
+def test_weight_ratio_saturates_and_follows_eq_25():
+    assert weight_ratio(10.0, -0.07, -0.07, 0.2) == 0.5
+    assert weight_ratio(10.0, -0.10, -0.07, 0.2) == pytest.approx(0.8)  # nose too high: weight forward
+    assert weight_ratio(100.0, -0.5, 0.0, 0.2) == 1.0
+    assert weight_ratio(100.0, 0.5, 0.0, 0.2) == 0.0
+    # the target is capped at theta_m
+    assert weight_ratio(1.0, 0.2, 0.9, 0.2) == 0.5

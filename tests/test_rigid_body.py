@@ -1,0 +1,81 @@
+"""The rigid board: inertia from particles, Euler's equations, the quaternion, the pitch sign."""
+
+import numpy as np
+import pytest
+
+from surfview.physics.rigid_body import (RigidBody, inertia_tensor, quat_from_axis_angle,
+                                         quat_to_matrix)
+from surfview.scene.build import lattice
+
+DX = 0.02
+
+
+def box(nx, ny, nz):
+    size = np.array([nx, ny, nz]) * DX
+    return lattice(-size / 2, size / 2, DX)
+
+
+def test_inertia_of_a_particle_box_is_the_analytic_one():
+    """Diagonal: sum over a lattice of n points of x^2 is dx^2 n (n^2 - 1)/12 per axis; the
+    continuous box M (b^2 + c^2)/12 is the limit. Off-diagonal terms vanish on the axes."""
+    nx, ny, nz = 6, 2, 12
+    pts = box(nx, ny, nz)
+    m = 0.0008
+    J = inertia_tensor(pts, m)
+    M = m * len(pts)
+    s = {n: DX**2 * (n * n - 1) / 12 for n in (nx, ny, nz)}
+    assert J[0, 0] == pytest.approx(M * (s[ny] + s[nz]))
+    assert J[1, 1] == pytest.approx(M * (s[nx] + s[nz]))
+    assert J[2, 2] == pytest.approx(M * (s[nx] + s[ny]))
+    assert np.abs(J - np.diag(np.diag(J))).max() < 1e-15
+    a, b, c = nx * DX, ny * DX, nz * DX
+    assert J[0, 0] == pytest.approx(M * (b * b + c * c) / 12, rel=0.02)
+
+
+def test_rotated_box_has_the_rotated_tensor_with_off_diagonal_terms():
+    pts = box(6, 2, 12)
+    R = quat_to_matrix(quat_from_axis_angle([1, 2, 3], 0.7))
+    J0 = inertia_tensor(pts, 1.0)
+    J = inertia_tensor(pts @ R.T, 1.0)
+    assert np.allclose(J, R @ J0 @ R.T)
+    assert abs(J[0, 1]) > 1e-3 * J[0, 0]  # Eq. 19's terms are really there
+
+
+def test_torque_free_spin_conserves_angular_momentum_and_keeps_the_quaternion_unit():
+    body = RigidBody(box(6, 2, 12), 0.0008, [0, 0, 0], quat_from_axis_angle([0, 1, 0], 0.3))
+    body.omega_body = np.array([3.0, 0.2, 1.0])  # near the unstable middle axis: a tumble
+    L0 = body.angular_momentum()
+    energy0 = 0.5 * body.omega_body @ body.inertia @ body.omega_body
+    for _ in range(4000):
+        body.step(np.zeros(3), np.zeros(3), 5e-4)
+    L1 = body.angular_momentum()
+    assert np.linalg.norm(L1 - L0) < 1e-4 * np.linalg.norm(L0)
+    energy1 = 0.5 * body.omega_body @ body.inertia @ body.omega_body
+    assert energy1 == pytest.approx(energy0, rel=1e-6)
+    assert np.linalg.norm(body.orientation) == pytest.approx(1.0, abs=1e-12)
+    assert np.abs(body.omega_body - [3.0, 0.2, 1.0]).max() > 0.1  # it really precessed
+
+
+def test_constant_force_gives_uniform_acceleration():
+    body = RigidBody(box(2, 2, 2), 0.5, [0, 0, 0], [1, 0, 0, 0])
+    for _ in range(1000):
+        body.step(np.array([0.0, 0.0, 4.0]), np.zeros(3), 1e-3)
+    assert body.velocity[2] == pytest.approx(4.0 / 4.0 * 1.0)
+    assert body.position[2] == pytest.approx(0.5 * 1.0 * 1.0**2, rel=2e-3)
+
+
+def test_pitch_is_negative_when_the_nose_is_up():
+    up = RigidBody(box(6, 2, 12), 1.0, [0, 0, 0], quat_from_axis_angle([1, 0, 0], -0.1))
+    nose = up.world(np.array([[0.0, 0.0, 0.12]]))[0]
+    tail = up.world(np.array([[0.0, 0.0, -0.12]]))[0]
+    assert nose[1] > tail[1]
+    assert up.pitch() == pytest.approx(-0.1)
+
+
+def test_planar_motion_stays_in_the_y_z_plane():
+    body = RigidBody(box(6, 2, 12), 0.0008, [0, 0, 0], [1, 0, 0, 0], planar=True)
+    for _ in range(200):
+        body.step(np.array([1.0, 2.0, 3.0]), np.array([0.01, 0.02, 0.03]), 1e-3)
+    assert body.position[0] == 0.0 and body.velocity[0] == 0.0
+    axis = body.axis()
+    assert axis[0] == pytest.approx(0.0, abs=1e-12) and body.pitch() != 0.0
