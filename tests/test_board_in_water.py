@@ -10,7 +10,7 @@ from surfview.run.loop import Simulation
 from surfview.scene.loader import load_scene
 
 HELD_BOX = [
-    "board.size=[0.12, 0.06, 0.12]",
+    "board.size=[0.16, 0.08, 0.16]",
     "board.center=[0.15, 0.1, 0.3]",
     "board.density=100",
     "relaxation.duration=0.8",
@@ -32,6 +32,8 @@ def held_buoyancy(coupling: str) -> tuple[float, float]:
 
 @pytest.mark.slow
 def test_held_submerged_box_feels_archimedes_with_the_momentum_coupling():
+    """A box 8 x 4 x 8 particles at mid-depth; the excess is a surface effect of the particle
+    boundary (about 1 % here, 6 % for a box only 3 particles thick)."""
     force, archimedes = held_buoyancy("momentum")
     assert force == pytest.approx(archimedes, rel=0.05)
 

@@ -35,8 +35,8 @@ import math
 import numba as nb
 import numpy as np
 
-from .kernel import cubic_dwdr_over_r
-from .neighbours import BODY, FLUID, GHOST
+from .kernel import cubic_dwdr_over_r, cubic_w
+from .neighbours import BODY, FLUID, GHOST, WALL
 
 DIFFUSION_NONE = 0
 DIFFUSION_MOLTENI = 1
@@ -197,6 +197,67 @@ def continuity(pos, vel, rho, volume, kind, order, pairs, count, chunk_len, h, c
 
 
 @nb.njit(cache=True, nogil=True, parallel=True, fastmath=True)
+def boundary_pressure(pos, rho, kind, order, pairs, count, chunk_len, h, rho0, b, gamma, gravity,
+                      body_acc, weight, p_sum, g_sum, p_over_rho2, volume, mass):
+    """Pressure of wall and board particles extrapolated from the fluid (Adami et al. 2012):
+
+        p_w = [sum_f p_f W_wf + (g - a_w) . sum_f rho_f (r_w - r_f) W_wf] / sum_f W_wf
+
+    clamped at 0 (walls push, never pull), and the density that the Tait EOS gives for it.
+    a_w is ``body_acc`` for board particles and 0 for walls. A boundary particle with no fluid
+    within 2h keeps rho0. Unlike a density integrated by the continuity equation (dynamic
+    boundary particles), this leaves no gap between fluid and boundary, so a submerged body
+    feels rho0 V g.
+    """
+    n = pos.shape[0]
+    for i in nb.prange(n):
+        weight[i] = 0.0
+        p_sum[i] = 0.0
+        g_sum[i] = 0.0
+    n_chunks = (n + chunk_len - 1) // chunk_len
+    for colour in range(2):
+        for q in nb.prange((n_chunks - colour + 1) // 2):
+            chunk = 2 * q + colour
+            for s in range(chunk * chunk_len, min(n, (chunk + 1) * chunk_len)):
+                i = order[s]
+                ki = kind[i]
+                if ki == GHOST:
+                    continue
+                for k in range(count[s]):
+                    j = pairs[s, k]
+                    kj = kind[j]
+                    if ki == FLUID and (kj == FLUID or kj == GHOST):
+                        continue
+                    # one end is fluid, the other a wall or board particle
+                    if ki == FLUID:
+                        w, f = j, i
+                    else:
+                        w, f = i, j
+                    dx = pos[w, 0] - pos[f, 0]
+                    dy = pos[w, 1] - pos[f, 1]
+                    dz = pos[w, 2] - pos[f, 2]
+                    wk = cubic_w(math.sqrt(dx * dx + dy * dy + dz * dz), h)
+                    ax, ay, az = 0.0, 0.0, 0.0
+                    if kind[w] == BODY:
+                        ax, ay, az = body_acc[0], body_acc[1], body_acc[2]
+                    rf = rho[f]
+                    weight[w] += wk
+                    p_sum[w] += tait_pressure(rf, rho0, b, gamma) * wk
+                    g_sum[w] += rf * wk * ((gravity[0] - ax) * dx + (gravity[1] - ay) * dy
+                                           + (gravity[2] - az) * dz)
+    inv_gamma = 1.0 / gamma
+    for i in nb.prange(n):
+        if kind[i] == WALL or kind[i] == BODY:
+            r = rho0
+            if weight[i] > 0.0:
+                p = max((p_sum[i] + g_sum[i]) / weight[i], 0.0)
+                r = rho0 * (p / b + 1.0) ** inv_gamma
+            rho[i] = r
+            p_over_rho2[i] = tait_pressure(r, rho0, b, gamma) / (r * r)
+            volume[i] = mass[i] / r
+
+
+@nb.njit(cache=True, nogil=True, parallel=True, fastmath=True)
 def kick(vel, acc, kind, dt):
     """u <- u + dt a for fluid particles."""
     for i in nb.prange(vel.shape[0]):
@@ -247,14 +308,12 @@ def drift_and_update(pos, vel, acc, rho, drho, mass, kind, p_over_rho2, volume, 
                 for d in range(3):
                     pos[i, d] += dt * vel[i, d]
                 continue
-            r = rho[i] + dt * drho[i]
             if kd != FLUID:
-                r = max(r, rho0)  # walls and board push, never pull
+                continue  # walls and board: density from boundary_pressure, placed elsewhere
+            r = rho[i] + dt * drho[i]
             rho[i] = r
             p_over_rho2[i] = tait_pressure(r, rho0, b, gamma) / (r * r)
             volume[i] = mass[i] / r
-            if kind[i] != FLUID:
-                continue
             s2 = 0.0
             a2 = 0.0
             for d in range(3):

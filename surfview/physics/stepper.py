@@ -120,6 +120,7 @@ class FluidStepper:
         self.grid = NeighbourGrid(self.lower, self.upper, params.h, state.n)
         self.reorder_every = reorder_every
         self.paper_coupling = False  # collect paper Eq. 20's pressure sum on board particles
+        self.body_acc = np.zeros(3)  # the board's acceleration, for its boundary pressure
         self.steps = 0
         self.profile: dict[str, float] | None = None  # set to {} to time each phase
         self.particles_changed()
@@ -134,6 +135,9 @@ class FluidStepper:
         self.drho = np.zeros(n)
         self.p_over_rho2 = np.zeros(n)
         self.volume = np.zeros(n)
+        self._weight = np.zeros(n)
+        self._p_sum = np.zeros(n)
+        self._g_sum = np.zeros(n)
         fluid.pressure_terms(s.rho, s.mass, p.rho0, p.tait_b, p.gamma, self.p_over_rho2,
                              self.volume)
 
@@ -165,6 +169,11 @@ class FluidStepper:
         self.grid.build(s.pos, s.kind)
         self._lap("neighbours")
         g = self.grid
+        fluid.boundary_pressure(s.pos, s.rho, s.kind, g.order, g.pairs, g.count, g.chunk_len,
+                                p.h, p.rho0, p.tait_b, p.gamma, p.gravity, self.body_acc,
+                                self._weight, self._p_sum, self._g_sum, self.p_over_rho2,
+                                self.volume, s.mass)
+        self._lap("boundary")
         fluid.momentum(s.pos, s.vel, s.rho, s.mass, s.kind, self.p_over_rho2, g.order, g.pairs,
                        g.count, g.chunk_len, p.h, p.sound_speed, p.viscosity_alpha,
                        p.viscosity_beta, p.gravity, self.acc, self.paper_coupling,
