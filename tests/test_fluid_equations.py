@@ -80,7 +80,7 @@ def test_momentum_matches_naive(particles):
     fluid.pressure_terms(rho, mass, RHO0, B, GAMMA, P, volume)
     acc = np.zeros_like(pos)
     fluid.momentum(pos, vel, rho, mass, kind, P, grid.order, grid.pairs, grid.count, grid.chunk_len,
-                   H, C, 0.1, 0.2, G, acc, False, np.zeros_like(acc))
+                   H, C, 0.1, 0.2, 1.0, G, acc, False, np.zeros_like(acc))
     expected = naive_momentum(pos, vel, rho, mass, kind, 0.1, 0.2)
     assert np.allclose(acc, expected, rtol=1e-9, atol=1e-9 * np.abs(expected).max())
 

@@ -10,6 +10,7 @@ r_ij = r_i - r_j, grad_i W_ij = r_ij (dW/dr)/r.
   viscosity Pi_ij (Monaghan 1992) as the paper's "numerical viscosity":
       du_i/dt = - sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2 + Pi_ij) grad_i W_ij + g
       Pi_ij = (-alpha c mu_ij + beta mu_ij^2) / rho_ij   if u_ij . r_ij < 0, else 0
+  (times ``wall_viscosity`` between fluid and a wall or the board: 1 wall friction, 0 free slip)
       mu_ij = h u_ij . r_ij / (|r_ij|^2 + 0.01 h^2),  rho_ij = (rho_i + rho_j)/2
   (the paper prints p_i/rho_i; the dimensionally consistent symmetric form has rho^2, as its
   own Eq. 20 does).
@@ -67,7 +68,7 @@ def _feels_force(k) -> bool:
 
 @nb.njit(cache=True, nogil=True, parallel=True, fastmath=True)
 def momentum(pos, vel, rho, mass, kind, p_over_rho2, order, pairs, count, chunk_len, h, c, alpha,
-             beta, gravity, acc, paper_coupling, body_pressure):
+             beta, wall_viscosity, gravity, acc, paper_coupling, body_pressure):
     """Acceleration of every fluid particle (paper Eq. 11 plus artificial viscosity).
 
     Each listed pair (i, j) is evaluated once: with S_ij = p_i/rho_i^2 + p_j/rho_j^2 + Pi_ij,
@@ -115,8 +116,10 @@ def momentum(pos, vel, rho, mass, kind, p_over_rho2, order, pairs, count, chunk_
                     # Viscosity acts only on approaching pairs: min(vr, 0), not a branch that
                     # would mispredict half the time.
                     mu = h * min(vr, 0.0) / (r2 + eta2)
-                    sij = (pi + p_over_rho2[j]
-                           + (-alpha * c * mu + beta * mu * mu) * 2.0 / (rho_i + rho[j])) * f
+                    visc = (-alpha * c * mu + beta * mu * mu) * 2.0 / (rho_i + rho[j])
+                    if kind[i] != FLUID or kind[j] != FLUID:
+                        visc *= wall_viscosity
+                    sij = (pi + p_over_rho2[j] + visc) * f
                     sj = mass[j] * sij
                     ax -= sj * dx
                     ay -= sj * dy

@@ -135,15 +135,17 @@ class RigidBody:
         """Advance by dt under a world-frame force and torque about the centre of mass.
 
         Semi-implicit like the fluid: velocities first (Newton; Euler's equations by RK4 with the
-        torque held over the step), then the pose from the new velocities. A held body does not
-        move.
+        torque held over the step), then the pose from the new velocities. A held body keeps
+        its attitude and its x and z; it may move up or down (y) to its floating height.
         """
-        if self.held:
-            self.velocity[:] = 0.0
-            self.omega_body[:] = 0.0
-            return
         force = np.asarray(force, dtype=np.float64)
         torque = np.asarray(torque, dtype=np.float64)
+        if self.held:
+            # held along the flow and in attitude; free to find its floating height
+            self.omega_body[:] = 0.0
+            self.velocity = np.array([0.0, self.velocity[1] + dt * force[1] / self.mass, 0.0])
+            self.position = self.position + dt * self.velocity
+            return
         if self.planar:
             force = force * np.array([0.0, 1.0, 1.0])
             torque = torque * np.array([1.0, 0.0, 0.0])

@@ -38,6 +38,7 @@ class FluidParameters:
     gravity: np.ndarray  # [3]
     viscosity_alpha: float
     viscosity_beta: float
+    wall_viscosity: float
     diffusion: int  # fluid.DIFFUSION_* code
     delta: float
 
@@ -176,7 +177,7 @@ class FluidStepper:
         self._lap("boundary")
         fluid.momentum(s.pos, s.vel, s.rho, s.mass, s.kind, self.p_over_rho2, g.order, g.pairs,
                        g.count, g.chunk_len, p.h, p.sound_speed, p.viscosity_alpha,
-                       p.viscosity_beta, p.gravity, self.acc, self.paper_coupling,
+                       p.viscosity_beta, p.wall_viscosity, p.gravity, self.acc, self.paper_coupling,
                        self.body_pressure)
         self._lap("momentum")
 

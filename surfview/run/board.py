@@ -18,7 +18,8 @@ Fluid -> board force on a board particle k (``board.coupling``):
   fluid's own pressure terms, scaled to the board's density, one tenth of the reaction at
   rho_b = 100.
 
-Both add the board's weight M g with M = rho_b x (board volume).
+Both add the board's weight M g with M = rho_b x (board volume), and a penalty contact with the
+walls (:mod:`surfview.physics.contact`) so that the board cannot pass through the bed.
 """
 
 from __future__ import annotations
@@ -27,7 +28,8 @@ import numpy as np
 
 from ..control.ode_controller import OdeController
 from ..control.weight_shift import weight_ratio
-from ..physics.neighbours import BODY
+from ..physics.contact import WallContact
+from ..physics.neighbours import BODY, WALL
 from ..physics.rigid_body import RigidBody
 from ..physics.stepper import FluidStepper
 from ..scene.schema import SceneConfig
@@ -63,6 +65,14 @@ class BoardSystem:
         self.error_sum = 0.0
         self.error_steps = 0
         self.z_start = float(body.position[2])
+        # Board-wall contact: stiff enough that the board and surfer resting on a tenth of the
+        # board's particles sink at most a tenth of a spacing, critically damped.
+        s = stepper.state
+        n = len(body.local)
+        load = body.mass * g + (config.surfer.weight if config.surfer else 0.0)
+        k = load / (0.1 * n * 0.1 * dx)
+        self.contact = WallContact(s.pos[s.kind == WALL], dx, k, 2.0 * np.sqrt(k * body.mass / n))
+        self.touching = 0
 
     def bottom_local(self) -> np.ndarray:
         """Body-frame corners of the board's bottom face [4, 3]."""
@@ -99,6 +109,12 @@ class BoardSystem:
         """Controller, weight shift and rigid-body step, from the forces of this step."""
         force, torque = self.fluid_force()
         force = force + self.body.mass * self.gravity
+        s = self.stepper.state
+        idx = self.indices()
+        push, self.touching = self.contact.forces(s.pos[idx], s.vel[idx])
+        if self.touching:
+            force = force + push.sum(axis=0)
+            torque = torque + np.cross(s.pos[idx] - self.body.position, push).sum(axis=0)
         if self.config.surfer is not None:
             w = self.config.surfer.weight
             pitch = self.body.pitch()

@@ -22,6 +22,7 @@ def fluid_parameters(config: SceneConfig) -> FluidParameters:
         h=ph.h, rho0=ph.rho0, sound_speed=ph.sound_speed, gamma=ph.gamma,
         gravity=np.asarray(ph.gravity, dtype=np.float64),
         viscosity_alpha=ph.viscosity_alpha, viscosity_beta=ph.viscosity_beta,
+        wall_viscosity=ph.wall_viscosity,
         diffusion=fluid_eqs.DIFFUSION_CODES[ph.density_diffusion], delta=ph.delta,
     )
 

@@ -113,6 +113,11 @@ class PhysicsConfig:
         doc="Monaghan artificial viscosity alpha (linear term); the paper's fluid is inviscid "
         "apart from this numerical viscosity",
     )
+    wall_viscosity: float = param(
+        1.0, ge=0.0, le=1.0,
+        doc="factor on the artificial viscosity between fluid and walls or board: 1 acts as "
+        "wall friction, 0 is free slip (DualSPHysics' ViscoBoundFactor)",
+    )
     viscosity_beta: float = param(
         0.0, ge=0.0, le=2.0, doc="Monaghan artificial viscosity beta (quadratic term, for shocks)"
     )

@@ -1,0 +1,59 @@
+# surf without the controller (the paper's Fig. 6): the surfer stands still (T = 0.5).
+# The paper's system on a sheet wave (as in a FlowRider): water enters at z = -1.0 m with
+# V_f = 2.5 m/s along +z, runs up a fixed ramp rising toward +z and leaves at the top through
+# the ghost-point free boundary. The board rides on the sloping sheet; the ODE controller and the
+# surfer's weight shift hold it at the target z_target.
+scene:
+  name: surf-free
+  description: "The same sheet wave and board without the controller (the paper's Fig. 6)"
+physics:
+  h: 0.02
+  sound_speed: 20.0
+  viscosity_alpha: 0.05
+  density_diffusion: fourtakas
+time:
+  stepping: fixed
+  dt: 0.0005
+run:
+  duration: 10.0
+domain:
+  min: [-0.1, -0.3, -1.2]
+  max: [0.3, 1.0, 0.5]
+fluid:
+  - min: [0.0, 0.0, -1.0]
+    max: [0.2, 0.08, 0.1]
+    velocity: [0.0, 0.0, 2.5]
+walls:
+  - kind: ramp
+    min: [0.0, 0.0, -1.1]
+    max: [0.2, 0.0, 0.2]
+    rise_start: -0.8
+    slope: 0.08
+  - kind: slab
+    min: [-0.04, -0.04, -1.1]
+    max: [0.0, 0.4, 0.2]
+  - kind: slab
+    min: [0.2, -0.04, -1.1]
+    max: [0.24, 0.4, 0.2]
+inflow:
+  z: -1.0
+  x: [0.0, 0.2]
+  y: [0.0, 0.08]
+  speed: 2.5
+free_boundary:
+  min: [0.0, -0.1, -1.0]
+  max: [0.2, 0.6, 0.1]
+board:
+  size: [0.12, 0.04, 0.24]
+  center: [0.1, 0.18, -0.4]
+  pitch: -0.15
+  density: 100.0
+  coupling: momentum
+  motion: planar
+surfer:
+  weight: 2.0
+  contact_inset: 0.02
+relaxation:
+  duration: 1.0
+observe:
+  sample_interval: 0.01

@@ -1,0 +1,115 @@
+"""The ghost-point free boundary, the inflow buffer and the board-wall contact."""
+
+import json
+
+import numpy as np
+import pytest
+
+from conftest import run_cli
+from surfview.physics.contact import WallContact
+from surfview.physics.neighbours import FLUID, GHOST
+from surfview.physics.open_boundary import InflowSpec, OpenBoundary
+from surfview.physics.stepper import ParticleState
+from surfview.run.loop import Simulation, run
+from surfview.scene.loader import load_scene
+
+H = 0.02
+
+
+def state_of(points, kind, velocity=(0.0, 0.0, 1.0)):
+    n = len(points)
+    pos = np.asarray(points, dtype=np.float64)
+    vel = np.tile(np.asarray(velocity, dtype=np.float64), (n, 1))
+    return ParticleState(pos, vel, np.full(n, 1003.0), np.full(n, 0.008),
+                         np.asarray(kind, dtype=np.int8), np.arange(n), np.zeros((n, 3)))
+
+
+def test_ghost_rules_of_the_paper():
+    """Outside by up to h: a ghost at rho0 with its velocity; beyond h: removed; back inside:
+    fluid again."""
+    ob = OpenBoundary([0, 0, 0], [1, 1, 1], H, H, 1000.0, 0.008)
+    s = state_of([[0.5, 0.5, 0.5], [0.5, 0.5, 1.01], [0.5, 0.5, 1.03], [0.5, 0.5, 0.99]],
+                 [FLUID, FLUID, GHOST, GHOST])
+    assert ob.update(s, 1e-4)
+    assert s.n == 3 and ob.removed == 1  # the ghost 1.5 h out is gone
+    kinds = dict(zip(s.ids.tolist(), s.kind.tolist()))
+    assert kinds == {0: FLUID, 1: GHOST, 3: FLUID}
+    leaving = s.ids.tolist().index(1)
+    assert s.rho[leaving] == 1000.0 and s.vel[leaving, 2] == 1.0
+
+
+def test_inflow_lays_a_layer_per_spacing_travelled():
+    spec = InflowSpec(z=0.0, x_range=(0.0, 0.1), y_range=(0.0, 0.04), speed=2.0,
+                      density=lambda y: np.full(len(y), 1000.0))
+    ob = OpenBoundary([0, 0, 0], [0.1, 0.5, 1.0], H, H, 1000.0, 0.008, spec)
+    buffer = ob.initial_buffer()
+    assert len(buffer["pos"]) == 3 * 5 * 2  # three layers of the 5 x 2 cross-section
+    s = state_of(buffer["pos"], buffer["kind"], (0.0, 0.0, 2.0))
+    dt = 1e-3
+    for _ in range(100):  # 0.1 s at 2 m/s: 0.2 m = 10 spacings
+        s.pos += dt * s.vel
+        ob.update(s, dt)
+    assert ob.added == 10 * 10
+    entered = (s.kind == FLUID).sum()
+    assert entered == pytest.approx(100, abs=10)
+    assert ((s.kind == GHOST) & (s.pos[:, 2] < 0)).sum() == 30  # the buffer stays full
+
+
+CHANNEL = """
+scene: {name: channel}
+domain: {min: [-0.2, -0.2, -0.3], max: [0.3, 0.6, 0.8]}
+fluid:
+  - {min: [0, 0, 0], max: [0.1, 0.06, 0.4], velocity: [0, 0, 2.5]}
+walls:
+  - {kind: ramp, min: [-0.04, 0, -0.1], max: [0.14, 0, 0.5]}
+  - {kind: slab, min: [-0.04, -0.04, -0.1], max: [0.0, 0.2, 0.5]}
+  - {kind: slab, min: [0.1, -0.04, -0.1], max: [0.14, 0.2, 0.5]}
+inflow: {z: 0.0, x: [0.0, 0.1], y: [0.0, 0.06], speed: 2.5}
+free_boundary: {min: [0.0, -0.1, 0.0], max: [0.1, 0.4, 0.4]}
+"""
+
+
+def test_inflow_and_outflow_balance_in_a_flat_channel(tmp_path):
+    """Water enters and leaves a flat channel 0.4 m long: the particle count stays within 5 %
+    over 0.6 s, the inlet feeding what the outlet removes."""
+    scene = tmp_path / "channel.yaml"
+    scene.write_text(CHANNEL)
+    sim = Simulation(load_scene(str(scene)))
+    counts = []
+
+    class Count:
+        def on_start(self, sim): ...
+        def on_sample(self, sim, row): counts.append(row["particles"])
+        def on_end(self, sim, result): self.result = result
+
+    obs = Count()
+    run(sim, 0.6, [obs])
+    assert obs.result.status == "completed"
+    counts = np.array(counts)
+    assert counts.max() < 1.05 * counts.min()
+    assert sim.open_boundary.added > 1000 and sim.open_boundary.removed > 1000
+
+
+def test_wall_contact_pushes_out_and_never_pulls():
+    walls = np.array([[0.0, -0.01, 0.0]])
+    contact = WallContact(walls, H, stiffness=100.0, damping=1.0)
+    inside, _ = contact.forces(np.array([[0.0, 0.0, 0.0]]), np.array([[0.0, -1.0, 0.0]]))
+    assert inside[0, 1] > 0
+    away, touching = contact.forces(np.array([[0.0, 0.005, 0.0]]), np.array([[0.0, 5.0, 0.0]]))
+    assert away[0, 1] >= 0.0 and touching == 1
+    far, touching = contact.forces(np.array([[0.0, 0.05, 0.0]]), np.zeros((1, 3)))
+    assert touching == 0 and not far.any()
+
+
+def test_surf_run_writes_the_control_series_and_the_paper_error(tmp_path):
+    proc = run_cli("run", "surf", "--duration", "0.05", "--set", "relaxation.duration=0.05",
+                   "--out", str(tmp_path), "--no-record", "--quiet")
+    assert proc.returncode in (0, 3), proc.stderr
+    header = (tmp_path / "timeseries.csv").read_text().splitlines()[0].split(",")
+    for column in ("t", "z", "v", "theta_target", "theta_observed", "T", "abs_error"):
+        assert column in header
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    figures = summary["scene_figures"]
+    assert figures["z_start"] == -0.4 and figures["error_steps"] == 100
+    assert figures["mean_abs_error"] >= 0.0
+    assert summary["relaxation"]["duration"] == 0.05
