@@ -14,6 +14,7 @@ HELD_BOX = [
     "board.center=[0.15, 0.1, 0.3]",
     "board.density=100",
     "relaxation.duration=0.8",
+    "relaxation.hold=fixed",
 ]
 
 

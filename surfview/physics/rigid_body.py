@@ -86,7 +86,7 @@ class RigidBody:
         self.orientation = np.asarray(orientation, dtype=np.float64).copy()
         self.omega_body = np.zeros(3)
         self.planar = planar
-        self.held = False
+        self.held: bool | str = False  # True/"floating": only y moves; "fixed": nothing moves
 
     @classmethod
     def from_points(cls, points: np.ndarray, particle_mass: float, orientation=(1, 0, 0, 0),
@@ -135,11 +135,16 @@ class RigidBody:
         """Advance by dt under a world-frame force and torque about the centre of mass.
 
         Semi-implicit like the fluid: velocities first (Newton; Euler's equations by RK4 with the
-        torque held over the step), then the pose from the new velocities. A held body keeps
-        its attitude and its x and z; it may move up or down (y) to its floating height.
+        torque held over the step), then the pose from the new velocities. A body held
+        "floating" keeps its attitude and its x and z but may move up or down (y) to its
+        floating height; one held "fixed" does not move.
         """
         force = np.asarray(force, dtype=np.float64)
         torque = np.asarray(torque, dtype=np.float64)
+        if self.held == "fixed":
+            self.velocity[:] = 0.0
+            self.omega_body[:] = 0.0
+            return
         if self.held:
             # held along the flow and in attitude; free to find its floating height
             self.omega_body[:] = 0.0

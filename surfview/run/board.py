@@ -130,7 +130,8 @@ class BoardSystem:
                 force = force + f
                 torque = torque + np.cross(point - self.body.position, f)
         self.force, self.torque = force, torque
-        self.body.held = not released
+        hold = self.config.relaxation.hold if self.config.relaxation else "floating"
+        self.body.held = False if released else hold
         self.body.step(force, torque, dt)
         if released and self.controller is not None:
             self.error_sum += abs(float(self.body.position[2]) - self.controller.z_target)

@@ -275,6 +275,11 @@ class RelaxationConfig:
         0.5, unit="s", ge=0.0, le=100.0,
         doc="time the scene runs with the board held before it is released at t = 0",
     )
+    hold: str = param(
+        "floating", choices=("floating", "fixed"),
+        doc="how the board is held: floating keeps its position along the flow and its "
+        "attitude but lets it rise or sink to its floating height; fixed holds it entirely",
+    )
 
 
 @dataclass
