@@ -44,8 +44,10 @@ def fluid_block_points(block: FluidBlock, dx: float) -> np.ndarray:
 
 
 def ramp_surface(wall: Wall, z: np.ndarray) -> np.ndarray:
-    """Height of a ramp's surface: flat at max.y, rising at ``slope`` from z = rise_start."""
-    return wall.max[1] + np.tan(wall.slope) * np.maximum(z - wall.rise_start, 0.0)
+    """Height of a ramp's surface: flat at max.y, rising at ``slope`` from z = rise_start to
+    z = rise_end, flat after."""
+    run = np.clip(z - wall.rise_start, 0.0, max(wall.rise_end - wall.rise_start, 0.0))
+    return wall.max[1] + np.tan(wall.slope) * run
 
 
 def wall_points(wall: Wall, dx: float) -> np.ndarray:

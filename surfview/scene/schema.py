@@ -29,13 +29,14 @@ def param(
     lt: float | None = None,
     le: float | None = None,
     choices: tuple[str, ...] | None = None,
+    nonzero: bool = False,
 ) -> Any:
     """Declare one parameter: its default, meaning, unit and admissible range.
 
     ``gt``/``ge``/``lt``/``le`` bound numbers (and each component of a vector); ``choices`` lists
     the names a string may take.
     """
-    meta = dict(doc=doc, unit=unit, gt=gt, ge=ge, lt=lt, le=le, choices=choices)
+    meta = dict(doc=doc, unit=unit, gt=gt, ge=ge, lt=lt, le=le, choices=choices, nonzero=nonzero)
     if isinstance(default, (list, dict)):
         return field(default_factory=lambda: _copy(default), metadata=meta)
     return field(default=default, metadata=meta)
@@ -67,6 +68,8 @@ def describe_range(meta: dict) -> str:
     for key, sym in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")):
         if meta.get(key) is not None:
             parts.append(f"{sym} {meta[key]:g}")
+    if meta.get("nonzero"):
+        parts.append("not 0")
     return " and ".join(parts) if parts else "any finite value"
 
 
@@ -80,6 +83,8 @@ def in_range(value: float, meta: dict) -> bool:
         ("lt", lambda b: value < b),
         ("le", lambda b: value <= b),
     )
+    if meta.get("nonzero") and value == 0:
+        return False
     return all(meta.get(k) is None or ok(meta[k]) for k, ok in checks)
 
 
@@ -198,6 +203,8 @@ class Wall:
         2, ge=1, le=6, doc="boundary particle layers; two cover the kernel support 2h"
     )
     rise_start: float = param(0.0, unit="m", doc="ramp: z where the surface starts to rise")
+    rise_end: float = param(
+        1000.0, unit="m", doc="ramp: z where the rise ends and the surface is flat again")
     slope: float = param(0.0, unit="rad", ge=-1.2, le=1.2, doc="ramp: rise angle toward +z")
 
 
@@ -244,7 +251,10 @@ class ControllerConfig:
     )
     z_target: float = param(-0.4, unit="m", doc="target position Z~ of the board along the flow")
     mu: float = param(
-        5.0, gt=0.0, le=1.0e4, doc="plant gain of Eq. 22: a = 60/mu, b = 46/mu (paper: 5)"
+        5.0, ge=-1.0e4, le=1.0e4, nonzero=True,
+        doc="plant gain of Eq. 22, dV/dt = -mu theta + ...; sets a = 60/mu, b = 46/mu so that "
+        "the loop has eigenvalues -6, -3 +/- i (paper: 5). Negative for a wave on which "
+        "nose-down pushes the board downstream",
     )
     theta_target: float = param(
         -0.07, unit="rad", ge=-1.0, le=1.0, doc="trim inclination theta~ (paper: -0.07)"

@@ -1,8 +1,5 @@
-# surf without the controller (the paper's Fig. 6): the surfer stands still (T = 0.5).
-# The paper's system on a sheet wave (as in a FlowRider): water enters at z = -1.0 m with
-# V_f = 2.5 m/s along +z, runs up a fixed ramp rising toward +z and leaves at the top through
-# the ghost-point free boundary. The board rides on the sloping sheet; the ODE controller and the
-# surfer's weight shift hold it at the target z_target.
+# surf without the controller (the paper's Fig. 6): the same sheet wave, board and surfer,
+# who stands still (T = 0.5, the weight split evenly). See surf.yaml for the geometry.
 scene:
   name: surf-free
   description: "The same sheet wave and board without the controller (the paper's Fig. 6)"
@@ -10,12 +7,16 @@ physics:
   h: 0.02
   sound_speed: 20.0
   viscosity_alpha: 0.05
+  wall_viscosity: 0.2
   density_diffusion: fourtakas
 time:
   stepping: fixed
   dt: 0.0005
 run:
   duration: 10.0
+watchdog:
+  # splashes off the pitching board stretch a few particles; 0.3 is DualSPHysics' RhopOut band
+  density_band: 0.3
 domain:
   min: [-0.1, -0.3, -1.2]
   max: [0.3, 1.0, 0.5]
@@ -27,8 +28,9 @@ walls:
   - kind: ramp
     min: [0.0, 0.0, -1.1]
     max: [0.2, 0.0, 0.2]
-    rise_start: -0.8
-    slope: 0.08
+    rise_start: -0.6
+    rise_end: -0.1
+    slope: 0.2
   - kind: slab
     min: [-0.04, -0.04, -1.1]
     max: [0.0, 0.4, 0.2]
@@ -42,16 +44,16 @@ inflow:
   speed: 2.5
 free_boundary:
   min: [0.0, -0.1, -1.0]
-  max: [0.2, 0.6, 0.1]
+  max: [0.2, 0.6, -0.05]
 board:
   size: [0.12, 0.04, 0.24]
-  center: [0.1, 0.18, -0.4]
-  pitch: -0.15
+  center: [0.1, 0.24, -0.4]
+  pitch: -0.22
   density: 100.0
   coupling: momentum
   motion: planar
 surfer:
-  weight: 2.0
+  weight: 4.0
   contact_inset: 0.02
 relaxation:
   duration: 1.0
