@@ -132,7 +132,10 @@ class BoardSystem:
         self.force, self.torque = force, torque
         hold = self.config.relaxation.hold if self.config.relaxation else "floating"
         self.body.held = False if released else hold
+        before = self.body.velocity.copy()
         self.body.step(force, torque, dt)
+        # the wall pressure of the board particles accounts for the board's acceleration
+        self.stepper.body_acc = (self.body.velocity - before) / dt
         if released and self.controller is not None:
             self.error_sum += abs(float(self.body.position[2]) - self.controller.z_target)
             self.error_steps += 1
