@@ -45,7 +45,12 @@ def naive_momentum(pos, vel, rho, mass, kind, alpha, beta):
     mu = H * vr / (r**2 + 0.01 * H**2)
     rho_bar = 0.5 * (rho[:, None] + rho[None, :])
     visc = np.where(vr < 0, (-alpha * C * mu + beta * mu**2) / rho_bar, 0.0)
-    coef = mass[None, :] * (P[:, None] + P[None, :] + visc)
+    mixed = (kind[:, None] != FLUID) | (kind[None, :] != FLUID)
+    visc = np.where(mixed, visc * 1.0, visc)  # wall_viscosity = 1 in this test
+    # against a solid only positive pressures act
+    press = np.where(mixed, np.maximum(P[:, None], 0) + np.maximum(P[None, :], 0),
+                     P[:, None] + P[None, :])
+    coef = mass[None, :] * (press + visc)
     np.fill_diagonal(coef, 0.0)
     acc = -(coef[:, :, None] * grad).sum(axis=1) + G
     acc[kind != FLUID] = 0.0

@@ -10,7 +10,8 @@ r_ij = r_i - r_j, grad_i W_ij = r_ij (dW/dr)/r.
   viscosity Pi_ij (Monaghan 1992) as the paper's "numerical viscosity":
       du_i/dt = - sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2 + Pi_ij) grad_i W_ij + g
       Pi_ij = (-alpha c mu_ij + beta mu_ij^2) / rho_ij   if u_ij . r_ij < 0, else 0
-  (times ``wall_viscosity`` between fluid and a wall or the board: 1 wall friction, 0 free slip)
+  (times ``wall_viscosity`` between fluid and a wall or the board: 1 wall friction, 0 free slip;
+  between fluid and a solid only positive pressures act, so a solid never pulls fluid onto it)
       mu_ij = h u_ij . r_ij / (|r_ij|^2 + 0.01 h^2),  rho_ij = (rho_i + rho_j)/2
   (the paper prints p_i/rho_i; the dimensionally consistent symmetric form has rho^2, as its
   own Eq. 20 does).
@@ -117,9 +118,13 @@ def momentum(pos, vel, rho, mass, kind, p_over_rho2, order, pairs, count, chunk_
                     # would mispredict half the time.
                     mu = h * min(vr, 0.0) / (r2 + eta2)
                     visc = (-alpha * c * mu + beta * mu * mu) * 2.0 / (rho_i + rho[j])
+                    press = pi + p_over_rho2[j]
                     if kind[i] != FLUID or kind[j] != FLUID:
                         visc *= wall_viscosity
-                    sij = (pi + p_over_rho2[j] + visc) * f
+                        # a wall or the board never pulls fluid: against a solid, the fluid's
+                        # own tension (p < 0) is dropped, else a particle sticks to it
+                        press = max(pi, 0.0) + max(p_over_rho2[j], 0.0)
+                    sij = (press + visc) * f
                     sj = mass[j] * sij
                     ax -= sj * dx
                     ay -= sj * dy

@@ -48,7 +48,7 @@ free_boundary:
 board:
   size: [0.12, 0.04, 0.24]
   center: [0.1, 0.24, -0.4]
-  pitch: -0.22
+  pitch: -0.27
   density: 100.0
   coupling: momentum
   motion: planar

@@ -7,14 +7,15 @@
 #
 # Why these values (measured with the board held at z = -0.4 for 1 s, W = 4 N): the net force
 # along the flow against the board's inclination is
-#     theta  -0.30   -0.20   -0.10   0.00   rad
-#     F_z    +6.2    -0.87   -0.40   +0.11  N
+#     theta  -0.45   -0.35   -0.25   -0.15  rad
+#     F_z    +5.8    +1.14   -0.22   -0.84  N
 # A nose-up board catches the sheet and is pushed downstream; flattening it lets gravity pull it
-# back. Around theta = -0.22 the force crosses zero with dF_z/dtheta < 0, the sign of the
-# paper's plant dV/dt = -mu theta, so theta_target = -0.22 (the trim) and theta_max = -0.12
-# keeps the target on that branch (flatter than about -0.15 the sign turns). mu = 15 sets
-# a = 60/mu = 4 and b = 46/mu = 3; W = 4 N gives the weight shift enough pitch authority;
+# back down the ramp: dF_z/dtheta < 0, the sign of the paper's plant dV/dt = -mu theta. The
+# force crosses zero near theta = -0.27, the trim: theta_target = -0.27; theta_max = -0.12
+# caps the nose-down target. mu = 15 sets a = 60/mu = 4 and b = 46/mu = 3; W = 4 N;
 # wall_viscosity = 0.2 lowers the channel's wall friction so that inflow and outflow balance.
+# This does not yet hold the board: the surfer's weight shift cannot hold the inclination
+# against the sheet's pitching moment (README, "The surfing system").
 # Measured at sigma = 10 (10 s each): see README, "The surfing system".
 scene:
   name: surf
@@ -64,7 +65,7 @@ free_boundary:
 board:
   size: [0.12, 0.04, 0.24]
   center: [0.1, 0.24, -0.4]
-  pitch: -0.22
+  pitch: -0.27
   density: 100.0
   coupling: momentum
   motion: planar
@@ -75,7 +76,7 @@ controller:
   sigma: 10.0
   z_target: -0.4
   mu: 15.0
-  theta_target: -0.22
+  theta_target: -0.27
   theta_max: -0.12
 relaxation:
   duration: 1.0
