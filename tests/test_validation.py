@@ -63,11 +63,10 @@ def dambreak(tmp_path_factory):
 def test_dambreak_front_against_martin_moyce(dambreak):
     """Front x/a against the experiment at h = 0.02 (a = 10 h) and the paper's dt.
 
-    Taken as is, the simulated front leads the experiment by 15 % at T = 1.2 and 9-11 % at
-    T = 2-2.5, at h = 0.02 and at h = 0.01 alike, so it is not a resolution error: the
-    simulation releases the column at once, the experiment's gate did not. Shifted by the best
-    release delay (about T = 0.2, i.e. 20 ms), the front is within 3 % at every point up to
-    T = 3: the speed of the surge is right."""
+    Taken as is, the simulated front leads the experiment by 13.5 % at T = 1.2 and 7-10 % at
+    T = 2-2.5: the simulation releases the column at once, the experiment's gate did not.
+    Shifted by the best release delay (about T = 0.2, i.e. 20 ms), the front is within 3 % at
+    every point up to T = 3: the speed of the surge is right."""
     figures = dambreak["scene_figures"]
     assert figures["column_width"] == pytest.approx(0.2)
     points = figures["front_vs_martin_moyce"]
