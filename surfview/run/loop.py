@@ -2,9 +2,9 @@
 
 The loop owns time: it picks each step (fixed, or adaptive from the stability limits), runs the
 watchdog after every step, samples the observables on the scene's schedule and hands each sample
-to the observers. Observers (output files, progress bar, later viewer and recorder) never step
-the simulation; whatever way the run ends, each observer's ``on_end`` is called with the result,
-so what was written up to then is complete.
+to the observers. Observers (output files, progress bar) never step the simulation; whatever
+way the run ends, each observer's ``on_end`` is called with the result, so what was written up
+to then is complete.
 """
 
 from __future__ import annotations
