@@ -1,7 +1,7 @@
 """The force along the flow on a held board against its inclination: the plant the controller
 steers (the table in surfview/scene/scenes/surf.yaml).
 
-    python studies/board_force_vs_pitch.py [--pitches -0.45,-0.35,-0.25,-0.15] [--set KEY=VALUE ...]
+    python studies/board_force_vs_pitch.py [--pitches=-0.45,-0.35,-0.25,-0.15] [--set KEY=VALUE ...]
 
 For each inclination the surf-free scene relaxes for 1 s with the board held (floating: free to
 find its height, fixed along the flow and in attitude) and the net force along z on it (fluid,
