@@ -32,7 +32,7 @@ def _block(edge: float) -> list[str]:
         "run.duration=10",
         f"fluid=[{{min: [0, 0, 0], max: [{e}, {e}, {e}]}}]",
         f"walls=[{{kind: tank, min: [0, 0, 0], max: [{2 * e}, {1.2 * e}, {e}]}}]",
-        f"domain.min=[-0.1, -0.1, -0.1]",
+        "domain.min=[-0.1, -0.1, -0.1]",
         f"domain.max=[{2 * e + 0.1}, {1.5 * e + 0.1}, {e + 0.1}]",
         "observe.surge_front=false",
     ]

@@ -28,7 +28,7 @@ def test_inertia_of_a_particle_box_is_the_analytic_one():
     assert J[1, 1] == pytest.approx(M * (s[nx] + s[nz]))
     assert J[2, 2] == pytest.approx(M * (s[nx] + s[ny]))
     assert np.abs(J - np.diag(np.diag(J))).max() < 1e-15
-    a, b, c = nx * DX, ny * DX, nz * DX
+    b, c = ny * DX, nz * DX
     assert J[0, 0] == pytest.approx(M * (b * b + c * c) / 12, rel=0.02)
 
 

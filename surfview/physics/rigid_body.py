@@ -88,17 +88,6 @@ class RigidBody:
         self.planar = planar
         self.held: bool | str = False  # True/"floating": only y moves; "fixed": nothing moves
 
-    @classmethod
-    def from_points(cls, points: np.ndarray, particle_mass: float, orientation=(1, 0, 0, 0),
-                    planar: bool = False) -> "RigidBody":
-        """A body whose particles sit at world ``points`` (equal masses) with the given
-        orientation; the body frame is centred on their centre of mass."""
-        points = np.asarray(points, dtype=np.float64)
-        centre = points.mean(axis=0)
-        q = np.asarray(orientation, dtype=np.float64)
-        local = (points - centre) @ quat_to_matrix(q)  # R^T (x - X), row-wise
-        return cls(local, particle_mass, centre, q, planar)
-
     @property
     def rotation(self) -> np.ndarray:
         return quat_to_matrix(self.orientation)

@@ -24,7 +24,7 @@ import numba as nb
 import numpy as np
 
 from . import fluid
-from .neighbours import NeighbourGrid
+from .neighbours import BODY, NeighbourGrid
 
 
 @dataclass
@@ -136,6 +136,7 @@ class FluidStepper:
         self.drho = np.zeros(n)
         self.p_over_rho2 = np.zeros(n)
         self.volume = np.zeros(n)
+        self.body_index = np.flatnonzero(s.kind == BODY)  # board particles, for the rigid body
         self._weight = np.zeros(n)
         self._p_sum = np.zeros(n)
         self._g_sum = np.zeros(n)

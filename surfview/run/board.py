@@ -29,7 +29,7 @@ import numpy as np
 from ..control.ode_controller import OdeController
 from ..control.weight_shift import weight_ratio
 from ..physics.contact import WallContact
-from ..physics.neighbours import BODY, WALL
+from ..physics.neighbours import WALL
 from ..physics.rigid_body import RigidBody
 from ..physics.stepper import FluidStepper
 from ..scene.schema import SceneConfig
@@ -82,7 +82,8 @@ class BoardSystem:
     # -- placement ---------------------------------------------------------------------------
 
     def indices(self) -> np.ndarray:
-        return np.flatnonzero(self.stepper.state.kind == BODY)
+        """Board particles' indices, kept by the stepper as particles are reordered or change."""
+        return self.stepper.body_index
 
     def place_particles(self) -> None:
         """Put the board particles where the pose says, with the rigid-body velocity."""

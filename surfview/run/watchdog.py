@@ -17,7 +17,6 @@ DIVERGED = "diverged"
 LEFT_DOMAIN = "left_domain"
 BODY_LEFT_DOMAIN = "body_left_domain"
 INTERRUPTED = "interrupted"
-STATUSES = (COMPLETED, DIVERGED, LEFT_DOMAIN, BODY_LEFT_DOMAIN, INTERRUPTED)
 
 
 @dataclass

@@ -13,7 +13,7 @@ import numpy as np
 from ..physics import fluid as fluid_eqs
 from ..physics.neighbours import BODY, FLUID, WALL
 from ..physics.stepper import FluidParameters, ParticleState
-from .schema import FluidBlock, SceneConfig, Wall
+from .schema import SceneConfig, Wall
 
 
 def fluid_parameters(config: SceneConfig) -> FluidParameters:
@@ -37,10 +37,6 @@ def lattice(lo, hi, dx: float) -> np.ndarray:
     axes = [_axis(lo[d], hi[d], dx) for d in range(3)]
     grid = np.meshgrid(*axes, indexing="ij")
     return np.stack([g.ravel() for g in grid], axis=1)
-
-
-def fluid_block_points(block: FluidBlock, dx: float) -> np.ndarray:
-    return lattice(block.min, block.max, dx)
 
 
 def ramp_surface(wall: Wall, z: np.ndarray) -> np.ndarray:
@@ -105,7 +101,7 @@ def build_particles(config: SceneConfig) -> ParticleState:
     rho0 = config.physics.rho0
     pos_parts, vel_parts, rho_parts, kind_parts = [], [], [], []
     for block in config.fluid:
-        pts = fluid_block_points(block, dx)
+        pts = lattice(block.min, block.max, dx)
         pos_parts.append(pts)
         vel_parts.append(np.tile(np.asarray(block.velocity, dtype=np.float64), (len(pts), 1)))
         if block.hydrostatic:
@@ -117,7 +113,8 @@ def build_particles(config: SceneConfig) -> ParticleState:
         pts = wall_points(wall, dx)
         pos_parts.append(pts)
         vel_parts.append(np.zeros_like(pts))
-        rho_parts.append(_wall_density(pts, config))
+        # walls take their pressure from the fluid every step (boundary_pressure)
+        rho_parts.append(np.full(len(pts), rho0))
         kind_parts.append(np.full(len(pts), WALL, dtype=np.int8))
     local_parts = [np.zeros_like(p) for p in pos_parts]
     if config.board is not None:
@@ -167,21 +164,6 @@ def _overlapping_fluid(pos: np.ndarray, kind: np.ndarray, distance: float) -> np
     fluid_end = np.where(kind[i[mixed]] == FLUID, i[mixed], j[mixed])
     out[fluid_end] = True
     return out
-
-
-def _wall_density(pts: np.ndarray, config: SceneConfig) -> np.ndarray:
-    """Walls under a hydrostatic block start at the pressure of the water above them, so the
-    bed carries the column from the first step instead of being pushed in; elsewhere rho0.
-    (Assumes gravity along -y, as every bundled scene has.)"""
-    depth = np.zeros(len(pts))
-    reach = 2.0 * config.physics.h
-    for block in config.fluid:
-        if not block.hydrostatic:
-            continue
-        under = ((pts[:, 0] > block.min[0] - reach) & (pts[:, 0] < block.max[0] + reach)
-                 & (pts[:, 2] > block.min[2] - reach) & (pts[:, 2] < block.max[2] + reach))
-        depth = np.where(under, np.maximum(depth, block.max[1] - pts[:, 1]), depth)
-    return hydrostatic_density(depth, config)
 
 
 def count_particles(state: ParticleState) -> dict[str, int]:
