@@ -1,9 +1,10 @@
 # The paper's system on a sheet wave (as in a FlowRider): water enters at z = -1.0 m with
 # V_f = 2.5 m/s along +z, 8 cm deep in a channel 0.2 m wide, runs up a ramp that rises at
 # 0.2 rad from z = -0.6 to -0.1 m and leaves at the crest through the ghost-point free
-# boundary (outlet at z = -0.05; with the outlet farther on the flow over the flat top choked
-# and water piled up, 14 % more particles in 8 s). The board (0.12 x 0.04 x 0.24 m, rho_b = 100, nose at +z) starts at z = -0.4 m
-# whatever the target; the ODE controller and the surfer's weight shift steer it.
+# boundary (outlet at z = -0.05; with the outlet farther on, the flow over the flat top chokes
+# and water piles up on the ramp). The board (0.12 x 0.04 x 0.24 m, rho_b = 100, nose at +z)
+# starts at z = -0.4 m whatever the target; the ODE controller and the surfer's weight shift
+# steer it.
 #
 # Why these values (measured with the board held at z = -0.4 for 1 s, W = 4 N): the net force
 # along the flow against the board's inclination is
