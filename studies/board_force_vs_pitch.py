@@ -1,11 +1,14 @@
 """The force along the flow on a held board against its inclination: the plant the controller
 steers (the table in surfview/scene/scenes/surf.yaml).
 
-    python studies/board_force_vs_pitch.py [--pitches=-0.45,-0.35,-0.25,-0.15] [--set KEY=VALUE ...]
+    python studies/board_force_vs_pitch.py [--pitches=-0.3,-0.2,-0.1,0.0,0.1] [--set KEY=VALUE ...]
 
 For each inclination the surf-free scene relaxes for 1 s with the board held (floating: free to
-find its height, fixed along the flow and in attitude) and the net force along z on it (fluid,
-weight, surfer, contact) is averaged over the last 0.3 s.
+find its height, fixed along the flow and in attitude). Averaged over the last 0.3 s: the net
+force along z on it (fluid, weight, surfer, contact), the fluid's pitching moment M_x about the
+centre of mass (> 0 pushes the nose down), and the weight ratio T that would balance it,
+T = 1/2 - M_x / (2 W L cos theta) with L the contacts' distance from the centre: a T outside
+[0, 1] is an inclination the surfer cannot hold.
 """
 
 from __future__ import annotations
@@ -20,19 +23,26 @@ from surfview.scene.loader import load_scene
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--pitches", default="-0.45,-0.35,-0.25,-0.15")
+    parser.add_argument("--pitches", default="-0.3,-0.2,-0.1,0.0,0.1")
     parser.add_argument("--set", dest="overrides", action="append", default=[])
     args = parser.parse_args()
-    print(f"{'theta [rad]':>12s} {'F_z [N]':>9s} {'height y [m]':>13s}")
+    print(f"{'theta [rad]':>12s} {'F_z [N]':>9s} {'M_x [N m]':>10s} {'T balancing':>12s} "
+          f"{'height y [m]':>13s}")
     for pitch in (float(p) for p in args.pitches.split(",")):
-        sim = Simulation(load_scene("surf-free", [f"board.pitch={pitch}", "relaxation.duration=1.0",
-                                                  *args.overrides]))
-        forces = []
+        config = load_scene("surf-free", [f"board.pitch={pitch}", "relaxation.duration=1.0",
+                                          *args.overrides])
+        sim = Simulation(config)
+        forces, moments = [], []
         while sim.time < -1e-9:
             sim.step()
             if sim.time > -0.3:
                 forces.append(sim.board.force[2])
-        print(f"{pitch:12.2f} {np.mean(forces):+9.3f} {sim.board.body.position[1]:13.3f}")
+                moments.append(sim.board.fluid_force()[1][0])
+        moment = float(np.mean(moments))
+        arm = abs(sim.board.nose_local[2])
+        balancing = 0.5 - moment / (2 * config.surfer.weight * arm * np.cos(pitch))
+        print(f"{pitch:12.2f} {np.mean(forces):+9.3f} {moment:+10.3f} {balancing:12.2f} "
+              f"{sim.board.body.position[1]:13.3f}")
 
 
 if __name__ == "__main__":

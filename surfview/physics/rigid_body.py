@@ -75,18 +75,39 @@ class RigidBody:
     """
 
     def __init__(self, local: np.ndarray, particle_mass: float, position, orientation,
-                 planar: bool = False):
+                 planar: bool = False, point_masses=()):
+        """``point_masses``: (body-frame point, mass) pairs carried by the body besides its
+        particles (the surfer's feet); they add to M and J and move the centre of mass off the
+        particles' centroid. ``position`` is the frame origin, the particles' centroid."""
         self.local = np.asarray(local, dtype=np.float64)
         self.particle_mass = float(particle_mass)
-        self.mass = self.particle_mass * len(self.local)
-        self.inertia = inertia_tensor(self.local, self.particle_mass)
+        self.particle_total = self.particle_mass * len(self.local)
+        points = np.array([p for p, _ in point_masses], dtype=np.float64).reshape(-1, 3)
+        masses = np.array([m for _, m in point_masses], dtype=np.float64)
+        self.mass = self.particle_total + masses.sum()
+        self.com_local = (self.particle_mass * self.local.sum(axis=0)
+                          + (masses[:, None] * points).sum(axis=0)) / self.mass
+        self.inertia = inertia_tensor(self.local - self.com_local, self.particle_mass)
+        for point, m in zip(points, masses):
+            self.inertia += inertia_tensor((point - self.com_local)[None, :], m)
         self.inertia_inv = np.linalg.inv(self.inertia)
-        self.position = np.asarray(position, dtype=np.float64).copy()
-        self.velocity = np.zeros(3)
         self.orientation = np.asarray(orientation, dtype=np.float64).copy()
+        self.center_of_mass = (np.asarray(position, dtype=np.float64)
+                               + self.rotation @ self.com_local)
+        self.com_velocity = np.zeros(3)
         self.omega_body = np.zeros(3)
         self.planar = planar
         self.held: bool | str = False  # True/"floating": only y moves; "fixed": nothing moves
+
+    @property
+    def position(self) -> np.ndarray:
+        """The frame origin (the particles' centroid) in world coordinates."""
+        return self.center_of_mass - self.rotation @ self.com_local
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """Velocity of the frame origin."""
+        return self.point_velocity(self.position[None, :])[0]
 
     @property
     def rotation(self) -> np.ndarray:
@@ -102,7 +123,7 @@ class RigidBody:
         return self.position + local @ self.rotation.T
 
     def point_velocity(self, world_points: np.ndarray) -> np.ndarray:
-        return self.velocity + np.cross(self.omega, world_points - self.position)
+        return self.com_velocity + np.cross(self.omega, world_points - self.center_of_mass)
 
     def angular_momentum(self) -> np.ndarray:
         """L = R J w (world frame)."""
@@ -121,7 +142,7 @@ class RigidBody:
         return self.inertia_inv @ (torque_body - np.cross(w, self.inertia @ w))
 
     def step(self, force: np.ndarray, torque: np.ndarray, dt: float) -> None:
-        """Advance by dt under a world-frame force and torque about the centre of mass.
+        """Advance by dt under a world-frame force and a torque about the centre of mass.
 
         Semi-implicit like the fluid: velocities first (Newton; Euler's equations by RK4 with the
         torque held over the step), then the pose from the new velocities. A body held
@@ -131,19 +152,20 @@ class RigidBody:
         force = np.asarray(force, dtype=np.float64)
         torque = np.asarray(torque, dtype=np.float64)
         if self.held == "fixed":
-            self.velocity[:] = 0.0
+            self.com_velocity[:] = 0.0
             self.omega_body[:] = 0.0
             return
         if self.held:
             # held along the flow and in attitude; free to find its floating height
             self.omega_body[:] = 0.0
-            self.velocity = np.array([0.0, self.velocity[1] + dt * force[1] / self.mass, 0.0])
-            self.position = self.position + dt * self.velocity
+            self.com_velocity = np.array([0.0, self.com_velocity[1] + dt * force[1] / self.mass,
+                                          0.0])
+            self.center_of_mass = self.center_of_mass + dt * self.com_velocity
             return
         if self.planar:
             force = force * np.array([0.0, 1.0, 1.0])
             torque = torque * np.array([1.0, 0.0, 0.0])
-        self.velocity = self.velocity + dt * force / self.mass
+        self.com_velocity = self.com_velocity + dt * force / self.mass
         k_body = self.rotation.T @ torque
         w0 = self.omega_body
         if self.planar:
@@ -156,6 +178,6 @@ class RigidBody:
             k4 = self._euler_rate(w0 + dt * k3, k_body)
             w1 = w0 + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
         self.omega_body = w1
-        self.position = self.position + dt * self.velocity
+        self.center_of_mass = self.center_of_mass + dt * self.com_velocity
         q = quat_multiply(self.orientation, quat_exp(0.5 * (w0 + w1) * dt))
         self.orientation = q / np.linalg.norm(q)

@@ -35,6 +35,19 @@ from ..physics.stepper import FluidStepper
 from ..scene.schema import SceneConfig
 
 
+def board_extent(config: SceneConfig) -> np.ndarray:
+    """The box the board's particles fill: whole spacings, as the lattice rounds the size."""
+    dx = config.physics.h
+    return np.round(np.asarray(config.board.size) / dx) * dx
+
+
+def contact_points(config: SceneConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Body-frame nose (+z) and tail contact points on the board's top surface."""
+    w, top, length = 0.5 * board_extent(config)
+    inset = config.surfer.contact_inset if config.surfer else 0.0
+    return (np.array([0.0, top, length - inset]), np.array([0.0, top, -length + inset]))
+
+
 class BoardSystem:
     """The rigid board, the surfer on it and, if the scene has one, the controller."""
 
@@ -49,13 +62,8 @@ class BoardSystem:
         stepper.paper_coupling = self.paper
         dx = config.physics.h
         self.paper_mass = config.board.density * dx**3  # m_k c_V of Eq. 20
-        # the box the particles fill: whole spacings, as the lattice rounds the size
-        self.extent = np.round(np.asarray(config.board.size) / dx) * dx
-        top = 0.5 * self.extent[1]
-        inset = config.surfer.contact_inset if config.surfer else 0.0
-        half_length = 0.5 * self.extent[2]
-        self.nose_local = np.array([0.0, top, half_length - inset])
-        self.tail_local = np.array([0.0, top, -half_length + inset])
+        self.extent = board_extent(config)
+        self.nose_local, self.tail_local = contact_points(config)
         c = config.controller
         self.controller = (OdeController(c.z_target, c.theta_target, c.mu, c.theta_target)
                            if c is not None else None)
@@ -64,12 +72,13 @@ class BoardSystem:
         self.torque = np.zeros(3)
         self.error_sum = 0.0
         self.error_steps = 0
+        self.board_mass = body.particle_total  # the board's own, without the surfer
         self.z_start = float(body.position[2])
         # Board-wall contact: stiff enough that the board and surfer resting on a tenth of the
         # board's particles sink at most a tenth of a spacing, critically damped.
         s = stepper.state
         n = len(body.local)
-        load = body.mass * g + (config.surfer.weight if config.surfer else 0.0)
+        load = self.board_mass * g + (config.surfer.weight if config.surfer else 0.0)
         k = load / (0.1 * n * 0.1 * dx)
         self.contact = WallContact(s.pos[s.kind == WALL], dx, k, 2.0 * np.sqrt(k * body.mass / n))
         self.touching = 0
@@ -103,19 +112,22 @@ class BoardSystem:
             per_particle = self.paper_mass * self.stepper.body_pressure[idx]
         else:
             per_particle = s.mass[idx, None] * self.stepper.acc[idx]
-        arm = s.pos[idx] - self.body.position
+        arm = s.pos[idx] - self.body.center_of_mass
         return per_particle.sum(axis=0), np.cross(arm, per_particle).sum(axis=0)
 
     def advance(self, dt: float, released: bool) -> None:
         """Controller, weight shift and rigid-body step, from the forces of this step."""
         force, torque = self.fluid_force()
-        force = force + self.body.mass * self.gravity
+        com = self.body.center_of_mass
+        weight = self.board_mass * self.gravity  # acts at the particles' centroid
+        force = force + weight
+        torque = torque + np.cross(self.body.position - com, weight)
         s = self.stepper.state
         idx = self.indices()
         push, self.touching = self.contact.forces(s.pos[idx], s.vel[idx])
         if self.touching:
             force = force + push.sum(axis=0)
-            torque = torque + np.cross(s.pos[idx] - self.body.position, push).sum(axis=0)
+            torque = torque + np.cross(s.pos[idx] - com, push).sum(axis=0)
         if self.config.surfer is not None:
             w = self.config.surfer.weight
             pitch = self.body.pitch()
@@ -129,7 +141,7 @@ class BoardSystem:
                 f = share * w * self.down
                 point = self.body.world(local[None, :])[0]
                 force = force + f
-                torque = torque + np.cross(point - self.body.position, f)
+                torque = torque + np.cross(point - com, f)
         self.force, self.torque = force, torque
         hold = self.config.relaxation.hold if self.config.relaxation else "floating"
         self.body.held = False if released else hold

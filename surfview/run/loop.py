@@ -23,10 +23,11 @@ from ..physics.rigid_body import RigidBody
 from ..physics.stepper import FluidStepper, StepStats
 from ..scene.build import (board_orientation, board_points, build_particles, count_particles,
                            fluid_parameters, hydrostatic_density)
+from ..scene.live import check_live_value
 from ..scene.loader import ConfigError
 from ..scene.schema import SceneConfig
 from . import timestep, watchdog
-from .board import BoardSystem
+from .board import BoardSystem, contact_points
 from .observables import Observables
 
 log = logging.getLogger(__name__)
@@ -70,6 +71,20 @@ class Simulation:
         self.particle_steps = 0
         self.last_stats: StepStats | None = None
         self.relaxation: dict = {}
+        # every parameter change made while running: (step, time, key, value, source)
+        self.parameter_log: list[tuple[int, float, str, float, str]] = []
+
+    def set_parameter(self, key: str, value, source: str) -> float:
+        """Change a live parameter (:mod:`surfview.scene.live`) between steps; ConfigError if
+        the key may not change or the value is outside its live range. Returns the value."""
+        value = check_live_value(self.config, key, value)
+        section, name = key.split(".")
+        setattr(getattr(self.config, section), name, value)
+        controller = self.board.controller if self.board is not None else None
+        if controller is not None and section == "controller" and hasattr(controller, name):
+            setattr(controller, name, value)
+        self.parameter_log.append((self.steps, self.time, key, value, source))
+        return value
 
     def _open_boundary(self) -> OpenBoundary | None:
         c = self.config
@@ -98,8 +113,13 @@ class Simulation:
         if c.controller is not None and c.surfer is None:
             raise ConfigError("controller acts through the surfer's weight: add a surfer section")
         dx = c.physics.h
+        feet = ()
+        if c.surfer is not None and c.surfer.carried:
+            g = float(np.linalg.norm(c.physics.gravity)) or 9.81
+            feet = [(point, 0.5 * c.surfer.weight / g) for point in contact_points(c)]
         body = RigidBody(board_points(c), c.board.density * dx**3, c.board.center,
-                         board_orientation(c), planar=c.board.motion == "planar")
+                         board_orientation(c), planar=c.board.motion == "planar",
+                         point_masses=feet)
         return BoardSystem(c, self.stepper, body)
 
     @property
@@ -164,6 +184,14 @@ class Observer(Protocol):
     def on_end(self, sim: Simulation, result: RunResult) -> None: ...
 
 
+class RunControl(Protocol):
+    """Called by the loop before every step (relaxation included), from the stepping thread:
+    the place to apply parameter changes, to wait while paused; returns False to end the run
+    (status ``stopped``)."""
+
+    def between_steps(self, sim: Simulation) -> bool: ...
+
+
 def _check(sim: Simulation, stats: StepStats) -> watchdog.Failure | None:
     failure = watchdog.check(stats, sim.config)
     if failure is None and sim.board_outside():
@@ -173,7 +201,7 @@ def _check(sim: Simulation, stats: StepStats) -> watchdog.Failure | None:
     return failure
 
 
-def relax(sim: Simulation) -> dict:
+def relax(sim: Simulation, control: RunControl | None = None) -> dict:
     """Run the relaxation stage (t < 0, board held) and say how settled it ended.
 
     Settled means that over the last fifth of the stage the fluid's kinetic energy changed by
@@ -185,6 +213,8 @@ def relax(sim: Simulation) -> dict:
     energies = []
     every = max(1, int(round(0.01 / sim.next_dt())))
     while sim.time < -0.5 * sim.next_dt():
+        if control is not None and not control.between_steps(sim):
+            raise _Stopped(watchdog.STOPPED, "stopped during relaxation")
         stats = sim.step()
         failure = _check(sim, stats)
         if failure is not None:
@@ -205,11 +235,14 @@ def relax(sim: Simulation) -> dict:
             "particles_at_release": sim.state.n}
 
 
-def run(sim: Simulation, duration: float, observers: list[Observer] = ()) -> RunResult:
+def run(sim: Simulation, duration: float, observers: list[Observer] = (),
+        control: RunControl | None = None) -> RunResult:
     """Relax the scene if it asks for it, then advance ``sim`` by ``duration`` seconds of
-    simulated time from the release at t = 0, or until a check fails.
+    simulated time from the release at t = 0 (``math.inf``: until stopped), or until a check
+    fails.
 
-    Ctrl-C ends the run as ``interrupted``; observers still receive ``on_end``.
+    Ctrl-C ends the run as ``interrupted``, ``control`` returning False as ``stopped``; observers
+    still receive ``on_end``.
     """
     config = sim.config
     status, reason, failed_at = watchdog.COMPLETED, "", None
@@ -228,7 +261,7 @@ def run(sim: Simulation, duration: float, observers: list[Observer] = ()) -> Run
             obs.on_sample(sim, row)
 
     try:
-        sim.relaxation = relax(sim)
+        sim.relaxation = relax(sim, control)
         if "failure" in sim.relaxation:
             failure = sim.relaxation.pop("failure")
             raise _Stopped(failure.status, "during relaxation: " + failure.reason)
@@ -239,6 +272,8 @@ def run(sim: Simulation, duration: float, observers: list[Observer] = ()) -> Run
         next_sample += interval
         # Stop half a step early so that rounding never adds a step past the end.
         while sim.time < end_time - 0.5 * sim.next_dt():
+            if control is not None and not control.between_steps(sim):
+                raise _Stopped(watchdog.STOPPED, "stopped")
             stats = sim.step()
             if after_first is None:
                 after_first = time.perf_counter()

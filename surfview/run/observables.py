@@ -198,6 +198,6 @@ def _board_figures(config: SceneConfig, times, series, board) -> dict:
         width, _, length = board.extent
         # Archimedes for the box of particles: rho0 g A d = M g + W
         figures["draft"] = float(np.nanmean(series["draft"][late]))
-        figures["draft_archimedes"] = ((board.body.mass + surfer / g)
+        figures["draft_archimedes"] = ((board.board_mass + surfer / g)
                                        / (config.physics.rho0 * width * length))
     return figures

@@ -30,13 +30,19 @@ def param(
     le: float | None = None,
     choices: tuple[str, ...] | None = None,
     nonzero: bool = False,
+    label: str = "",
+    live: tuple[float, float, float] | None = None,
+    log_scale: bool = False,
 ) -> Any:
     """Declare one parameter: its default, meaning, unit and admissible range.
 
     ``gt``/``ge``/``lt``/``le`` bound numbers (and each component of a vector); ``choices`` lists
-    the names a string may take.
+    the names a string may take. ``live = (min, max, step)`` marks a parameter that may change
+    while the scene runs (a viewer slider over that range, ``log_scale`` for one spanning decades;
+    ``label`` names it there); a live change outside that range is refused.
     """
-    meta = dict(doc=doc, unit=unit, gt=gt, ge=ge, lt=lt, le=le, choices=choices, nonzero=nonzero)
+    meta = dict(doc=doc, unit=unit, gt=gt, ge=ge, lt=lt, le=le, choices=choices, nonzero=nonzero,
+                label=label, live=live, log_scale=log_scale)
     if isinstance(default, (list, dict)):
         return field(default_factory=lambda: _copy(default), metadata=meta)
     return field(default=default, metadata=meta)
@@ -237,30 +243,41 @@ class BoardConfig:
 
 @dataclass
 class SurferConfig:
-    weight: float = param(2.0, unit="N", ge=0.0, le=1.0e4, doc="the surfer's weight W")
+    weight: float = param(2.0, unit="N", ge=0.0, le=1.0e4, doc="the surfer's weight W",
+                          label="W (surfer's weight)", live=(0.0, 20.0, 0.5))
     contact_inset: float = param(
         0.02, unit="m", ge=0.0, le=10.0,
         doc="distance of the nose and tail contact points from the board's ends, on its top",
+    )
+    carried: bool = param(
+        True,
+        doc="the surfer's mass W/g rides on the board, half at each contact point, adding to its "
+        "mass and inertia; false: the weight acts as forces only, on the board's own mass",
     )
 
 
 @dataclass
 class ControllerConfig:
     sigma: float = param(
-        10.0, ge=0.0, le=1.0e4, doc="weight-ratio multiplier of Eq. 25 (paper's best: 10)"
+        10.0, ge=0.0, le=1.0e4, doc="weight-ratio multiplier of Eq. 25 (paper's best: 10)",
+        label="σ (weight shift gain)", live=(0.1, 1000.0, 0.01), log_scale=True,
     )
-    z_target: float = param(-0.4, unit="m", doc="target position Z~ of the board along the flow")
+    z_target: float = param(-0.4, unit="m", doc="target position Z~ of the board along the flow",
+                            label="Z̃ (target position)", live=(-1.0, 0.2, 0.01))
     mu: float = param(
-        5.0, ge=-1.0e4, le=1.0e4, nonzero=True,
+        5.0, ge=-1.0e4, le=1.0e4, nonzero=True, label="μ (controller's plant gain)",
+        live=(-50.0, 50.0, 0.5),
         doc="plant gain of Eq. 22, dV/dt = -mu theta + ...; sets a = 60/mu, b = 46/mu so that "
         "the loop has eigenvalues -6, -3 +/- i (paper: 5). Negative for a wave on which "
         "nose-down pushes the board downstream",
     )
     theta_target: float = param(
-        -0.07, unit="rad", ge=-1.0, le=1.0, doc="trim inclination theta~ (paper: -0.07)"
+        -0.07, unit="rad", ge=-1.0, le=1.0, doc="trim inclination theta~ (paper: -0.07)",
+        label="θ̃ (trim inclination)", live=(-0.5, 0.5, 0.01),
     )
     theta_max: float = param(
-        0.2, unit="rad", ge=-1.0, le=1.0,
+        0.2, unit="rad", ge=-1.0, le=1.0, label="θ_m (largest target inclination)",
+        live=(-0.5, 0.5, 0.01),
         doc="largest target inclination passed to the weight shift, min(theta, theta_m)",
     )
 
