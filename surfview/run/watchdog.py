@@ -17,6 +17,7 @@ DIVERGED = "diverged"
 LEFT_DOMAIN = "left_domain"
 BODY_LEFT_DOMAIN = "body_left_domain"
 INTERRUPTED = "interrupted"
+STOPPED = "stopped"  # ended from outside: the viewer reset or shut down
 
 
 @dataclass
