@@ -110,3 +110,24 @@ def test_particles_leaving_the_domain(tmp_path):
     assert result.status == "left_domain"
     # the top layer (y = 0.09 m) crosses y = 0.15 m after 0.06 s
     assert result.failed_at["time"] == pytest.approx(0.06, abs=0.002)
+
+
+def test_out_of_band_remove_drops_single_particles_and_stops_on_many():
+    """DualSPHysics' RhopOut: a lone particle leaving the band is removed, the run goes on; when
+    more than max_removed_fraction of the fluid goes that way the run is diverged."""
+    config = load_scene("still-tank", ["watchdog.out_of_band=remove", "run.duration=0.005"])
+    sim = Simulation(config)
+    fluid = np.flatnonzero(sim.state.kind == 0)
+    n_fluid = len(fluid)
+    sim.state.rho[fluid[:3]] = 500.0  # three particles far outside the band
+    result = run(sim, config.run.duration)
+    assert result.status == "completed"
+    assert sim.removed_out_of_band == 3
+    assert int((sim.state.kind == 0).sum()) == n_fluid - 3
+
+    sim = Simulation(config)
+    fluid = np.flatnonzero(sim.state.kind == 0)
+    sim.state.rho[fluid[: len(fluid) // 20]] = 500.0  # 5 % of the fluid
+    result = run(sim, config.run.duration)
+    assert result.status == "diverged"
+    assert "max_removed_fraction" in result.reason and result.failed_at["step"] == 1

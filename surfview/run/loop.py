@@ -73,6 +73,7 @@ class Simulation:
         self.relaxation: dict = {}
         # every parameter change made while running: (step, time, key, value, source)
         self.parameter_log: list[tuple[int, float, str, float, str]] = []
+        self.removed_out_of_band = 0  # fluid particles removed for leaving the density band
 
     def set_parameter(self, key: str, value, source: str) -> float:
         """Change a live parameter (:mod:`surfview.scene.live`) between steps; ConfigError if
@@ -143,7 +144,12 @@ class Simulation:
         if self.board is not None:
             self.board.advance(dt, self.released)
         stats = self.stepper.advance(dt)
+        changed = False
+        if self.config.watchdog.out_of_band == "remove":
+            changed = self._remove_out_of_band(stats)
         if self.open_boundary is not None and self.open_boundary.update(self.state, dt):
+            changed = True
+        if changed:
             self.stepper.particles_changed()
         self.particle_steps += self.state.n
         self.steps += 1
@@ -154,6 +160,20 @@ class Simulation:
             self.time += dt
         self.last_stats = stats
         return stats
+
+    def _remove_out_of_band(self, stats: StepStats) -> bool:
+        """Remove fluid particles whose density left the band (``out_of_band: remove``)."""
+        lo, hi = watchdog.density_limits(self.config)
+        if lo <= stats.min_density and stats.max_density <= hi:
+            return False
+        s = self.state
+        out = (s.kind == FLUID) & ((s.rho < lo) | (s.rho > hi))
+        count = int(out.sum())
+        if count == 0:
+            return False
+        s.keep(~out)
+        self.removed_out_of_band += count
+        return True
 
     def board_outside(self) -> bool:
         if self.board is None:
@@ -184,6 +204,12 @@ class Observer(Protocol):
     def on_end(self, sim: Simulation, result: RunResult) -> None: ...
 
 
+class StepObserver(Observer, Protocol):
+    """An observer that also sees every step (a recorder writing frames every k steps)."""
+
+    def on_step(self, sim: Simulation) -> None: ...
+
+
 class RunControl(Protocol):
     """Called by the loop before every step (relaxation included), from the stepping thread:
     the place to apply parameter changes, to wait while paused; returns False to end the run
@@ -194,6 +220,9 @@ class RunControl(Protocol):
 
 def _check(sim: Simulation, stats: StepStats) -> watchdog.Failure | None:
     failure = watchdog.check(stats, sim.config)
+    if failure is None and sim.removed_out_of_band:
+        failure = watchdog.removed_too_many(sim.removed_out_of_band,
+                                            int((sim.state.kind == FLUID).sum()), sim.config)
     if failure is None and sim.board_outside():
         failure = watchdog.Failure(watchdog.BODY_LEFT_DOMAIN,
                                    f"the board's centre {np.round(sim.board.body.position, 3).tolist()} "
@@ -201,7 +230,8 @@ def _check(sim: Simulation, stats: StepStats) -> watchdog.Failure | None:
     return failure
 
 
-def relax(sim: Simulation, control: RunControl | None = None) -> dict:
+def relax(sim: Simulation, control: RunControl | None = None,
+          step_observers: list[StepObserver] = ()) -> dict:
     """Run the relaxation stage (t < 0, board held) and say how settled it ended.
 
     Settled means that over the last fifth of the stage the fluid's kinetic energy changed by
@@ -216,6 +246,8 @@ def relax(sim: Simulation, control: RunControl | None = None) -> dict:
         if control is not None and not control.between_steps(sim):
             raise _Stopped(watchdog.STOPPED, "stopped during relaxation")
         stats = sim.step()
+        for obs in step_observers:
+            obs.on_step(sim)
         failure = _check(sim, stats)
         if failure is not None:
             return {"failure": failure, "step": sim.steps, "time": sim.time}
@@ -251,6 +283,7 @@ def run(sim: Simulation, duration: float, observers: list[Observer] = (),
     first_particle_steps = 0
     for obs in observers:
         obs.on_start(sim)
+    step_observers = [obs for obs in observers if hasattr(obs, "on_step")]
 
     last_emitted = [-math.inf]
 
@@ -261,7 +294,7 @@ def run(sim: Simulation, duration: float, observers: list[Observer] = (),
             obs.on_sample(sim, row)
 
     try:
-        sim.relaxation = relax(sim, control)
+        sim.relaxation = relax(sim, control, step_observers)
         if "failure" in sim.relaxation:
             failure = sim.relaxation.pop("failure")
             raise _Stopped(failure.status, "during relaxation: " + failure.reason)
@@ -275,6 +308,8 @@ def run(sim: Simulation, duration: float, observers: list[Observer] = (),
             if control is not None and not control.between_steps(sim):
                 raise _Stopped(watchdog.STOPPED, "stopped")
             stats = sim.step()
+            for obs in step_observers:
+                obs.on_step(sim)
             if after_first is None:
                 after_first = time.perf_counter()
                 first_particle_steps = sim.particle_steps

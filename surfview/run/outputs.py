@@ -78,12 +78,15 @@ class RunDirectory:
             "started_utc": self.started,
             "particles": sim.counts,
             "particles_at_end": count_particles(sim.state),
+            "removed_out_of_band": sim.removed_out_of_band,
             "relaxation": sim.relaxation,
             "particle_steps_per_s": result.particle_steps_per_s,
             "time_step": {"stepping": sim.config.time.stepping, "dt": sim.config.time.dt,
                           **sim.limits.as_dict()},
             "scene_figures": figures,
             "parameters": to_plain(sim.config),
+            "parameter_changes": [dict(step=step, t=t, key=key, value=value, source=source)
+                                  for step, t, key, value, source in sim.parameter_log],
             **self.extra,
         }
         write_json_atomic(self.out / "summary.json", self.summary)

@@ -26,13 +26,29 @@ class Failure:
     reason: str
 
 
+def density_limits(config: SceneConfig) -> tuple[float, float]:
+    band, rho0 = config.watchdog.density_band, config.physics.rho0
+    return rho0 * (1 - band), rho0 * (1 + band)
+
+
+def removed_too_many(removed: int, fluid_now: int, config: SceneConfig) -> Failure | None:
+    """With ``out_of_band: remove``: a failure once too much fluid has left the band."""
+    wd = config.watchdog
+    if removed > wd.max_removed_fraction * max(fluid_now, 1):
+        return Failure(DIVERGED, f"{removed} fluid particles left the density band "
+                                 f"(watchdog.density_band = {wd.density_band:g}) and were removed, "
+                                 f"more than watchdog.max_removed_fraction = "
+                                 f"{wd.max_removed_fraction:g} of the fluid")
+    return None
+
+
 def check(stats: StepStats, config: SceneConfig) -> Failure | None:
     """The first failed check, or None when the step is sane."""
     ph, wd = config.physics, config.watchdog
     if stats.not_finite:
         return Failure(DIVERGED, f"{stats.not_finite} fluid particle(s) with NaN or infinite state")
-    lo, hi = ph.rho0 * (1 - wd.density_band), ph.rho0 * (1 + wd.density_band)
-    if stats.min_density < lo or stats.max_density > hi:
+    lo, hi = density_limits(config)
+    if wd.out_of_band == "stop" and (stats.min_density < lo or stats.max_density > hi):
         return Failure(
             DIVERGED,
             f"fluid density {stats.min_density:.1f}..{stats.max_density:.1f} kg/m^3 left the band "

@@ -162,6 +162,12 @@ class TimeConfig:
 class RunConfig:
     duration: float = param(1.0, unit="s", gt=0.0, le=1.0e4, doc="simulated time of the run")
     record: bool = param(True, doc="write a rerun recording of the run")
+    recordings: str = param(
+        "recordings", doc="folder of the recordings, <scene>-<UTC time>-<id>.rrd (relative to "
+        "where surfview runs)")
+    record_fluid_every: int = param(
+        40, unit="steps", ge=1, le=1_000_000,
+        doc="steps between two recorded fluid frames: the file grows as 1/k (README, Recording)")
 
 
 @dataclass
@@ -169,6 +175,17 @@ class WatchdogConfig:
     density_band: float = param(
         0.2, gt=0.0, lt=1.0,
         doc="the run stops as diverged when a fluid density leaves rho0*(1 +/- band)",
+    )
+    out_of_band: str = param(
+        "stop", choices=("stop", "remove"),
+        doc="stop: a density outside the band ends the run as diverged; remove: such fluid "
+        "particles are removed (DualSPHysics' RhopOut: single splash particles) and the run "
+        "stops only when more than max_removed_fraction of the fluid has gone that way",
+    )
+    max_removed_fraction: float = param(
+        0.01, gt=0.0, le=1.0,
+        doc="with out_of_band: remove, how many fluid particles may be removed in all, as a "
+        "share of the fluid there is, before the run stops as diverged",
     )
     max_speed_fraction: float = param(
         0.5, gt=0.0, le=1.0,
@@ -265,7 +282,7 @@ class ControllerConfig:
     z_target: float = param(-0.4, unit="m", doc="target position Z~ of the board along the flow",
                             label="Z̃ (target position)", live=(-1.0, 0.2, 0.01))
     mu: float = param(
-        5.0, ge=-1.0e4, le=1.0e4, nonzero=True, label="μ (controller's plant gain)",
+        5.0, ge=-1.0e4, le=1.0e4, nonzero=True, label="μ (plant gain)",
         live=(-50.0, 50.0, 0.5),
         doc="plant gain of Eq. 22, dV/dt = -mu theta + ...; sets a = 60/mu, b = 46/mu so that "
         "the loop has eigenvalues -6, -3 +/- i (paper: 5). Negative for a wave on which "
