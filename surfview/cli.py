@@ -7,6 +7,7 @@ what is allowed), 3 the run diverged or left its domain, 130 interrupted.
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import sys
 import time
@@ -35,6 +36,8 @@ def _load(args):
         overrides.append("time.allow_unstable=true")
     if getattr(args, "no_record", False):
         overrides.append("run.record=false")
+    if getattr(args, "recordings", None):
+        overrides.append(f"run.recordings={json.dumps(args.recordings)}")
     return load_scene(args.scene, overrides)
 
 
@@ -102,8 +105,15 @@ def cmd_run(args) -> int:
     out = Path(args.out) if args.out else Path("runs") / (
         f"{config.scene.name}-{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}")
     sim = Simulation(config)
-    writer = RunDirectory(out)
+    recording = None
+    if config.run.record:
+        from .record.recorder import RerunRecorder, recording_path
+
+        recording = recording_path(Path(config.run.recordings), config.scene.name)
+    writer = RunDirectory(out, {"recording": str(recording) if recording else None})
     observers = [writer]
+    if recording is not None:
+        observers.append(RerunRecorder(recording, args.overrides))
     if not args.quiet:
         observers.append(ProgressBar(config.run.duration))
     result = run(sim, config.run.duration, observers)
@@ -115,11 +125,77 @@ def cmd_run(args) -> int:
         if isinstance(value, (int, float)):
             print(f"  {key} = {value:.4g}")
     print(f"outputs in {out}/ (summary.json, timeseries.csv)")
+    if recording is not None:
+        print(f"recording {recording} (surfview replay {recording})")
     if result.status == watchdog.INTERRUPTED:
         return EXIT_INTERRUPTED
     if result.status != watchdog.COMPLETED:
         return EXIT_DIVERGED
     return EXIT_OK
+
+
+def cmd_serve(args) -> int:
+    import signal
+    import threading
+
+    import numba
+
+    from .viewer.app import PortInUse, ViewerApp, is_loopback
+
+    done = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: done.set())
+    if args.threads:
+        numba.set_num_threads(args.threads)
+    if not is_loopback(args.host):
+        print(f"warning: serving on {args.host}: anyone who can reach this address can watch "
+              f"and steer the run", file=sys.stderr)
+    try:
+        overrides = list(args.overrides)
+        if args.recordings:
+            overrides.append(f"run.recordings={json.dumps(args.recordings)}")
+        app = ViewerApp(args.scene, overrides, host=args.host, port=args.port,
+                        record=not args.no_record, out_root=Path(args.out), preset=args.preset)
+    except PortInUse as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    print(f"surfview serving {args.scene} at {app.url} (Ctrl-C to stop)", flush=True)
+    try:
+        while not done.wait(0.5):
+            pass
+    except KeyboardInterrupt:
+        pass
+    finally:
+        app.stop()
+    print(f"stopped; the run's outputs are in {app.output_dir}/", flush=True)
+    return EXIT_OK
+
+
+def cmd_replay(args) -> int:
+    """Open a recording in the rerun viewer (the binary ships in the rerun-sdk wheel)."""
+    import os
+    import shutil
+    import subprocess
+
+    path = Path(args.file)
+    if not path.is_file():
+        print(f"error: {path}: no such recording (surfview run writes them to recordings/)",
+              file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if path.suffix != ".rrd":
+        print(f"error: {path}: not a rerun recording (.rrd)", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    viewer = shutil.which("rerun")
+    command = [viewer] if viewer else [sys.executable, "-m", "rerun"]
+    if args.web:
+        return subprocess.call([*command, "--web-viewer", str(path)])
+    headless = sys.platform.startswith("linux") and not (os.environ.get("DISPLAY")
+                                                         or os.environ.get("WAYLAND_DISPLAY"))
+    if headless:
+        print(f"error: no display here (DISPLAY and WAYLAND_DISPLAY are unset), so the rerun "
+              f"viewer cannot open a window; serve it to a browser instead:\n"
+              f"  surfview replay --web {path}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    return subprocess.call([*command, str(path)])
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -144,11 +220,37 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, metavar="SECONDS", help="simulated time (run.duration)")
     p.add_argument("--out", metavar="DIR", help="output folder (default runs/<scene>-<UTC time>)")
     p.add_argument("--no-record", action="store_true", help="do not write a rerun recording")
+    p.add_argument("--recordings", metavar="DIR",
+                   help="folder of the recording (run.recordings, default recordings/)")
     p.add_argument("--allow-unstable", action="store_true",
                    help="run a fixed time step even above its stability limit")
     p.add_argument("--threads", type=int, metavar="N", help="numba threads (default: all cores)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("serve", help="the live viewer in the browser (default scene: surf)")
+    p.add_argument("scene", nargs="?", default="surf",
+                   help="a bundled scene name or a YAML file (default: surf)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a dotted key (repeatable)")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="address to bind (default 127.0.0.1: this machine only)")
+    p.add_argument("--port", type=int, default=8080, help="port (default 8080); taken: exit 2")
+    p.add_argument("--preset", choices=("scene", "live"), default="scene",
+                   help="live: h = 0.04 m, fast enough to see the board respond within seconds")
+    p.add_argument("--out", default="runs", metavar="DIR",
+                   help="folder for the runs' outputs (default runs/)")
+    p.add_argument("--no-record", action="store_true", help="do not write rerun recordings")
+    p.add_argument("--recordings", metavar="DIR",
+                   help="folder of the recordings (run.recordings, default recordings/)")
+    p.add_argument("--threads", type=int, metavar="N", help="numba threads (default: all cores)")
+    p.set_defaults(func=cmd_serve)
+
+    p = sub.add_parser("replay", help="open a recording (.rrd) in the rerun viewer")
+    p.add_argument("file", help="a recording, e.g. recordings/surf-...rrd")
+    p.add_argument("--web", action="store_true",
+                   help="serve rerun's web viewer instead of opening a window")
+    p.set_defaults(func=cmd_replay)
     return parser
 
 

@@ -1,0 +1,225 @@
+"""Every run recorded with rerun: an observer of the run loop that writes one ``.rrd`` file.
+
+The recorder never steps the simulation. It writes, on the timelines ``step`` (sequence) and
+``sim_time`` (duration, negative during the relaxation), only what the scene has:
+
+=====================  ===========================================================  =========
+entity                 what                                                         when
+=====================  ===========================================================  =========
+``world/boundary``     wall and ramp particles                                      static
+``world/fluid``        fluid particle positions, coloured by speed                  every k steps
+``world/board``        the board's pose (Transform3D; quaternion in rerun's xyzw)   with every sample and fluid frame
+``world/board/shape``  the board's box                                              static
+``world/contacts``     the surfer's two contact forces T W, (1 - T) W, as arrows     every sample
+``metrics/...``        Z, Z~, abs_error, theta, theta_observed, T, sigma, mu,       every sample
+                       real_time_factor, and the scene's other observables
+``params``             a text log of every parameter, with who set it: the scene    start, and at
+                       file, the command line, a slider                             each change
+``status``             how the run ended                                            the end
+=====================  ===========================================================  =========
+
+k is ``run.record_fluid_every`` (steps). The fluid frames are nearly all of the file: about
+(fluid particles x 15 bytes) per frame before compression, so at k = 40 a 10-s ``surf`` run at
+dt = 0.0005 (500 frames of about 7,000 particles) takes some tens of MB; halving k doubles it.
+
+A default blueprint is stored in the file: the 3-D view beside the time series and the
+parameter log. The file is flushed at the end of the run however it ends (completed, diverged,
+body lost, interrupted, stopped from the viewer), so what it holds is valid up to there.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+import uuid
+from pathlib import Path
+
+import numpy as np
+
+from ..physics.neighbours import FLUID, WALL
+from ..scene.loader import parse_override, to_plain
+from ..colors import speed_colors
+
+log = logging.getLogger(__name__)
+
+# sampled series -> metrics entity names
+METRIC_NAMES = {"z": "metrics/position/Z", "abs_error": "metrics/error/abs_error",
+                "theta_target": "metrics/inclination/theta", "theta_observed":
+                "metrics/inclination/theta_observed", "T": "metrics/weight_ratio/T"}
+
+
+def recording_path(folder: Path, scene: str) -> Path:
+    """``<folder>/<scene>-<UTC time>-<short id>.rrd``."""
+    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+    return Path(folder) / f"{scene}-{stamp}-{uuid.uuid4().hex[:6]}.rrd"
+
+
+def _flatten(prefix: str, value, out: dict) -> None:
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _flatten(f"{prefix}.{k}" if prefix else k, v, out)
+    elif isinstance(value, list) and value and isinstance(value[0], dict):
+        for i, v in enumerate(value):
+            _flatten(f"{prefix}.{i}", v, out)
+    else:
+        out[prefix] = value
+
+
+class RerunRecorder:
+    """Observer writing the run to ``path`` (a new file; its folder is created)."""
+
+    def __init__(self, path: Path, overrides: list[str] = (), fluid_every: int | None = None):
+        self.path = Path(path)
+        self.overrides = list(overrides)
+        self.fluid_every = fluid_every
+        self.rec = None
+        self._logged_changes = 0
+        self._last_rate = (None, None)
+
+    # -- observer -----------------------------------------------------------------------------
+
+    def on_start(self, sim) -> None:
+        import rerun as rr
+
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.rec = rr.RecordingStream("surfview", recording_id=self.path.stem)
+        self.rec.save(str(self.path), default_blueprint=self._blueprint(sim))
+        if self.fluid_every is None:
+            self.fluid_every = sim.config.run.record_fluid_every
+        self._time(sim)
+        s = sim.state
+        self.rec.log("world/boundary", rr.Points3D(s.pos[s.kind == WALL].astype(np.float32),
+                                                   radii=0.35 * sim.config.physics.h,
+                                                   colors=(150, 150, 160)), static=True)
+        if sim.board is not None:
+            self.rec.log("world/board/shape", rr.Boxes3D(half_sizes=[0.5 * sim.board.extent],
+                                                         colors=(235, 130, 40),
+                                                         fill_mode="solid"), static=True)
+        self._log_parameters(sim)
+        self._log_fluid(sim)
+        self._log_board(sim)
+
+    def on_step(self, sim) -> None:
+        if len(sim.parameter_log) > self._logged_changes:
+            self._log_changes(sim)
+        if sim.steps % self.fluid_every == 0:
+            self._time(sim)
+            self._log_fluid(sim)
+            self._log_board(sim)
+
+    def on_sample(self, sim, row: dict[str, float]) -> None:
+        import rerun as rr
+
+        self._time(sim)
+        for key, value in row.items():
+            if key == "t":
+                continue
+            self.rec.log(METRIC_NAMES.get(key, f"metrics/observables/{key}"), rr.Scalars(value))
+        board = sim.board
+        if board is not None and board.controller is not None:
+            c = sim.config.controller
+            self.rec.log("metrics/position/Z_target", rr.Scalars(board.controller.z_target))
+            self.rec.log("metrics/gains/sigma", rr.Scalars(c.sigma))
+            self.rec.log("metrics/gains/mu", rr.Scalars(c.mu))
+        wall = time.perf_counter()
+        last_wall, last_time = self._last_rate
+        if last_wall is not None and wall > last_wall:
+            self.rec.log("metrics/speed/real_time_factor",
+                         rr.Scalars((sim.time - last_time) / (wall - last_wall)))
+        self._last_rate = (wall, sim.time)
+        self._log_board(sim)
+
+    def on_end(self, sim, result) -> None:
+        import rerun as rr
+
+        if self.rec is None:
+            return
+        try:
+            if len(sim.parameter_log) > self._logged_changes:
+                self._log_changes(sim)
+            self._time(sim)
+            try:
+                self._log_fluid(sim)
+                self._log_board(sim)
+            except Exception:  # a diverged state may hold NaN; the status still goes in
+                log.exception("could not record the final state")
+            level = "INFO" if result.status == "completed" else "WARN"
+            self.rec.log("status", rr.TextLog(
+                f"{result.status}: {result.steps} steps, t = {result.sim_time:.4f} s"
+                + (f" ({result.reason})" if result.reason else ""), level=level))
+        finally:
+            self.rec.flush()
+            self.rec.disconnect()
+
+    # -- parts --------------------------------------------------------------------------------
+
+    def _time(self, sim) -> None:
+        self.rec.set_time("step", sequence=sim.steps)
+        self.rec.set_time("sim_time", duration=sim.time)
+
+    def _blueprint(self, sim):
+        import rerun.blueprint as rrb
+
+        plots = [rrb.TimeSeriesView(origin="metrics/position", name="Z and Z~ [m]"),
+                 rrb.TimeSeriesView(origin="metrics/error", name="|Z - Z~| [m]"),
+                 rrb.TimeSeriesView(origin="metrics/inclination", name="theta, theta^ [rad]"),
+                 rrb.TimeSeriesView(origin="metrics/weight_ratio", name="T")]
+        if sim.board is None or sim.board.controller is None:
+            plots = [rrb.TimeSeriesView(origin="metrics/observables", name="observables")]
+        return rrb.Blueprint(
+            rrb.Horizontal(
+                rrb.Spatial3DView(origin="world", name="scene"),
+                rrb.Vertical(*plots, rrb.TextLogView(origin="params", name="parameters"),
+                             row_shares=[2] * len(plots) + [1]),
+                column_shares=[3, 2]),
+            collapse_panels=True)
+
+    def _log_parameters(self, sim) -> None:
+        import rerun as rr
+
+        from_cli = {parse_override(o)[0] for o in self.overrides}
+        values: dict = {}
+        _flatten("", to_plain(sim.config), values)
+        for key, value in values.items():
+            source = "command line" if any(key == k or key.startswith(k + ".") for k in from_cli) \
+                else "scene file"
+            self.rec.log("params", rr.TextLog(f"{key} = {value!r} ({source})", level="INFO"))
+
+    def _log_changes(self, sim) -> None:
+        import rerun as rr
+
+        for step, t, key, value, source in sim.parameter_log[self._logged_changes:]:
+            self.rec.set_time("step", sequence=step)
+            self.rec.set_time("sim_time", duration=t)
+            self.rec.log("params", rr.TextLog(f"{key} = {value!r} ({source})", level="INFO"))
+        self._logged_changes = len(sim.parameter_log)
+        self._time(sim)
+
+    def _log_fluid(self, sim) -> None:
+        import rerun as rr
+
+        s = sim.state
+        fluid = s.kind == FLUID
+        speed = np.linalg.norm(s.vel[fluid], axis=1)
+        self.rec.log("world/fluid", rr.Points3D(s.pos[fluid].astype(np.float32),
+                                                colors=speed_colors(speed),
+                                                radii=0.4 * sim.config.physics.h))
+
+    def _log_board(self, sim) -> None:
+        import rerun as rr
+
+        board = sim.board
+        if board is None:
+            return
+        body = board.body
+        w, x, y, z = body.orientation
+        self.rec.log("world/board", rr.Transform3D(translation=body.position,
+                                                   quaternion=rr.Quaternion(xyzw=[x, y, z, w])))
+        if sim.config.surfer is not None:
+            weight = sim.config.surfer.weight
+            nose, tail = body.world(np.array([board.nose_local, board.tail_local]))
+            down = np.array([0.0, -1.0, 0.0])
+            shares = np.array([board.weight_ratio, 1.0 - board.weight_ratio])
+            vectors = shares[:, None] * weight * 0.02 * down  # 2 cm per newton
+            self.rec.log("world/contacts", rr.Arrows3D(origins=np.array([nose, tail]) - vectors,
+                                                       vectors=vectors, colors=(200, 30, 30)))
