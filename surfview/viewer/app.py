@@ -1,0 +1,447 @@
+"""The browser viewer: a viser server that shows a :class:`~surfview.viewer.live.LiveRun` and
+steers it.
+
+Two threads besides viser's own: the run's stepping thread, and a publisher that asks the run
+for a frame, draws it (all of a frame's updates in one ``server.atomic()`` block) and sleeps to
+the next 1/30 s. The publisher never holds up the stepper: it only sets a flag that the stepper
+answers with a copy between two steps. All browser tabs share one scene and one set of widgets,
+so every tab sees the same run and the same slider values.
+
+The sliders are built from the schema's live parameters (:mod:`surfview.scene.live`): their
+labels, ranges and steps are the ones the YAML loader checks, and every change goes through the
+same check before the run applies it between two steps, so a value outside the range is refused
+even if a browser sends one.
+"""
+
+from __future__ import annotations
+
+import errno
+import ipaddress
+import logging
+import math
+import socket
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..record.recorder import RerunRecorder, recording_path
+from ..run.outputs import RunDirectory
+from ..scene.live import LiveParameter, live_parameters
+from ..scene.loader import ConfigError, bundled_scenes, load_scene
+from ..scene.schema import SceneConfig
+from ..colors import SPEED_SCALE_MAX, speed_colors, speed_scale_html
+from .live import Frame, LiveRun, default_output
+
+log = logging.getLogger(__name__)
+
+FRAME_RATE = 30.0
+PLOT_POINTS = 1500  # the live plots show at most this many samples (evenly thinned)
+LIVE_PRESET_H = 0.04
+RESOLUTIONS = ("scene", "live preview")
+
+
+class PortInUse(RuntimeError):
+    pass
+
+
+def check_port_free(host: str, port: int) -> None:
+    """Raise PortInUse if ``host:port`` cannot be bound (viser would silently take the next)."""
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as probe:
+        try:
+            probe.bind((host, port))
+        except OSError as err:
+            if err.errno in (errno.EADDRINUSE, errno.EACCES):
+                raise PortInUse(f"--port {port}: {host}:{port} is already in use; stop what "
+                                f"uses it or choose another port with --port") from None
+            raise
+
+
+def is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+class ViewerApp:
+    """The viser server, its widgets and scene objects, and the live run they show."""
+
+    def __init__(self, scene: str, overrides: list[str] = (), host: str = "127.0.0.1",
+                 port: int = 8080, record: bool = True, out_root: Path = Path("runs"),
+                 preset: str = "scene"):
+        import viser
+
+        self.cli_scene = scene
+        self.cli_overrides = list(overrides)
+        self.record = record
+        self.out_root = Path(out_root)
+        self.scene_name = scene
+        self.resolution = "live preview" if preset == "live" else "scene"
+        config = self._config(scene, self.resolution)  # bad input fails before the port is taken
+        check_port_free(host, port)
+        self.server = viser.ViserServer(host=host, port=port, verbose=False)
+        if self.server.get_port() != port:
+            self.server.stop()
+            raise PortInUse(f"--port {port}: {host}:{port} is already in use")
+        self.host, self.port = host, port
+        self.server.scene.set_up_direction("+y")
+        self.server.gui.configure_theme(control_width="large")
+        self._lock = threading.RLock()
+        self._stopping = threading.Event()
+        self._drawn_serial = -1
+        self._scene_run: LiveRun | None = None  # the run whose static objects are drawn
+        self._run_widgets: list = []
+        self._sliders: dict[str, object] = {}
+        self._plots: dict[str, object] = {}
+        self._syncing = False
+        self.frames_sent = 0
+        self.drawn_frame: Frame | None = None
+        self.live: LiveRun | None = None
+        self._build_static_gui()
+        self.server.on_client_connect(self._on_connect)
+        self._start(config)
+        self._publisher = threading.Thread(target=self._publish_loop, name="surfview-publisher",
+                                           daemon=True)
+        self._publisher.start()
+
+    @property
+    def url(self) -> str:
+        host = f"[{self.host}]" if ":" in self.host else self.host
+        return f"http://{host}:{self.port}"
+
+    # -- runs ---------------------------------------------------------------------------------
+
+    def _config(self, scene: str, resolution: str) -> SceneConfig:
+        overrides = self.cli_overrides if scene == self.cli_scene else []
+        if resolution == "live preview":
+            overrides = [*overrides, f"physics.h={LIVE_PRESET_H}"]
+        if not self.record:
+            overrides = [*overrides, "run.record=false"]
+        return load_scene(scene, overrides)
+
+    def _start(self, config: SceneConfig, initial_changes=()) -> None:
+        out = default_output(config, self.out_root)
+        self.recording = None
+        if config.run.record:
+            self.recording = recording_path(Path(config.run.recordings), config.scene.name)
+        observers = [RunDirectory(out, extra_summary={
+            "mode": "serve", "recording": str(self.recording) if self.recording else None})]
+        if self.recording is not None:
+            overrides = self.cli_overrides if self.scene_name == self.cli_scene else []
+            observers.append(RerunRecorder(self.recording, overrides))
+        self.live = LiveRun(config, observers, initial_changes).start()
+        self.output_dir = out
+
+    def reset(self, scene: str | None = None, resolution: str | None = None) -> None:
+        """End the current run (its outputs are closed) and start a new one. On the same scene
+        the new run starts with the live values the sliders hold now."""
+        with self._lock:
+            old = self.live
+            same_scene = scene is None or scene == self.scene_name
+            scene = scene or self.scene_name
+            resolution = resolution or self.resolution
+            try:
+                config = self._config(scene, resolution)
+            except ConfigError as err:
+                self._notify("Cannot start that scene", str(err))
+                return
+            changes = []
+            if same_scene and old is not None:
+                for key, value in old.values.items():
+                    changes.append((key, value, "slider"))
+            if old is not None:
+                old.stop()
+            self.scene_name, self.resolution = scene, resolution
+            self._start(config, changes)
+
+    def stop(self) -> None:
+        """Stop publishing, end the run (outputs closed) and free the port."""
+        self._stopping.set()
+        if self._publisher.is_alive():
+            self._publisher.join(5.0)
+        if self.live is not None:
+            self.live.stop()
+        self.server.stop()
+
+    # -- widgets ------------------------------------------------------------------------------
+
+    def _build_static_gui(self) -> None:
+        gui = self.server.gui
+        self.status_md = gui.add_markdown("**starting**")
+        with gui.add_folder("Run"):
+            self.pause_button = gui.add_button("Pause", hint="stop or continue the simulated time")
+            self.reset_button = gui.add_button("Reset", hint="start a new run (a new output folder)")
+            names = list(bundled_scenes())
+            if self.scene_name not in names:
+                names.insert(0, self.scene_name)
+            self.scene_dropdown = gui.add_dropdown("Scene", names, initial_value=self.scene_name)
+            self.resolution_dropdown = gui.add_dropdown(
+                "Resolution", RESOLUTIONS, initial_value=self.resolution,
+                hint=f"live preview: h = {LIVE_PRESET_H} m, fast enough to see the board respond "
+                     f"within seconds; 'scene' keeps the scene's h")
+            self.readout_md = gui.add_markdown("")
+        gui.add_html(speed_scale_html())
+        self.pause_button.on_click(lambda _: self._toggle_pause())
+        self.reset_button.on_click(lambda _: self.reset())
+
+        @self.scene_dropdown.on_update
+        def _(_event) -> None:
+            if self.scene_dropdown.value != self.scene_name:
+                self.reset(scene=self.scene_dropdown.value)
+
+        @self.resolution_dropdown.on_update
+        def _(_event) -> None:
+            if self.resolution_dropdown.value != self.resolution:
+                self.reset(resolution=self.resolution_dropdown.value)
+
+    def _toggle_pause(self) -> None:
+        live = self.live
+        if live.paused:
+            live.resume()
+        else:
+            live.pause()
+        self.pause_button.label = "Resume" if live.paused else "Pause"
+
+    def _notify(self, title: str, body: str) -> None:
+        for client in self.server.get_clients().values():
+            client.add_notification(title, body, auto_close_seconds=8.0, color="red")
+
+    def _build_run_gui(self, live: LiveRun) -> None:
+        """The widgets that depend on the scene: sliders and plots for what it has."""
+        for folder in self._run_widgets:  # removing a folder removes what it holds
+            folder.remove()
+        self._run_widgets, self._sliders, self._plots = [], {}, {}
+        gui = self.server.gui
+        params = live_parameters(live.config)
+        if params:
+            folder = gui.add_folder("Controls")
+            self._run_widgets.append(folder)
+            with folder:
+                for p in params:
+                    self._add_slider(live, p)
+        if live.config.controller is not None:
+            folder = gui.add_folder("Plots")
+            self._run_widgets.append(folder)
+            with folder:
+                self._add_plots()
+
+    def _add_slider(self, live: LiveRun, p: LiveParameter) -> None:
+        gui = self.server.gui
+        value = live.values.get(p.key, live.parameter(p.key))
+        label = p.label + (f" [{p.unit}]" if p.unit else "")
+        if p.log_scale:
+            lo, hi = math.log10(p.minimum), math.log10(p.maximum)
+            marks = tuple((float(e), f"{10.0**e:g}") for e in range(math.ceil(lo), math.floor(hi) + 1))
+            slider = gui.add_slider(f"log₁₀ {label}", lo, hi, 0.01,
+                                    float(np.clip(math.log10(max(value, p.minimum)), lo, hi)),
+                                    marks=marks, hint=p.doc)
+            number = gui.add_number(label, value, min=p.minimum, max=p.maximum, step=p.step,
+                                    hint=p.doc)
+            self._sliders[p.key] = number
+
+            @slider.on_update
+            def _(_event, p=p, slider=slider, number=number) -> None:
+                if not self._syncing:
+                    self._apply(p, 10.0**slider.value, number, slider)
+
+            @number.on_update
+            def _(_event, p=p, slider=slider, number=number) -> None:
+                if not self._syncing:
+                    self._apply(p, number.value, number, slider)
+        else:
+            slider = gui.add_slider(label, p.minimum, p.maximum, p.step,
+                                    float(np.clip(value, p.minimum, p.maximum)), hint=p.doc)
+            self._sliders[p.key] = slider
+
+            @slider.on_update
+            def _(_event, p=p, slider=slider) -> None:
+                if not self._syncing:
+                    self._apply(p, slider.value, slider, None)
+
+    def _apply(self, p: LiveParameter, value: float, main, log_slider) -> None:
+        """A widget moved: hand the value to the run (checked there), then show what it took."""
+        live = self.live
+        try:
+            value = live.set_parameter(p.key, float(value), "slider")
+        except ConfigError as err:
+            self._notify(f"{p.label}: not applied", str(err))
+            value = live.values.get(p.key, live.parameter(p.key))
+        self._syncing = True
+        try:
+            main.value = value
+            if log_slider is not None:
+                log_slider.value = float(np.clip(math.log10(max(value, p.minimum)),
+                                                 log_slider.min, log_slider.max))
+        finally:
+            self._syncing = False
+
+    def _add_plots(self) -> None:
+        import viser.uplot as uplot
+
+        gui = self.server.gui
+        empty = np.zeros(1)
+        specs = {
+            "position": ("Z(t) and Z̃ [m]", ("Z", "#1f77b4"), ("Z̃", "#d62728")),
+            "error": ("|Z − Z̃| [m]", ("|Z − Z̃|", "#ff7f0e")),
+            "inclination": ("θ (target) and θ̂ (observed) [rad]", ("θ", "#2ca02c"),
+                            ("θ̂", "#9467bd")),
+            "weight": ("T (weight ratio on the nose)", ("T", "#8c564b")),
+        }
+        for key, (title, *series) in specs.items():
+            handle = gui.add_uplot(
+                data=(empty, *[empty for _ in series]),
+                series=(uplot.Series(label="t [s]"),
+                        *[uplot.Series(label=name, stroke=color, width=2) for name, color in series]),
+                title=title, aspect=2.0, legend=uplot.Legend(show=True))
+            self._plots[key] = handle
+
+    # -- scene objects ------------------------------------------------------------------------
+
+    def _build_run_scene(self, live: LiveRun, frame: Frame) -> None:
+        scene = self.server.scene
+        h = live.config.physics.h
+        walls = live.wall_points()
+        scene.add_point_cloud("/walls", walls, (150, 150, 160), point_size=0.7 * h,
+                              point_shape="square")
+        self.fluid_cloud = scene.add_point_cloud(
+            "/fluid", frame.fluid_positions, speed_colors(frame.fluid_speeds),
+            point_size=0.9 * h, point_shape="circle", precision="float32")
+        board = frame.board
+        if board is not None:
+            self.board_box = scene.add_box("/board", (235, 130, 40), tuple(board.extent),
+                                           position=board.position, wxyz=board.wxyz)
+            self.contact_arrows = scene.add_arrows(
+                "/contact_forces", self._arrow_points(board), (200, 30, 30),
+                shaft_radius=0.004, head_radius=0.01, head_length=0.02)
+        if live.config.controller is not None:
+            c = live.config
+            width = c.domain.max[0] - c.domain.min[0]
+            self.target_marker = scene.add_box(
+                "/target", (214, 39, 40), (width, 0.5, 0.004), opacity=0.3,
+                position=(0.5 * (c.domain.min[0] + c.domain.max[0]), 0.25, c.controller.z_target))
+        self._scene_run = live
+
+    @staticmethod
+    def _arrow_points(board) -> np.ndarray:
+        """Arrows ending on the contact points, pointing down, 2 cm per newton."""
+        down = np.array([0.0, -1.0, 0.0])
+        out = []
+        for point, share in ((board.nose, board.weight_ratio), (board.tail, 1 - board.weight_ratio)):
+            length = max(share * board.weight * 0.02, 1e-4)
+            out.append([point - down * length, point])
+        return np.asarray(out, dtype=np.float32)
+
+    def _draw(self, live: LiveRun, frame: Frame) -> None:
+        with self.server.atomic():
+            if self._scene_run is not live:
+                self.server.scene.reset()
+                self._build_run_scene(live, frame)
+                self._build_run_gui(live)
+                for client in self.server.get_clients().values():
+                    self._aim_camera(client, frame)
+            else:
+                self.fluid_cloud.points = frame.fluid_positions
+                self.fluid_cloud.colors = speed_colors(frame.fluid_speeds)
+                if frame.board is not None:
+                    self.board_box.position = frame.board.position
+                    self.board_box.wxyz = frame.board.wxyz
+                    self.contact_arrows.points = self._arrow_points(frame.board)
+                if live.config.controller is not None:
+                    pos = self.target_marker.position
+                    self.target_marker.position = (pos[0], pos[1], live.config.controller.z_target)
+        self.frames_sent += 1
+        self.drawn_frame = frame
+
+    def _aim_camera(self, client, frame: Frame | None = None) -> None:
+        live = self.live
+        frame = frame or (live.latest_frame() if live else None)
+        if frame is None:
+            return
+        if frame.board is not None:
+            target = frame.board.position
+            # from above the side wall and behind the board, looking down into the channel
+            client.camera.position = tuple(target + np.array([0.55, 0.75, -0.6]))
+        else:
+            c = live.config
+            lo, hi = np.asarray(c.domain.min), np.asarray(c.domain.max)
+            target = 0.5 * (lo + hi)
+            span = float(np.max(hi - lo))
+            client.camera.position = tuple(target + np.array([1.3 * span, 0.4 * span, 0.2 * span]))
+        client.camera.look_at = tuple(target)
+
+    def _on_connect(self, client) -> None:
+        self._aim_camera(client)
+
+    # -- the publisher ------------------------------------------------------------------------
+
+    def _publish_loop(self) -> None:
+        period = 1.0 / FRAME_RATE
+        last_text = last_plots = 0.0
+        while not self._stopping.is_set():
+            started = time.perf_counter()
+            try:
+                live = self.live
+                live.request_frame()
+                frame = live.latest_frame()
+                if frame is not None and (live is not self._scene_run
+                                          or frame.serial != self._drawn_serial):
+                    self._draw(live, frame)
+                    self._drawn_serial = frame.serial
+                if started - last_text > 0.25:
+                    self._update_text(live)
+                    last_text = started
+                if started - last_plots > 0.5 and self._plots and live is self._scene_run:
+                    self._update_plots(live)
+                    last_plots = started
+            except Exception:  # keep publishing; a bad frame must not end the viewer
+                log.exception("publishing a frame failed")
+            self._stopping.wait(max(0.0, period - (time.perf_counter() - started)))
+
+    def _update_text(self, live: LiveRun) -> None:
+        status = live.status
+        if live.paused and status in ("relaxing", "running"):
+            status = "paused"
+        colour = {"running": "green", "relaxing": "orange", "paused": "gray",
+                  "compiling": "gray", "starting": "gray"}.get(status, "red")
+        detail = live.error or live.reason
+        self.status_md.content = (f"**{live.config.scene.name}**: "
+                                  f"<span style='color:{colour}'>**{status}**</span>"
+                                  + (f" — {detail}" if detail else ""))
+        rtf, rate = live.rates()
+        frame = live.latest_frame()
+        n = frame.particles if frame is not None else 0
+        rows = [("sim time", f"{live.sim_time:.3f} s" if live.sim is not None else "—"),
+                ("steps", f"{live.steps}"),
+                ("real-time factor", "—" if not np.isfinite(rtf) else f"{rtf:.3f}"),
+                ("particle-steps/s", "—" if not np.isfinite(rate) else f"{rate / 1e6:.2f} M"),
+                ("particles", f"{n}"), ("h", f"{live.config.physics.h:g} m"),
+                ("output", f"`{self.output_dir}`"),
+                ("recording", f"`{self.recording}`" if self.recording else "off")]
+        self.readout_md.content = "\n".join(["| | |", "|---|---|"]
+                                            + [f"| {k} | {v} |" for k, v in rows])
+        self.pause_button.label = "Resume" if live.paused else "Pause"
+
+    def _update_plots(self, live: LiveRun) -> None:
+        hist = live.history()
+        t = hist.get("t")
+        if t is None or len(t) < 2:
+            return
+        pick = np.unique(np.linspace(0, len(t) - 1, min(len(t), PLOT_POINTS)).astype(int))
+
+        def col(key):
+            values = hist.get(key)
+            return values[pick] if values is not None and len(values) == len(t) else np.full(len(pick), np.nan)
+
+        t = t[pick]
+        self._plots["position"].data = (t, col("z"), col("z_target"))
+        self._plots["error"].data = (t, col("abs_error"))
+        self._plots["inclination"].data = (t, col("theta_target"), col("theta_observed"))
+        self._plots["weight"].data = (t, col("T"))
+
+
+__all__ = ["ViewerApp", "PortInUse", "check_port_free", "is_loopback", "SPEED_SCALE_MAX"]

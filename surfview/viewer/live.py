@@ -1,0 +1,260 @@
+"""A run that steps in the background while people watch and steer it.
+
+:class:`LiveRun` runs the ordinary run loop (:func:`surfview.run.loop.run`) in a thread of its
+own, with no end time, and plugs into it twice: as an observer (it keeps the sampled series for
+the live plots) and as the loop's :class:`~surfview.run.loop.RunControl` (between two steps it
+applies the parameter changes that arrived, waits while paused, ends the run when stopped, and
+copies a frame when the viewer asked for one). The stepping thread never waits for a viewer:
+a frame is copied only when one was requested, and a viewer that never asks costs nothing.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..physics.neighbours import FLUID, WALL
+from ..run.loop import RunResult, Simulation, run
+from ..scene.live import check_live_value
+from ..scene.loader import ConfigError
+from ..scene.schema import SceneConfig
+
+log = logging.getLogger(__name__)
+
+# what the live plots show, when the scene has it
+PLOTTED = ("z", "abs_error", "theta_target", "theta_observed", "T")
+
+
+@dataclass
+class BoardFrame:
+    position: np.ndarray      # particles' centroid [3]
+    wxyz: np.ndarray          # orientation (viser's order)
+    extent: np.ndarray        # box size [3]
+    nose: np.ndarray          # contact points, world [3]
+    tail: np.ndarray
+    weight_ratio: float       # T
+    weight: float             # W [N]
+
+
+@dataclass
+class Frame:
+    """What the viewer draws: a copy, so that the stepping thread may go on at once."""
+
+    serial: int
+    sim_time: float
+    steps: int
+    fluid_positions: np.ndarray   # float32 [n, 3]
+    fluid_speeds: np.ndarray      # float32 [n]
+    particles: int
+    board: BoardFrame | None
+
+
+@dataclass
+class Rates:
+    """Real-time factor and particle-steps per second over the last few seconds of stepping."""
+
+    window_s: float = 3.0
+    marks: deque = field(default_factory=deque)  # (wall, sim_time, particle_steps)
+
+    def add(self, wall: float, sim_time: float, particle_steps: int) -> None:
+        self.marks.append((wall, sim_time, particle_steps))
+        while len(self.marks) > 2 and wall - self.marks[0][0] > self.window_s:
+            self.marks.popleft()
+
+    def reset(self) -> None:
+        self.marks.clear()
+
+    def values(self) -> tuple[float, float]:
+        if len(self.marks) < 2:
+            return float("nan"), float("nan")
+        (w0, t0, p0), (w1, t1, p1) = self.marks[0], self.marks[-1]
+        if w1 <= w0:
+            return float("nan"), float("nan")
+        return (t1 - t0) / (w1 - w0), (p1 - p0) / (w1 - w0)
+
+
+class LiveRun:
+    """One scene, stepped continuously in a background thread until stopped.
+
+    ``observers`` (output files, a recorder) receive the run's samples and its end like those of
+    a headless run. ``set_parameter`` may be called from any thread; the change is checked at
+    once (a ConfigError names what is allowed) and applied between two steps.
+    """
+
+    def __init__(self, config: SceneConfig, observers=(), initial_changes=()):
+        self.config = config
+        self.observers = list(observers)
+        self.sim: Simulation | None = None
+        self.status = "starting"
+        self.reason = ""
+        self.result: RunResult | None = None
+        self.error: str = ""
+        self._lock = threading.Lock()
+        self._pending: list[tuple[str, float, str]] = []
+        self._paused = threading.Event()
+        self._stop = threading.Event()
+        self._frame_wanted = threading.Event()
+        self._frame: Frame | None = None
+        self._serial = 0
+        self._history: dict[str, list[float]] = {}
+        self._rates = Rates()
+        self._last_mark = 0
+        self.values = {key: value for key, value, _ in initial_changes}
+        for key, value, source in initial_changes:
+            check_live_value(config, key, value)
+            self._pending.append((key, float(value), source))
+        self._thread = threading.Thread(target=self._main, name="surfview-stepper", daemon=True)
+
+    # -- control, from any thread ------------------------------------------------------------
+
+    def start(self) -> "LiveRun":
+        self._thread.start()
+        return self
+
+    def pause(self) -> None:
+        self._paused.set()
+
+    def resume(self) -> None:
+        self._rates.reset()
+        self._paused.clear()
+
+    @property
+    def paused(self) -> bool:
+        return self._paused.is_set()
+
+    def stop(self, timeout: float = 30.0) -> None:
+        """End the run (status ``stopped``) and wait for its outputs to be closed."""
+        self._stop.set()
+        self._paused.clear()
+        if self._thread.is_alive() and threading.current_thread() is not self._thread:
+            self._thread.join(timeout)
+
+    @property
+    def running(self) -> bool:
+        return self._thread.is_alive()
+
+    def set_parameter(self, key: str, value, source: str = "slider") -> float:
+        value = check_live_value(self.config, key, value)
+        with self._lock:
+            self._pending.append((key, value, source))
+            self.values[key] = value
+        return value
+
+    def parameter(self, key: str) -> float:
+        """The value the simulation uses now (after the last applied change)."""
+        section, name = key.split(".")
+        return float(getattr(getattr(self.config, section), name))
+
+    def request_frame(self) -> None:
+        self._frame_wanted.set()
+
+    def latest_frame(self) -> Frame | None:
+        return self._frame
+
+    def history(self) -> dict[str, np.ndarray]:
+        with self._lock:
+            return {k: np.asarray(v) for k, v in self._history.items()}
+
+    def rates(self) -> tuple[float, float]:
+        return self._rates.values()
+
+    @property
+    def sim_time(self) -> float:
+        return self.sim.time if self.sim is not None else float("nan")
+
+    @property
+    def steps(self) -> int:
+        return self.sim.steps if self.sim is not None else 0
+
+    # -- the stepping thread -----------------------------------------------------------------
+
+    def _main(self) -> None:
+        try:
+            self.status = "compiling"
+            self.sim = Simulation(self.config)
+            self.status = "relaxing" if self.sim.time < 0 else "running"
+            self._make_frame(self.sim)
+            self.result = run(self.sim, math.inf, [self, *self.observers], control=self)
+            self.status, self.reason = self.result.status, self.result.reason
+        except ConfigError as err:
+            self.status, self.error = "bad_input", str(err)
+        except Exception as err:  # a viewer must show what went wrong, not die with the thread
+            log.exception("live run failed")
+            self.status, self.error = "error", f"{type(err).__name__}: {err}"
+
+    def between_steps(self, sim: Simulation) -> bool:
+        if self._pending:
+            with self._lock:
+                changes, self._pending = self._pending, []
+            for key, value, source in changes:
+                sim.set_parameter(key, value, source)
+        if sim.steps - self._last_mark >= 20:
+            self._last_mark = sim.steps
+            self._rates.add(time.perf_counter(), sim.time, sim.particle_steps)
+        if self._frame_wanted.is_set():
+            self._frame_wanted.clear()
+            self._make_frame(sim)
+        if self.status in ("relaxing", "running"):
+            self.status = "relaxing" if sim.time < 0 else "running"
+        while self._paused.is_set() and not self._stop.is_set():
+            if self._pending or self._frame_wanted.is_set():
+                return self.between_steps(sim)
+            time.sleep(0.02)
+            self._rates.reset()
+        return not self._stop.is_set()
+
+    def _make_frame(self, sim: Simulation) -> None:
+        s = sim.state
+        fluid = s.kind == FLUID
+        board = None
+        if sim.board is not None:
+            b = sim.board
+            body = b.body
+            nose, tail = body.world(np.array([b.nose_local, b.tail_local]))
+            board = BoardFrame(body.position.copy(), body.orientation.copy(), b.extent.copy(),
+                               nose, tail, float(b.weight_ratio),
+                               float(sim.config.surfer.weight) if sim.config.surfer else 0.0)
+        self._serial += 1
+        self._frame = Frame(self._serial, sim.time, sim.steps,
+                            s.pos[fluid].astype(np.float32),
+                            np.linalg.norm(s.vel[fluid], axis=1).astype(np.float32),
+                            int(s.n), board)
+
+    def wall_points(self) -> np.ndarray:
+        """Positions of the fixed boundary particles (walls, ramp), drawn once."""
+        s = self.sim.state
+        return s.pos[s.kind == WALL].astype(np.float32)
+
+    # -- observer ----------------------------------------------------------------------------
+
+    def on_start(self, sim: Simulation) -> None:
+        pass
+
+    def on_sample(self, sim: Simulation, row: dict[str, float]) -> None:
+        if row["t"] < 0:
+            return
+        with self._lock:
+            self._history.setdefault("t", []).append(row["t"])
+            for key in PLOTTED:
+                if key in row:
+                    self._history.setdefault(key, []).append(row[key])
+            if sim.board is not None and sim.board.controller is not None:
+                self._history.setdefault("z_target", []).append(sim.board.controller.z_target)
+
+    def on_end(self, sim: Simulation, result: RunResult) -> None:
+        self.status, self.reason = result.status, result.reason
+        self._make_frame(sim)
+
+
+def default_output(config: SceneConfig, root: Path = Path("runs")) -> Path:
+    """``runs/<scene>-<UTC time>-<ms>``: one folder per live run, resets included."""
+    stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+    return root / f"{config.scene.name}-{stamp}-{int(time.time() * 1000) % 1000:03d}"
+

@@ -1,0 +1,261 @@
+"""The live viewer as a person meets it: a real headless Chromium on the served page.
+
+The browser is Debian's ``chromium`` driven by Playwright; without it the tests skip with the
+reason on a user's machine, and fail under CI (``CI=true``), where ``.ci/run`` installs it. The
+viewer runs in this process, so that the tests can assert on the simulation's own state (the
+values the running controller uses), not on what a widget displays.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from io import BytesIO
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from surfview.scene.loader import ConfigError
+
+from conftest import REPO
+
+CHROMIUM = os.environ.get("SURFVIEW_CHROMIUM", "/usr/bin/chromium")
+
+
+def _require_browser():
+    missing = []
+    if not Path(CHROMIUM).exists():
+        missing.append(f"no Chromium at {CHROMIUM} (apt-get install chromium)")
+    try:
+        import playwright.sync_api  # noqa: F401
+    except ImportError:
+        missing.append("Playwright's Python package is not installed (pip install -e '.[test]')")
+    if missing:
+        reason = "; ".join(missing)
+        if os.environ.get("CI") == "true":
+            pytest.fail(f"browser tests cannot run under CI: {reason}")
+        pytest.skip(reason)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def port_is_free(port: int) -> bool:
+    with socket.socket() as s:
+        try:
+            s.bind(("127.0.0.1", port))
+            return True
+        except OSError:
+            return False
+
+
+def wait_for(predicate, timeout: float = 60.0, what: str = "condition"):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.05)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+@pytest.fixture(scope="module")
+def browser():
+    _require_browser()
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM,
+                              args=["--use-gl=swiftshader", "--enable-unsafe-swiftshader"])
+        yield b
+        b.close()
+
+
+@pytest.fixture(scope="module")
+def app(browser, tmp_path_factory):
+    from surfview.viewer.app import ViewerApp
+
+    viewer = ViewerApp("surf", [], port=free_port(), out_root=tmp_path_factory.mktemp("runs"),
+                       record=False)
+    wait_for(lambda: viewer.live.sim is not None and viewer.live.steps > 5, 120,
+             "the first steps of the run")
+    yield viewer
+    viewer.stop()
+
+
+def open_page(browser, app):
+    page = browser.new_page(viewport={"width": 1280, "height": 800})
+    page.goto(app.url)
+    page.get_by_text("Connected", exact=False).first.wait_for(timeout=30_000)
+    page.get_by_text("Z̃ (target position) [m]").wait_for(timeout=30_000)
+    return page
+
+
+def number_input(page, label: str):
+    """The number box of the widget labelled ``label`` (sliders show one beside the track)."""
+    return page.locator(f"xpath=//label[normalize-space(text())='{label}']"
+                        "/ancestor::div[contains(@class,'mantine-Flex-root')][1]"
+                        "//input[contains(@class,'NumberInput-input')]").first
+
+
+def type_value(page, label: str, value: float) -> None:
+    box = number_input(page, label)
+    box.click()
+    box.fill(str(value))
+    box.press("Enter")
+    box.blur()
+
+
+def test_page_connects_and_shows_the_particle_cloud(browser, app):
+    page = open_page(browser, app)
+    try:
+        wait_for(lambda: app.frames_sent > 3, 30, "frames published")
+        frame = app.drawn_frame
+        assert len(frame.fluid_positions) > 1000
+        assert app.fluid_cloud.points.shape == frame.fluid_positions.shape
+        assert app.fluid_cloud.points.dtype == np.float32
+        page.get_by_text("surf", exact=True).first.wait_for()
+        time.sleep(2.0)  # a few renders of the software rasteriser
+        shot = page.locator("canvas").first.screenshot()
+        pixels = np.asarray(Image.open(BytesIO(shot)).convert("RGB")).reshape(-1, 3)
+        colours = {tuple(c) for c in pixels[:: max(1, len(pixels) // 20000)] // 16}
+        assert len(colours) > 20, "the 3-D view is blank"
+    finally:
+        page.close()
+
+
+def test_sliders_set_the_values_the_running_controller_uses(browser, app):
+    page = open_page(browser, app)
+    try:
+        live = app.live
+        controller = lambda: live.sim.board.controller  # noqa: E731
+        type_value(page, "σ (weight shift gain)", 25)
+        wait_for(lambda: live.sim.config.controller.sigma == 25.0, 20, "sigma = 25 in the run")
+        type_value(page, "Z̃ (target position) [m]", -0.5)
+        wait_for(lambda: controller().z_target == -0.5, 20, "Z~ = -0.5 in the controller")
+        type_value(page, "μ (plant gain)", -20)
+        wait_for(lambda: controller().mu == -20.0, 20, "mu = -20 in the controller")
+        assert controller().a == pytest.approx(60.0 / -20.0)
+        changes = [(key, value, source) for _, _, key, value, source in live.sim.parameter_log]
+        assert ("controller.sigma", 25.0, "slider") in changes
+        assert ("controller.z_target", -0.5, "slider") in changes
+        assert ("controller.mu", -20.0, "slider") in changes
+        # a value beyond the declared range never reaches the run
+        type_value(page, "σ (weight shift gain)", 5000)
+        time.sleep(1.0)
+        assert live.sim.config.controller.sigma <= 1000.0
+        with pytest.raises(ConfigError, match="controller.sigma"):
+            live.set_parameter("controller.sigma", 5000.0)
+        with pytest.raises(ConfigError, match="not 0"):
+            live.set_parameter("controller.mu", 0.0)
+    finally:
+        page.close()
+
+
+def test_two_pages_see_the_same_slider_value(browser, app):
+    first, second = open_page(browser, app), open_page(browser, app)
+    try:
+        type_value(first, "Z̃ (target position) [m]", -0.3)
+        wait_for(lambda: app.live.sim.board.controller.z_target == -0.3, 20, "Z~ = -0.3")
+        box = number_input(second, "Z̃ (target position) [m]")
+        wait_for(lambda: box.input_value() == "-0.3", 20, "the second page to show -0.3")
+    finally:
+        first.close()
+    # a tab that closes harms nothing: the run goes on
+    steps = app.live.steps
+    wait_for(lambda: app.live.steps > steps + 10, 30, "the run to go on")
+    second.close()
+
+
+def test_pause_stops_sim_time_resume_continues_it_reset_starts_a_new_run(browser, app):
+    page = open_page(browser, app)
+    try:
+        live = app.live
+        page.get_by_role("button", name="Pause").click()
+        wait_for(lambda: live.paused, 10, "paused")
+        time.sleep(0.3)
+        t_paused = live.sim_time
+        time.sleep(1.5)
+        assert live.sim_time == t_paused
+        page.get_by_text("paused").first.wait_for(timeout=10_000)
+        page.get_by_role("button", name="Resume").click()
+        wait_for(lambda: live.sim_time > t_paused, 20, "sim time to move again")
+        old_output, old_steps = app.output_dir, live.steps
+        page.get_by_role("button", name="Reset").click()
+        wait_for(lambda: app.live is not live, 20, "a new run")
+        assert not live.running and live.status == "stopped"
+        assert app.output_dir != old_output
+        assert (old_output / "summary.json").exists()  # the old run's outputs are complete
+        wait_for(lambda: app.live.sim is not None, 60, "the new run to build")
+        assert app.live.steps < old_steps
+        # the new run keeps the values the sliders hold
+        assert app.live.sim.board.controller.z_target == -0.3
+    finally:
+        page.close()
+
+
+def test_serve_as_a_user_starts_it_port_taken_and_freed(tmp_path):
+    """`surfview serve` in a subprocess: prints the URL, refuses a taken port, frees its own."""
+    port = free_port()
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    cmd = [sys.executable, "-m", "surfview", "serve", "dambreak", "--port", str(port),
+           "--out", str(tmp_path)]
+    server = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                              text=True, env=env)
+    try:
+        line = ""
+        end = time.monotonic() + 120
+        while time.monotonic() < end and "surfview serving" not in line:
+            line = server.stdout.readline()
+            assert line or server.poll() is None, "serve exited early"
+        assert f"http://127.0.0.1:{port}" in line
+        second = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=120)
+        assert second.returncode == 2
+        assert f"{port}" in second.stderr and "already in use" in second.stderr
+        server.send_signal(signal.SIGINT)
+        assert server.wait(60) == 0
+        assert port_is_free(port)
+        runs = list(tmp_path.glob("dambreak-*"))
+        assert len(runs) == 1 and (runs[0] / "summary.json").exists()
+    finally:
+        if server.poll() is None:
+            server.kill()
+
+
+def test_serve_warns_when_bound_beyond_this_machine(tmp_path):
+    port = free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "surfview", "serve", "still-tank", "--host",
+                             "0.0.0.0", "--port", str(port), "--out", str(tmp_path)], cwd=REPO,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    try:
+        seen = []
+        end = time.monotonic() + 120
+        while time.monotonic() < end and not any("surfview serving" in s for s in seen):
+            seen.append(proc.stdout.readline())
+        assert any("warning" in s and "anyone" in s for s in seen), seen
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(60) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+
+def test_bad_scene_is_a_one_line_error_before_any_port_is_taken(tmp_path):
+    port = free_port()
+    out = subprocess.run([sys.executable, "-m", "surfview", "serve", "surf", "--port", str(port),
+                          "--set", "controller.sigmaa=3"], cwd=REPO, capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 2
+    assert "controller.sigmaa" in out.stderr and "sigma" in out.stderr
+    assert port_is_free(port)
+
