@@ -42,10 +42,20 @@ def board_extent(config: SceneConfig) -> np.ndarray:
 
 
 def contact_points(config: SceneConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Body-frame nose (+z) and tail contact points on the board's top surface."""
+    """Body-frame nose (+z) and tail contact points on the board's top surface (raised by the
+    rocker there, in the particles' frame)."""
+    from ..scene.build import board_points, rocker_lift
+
     w, top, length = 0.5 * board_extent(config)
     inset = config.surfer.contact_inset if config.surfer else 0.0
-    return (np.array([0.0, top, length - inset]), np.array([0.0, top, -length + inset]))
+    if config.board.rocker > 0:
+        lattice_z = board_points(config)[:, 2]
+        shift = rocker_lift(config, lattice_z).mean()
+        top_nose = top + float(rocker_lift(config, length - inset)) - shift
+        top_tail = top + float(rocker_lift(config, -length + inset)) - shift
+    else:
+        top_nose = top_tail = top
+    return (np.array([0.0, top_nose, length - inset]), np.array([0.0, top_tail, -length + inset]))
 
 
 class BoardSystem:

@@ -81,9 +81,21 @@ def hydrostatic_density(depth: np.ndarray, config: SceneConfig) -> np.ndarray:
 
 def board_points(config: SceneConfig) -> np.ndarray:
     """Body-frame positions of the board's particles: a box of the board's size on the grid,
-    centred on its centre of mass."""
+    bent by its rocker (:func:`rocker_lift`), centred on the particles' centroid."""
     size = np.asarray(config.board.size, dtype=np.float64)
-    return lattice(-0.5 * size, 0.5 * size, config.physics.h)
+    points = lattice(-0.5 * size, 0.5 * size, config.physics.h)
+    if config.board.rocker > 0:
+        lift = rocker_lift(config, points[:, 2])
+        points[:, 1] += lift - lift.mean()
+    return points
+
+
+def rocker_lift(config: SceneConfig, z) -> np.ndarray:
+    """How far the board is raised at body-frame z: rocker (2 z / length)^2, the ends lifted by
+    ``board.rocker`` above the middle, as on a surfboard, so that the tail meets the sheet with
+    a slope rather than its blunt end."""
+    length = float(config.board.size[2])
+    return config.board.rocker * (2.0 * np.asarray(z, dtype=np.float64) / length) ** 2
 
 
 def board_orientation(config: SceneConfig) -> np.ndarray:

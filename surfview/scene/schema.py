@@ -238,6 +238,11 @@ class BoardConfig:
         doc="width (x), thickness (y) and length (z, nose at +z) of the board, filled with "
         "particles on the grid of spacing h",
     )
+    rocker: float = param(
+        0.0, unit="m", ge=0.0, le=1.0,
+        doc="how far the ends (nose and tail) are raised above the middle, along a parabola; "
+        "0: a flat box",
+    )
     center: Vec3 = param([0.0, 0.0, 0.0], unit="m", doc="initial centre of the board")
     pitch: float = param(
         0.0, unit="rad", ge=-1.0, le=1.0,
