@@ -12,6 +12,11 @@ time after the first steps (JIT compile excluded):
    Frames delivered are the point-cloud updates the page received over its websocket, per
    second; the stepping speed is the stepper's own over the same window.
 
+Each case runs in a process of its own: numba's OpenMP thread pool belongs to the thread that
+first ran a parallel kernel, and a second pool in the same process (headless stepping in the main
+thread, then the viewer's stepper thread) slows both by about a quarter on two cores. `surfview
+serve` steps only in its stepper thread.
+
 Chromium renders in software here (no GPU) on the same two cores as the stepper, so case 3
 measures the worst case of a browser on the simulating machine.
 """
@@ -19,9 +24,11 @@ measures the worst case of a browser on the simulating machine.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import socket
-import threading
+import subprocess
+import sys
 import time
 
 from surfview.run.loop import Simulation, run
@@ -70,6 +77,33 @@ def windowed(live, seconds: float) -> tuple[float, float]:
     return (p1 - p0) / (w1 - w0), (t1 - t0) / (w1 - w0)
 
 
+def count_websocket_frames(page, min_bytes: int = 20_000) -> list[float]:
+    """Arrival times of the large websocket messages the page receives: the point-cloud
+    updates. viser's client keeps its websocket in a web worker, out of Playwright's sight, so
+    the worker is attached through the DevTools protocol and its Network events are read."""
+    arrivals: list[float] = []
+    cdp = page.context.new_cdp_session(page)
+
+    def attached(event):
+        for i, method in enumerate(("Network.enable", "Runtime.runIfWaitingForDebugger")):
+            cdp.send("Target.sendMessageToTarget", {
+                "sessionId": event["sessionId"],
+                "message": json.dumps({"id": i + 1, "method": method})})
+
+    def received(event):
+        message = json.loads(event["message"])
+        if message.get("method") == "Network.webSocketFrameReceived":
+            payload = message["params"]["response"]["payloadData"]  # base64 for binary
+            if len(payload) * 3 // 4 >= min_bytes:
+                arrivals.append(time.perf_counter())
+
+    cdp.on("Target.attachedToTarget", attached)
+    cdp.on("Target.receivedMessageFromTarget", received)
+    cdp.send("Target.setAutoAttach", {"autoAttach": True, "waitForDebuggerOnStart": True,
+                                      "flatten": False})
+    return arrivals
+
+
 def viewer(scene: str, overrides: list[str], seconds: float, chromium: str | None) -> dict:
     from surfview.viewer.app import ViewerApp
 
@@ -78,44 +112,43 @@ def viewer(scene: str, overrides: list[str], seconds: float, chromium: str | Non
     try:
         while app.live.sim is None or app.live.steps < 20:
             time.sleep(0.05)
-        sent0 = app.frames_sent
+        sent0 = app.frames_sent  # nobody connected: the publisher idles
         rate, rtf = windowed(app.live, seconds)
         out = {"no_client": {"particle_steps_per_s": rate, "real_time_factor": rtf,
                              "frames_published_per_s": (app.frames_sent - sent0) / seconds}}
         if chromium:
             from playwright.sync_api import sync_playwright
 
-            received = []
-            lock = threading.Lock()
             with sync_playwright() as p:
                 browser = p.chromium.launch(executable_path=chromium,
                                             args=["--use-gl=swiftshader",
                                                   "--enable-unsafe-swiftshader"])
                 page = browser.new_page(viewport={"width": 1280, "height": 720})
-
-                def on_ws(ws):
-                    def on_frame(payload):
-                        # the fluid cloud's update is by far the largest message of a frame
-                        if isinstance(payload, (bytes, bytearray)) and len(payload) > 20_000:
-                            with lock:
-                                received.append(time.perf_counter())
-                    ws.on("framereceived", on_frame)
-
-                page.on("websocket", on_ws)
+                received = count_websocket_frames(page)
                 page.goto(app.url)
                 page.get_by_text("Connected").first.wait_for(timeout=60_000)
-                time.sleep(3.0)  # the page's first scene build
-                w0 = time.perf_counter()
-                rate, rtf = windowed(app.live, seconds)
-                with lock:
-                    frames = sum(1 for t in received if t >= w0)
+                page.wait_for_timeout(3000)  # the page's first scene build
+                w0, p0, t0 = time.perf_counter(), app.live.sim.particle_steps, app.live.sim.time
+                page.wait_for_timeout(seconds * 1000)  # Playwright delivers events meanwhile
+                w1, p1, t1 = time.perf_counter(), app.live.sim.particle_steps, app.live.sim.time
+                frames = sum(1 for t in received if w0 <= t <= w1)
                 page.close()
                 browser.close()
-            out["one_client"] = {"particle_steps_per_s": rate, "real_time_factor": rtf,
-                                 "frames_delivered_per_s": frames / seconds}
+            out["one_client"] = {"particle_steps_per_s": (p1 - p0) / (w1 - w0),
+                                 "real_time_factor": (t1 - t0) / (w1 - w0),
+                                 "frames_delivered_per_s": frames / (w1 - w0)}
         return out
     finally:
         app.stop()
+
+
+def in_subprocess(case: str, args) -> dict:
+    command = [sys.executable, __file__, "--case", case, "--scene", args.scene,
+               "--seconds", str(args.seconds), "--chromium", args.chromium]
+    for item in args.overrides:
+        command += ["--set", item]
+    out = subprocess.run(command, capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def main() -> None:
@@ -126,10 +159,19 @@ def main() -> None:
     parser.add_argument("--chromium", default="/usr/bin/chromium",
                         help="browser for the one-client case ('' to skip it)")
     parser.add_argument("--json", metavar="FILE")
+    parser.add_argument("--case", choices=("headless", "viewer"), help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.case == "headless":
+        print(json.dumps(headless(args.scene, args.overrides, args.seconds)))
+        return
+    if args.case == "viewer":
+        with contextlib.redirect_stdout(sys.stderr):  # viser's banner
+            out = viewer(args.scene, args.overrides, args.seconds, args.chromium or None)
+        print(json.dumps(out))
+        return
     result = {"scene": args.scene, "overrides": args.overrides,
-              "headless": headless(args.scene, args.overrides, args.seconds)}
-    result.update(viewer(args.scene, args.overrides, args.seconds, args.chromium or None))
+              "headless": in_subprocess("headless", args)}
+    result.update(in_subprocess("viewer", args))
     base = result["headless"]["particle_steps_per_s"]
     print(f"scene {args.scene} {' '.join(args.overrides)}, {result['headless']['particles']} "
           f"particles, {args.seconds:g} s windows")

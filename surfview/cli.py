@@ -140,8 +140,9 @@ def cmd_serve(args) -> int:
 
     import numba
 
-    from .viewer.app import PortInUse, ViewerApp, is_loopback
+    from .viewer.app import PortInUse, ViewerApp, is_loopback, yield_idle_cores
 
+    yield_idle_cores()  # before numba.set_num_threads starts the thread pool
     done = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: done.set())
     if args.threads:

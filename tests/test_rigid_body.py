@@ -79,3 +79,22 @@ def test_planar_motion_stays_in_the_y_z_plane():
     assert body.position[0] == 0.0 and body.velocity[0] == 0.0
     axis = body.axis()
     assert axis[0] == pytest.approx(0.0, abs=1e-12) and body.pitch() != 0.0
+
+
+def test_rocker_raises_the_ends_and_the_contacts_follow():
+    from surfview.run.board import contact_points
+    from surfview.scene.build import board_points
+    from surfview.scene.loader import load_scene
+
+    flat = load_scene("surf")
+    bent = load_scene("surf", ["board.rocker=0.02"])
+    p0, p1 = board_points(flat), board_points(bent)
+    assert np.allclose(p1.mean(axis=0), 0.0, atol=1e-12)  # still centred on the centroid
+    ends = np.abs(p1[:, 2]) == np.abs(p1[:, 2]).max()
+    middle = np.abs(p1[:, 2]) == np.abs(p1[:, 2]).min()
+    lift = (p1[ends, 1] - p0[ends, 1]).mean() - (p1[middle, 1] - p0[middle, 1]).mean()
+    z_end, z_mid = np.abs(p1[:, 2]).max(), np.abs(p1[:, 2]).min()
+    assert lift == pytest.approx(0.02 * ((2 * z_end / 0.24) ** 2 - (2 * z_mid / 0.24) ** 2))
+    nose0, _ = contact_points(flat)
+    nose1, tail1 = contact_points(bent)
+    assert nose1[1] == pytest.approx(tail1[1]) and nose1[1] > nose0[1]

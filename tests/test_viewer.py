@@ -259,3 +259,23 @@ def test_bad_scene_is_a_one_line_error_before_any_port_is_taken(tmp_path):
     assert "controller.sigmaa" in out.stderr and "sigma" in out.stderr
     assert port_is_free(port)
 
+
+
+def test_a_diverged_run_shows_its_status_and_stays_on_screen(browser, tmp_path):
+    from surfview.viewer.app import ViewerApp
+
+    viewer = ViewerApp("dambreak", ["time.dt=0.002", "time.allow_unstable=true"],
+                       port=free_port(), out_root=tmp_path, record=False)
+    try:
+        wait_for(lambda: viewer.live.status == "diverged", 120, "the run to diverge")
+        page = browser.new_page()
+        page.goto(viewer.url)
+        page.get_by_text("diverged").first.wait_for(timeout=30_000)
+        assert viewer.drawn_frame is not None and len(viewer.drawn_frame.fluid_positions) > 0
+        assert (viewer.output_dir / "summary.json").exists()
+        first = viewer.live
+        page.get_by_role("button", name="Reset").click()
+        wait_for(lambda: viewer.live is not first, 20, "a new run after reset")
+        page.close()
+    finally:
+        viewer.stop()

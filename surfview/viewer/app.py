@@ -19,6 +19,7 @@ import errno
 import ipaddress
 import logging
 import math
+import os
 import socket
 import threading
 import time
@@ -40,6 +41,19 @@ FRAME_RATE = 30.0
 PLOT_POINTS = 1500  # the live plots show at most this many samples (evenly thinned)
 LIVE_PRESET_H = 0.04
 RESOLUTIONS = ("scene", "live preview")
+
+
+def yield_idle_cores() -> None:
+    """Let numba's OpenMP threads sleep, not spin, between parallel loops.
+
+    Spinning is the faster policy when the stepper has the cores to itself (headless runs keep
+    it), but beside a browser that renders the scene on the same cores, a spinning thread that
+    waits at a barrier takes the time its partner needs: with Chromium on the same two cores the
+    stepper ran at 4 % of its headless speed spinning and at 60 % sleeping
+    (``python benchmarks/viewer.py``). Effective only before the process's first parallel loop;
+    a user's own OMP_WAIT_POLICY wins.
+    """
+    os.environ.setdefault("OMP_WAIT_POLICY", "passive")
 
 
 class PortInUse(RuntimeError):
@@ -76,6 +90,7 @@ class ViewerApp:
                  preset: str = "scene"):
         import viser
 
+        yield_idle_cores()
         self.cli_scene = scene
         self.cli_overrides = list(overrides)
         self.record = record
@@ -386,6 +401,10 @@ class ViewerApp:
             started = time.perf_counter()
             try:
                 live = self.live
+                if not self.server.get_clients():
+                    # nobody watches: no frames to copy or send (a new tab gets the next one)
+                    self._stopping.wait(period)
+                    continue
                 live.request_frame()
                 frame = live.latest_frame()
                 if frame is not None and (live is not self._scene_run

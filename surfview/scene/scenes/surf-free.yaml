@@ -15,19 +15,22 @@ time:
 run:
   duration: 10.0
 watchdog:
-  # splashes off the pitching board stretch a few particles; 0.3 is DualSPHysics' RhopOut band
+  # splashes off the pitching board stretch single particles: those leaving DualSPHysics'
+  # RhopOut band (0.3) are removed as there; a run losing more than 1 % of its fluid that way
+  # stops as diverged
   density_band: 0.3
+  out_of_band: remove
 domain:
   min: [-0.1, -0.3, -1.2]
-  max: [0.3, 1.0, 0.5]
+  max: [0.4, 1.0, 0.5]
 fluid:
   - min: [0.0, 0.0, -1.0]
-    max: [0.2, 0.08, 0.1]
+    max: [0.3, 0.08, 0.1]
     velocity: [0.0, 0.0, 2.5]
 walls:
   - kind: ramp
     min: [0.0, 0.0, -1.1]
-    max: [0.2, 0.0, 0.2]
+    max: [0.3, 0.0, 0.2]
     rise_start: -0.6
     rise_end: -0.1
     slope: 0.2
@@ -35,26 +38,27 @@ walls:
     min: [-0.04, -0.04, -1.1]
     max: [0.0, 0.4, 0.2]
   - kind: slab
-    min: [0.2, -0.04, -1.1]
-    max: [0.24, 0.4, 0.2]
+    min: [0.3, -0.04, -1.1]
+    max: [0.34, 0.4, 0.2]
 inflow:
   z: -1.0
-  x: [0.0, 0.2]
+  x: [0.0, 0.3]
   y: [0.0, 0.08]
   speed: 2.5
 free_boundary:
   min: [0.0, -0.1, -1.0]
-  max: [0.2, 0.6, -0.05]
+  max: [0.3, 0.6, -0.05]
 board:
   size: [0.12, 0.04, 0.24]
-  center: [0.1, 0.24, -0.4]
-  pitch: -0.27
+  center: [0.15, 0.24, -0.4]
+  pitch: 0.05
   density: 100.0
   coupling: momentum
   motion: planar
 surfer:
-  weight: 4.0
-  contact_inset: 0.02
+  weight: 8.0
+  contact_inset: 0.0
+  carried: true
 relaxation:
   duration: 1.0
 observe:
