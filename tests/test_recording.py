@@ -118,7 +118,7 @@ def test_last_board_pose_and_metrics_equal_the_run_outputs(surf_run):
     assert status.startswith("completed")
     params = [r["TextLog:text"][0] for r in rec["/params"]]
     assert "controller.sigma = 12.0 (command line)" in params
-    assert "controller.mu = -10.0 (scene file)" in params
+    assert f"controller.mu = {load_scene('surf').controller.mu!r} (scene file)" in params
 
 
 def test_a_change_during_the_run_appears_in_params_at_its_step(tmp_path):
