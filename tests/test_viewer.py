@@ -157,6 +157,10 @@ def test_sliders_set_the_values_the_running_controller_uses(browser, app):
             live.set_parameter("controller.sigma", 5000.0)
         with pytest.raises(ConfigError, match="not 0"):
             live.set_parameter("controller.mu", 0.0)
+        # back to the scene's values, so that the run goes on for the next tests
+        type_value(page, "σ (weight shift gain)", 10)
+        type_value(page, "μ (plant gain)", -5)
+        wait_for(lambda: live.sim.config.controller.sigma == 10.0, 20, "sigma = 10 again")
     finally:
         page.close()
 
