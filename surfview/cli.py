@@ -171,6 +171,46 @@ def cmd_serve(args) -> int:
     return EXIT_OK
 
 
+def cmd_sweep(args) -> int:
+    from .batch.report import build_report
+    from .batch.sweep import SweepProgress, execute, load_sweep
+
+    overrides = list(args.overrides)
+    if args.no_record:
+        overrides.append("run.record=false")
+    sweep = load_sweep(args.file, overrides)
+    out = Path(args.out) if args.out else Path("sweeps-out") / sweep.name
+    print(f"sweep {sweep.name}: {len(sweep.points)} runs of {sweep.scene} into {out}/",
+          flush=True)
+    try:
+        summaries = execute(sweep, out, workers=args.workers, scheduler=args.scheduler,
+                            record=not args.no_record, progress=SweepProgress())
+    except KeyboardInterrupt:
+        print(f"\ninterrupted: finished runs are kept in {out}/runs/; run the same command "
+              f"again to do the rest", file=sys.stderr)
+        build_report(out)
+        return EXIT_INTERRUPTED
+    files = build_report(out)
+    statuses = {}
+    for summary in summaries:
+        statuses[summary.get("status")] = statuses.get(summary.get("status"), 0) + 1
+    print("runs: " + ", ".join(f"{n} {status}" for status, n in statuses.items()))
+    print("report: " + ", ".join(str(f) for f in files))
+    return EXIT_OK
+
+
+def cmd_report(args) -> int:
+    from .batch.report import build_report
+
+    try:
+        files = build_report(Path(args.dir))
+    except FileNotFoundError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    print("report: " + ", ".join(str(f) for f in files))
+    return EXIT_OK
+
+
 def cmd_replay(args) -> int:
     """Open a recording in the rerun viewer (the binary ships in the rerun-sdk wheel)."""
     import os
@@ -246,6 +286,22 @@ def build_parser() -> argparse.ArgumentParser:
                    help="folder of the recordings (run.recordings, default recordings/)")
     p.add_argument("--threads", type=int, metavar="N", help="numba threads (default: all cores)")
     p.set_defaults(func=cmd_serve)
+
+    p = sub.add_parser("sweep", help="many headless runs over a grid of keys (resumable)")
+    p.add_argument("file", help="a sweep file, e.g. sweeps/table1.yaml")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="an override for every run, e.g. --set run.duration=0.5 (repeatable)")
+    p.add_argument("--out", metavar="DIR", help="output folder (default sweeps-out/<name>)")
+    p.add_argument("--workers", type=int, default=1,
+                   help="worker processes (default 1; each gets cores/workers numba threads)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="a Dask scheduler, tcp://HOST:PORT, to run on instead of locally")
+    p.add_argument("--no-record", action="store_true", help="no rerun recordings")
+    p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser("report", help="rebuild a sweep's report from its finished runs")
+    p.add_argument("dir", help="the sweep's output folder")
+    p.set_defaults(func=cmd_report)
 
     p = sub.add_parser("replay", help="open a recording (.rrd) in the rerun viewer")
     p.add_argument("file", help="a recording, e.g. recordings/surf-...rrd")

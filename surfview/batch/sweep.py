@@ -1,0 +1,237 @@
+"""Headless sweeps: many runs of one scene over a grid of keys, resumable, local or on Dask.
+
+A sweep file (YAML, read with the safe loader)::
+
+    scene: surf                 # bundled name or path
+    set:                        # overrides every run gets (optional)
+      run.duration: 10
+    grid:                       # every combination of these values (or: runs, a list of
+      controller.sigma: [5, 10] # mappings, one run each)
+      controller.z_target: [-0.6, -0.4]
+
+Each run writes ``DIR/runs/<id>/`` (``timeseries.csv`` as it goes, ``summary.json`` atomically at
+its end, with the run's point in the grid). A run whose ``summary.json`` exists is finished: a
+sweep started again skips it and redoes only the rest, so a sweep killed at any moment loses at
+most the runs in flight. A run that diverges or loses the board is a result with its status.
+
+Locally the runs go to a pool of worker processes (``--workers``, default 1), each with
+cores / workers numba threads: on two cores one worker with two threads steps as fast as two
+with one each and finishes the first runs sooner. With ``--scheduler tcp://HOST:PORT`` the
+same runs go to a Dask distributed cluster instead.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import os
+import shutil
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from ..scene.loader import ConfigError, load_scene, parse_override
+
+SWEEP_KEYS = ("scene", "set", "grid", "runs", "name")
+
+
+@dataclass
+class Sweep:
+    scene: str
+    fixed: list[str] = field(default_factory=list)        # KEY=VALUE for every run
+    points: list[dict[str, Any]] = field(default_factory=list)  # the varied keys of each run
+    name: str = "sweep"
+
+    @property
+    def varied(self) -> list[str]:
+        keys: list[str] = []
+        for point in self.points:
+            keys += [k for k in point if k not in keys]
+        return keys
+
+    def overrides(self, point: dict[str, Any]) -> list[str]:
+        return [*self.fixed, *(f"{k}={json.dumps(v)}" for k, v in point.items())]
+
+
+def _as_override(key: str, value: Any) -> str:
+    return f"{key}={json.dumps(value)}"
+
+
+def load_sweep(path: str | Path, extra: list[str] = ()) -> Sweep:
+    """Read and check a sweep file; ``extra`` (``--set``) applies to every run. Every run's
+    configuration is built here, so a bad key or value fails before anything runs."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{path}: no such sweep file")
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except yaml.YAMLError as err:
+        raise ConfigError(f"{path}: not valid YAML: {err}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: a sweep file is a mapping with keys {', '.join(SWEEP_KEYS)}")
+    unknown = sorted(set(data) - set(SWEEP_KEYS))
+    if unknown:
+        raise ConfigError(f"{path}: unknown key(s) {', '.join(unknown)}; allowed: "
+                          f"{', '.join(SWEEP_KEYS)}")
+    if "scene" not in data:
+        raise ConfigError(f"{path}: 'scene' is missing (a bundled name or a YAML file)")
+    fixed = [_as_override(k, v) for k, v in (data.get("set") or {}).items()]
+    fixed += list(extra)
+    if ("grid" in data) == ("runs" in data):
+        raise ConfigError(f"{path}: give either 'grid' (every combination) or 'runs' (a list)")
+    if "grid" in data:
+        grid = data["grid"]
+        if not isinstance(grid, dict) or not grid:
+            raise ConfigError(f"{path}: 'grid' maps dotted keys to lists of values")
+        for key, values in grid.items():
+            if not isinstance(values, list) or not values:
+                raise ConfigError(f"{path}: grid.{key} = {values!r}: must be a non-empty list")
+        points = [dict(zip(grid, combo)) for combo in itertools.product(*grid.values())]
+    else:
+        runs = data["runs"]
+        if not isinstance(runs, list) or not all(isinstance(r, dict) for r in runs) or not runs:
+            raise ConfigError(f"{path}: 'runs' is a list of mappings of dotted keys to values")
+        points = [dict(r) for r in runs]
+    scene = str(data["scene"])
+    if not Path(scene).is_absolute() and (path.parent / scene).is_file():
+        scene = str(path.parent / scene)
+    sweep = Sweep(scene, fixed, points, str(data.get("name") or path.stem))
+    for point in sweep.points:
+        try:
+            load_scene(sweep.scene, sweep.overrides(point))
+        except ConfigError as err:
+            raise ConfigError(f"{path}: run {point}: {err}") from None
+    for item in extra:
+        parse_override(item)
+    return sweep
+
+
+def run_id(point: dict[str, Any]) -> str:
+    """A folder name that says the point and cannot collide: ``sigma=10,z_target=-0.4-1a2b3c``."""
+    label = ",".join(f"{k.split('.')[-1]}={v}" for k, v in point.items())
+    label = "".join(c if c.isalnum() or c in "=,.-_" else "_" for c in label)[:80]
+    digest = hashlib.sha1(json.dumps(point, sort_keys=True).encode()).hexdigest()[:6]
+    return f"{label}-{digest}"
+
+
+def run_one(scene: str, overrides: list[str], run_dir: str, point: dict, record: bool,
+            threads: int) -> dict:
+    """One run of the sweep, in a worker process (or on a Dask worker): its outputs in
+    ``run_dir``, its summary returned. Any failure is a summary with a status."""
+    import numba
+
+    from ..record.recorder import RerunRecorder, recording_path
+    from ..run.loop import Simulation, run
+    from ..run.outputs import RunDirectory, write_json_atomic
+
+    numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
+    out = Path(run_dir)
+    if out.exists():
+        shutil.rmtree(out)  # a run cut off earlier: start it again
+    started = time.perf_counter()
+    extra = {"sweep_point": point, "sweep_overrides": overrides}
+    try:
+        config = load_scene(scene, overrides)
+        sim = Simulation(config)
+        observers = []
+        recording = None
+        if record and config.run.record:
+            recording = recording_path(out / "recording", config.scene.name)
+            observers.append(RerunRecorder(recording, overrides))
+        extra["recording"] = str(recording) if recording else None
+        writer = RunDirectory(out, extra)
+        run(sim, config.run.duration, [writer, *observers])
+        return writer.summary
+    except Exception as err:  # a result, not a crash of the sweep
+        out.mkdir(parents=True, exist_ok=True)
+        summary = {"status": "error", "reason": f"{type(err).__name__}: {err}",
+                   "wall_time_s": time.perf_counter() - started, **extra}
+        write_json_atomic(out / "summary.json", summary)
+        return summary
+
+
+def finished(out: Path, point: dict) -> dict | None:
+    path = out / "runs" / run_id(point) / "summary.json"
+    if path.is_file():
+        try:
+            return json.loads(path.read_text())
+        except json.JSONDecodeError:
+            return None
+    return None
+
+
+def execute(sweep: Sweep, out: Path, workers: int = 1, scheduler: str | None = None,
+            record: bool = True, progress=None) -> list[dict]:
+    """Run what is not finished yet; returns every run's summary in the sweep's order."""
+    out = Path(out)
+    (out / "runs").mkdir(parents=True, exist_ok=True)
+    (out / "sweep.json").write_text(json.dumps(
+        {"scene": sweep.scene, "fixed": sweep.fixed, "points": sweep.points,
+         "name": sweep.name}, indent=2))
+    results = {run_id(p): finished(out, p) for p in sweep.points}
+    todo = [p for p in sweep.points if results[run_id(p)] is None]
+    if progress is not None:
+        progress.start(len(sweep.points), len(sweep.points) - len(todo))
+    threads = max(1, (os.cpu_count() or 1) // max(1, workers))
+    jobs = [(sweep.scene, sweep.overrides(p), str(out / "runs" / run_id(p)), p, record, threads)
+            for p in todo]
+    if scheduler:
+        from dask.distributed import Client, as_completed as dask_completed
+
+        with Client(scheduler) as client:
+            futures = {client.submit(run_one, *job, pure=False): job for job in jobs}
+            for future in dask_completed(futures):
+                summary = future.result()
+                results[run_id(futures[future][3])] = summary
+                if progress is not None:
+                    progress.done(summary)
+    elif jobs:
+        import multiprocessing
+
+        context = multiprocessing.get_context("spawn")  # no forked OpenMP or viser state
+        with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=context) as pool:
+            futures = {pool.submit(run_one, *job): job for job in jobs}
+            for future in as_completed(futures):
+                summary = future.result()
+                results[run_id(futures[future][3])] = summary
+                if progress is not None:
+                    progress.done(summary)
+    return [results[run_id(p)] for p in sweep.points]
+
+
+class SweepProgress:
+    """Runs done of all, with an ETA from the mean wall time of the runs finished here."""
+
+    def __init__(self, stream=None):
+        import sys
+
+        self.stream = stream or sys.stderr
+
+    def start(self, total: int, already: int) -> None:
+        self.total, self.count, self.began, self.here = total, already, time.perf_counter(), 0
+        self._show("")
+        if already:
+            self.stream.write(f"  ({already} finished earlier, skipped)\n")
+
+    def done(self, summary: dict) -> None:
+        self.count += 1
+        self.here += 1
+        self._show(f"last: {summary.get('status')}")
+
+    def _show(self, last: str) -> None:
+        elapsed = time.perf_counter() - self.began
+        left = self.total - self.count
+        eta = elapsed / self.here * left if self.here else float("nan")
+        eta_text = f"ETA {eta / 60:.1f} min" if self.here and left else ""
+        width = 30
+        filled = int(width * self.count / max(self.total, 1))
+        self.stream.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {self.count}/{self.total} "
+                          f"runs {eta_text} {last}".rstrip() + "   ")
+        if self.count == self.total:
+            self.stream.write("\n")
+        self.stream.flush()
