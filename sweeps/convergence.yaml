@@ -1,5 +1,5 @@
-# Resolution study on the dam break: h = 0.04, 0.03, 0.02 (the scene's Martin & Moyce figures
-# are in each run's summary.json, scene_figures).
+# Resolution study on the dam break against Martin & Moyce: h = 0.04, 0.03, 0.02 (runs.csv and
+# error_vs_runtime.png give the surge front's largest relative error against run time).
 #   surfview sweep sweeps/convergence.yaml --out sweeps-out/convergence
 scene: dambreak
 runs:

@@ -38,9 +38,19 @@ def load_runs(out: Path) -> tuple[dict, list[dict]]:
 
 
 def _error(summary: dict | None) -> float:
+    """The run's error: mean |Z - Z~| for the surf scenes."""
+    return _figure(summary, "mean_abs_error")
+
+
+def _front_error(summary: dict | None) -> float:
+    """The dam break's: the surge front's largest relative error against Martin & Moyce."""
+    return _figure(summary, "front_max_relative_error_T_le_3")
+
+
+def _figure(summary: dict | None, key: str) -> float:
     if not summary:
         return float("nan")
-    value = (summary.get("scene_figures") or {}).get("mean_abs_error")
+    value = (summary.get("scene_figures") or {}).get(key)
     return float(value) if isinstance(value, (int, float)) else float("nan")
 
 
@@ -48,8 +58,8 @@ def write_runs_csv(out: Path, spec: dict, runs: list[dict]) -> None:
     keys = []
     for r in runs:
         keys += [k for k in r["point"] if k not in keys]
-    columns = [*keys, "status", "mean_abs_error", "wall_time_s", "steps", "particles",
-               "particle_steps_per_s"]
+    columns = [*keys, "status", "mean_abs_error", "front_error_vs_martin_moyce", "wall_time_s",
+               "steps", "particles", "particle_steps_per_s"]
     with open(out / "runs.csv", "w", newline="") as fh:
         writer = csv.writer(fh)
         writer.writerow(columns)
@@ -58,6 +68,7 @@ def write_runs_csv(out: Path, spec: dict, runs: list[dict]) -> None:
             particles = (s.get("particles_at_end") or {}).get("total", "")
             writer.writerow([*(r["point"].get(k, "") for k in keys),
                              s.get("status", "not run"), f"{_error(s):.6g}",
+                             f"{_front_error(s):.6g}",
                              f"{s.get('wall_time_s', float('nan')):.4g}", s.get("steps", ""),
                              particles, f"{s.get('particle_steps_per_s', float('nan')):.4g}"])
 
@@ -129,20 +140,28 @@ def write_figures(out: Path, runs: list[dict]) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    # error against run time
-    points = [(r["summary"].get("wall_time_s", float("nan")), _error(r["summary"]),
+    # error against run time: mean |Z - Z~| for the surf scenes, the surge front's error
+    # against Martin & Moyce for the dam break
+    surf = any(math.isfinite(_error(r["summary"])) for r in runs)
+    measure, label = ((_error, "mean |Z - Z~| [m]") if surf else
+                      (_front_error, "front's max relative error vs Martin & Moyce"))
+    points = [(r["summary"].get("wall_time_s", float("nan")), measure(r["summary"]),
                r["summary"].get("status"), r["point"]) for r in runs if r["summary"]]
     with open(out / "error_vs_runtime.csv", "w", newline="") as fh:
         writer = csv.writer(fh)
-        writer.writerow(["run", "wall_time_s", "mean_abs_error", "status"])
+        writer.writerow(["run", "wall_time_s", "error", "error_measure", "status"])
         for wall, err, status, point in points:
-            writer.writerow([json.dumps(point), f"{wall:.4g}", f"{err:.6g}", status])
+            writer.writerow([json.dumps(point), f"{wall:.4g}", f"{err:.6g}", label, status])
     fig, ax = plt.subplots(figsize=(5, 3.5), dpi=100)
     for wall, err, status, _ in points:
         ax.plot(wall / 60, err, "o" if status == "completed" else "x",
                 color="C0" if status == "completed" else "C3")
     ax.set_xlabel("wall time [min]")
-    ax.set_ylabel("mean |Z - Z~| [m]")
+    for wall, err, _, point in points:
+        if len(point) == 1:  # a one-key study (resolution): name each point
+            ax.annotate(" ".join(f"{k.split('.')[-1]}={v}" for k, v in point.items()),
+                        (wall / 60, err), fontsize=7, textcoords="offset points", xytext=(4, 4))
+    ax.set_ylabel(label)
     ax.set_title("error against run time (x: not completed)")
     fig.tight_layout()
     fig.savefig(out / "error_vs_runtime.png")
