@@ -118,3 +118,15 @@ def test_dask_cluster_gives_the_same_table_as_the_local_pool(tmp_path):
     assert [r["status"] for r in remote] == [r["status"] for r in local]
     assert errors(remote) == pytest.approx(errors(local), rel=1e-9, abs=1e-12)
     assert json.loads((tmp_path / "dask" / "sweep.json").read_text())["points"] == sweep.points
+
+
+def test_an_interrupted_run_is_not_counted_as_finished(tmp_path):
+    from surfview.batch.sweep import finished, run_id
+
+    point = {"controller.sigma": 5}
+    folder = tmp_path / "runs" / run_id(point)
+    folder.mkdir(parents=True)
+    (folder / "summary.json").write_text(json.dumps({"status": "interrupted"}))
+    assert finished(tmp_path, point) is None
+    (folder / "summary.json").write_text(json.dumps({"status": "diverged"}))
+    assert finished(tmp_path, point)["status"] == "diverged"

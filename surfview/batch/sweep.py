@@ -16,8 +16,10 @@ most the runs in flight. A run that diverges or loses the board is a result with
 
 Locally the runs go to a pool of worker processes (``--workers``, default 1), each with
 cores / workers numba threads: on two cores one worker with two threads steps as fast as two
-with one each and finishes the first runs sooner. With ``--scheduler tcp://HOST:PORT`` the
-same runs go to a Dask distributed cluster instead.
+with one each and finishes the first runs sooner. The workers' OpenMP threads spin between
+parallel loops, the fastest on an otherwise idle machine; beside another busy process they
+lose most of their speed, so give a sweep the machine or set ``OMP_WAIT_POLICY=passive``.
+With ``--scheduler tcp://HOST:PORT`` the same runs go to a Dask distributed cluster instead.
 """
 
 from __future__ import annotations
@@ -156,12 +158,15 @@ def run_one(scene: str, overrides: list[str], run_dir: str, point: dict, record:
 
 
 def finished(out: Path, point: dict) -> dict | None:
+    """The run's summary if it finished; None if it never ran or was interrupted (Ctrl-C
+    reaches the workers too, and a run cut short that way is run again)."""
     path = out / "runs" / run_id(point) / "summary.json"
     if path.is_file():
         try:
-            return json.loads(path.read_text())
+            summary = json.loads(path.read_text())
         except json.JSONDecodeError:
             return None
+        return None if summary.get("status") == "interrupted" else summary
     return None
 
 
