@@ -119,18 +119,27 @@ def write_table1(out: Path, runs: list[dict]) -> None:
     for s in sigmas:
         column = [cells.get((t, s), (float("nan"), None))[0] for t in targets]
         means.append(float(np.mean(column)) if all(map(math.isfinite, column)) else float("nan"))
+    every_completed = {s: all(cells.get((t, s), (None, None))[1] == "completed" for t in targets)
+                       for s in sigmas}
     lines.append("| mean | " + " | ".join(
-        fmt(m) + (f" [{paper['mean'][s]:.3g}]" if s in paper.get("mean", {}) else "")
+        fmt(m) + ("*" if math.isfinite(m) and not every_completed[s] else "")
+        + (f" [{paper['mean'][s]:.3g}]" if s in paper.get("mean", {}) else "")
         for m, s in zip(means, sigmas)) + " |")
+    completed = {s: all(cells.get((t, s), (None, None))[1] == "completed" for t in targets)
+                 for s in sigmas}
     finite = [(m, s) for m, s in zip(means, sigmas) if math.isfinite(m)]
+    held = [(m, s) for m, s in finite if completed[s]]
     lines.append("")
-    if finite:
-        best = min(finite)
-        lines.append(f"Best sigma here: {best[1]:g} (mean {best[0]:.3g} m); the paper's: 10 "
-                     f"(mean 0.0417 m). A mean over the targets exists only for a sigma whose "
-                     f"runs all produced an error.")
+    lines.append("A cell marked with a status other than completed is the mean up to the step where "
+                 "the run stopped; a mean row with such cells is marked *.")
+    if held:
+        best = min(held)
+        lines.append(f"Best sigma among those whose runs all completed: {best[1]:g} (mean "
+                     f"{best[0]:.3g} m); the paper's: 10 (mean 0.0417 m).")
+    elif finite:
+        lines.append("No sigma completed all its runs; the paper's best: 10 (mean 0.0417 m).")
     else:
-        lines.append("No sigma has an error for every target (runs lost or not finished).")
+        lines.append("No sigma has an error for every target yet (runs not finished).")
     (out / "table1.md").write_text("\n".join(lines) + "\n")
 
 
