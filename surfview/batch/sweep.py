@@ -37,7 +37,7 @@ from typing import Any
 
 import yaml
 
-from ..scene.loader import ConfigError, load_scene, parse_override
+from ..scene.loader import ConfigError, load_scene
 
 SWEEP_KEYS = ("scene", "set", "grid", "runs", "name")
 
@@ -108,8 +108,6 @@ def load_sweep(path: str | Path, extra: list[str] = ()) -> Sweep:
             load_scene(sweep.scene, sweep.overrides(point))
         except ConfigError as err:
             raise ConfigError(f"{path}: run {point}: {err}") from None
-    for item in extra:
-        parse_override(item)
     return sweep
 
 
