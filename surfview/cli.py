@@ -58,35 +58,22 @@ def cmd_config(args) -> int:
 
 
 def cmd_check(args) -> int:
-    from .physics.neighbours import FLUID
-    from .run import timestep
+    """The scene's stability report (surfview/run/stability.py); exit 2 if it cannot run."""
+    from .run import stability
     from .scene.build import build_particles, count_particles
 
     config = _load(args)
+    stability.refuse_if_too_large(config)
     state = build_particles(config)
     counts = count_particles(state)
-    lim = timestep.estimate_limits(config, state.pos, state.vel, state.kind == FLUID)
-    parts = [f"{counts[k]} {k}" for k in ("fluid", "wall", "board") if counts[k]]
-    print(f"scene {config.scene.name}: {' + '.join(parts)} particles = {counts['total']}")
-    print(f"time step limits (u_max ~ {lim.u_max:.2f} m/s, a_max ~ {lim.a_max:.2f} m/s^2):")
-    name, value = lim.binding
-    for key in ("courant", "force", "viscous"):
-        mark = "  <- binding" if key == name else ""
-        print(f"  {key:8s} {getattr(lim, key):.4g} s{mark}")
-    if counts["fluid"] == 0:
-        print("not runnable: the scene has no fluid", file=sys.stderr)
+    report = stability.stability_report(config, state.pos, state.vel, state.kind, counts)
+    for line in stability.format_report(config, report):
+        print(line)
+    if not report.runnable:
+        for problem in report.problems:
+            print(f"not runnable: {problem}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    if config.time.stepping == "adaptive":
-        print(f"stepping adaptive: first dt = {value:.4g} s")
-        return EXIT_OK
-    dt = config.time.dt
-    print(f"stepping fixed: dt = {dt:g} s = {dt / value:.2f} x the {name} limit")
-    try:
-        timestep.check_fixed_step(config, lim)
-    except timestep.UnstableTimeStep as err:
-        print(f"not runnable: {err}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    if dt > value:
+    if config.time.stepping == "fixed" and report.dt > report.limits.binding[1]:
         print("runs anyway: time.allow_unstable is set")
     return EXIT_OK
 
@@ -202,8 +189,12 @@ def cmd_sweep(args) -> int:
 def cmd_report(args) -> int:
     from .batch.report import build_report
 
+    if args.baseline and not (Path(args.baseline) / "sweep.json").is_file():
+        print(f"error: --baseline {args.baseline}: no sweep.json there; give the output folder "
+              f"of a finished sweep", file=sys.stderr)
+        return EXIT_BAD_INPUT
     try:
-        files = build_report(Path(args.dir))
+        files = build_report(Path(args.dir), Path(args.baseline) if args.baseline else None)
     except FileNotFoundError as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -301,6 +292,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("report", help="rebuild a sweep's report from its finished runs")
     p.add_argument("dir", help="the sweep's output folder")
+    p.add_argument("--baseline", metavar="DIR",
+                   help="another sweep's output folder whose best setting comparison.md shows "
+                   "(default: the sweep file's baseline)")
     p.set_defaults(func=cmd_report)
 
     p = sub.add_parser("replay", help="open a recording (.rrd) in the rerun viewer")
@@ -326,6 +320,11 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except BrokenPipeError:  # `surfview check surf | head`: the reader left, nothing is wrong
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_OK
 
 
 if __name__ == "__main__":

@@ -4,8 +4,13 @@
 particles, particle-steps/s). With ``controller.sigma`` and ``controller.z_target`` among the
 varied keys: ``table1.md``, our table in the paper's shape (targets as rows, sigma as columns,
 the mean row) beside the paper's, and ``fig5.png``, Z(t) for each sigma, one panel per target.
-Always: ``error_vs_runtime.png`` and ``error_vs_runtime.csv``, every run's error against its
-wall time.
+With ``controller.z_target`` varied: ``comparison.md``, each controller setting (the run's point
+without the target) over the targets, mean |Z - Z~|, overshoot, settling time and runs lost,
+beside the paper's best sigma and, given a baseline sweep (``baseline:`` in the sweep file or
+``surfview report DIR --baseline DIR2``), the best setting of that sweep. Always:
+``error_vs_runtime.png`` and ``error_vs_runtime.csv``, every run's error against its wall time.
+With ``physics.sound_speed`` and ``time.dt`` varied: ``stability_map.png`` and ``.csv``, each run
+stable or diverged (and when) against the predicted Courant limit.
 """
 
 from __future__ import annotations
@@ -17,10 +22,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ..run.observables import SETTLING_BAND, step_response
 from .sweep import run_id
 
 PAPER_TABLE1 = Path(__file__).resolve().parents[1] / "data" / "paper_table1.csv"
 SIGMA, TARGET = "controller.sigma", "controller.z_target"
+SOUND_SPEED, TIME_STEP = "physics.sound_speed", "time.dt"
 
 
 def load_runs(out: Path) -> tuple[dict, list[dict]]:
@@ -192,7 +199,8 @@ def write_figures(out: Path, runs: list[dict]) -> None:
                 continue
             with open(path) as fh:
                 rows = list(csv.DictReader(fh))
-            if not rows or "z" not in rows[0]:
+            rows = [x for x in rows if x.get("z") not in (None, "")]
+            if not rows:
                 continue
             t = [float(x["t"]) for x in rows]
             z = [float(x["z"]) for x in rows]
@@ -207,13 +215,208 @@ def write_figures(out: Path, runs: list[dict]) -> None:
     plt.close(fig)
 
 
-def build_report(out: Path) -> list[Path]:
-    """Write every report file into ``out`` from the runs found there; returns their paths."""
+def _response(run: dict) -> dict[str, float]:
+    """Overshoot and settling time of one run, from its time series (older runs' summaries do
+    not carry them)."""
+    summary = run["summary"] or {}
+    path = run["dir"] / "timeseries.csv"
+    target = run["point"].get(TARGET, (summary.get("scene_figures") or {}).get("z_target"))
+    if target is None or not path.is_file():
+        return dict(overshoot=float("nan"), settling_time=float("nan"))
+    with open(path) as fh:
+        rows = [r for r in csv.DictReader(fh) if r.get("z") not in (None, "")]
+    if not rows:
+        return dict(overshoot=float("nan"), settling_time=float("nan"))
+    t = np.array([float(r["t"]) for r in rows])
+    z = np.array([float(r["z"]) for r in rows])
+    return step_response(t, z, float(target))
+
+
+def _label(setting: dict) -> str:
+    if not setting:
+        return "(fixed settings)"
+    return ", ".join(f"{k.split('.')[-1]}={v:g}" if isinstance(v, (int, float))
+                     else f"{k.split('.')[-1]}={v}" for k, v in setting.items())
+
+
+def controller_settings(runs: list[dict]) -> list[dict]:
+    """Group the runs by their point without the target: one entry per controller setting with
+    its per-target errors, mean error, worst overshoot, mean settling time and runs lost."""
+    groups: dict[str, dict] = {}
+    for r in runs:
+        if TARGET not in r["point"]:
+            continue
+        setting = {k: v for k, v in r["point"].items() if k != TARGET}
+        key = json.dumps(setting, sort_keys=True)
+        g = groups.setdefault(key, dict(setting=setting, label=_label(setting), runs={}))
+        g["runs"][float(r["point"][TARGET])] = r
+    out = []
+    for g in groups.values():
+        targets = sorted(g["runs"])
+        errors, overshoots, settling, lost, missing = {}, [], [], 0, 0
+        for t in targets:
+            r = g["runs"][t]
+            if not r["summary"]:
+                missing += 1
+                continue
+            errors[t] = _error(r["summary"])
+            if r["summary"].get("status") != "completed":
+                lost += 1  # a lost board's excursion is not an overshoot: counted here only
+            else:
+                response = _response(r)
+                overshoots.append(response["overshoot"])
+                settling.append(response["settling_time"])
+        finite = [e for e in errors.values() if math.isfinite(e)]
+        out.append(dict(
+            g, targets=targets, errors=errors, lost=lost, missing=missing,
+            mean=float(np.mean(finite)) if finite and not missing else float("nan"),
+            overshoot=float(np.nanmax(overshoots)) if any(map(math.isfinite, overshoots)) else float("nan"),
+            # NaN (never settled) counts as the whole run, so a setting that never settles is
+            # not flattered by averaging over the targets where it did
+            settling=(float(np.mean([s if math.isfinite(s) else 10.0 for s in settling]))
+                      if settling else float("nan")),
+            unsettled=sum(1 for s in settling if not math.isfinite(s))))
+    return out
+
+
+def best_setting(settings: list[dict]) -> dict | None:
+    """The lowest mean error among the settings that lost no run; else the fewest lost."""
+    ranked = [s for s in settings if math.isfinite(s["mean"])]
+    if not ranked:
+        return None
+    return min(ranked, key=lambda s: (s["lost"], s["mean"]))
+
+
+def write_comparison(out: Path, runs: list[dict], baseline: Path | None = None) -> None:
+    settings = controller_settings(runs)
+    if not settings:
+        return
+    _, paper = paper_table()
+    paper_best = min(paper["mean"], key=paper["mean"].get)
+
+    def num(x, fmt="{:.3g}"):
+        return fmt.format(x) if isinstance(x, (int, float)) and math.isfinite(x) else "—"
+
+    def row(name, s):
+        n = len(s["targets"])
+        settle = num(s["settling"], "{:.2f}") + (f" ({s['unsettled']} never)" if s["unsettled"] else "")
+        lost = f"{s['lost']}/{n - s['missing']}" + (f" ({s['missing']} not run)" if s["missing"] else "")
+        return (f"| {name} | {num(s['mean'])}{'' if not s['lost'] else '*'} | "
+                f"{num(s['overshoot'])} | {settle} | {lost} |")
+
+    lines = [f"# Controllers compared over the targets (settling band {SETTLING_BAND:g} m)", "",
+             "| controller | mean abs(Z - Z~) [m] | worst overshoot [m] | mean settling time [s] "
+             "| runs lost |", "|---|---|---|---|---|",
+             f"| paper, best sigma = {paper_best:g} | {paper['mean'][paper_best]:.3g} | — | — | "
+             f"0/{len([k for k in paper if k != 'mean'])} |"]
+    chosen = []
+    if baseline is not None and not (Path(baseline) / "sweep.json").is_file():
+        lines.append(f"| baseline {baseline}: not found (no sweep.json) | — | — | — | — |")
+    elif baseline is not None:
+        _, base_runs = load_runs(Path(baseline))
+        base = best_setting(controller_settings(base_runs))
+        if base is not None:
+            lines.append(row(f"best of {Path(baseline).name}: {base['label']}", base))
+            chosen.append(("baseline " + base["label"], base))
+    best = best_setting(settings)
+    for s in sorted(settings, key=lambda s: (s["lost"], s["mean"] if math.isfinite(s["mean"]) else 9e9)):
+        lines.append(row(("**best** " if s is best else "") + s["label"], s))
+    if best is not None:
+        chosen.append((best["label"], best))
+    lines += ["", "A mean marked * includes runs that lost the board (their error up to the step "
+              "where they stopped). Settling time: from release until abs(Z - Z~) stays within "
+              "the band; a run that never settles counts 10 s. Overshoot and settling time are over the "
+              "runs that completed.", ""]
+    targets = sorted({t for _, s in chosen for t in s["targets"]} | {t for t in paper if t != "mean"})
+    if chosen:
+        lines += ["## Per target: mean abs(Z - Z~) [m]", "",
+                  "| Z~ | paper, sigma = " + f"{paper_best:g} | " + " | ".join(n for n, _ in chosen) + " |",
+                  "|---" * (len(chosen) + 2) + "|"]
+        for t in targets:
+            cells = []
+            for _, s in chosen:
+                r = s["runs"].get(t)
+                status = (r["summary"] or {}).get("status") if r else None
+                cells.append(num(s["errors"].get(t, float("nan")))
+                             + ("" if status in (None, "completed") else f" ({status})"))
+            lines.append(f"| {t:g} | {paper.get(t, {}).get(paper_best, float('nan')):.3g} | "
+                         + " | ".join(cells) + " |")
+    (out / "comparison.md").write_text("\n".join(lines) + "\n")
+
+
+def write_stability_map(out: Path, runs: list[dict]) -> None:
+    """With ``physics.sound_speed`` and ``time.dt`` varied: each run stable (completed) or not,
+    and when it failed, against the Courant limit dt = C h/(c + u_max) that the check predicts
+    (C = time.cfl, and the measured edge C = 1.5); the paper's c = 20 m/s, dt = 0.0005 s marked."""
+    table = [r for r in runs if r["summary"] and SOUND_SPEED in r["point"] and TIME_STEP in r["point"]]
+    if not table:
+        return
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..run.stability import MEASURED_COURANT_EDGE
+
+    rows = []
+    for r in table:
+        s = r["summary"]
+        params = s.get("parameters") or {}
+        h = params.get("physics", {}).get("h", float("nan"))
+        cfl = params.get("time", {}).get("cfl", float("nan"))
+        u_max = (s.get("time_step") or {}).get("u_max_estimate", float("nan"))
+        c, dt = float(r["point"][SOUND_SPEED]), float(r["point"][TIME_STEP])
+        failed = s.get("failed_at") or {}
+        rows.append(dict(c=c, dt=dt, status=s.get("status"), failed_t=failed.get("time"),
+                         steps=s.get("steps"), h=h, cfl=cfl, u_max=u_max,
+                         courant_number=dt * (c + u_max) / h,
+                         predicted_limit_s=cfl * h / (c + u_max)))
+    with open(out / "stability_map.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    fig, ax = plt.subplots(figsize=(5.5, 4), dpi=100)
+    for row in rows:
+        ok = row["status"] == "completed"
+        ax.plot(row["dt"] * 1e3, row["c"], "o" if ok else "x", color="C2" if ok else "C3", ms=7)
+        if not ok and row["failed_t"] is not None:
+            ax.annotate(f"{row['failed_t']:.2g} s", (row["dt"] * 1e3, row["c"]), fontsize=7,
+                        textcoords="offset points", xytext=(4, 3))
+    h, u_max, cfl = rows[0]["h"], rows[0]["u_max"], rows[0]["cfl"]
+    cs = np.linspace(min(r["c"] for r in rows) * 0.8, max(r["c"] for r in rows) * 1.2, 200)
+    ax.plot(cfl * h / (cs + u_max) * 1e3, cs, "k-", lw=1,
+            label=f"check's limit, C = {cfl:g}")
+    ax.plot(MEASURED_COURANT_EDGE * h / (cs + u_max) * 1e3, cs, "k--", lw=1,
+            label=f"C = {MEASURED_COURANT_EDGE:g} (dam break's measured edge)")
+    ax.plot([0.5], [20], "*", color="C0", ms=12, label="paper: dt = 0.5 ms, c = 20 m/s")
+    ax.plot([], [], "o", color="C2", label="completed")
+    ax.plot([], [], "x", color="C3", label="diverged (at t)")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("dt [ms]")
+    ax.set_ylabel("c [m/s]")
+    scene = table[0]["summary"].get("scene", "")
+    ax.set_title(f"{scene}: stability of the fixed step (h = {h:g} m)")
+    ax.legend(fontsize=7, loc="lower left")
+    fig.tight_layout()
+    fig.savefig(out / "stability_map.png")
+    plt.close(fig)
+
+
+def build_report(out: Path, baseline: Path | None = None) -> list[Path]:
+    """Write every report file into ``out`` from the runs found there; returns their paths.
+    ``baseline``: another sweep's folder to compare against (default: the sweep file's
+    ``baseline``)."""
     out = Path(out)
     spec, runs = load_runs(out)
+    if baseline is None and spec.get("baseline"):
+        baseline = Path(spec["baseline"])
     write_runs_csv(out, spec, runs)
     write_table1(out, runs)
+    write_comparison(out, runs, baseline)
+    write_stability_map(out, runs)
     write_figures(out, runs)
-    return [p for p in (out / n for n in ("runs.csv", "table1.md", "fig5.png",
-                                          "error_vs_runtime.png", "error_vs_runtime.csv"))
+    return [p for p in (out / n for n in ("runs.csv", "table1.md", "comparison.md", "fig5.png",
+                                          "error_vs_runtime.png", "error_vs_runtime.csv",
+                                          "stability_map.png", "stability_map.csv"))
             if p.exists()]

@@ -8,6 +8,7 @@ A sweep file (YAML, read with the safe loader)::
     grid:                       # every combination of these values (or: runs, a list of
       controller.sigma: [5, 10] # mappings, one run each)
       controller.z_target: [-0.6, -0.4]
+    baseline: sweeps-out/table1 # another sweep's output, compared in comparison.md (optional)
 
 Each run writes ``DIR/runs/<id>/`` (``timeseries.csv`` as it goes, ``summary.json`` atomically at
 its end, with the run's point in the grid). A run whose ``summary.json`` exists is finished: a
@@ -39,7 +40,7 @@ import yaml
 
 from ..scene.loader import ConfigError, load_scene
 
-SWEEP_KEYS = ("scene", "set", "grid", "runs", "name")
+SWEEP_KEYS = ("scene", "set", "grid", "runs", "name", "baseline")
 
 
 @dataclass
@@ -48,6 +49,7 @@ class Sweep:
     fixed: list[str] = field(default_factory=list)        # KEY=VALUE for every run
     points: list[dict[str, Any]] = field(default_factory=list)  # the varied keys of each run
     name: str = "sweep"
+    baseline: str | None = None  # another sweep's output folder the report compares against
 
     @property
     def varied(self) -> list[str]:
@@ -102,7 +104,11 @@ def load_sweep(path: str | Path, extra: list[str] = ()) -> Sweep:
     scene = str(data["scene"])
     if not Path(scene).is_absolute() and (path.parent / scene).is_file():
         scene = str(path.parent / scene)
-    sweep = Sweep(scene, fixed, points, str(data.get("name") or path.stem))
+    baseline = data.get("baseline")
+    if baseline is not None and not isinstance(baseline, str):
+        raise ConfigError(f"{path}: baseline = {baseline!r}: the output folder of another sweep "
+                          f"(a path, relative to the working directory)")
+    sweep = Sweep(scene, fixed, points, str(data.get("name") or path.stem), baseline)
     for point in sweep.points:
         try:
             load_scene(sweep.scene, sweep.overrides(point))
@@ -175,7 +181,7 @@ def execute(sweep: Sweep, out: Path, workers: int = 1, scheduler: str | None = N
     (out / "runs").mkdir(parents=True, exist_ok=True)
     (out / "sweep.json").write_text(json.dumps(
         {"scene": sweep.scene, "fixed": sweep.fixed, "points": sweep.points,
-         "name": sweep.name}, indent=2))
+         "name": sweep.name, "baseline": sweep.baseline}, indent=2))
     results = {run_id(p): finished(out, p) for p in sweep.points}
     todo = [p for p in sweep.points if results[run_id(p)] is None]
     if progress is not None:

@@ -3,7 +3,7 @@ rigid body, once per step.
 
 Per step (paper Fig. 3): the fluid forces on the board particles, computed with the rest of the
 SPH step, are summed into a force and a torque; the controller (Eq. 22) advances theta from the
-observed Z and V; the weight shift (Eq. 25) splits the surfer's weight W between the nose and
+observed Z and V; the weight shift (Eq. 25, or the PID law that ``controller.law`` names) splits the surfer's weight W between the nose and
 tail contacts; the rigid body moves; its particles are placed from the new pose before the next
 step.
 
@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..control.ode_controller import OdeController
-from ..control.weight_shift import weight_ratio
+from ..control.weight_shift import make_weight_shift
 from ..physics.contact import WallContact
 from ..physics.neighbours import WALL
 from ..physics.rigid_body import RigidBody
@@ -77,6 +77,7 @@ class BoardSystem:
         c = config.controller
         self.controller = (OdeController(c.z_target, c.theta_target, c.mu, c.theta_target)
                            if c is not None else None)
+        self.weight_shift = make_weight_shift(c.law) if c is not None else None
         self.weight_ratio = 0.5
         self.force = np.zeros(3)
         self.torque = np.zeros(3)
@@ -144,8 +145,8 @@ class BoardSystem:
             if self.controller is not None and released:
                 z, v = float(self.body.position[2]), float(self.body.velocity[2])
                 self.controller.step(z, v, dt)
-                c = self.config.controller
-                self.weight_ratio = weight_ratio(c.sigma, pitch, self.controller.theta, c.theta_max)
+                self.weight_ratio = self.weight_shift.ratio(self.config.controller, pitch,
+                                                            self.controller.theta, dt)
             for local, share in ((self.nose_local, self.weight_ratio),
                                  (self.tail_local, 1.0 - self.weight_ratio)):
                 f = share * w * self.down

@@ -184,13 +184,44 @@ def _hydrostatic_figures(config: SceneConfig, times, series) -> dict:
                 hydrostatic_max_relative_error=max(p["relative_error"] for p in probes))
 
 
+SETTLING_BAND = 0.05  # m: the paper's best mean error is 0.0417 m
+
+
+def step_response(times: np.ndarray, z: np.ndarray, z_target: float,
+                  band: float = SETTLING_BAND) -> dict[str, float]:
+    """Overshoot and settling time of the board's position Z(t) toward Z~, t >= 0.
+
+    ``overshoot`` [m]: the farthest Z went past Z~, away from where it started (for a board that
+    starts within ``band`` of Z~, the largest |Z - Z~|). ``settling_time`` [s]: the first time
+    after which |Z - Z~| stays within ``band`` until the last sample; NaN if it is outside at the
+    end.
+    """
+    after = times >= 0.0
+    t, z = times[after], z[after]
+    if len(t) == 0:
+        return dict(overshoot=float("nan"), settling_time=float("nan"), settling_band=band)
+    error = z - z_target
+    approach = -np.sign(error[0]) if abs(error[0]) > band else 0.0
+    overshoot = (float(max(0.0, (approach * error).max())) if approach
+                 else float(np.abs(error).max()))
+    outside = np.flatnonzero(np.abs(error) > band)
+    if len(outside) == 0:
+        settling = float(t[0])
+    elif outside[-1] == len(t) - 1:
+        settling = float("nan")
+    else:
+        settling = float(t[outside[-1] + 1])
+    return dict(overshoot=overshoot, settling_time=settling, settling_band=band)
+
+
 def _board_figures(config: SceneConfig, times, series, board) -> dict:
     figures = dict(z_start=board.z_start, z_end=float(series["z"][-1]),
                    displacement=float(series["z"][-1] - board.z_start),
                    max_distance_from_start=float(np.abs(series["z"] - board.z_start).max()))
     if board.controller is not None:
         figures.update(z_target=board.controller.z_target, mean_abs_error=board.mean_abs_error,
-                       error_steps=board.error_steps)
+                       error_steps=board.error_steps,
+                       **step_response(times, series["z"], board.controller.z_target))
     if "draft" in series:
         late = times >= times[0] + 0.75 * (times[-1] - times[0])
         surfer = config.surfer.weight if config.surfer else 0.0

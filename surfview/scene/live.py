@@ -41,13 +41,22 @@ def _declared() -> dict[str, tuple[type, str, dict]]:
     return out
 
 
+def _applies(config: SceneConfig, section: str, meta: dict) -> bool:
+    """The scene has the parameter's section and, for a ``live_if`` one, the named choice."""
+    part = getattr(config, section)
+    if part is None:
+        return False
+    condition = meta.get("live_if")
+    return condition is None or getattr(part, condition[0]) == condition[1]
+
+
 def live_parameters(config: SceneConfig | None = None) -> list[LiveParameter]:
     """The live parameters, in declaration order; with ``config``, only those of the sections
     the scene has (a scene without a controller has no controller sliders)."""
     out = []
     for key, (_, name, meta) in _declared().items():
         section = key.split(".")[0]
-        if config is not None and getattr(config, section) is None:
+        if config is not None and not _applies(config, section, meta):
             continue
         lo, hi, step = meta["live"]
         out.append(LiveParameter(key, meta.get("label") or name, meta.get("unit", ""),
@@ -67,6 +76,10 @@ def check_live_value(config: SceneConfig, key: str, value: Any) -> float:
     if getattr(config, section) is None:
         raise ConfigError(f"'{key}': the scene has no {section} section")
     _, _, meta = declared[key]
+    if not _applies(config, section, meta):
+        name, wanted = meta["live_if"]
+        raise ConfigError(f"'{key}' applies only with {section}.{name}: {wanted} "
+                          f"(the scene has {getattr(getattr(config, section), name)!r})")
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         try:
             value = float(value)

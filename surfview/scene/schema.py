@@ -33,16 +33,19 @@ def param(
     label: str = "",
     live: tuple[float, float, float] | None = None,
     log_scale: bool = False,
+    live_if: tuple[str, str] | None = None,
 ) -> Any:
     """Declare one parameter: its default, meaning, unit and admissible range.
 
     ``gt``/``ge``/``lt``/``le`` bound numbers (and each component of a vector); ``choices`` lists
     the names a string may take. ``live = (min, max, step)`` marks a parameter that may change
     while the scene runs (a viewer slider over that range, ``log_scale`` for one spanning decades;
-    ``label`` names it there); a live change outside that range is refused.
+    ``label`` names it there); a live change outside that range is refused. ``live_if = (name,
+    value)`` makes it live only while the sibling parameter ``name`` has that value (the PID gains
+    only when ``controller.law`` is pid).
     """
     meta = dict(doc=doc, unit=unit, gt=gt, ge=ge, lt=lt, le=le, choices=choices, nonzero=nonzero,
-                label=label, live=live, log_scale=log_scale)
+                label=label, live=live, log_scale=log_scale, live_if=live_if)
     if isinstance(default, (list, dict)):
         return field(default_factory=lambda: _copy(default), metadata=meta)
     return field(default=default, metadata=meta)
@@ -301,6 +304,27 @@ class ControllerConfig:
         0.2, unit="rad", ge=-1.0, le=1.0, label="θ_m (largest target inclination)",
         live=(-0.5, 0.5, 0.01),
         doc="largest target inclination passed to the weight shift, min(theta, theta_m)",
+    )
+    law: str = param(
+        "proportional", choices=("proportional", "pid"),
+        doc="weight-shift law: proportional is the paper's Eq. 25 with gain sigma; pid adds an "
+        "integral (with anti-windup) and a filtered derivative of the same error, sigma being "
+        "its K_p (surfview/control/weight_shift.py)",
+    )
+    ki: float = param(
+        0.0, unit="1/(rad s)", ge=0.0, le=1.0e5, label="K_i (integral gain)",
+        live=(0.0, 500.0, 0.5), live_if=("law", "pid"),
+        doc="integral gain of the pid law (controller.law: pid)",
+    )
+    kd: float = param(
+        0.0, unit="s/rad", ge=0.0, le=1.0e3, label="K_d (derivative gain)",
+        live=(0.0, 5.0, 0.01), live_if=("law", "pid"),
+        doc="derivative gain of the pid law (controller.law: pid)",
+    )
+    derivative_filter: float = param(
+        0.02, unit="s", gt=0.0, le=10.0,
+        doc="time constant tau_f of the pid law's first-order derivative filter; it keeps the "
+        "step-to-step jitter of the SPH pitch out of the weight shift",
     )
 
 

@@ -1,0 +1,132 @@
+"""The PID weight shift (controller.law: pid): its law, anti-windup, derivative filter, and that it
+is the paper's proportional law exactly when K_i = K_d = 0."""
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from surfview.control.weight_shift import (WEIGHT_SHIFT_LAWS, PidShift, ProportionalShift,
+                                           make_weight_shift, weight_ratio)
+from surfview.run.loop import Simulation, run
+from surfview.scene.live import check_live_value, live_parameters
+from surfview.scene.loader import ConfigError, load_scene
+
+
+def gains(sigma=10.0, ki=0.0, kd=0.0, tau=0.02, theta_max=0.35):
+    return SimpleNamespace(sigma=sigma, ki=ki, kd=kd, derivative_filter=tau, theta_max=theta_max)
+
+
+def test_the_registry_names_both_laws_and_refuses_others():
+    assert set(WEIGHT_SHIFT_LAWS) == {"proportional", "pid"}
+    assert isinstance(make_weight_shift("pid"), PidShift)
+    with pytest.raises(ValueError, match="controller.law = 'fuzzy'"):
+        make_weight_shift("fuzzy")
+
+
+def test_pid_without_integral_and_derivative_is_the_proportional_law_bit_for_bit():
+    rng = np.random.default_rng(0)
+    pid, prop, g = PidShift(), ProportionalShift(), gains(sigma=7.3)
+    for pitch, theta in rng.uniform(-0.3, 0.3, size=(500, 2)):
+        assert pid.ratio(g, pitch, theta, 5e-4) == prop.ratio(g, pitch, theta, 5e-4)
+        assert prop.ratio(g, pitch, theta, 5e-4) == weight_ratio(7.3, pitch, theta, 0.35)
+
+
+def test_integral_action_removes_a_steady_error_the_proportional_law_leaves():
+    """Pitch plant d(pitch)/dt = k (T - T_trim): the board needs T = 0.8 to hold still. The
+    proportional law settles where 0.5 - sigma e = 0.8, i.e. e = -0.03; the PID law at e = 0."""
+    def settle(law, g):
+        pitch, theta, dt = 0.0, 0.0, 1e-3
+        for _ in range(20000):
+            t = law.ratio(g, pitch, theta, dt)
+            pitch += dt * 5.0 * (t - 0.8)
+        return pitch - theta
+
+    assert settle(ProportionalShift(), gains()) == pytest.approx(-0.03, abs=1e-4)
+    assert abs(settle(PidShift(), gains(ki=20.0))) < 1e-5
+
+
+def test_the_integral_stops_winding_up_while_t_is_saturated():
+    """A small nose-up error held for 5 s: T reaches 1 when 0.6 - 50 I = 1, I = -0.008 rad s,
+    and the integral stays there instead of winding on to -0.05."""
+    pid, g, dt = PidShift(), gains(sigma=10.0, ki=50.0), 1e-3
+    for _ in range(5000):
+        t = pid.ratio(g, -0.01, 0.0, dt)
+    assert t == pytest.approx(1.0, abs=1e-9)  # the integral halts where T meets the bound
+    assert pid.integral == pytest.approx(-0.008, abs=2 * 0.01 * dt)
+    # on the error's reversal T leaves saturation at once: 0.5 - (0.1 - 0.4) = 0.8 (a wound-up
+    # integral of -0.05 would hold it at 1: 0.5 - (0.1 - 2.5) = 2.9)
+    assert pid.ratio(g, 0.01, 0.0, dt) == pytest.approx(0.8, abs=1e-3)
+    assert not pid.saturated
+
+
+def test_the_integral_still_moves_out_of_saturation():
+    pid, g, dt = PidShift(), gains(sigma=10.0, ki=50.0), 1e-3
+    for _ in range(5000):
+        pid.ratio(g, -0.01, 0.0, dt)
+    before = pid.integral
+    pid.ratio(g, 0.01, 0.0, dt)  # an error that drives T back into [0, 1] is integrated
+    assert pid.integral == pytest.approx(before + 0.01 * dt, rel=1e-12)
+
+
+def test_the_derivative_is_filtered_with_its_time_constant():
+    """e = r t from t = 0: the filtered derivative D approaches r as 1 - exp(-t/tau_f)."""
+    tau, r, dt = 0.02, 0.5, 1e-4
+    pid, g = PidShift(), gains(sigma=0.0, kd=1.0, tau=tau)
+    values = []
+    for n in range(2001):
+        pid.ratio(g, r * n * dt, 0.0, dt)
+        values.append(pid.derivative)
+    t_tau = round(tau / dt)
+    assert values[t_tau] == pytest.approx(r * (1 - math.exp(-1)), rel=0.01)
+    assert values[-1] == pytest.approx(r, rel=1e-4)
+    # a one-step spike of the pitch reaches the weight shift attenuated by about dt/tau
+    pid = PidShift()
+    for n in range(100):
+        pid.ratio(g, 0.0, 0.0, dt)
+    pid.ratio(g, 0.01, 0.0, dt)
+    assert pid.derivative == pytest.approx(0.01 / dt * dt / (tau + dt), rel=1e-9)
+    assert pid.derivative < 0.01 * (0.01 / dt)
+
+
+def test_pid_gains_are_sliders_only_when_the_scene_uses_the_pid_law():
+    keys = {p.key for p in live_parameters(load_scene("surf"))}
+    assert "controller.sigma" in keys and "controller.ki" not in keys
+    with pytest.raises(ConfigError, match="controller.law: pid"):
+        check_live_value(load_scene("surf"), "controller.ki", 1.0)
+    pid = load_scene("surf", ["controller.law=pid"])
+    keys = {p.key for p in live_parameters(pid)}
+    assert {"controller.ki", "controller.kd"} <= keys
+    assert check_live_value(pid, "controller.ki", 20.0) == 20.0
+    with pytest.raises(ConfigError, match="controller.ki"):
+        check_live_value(pid, "controller.ki", -1.0)
+
+
+def test_an_unknown_law_names_the_choices():
+    with pytest.raises(ConfigError, match="proportional, pid"):
+        load_scene("surf", ["controller.law=fuzzy"])
+
+
+def _short_surf(extra):
+    config = load_scene("surf", ["physics.h=0.04", "relaxation.duration=0.05", *extra])
+    sim = Simulation(config)
+    rows = []
+
+    class Keep:
+        def on_start(self, sim): ...
+        def on_sample(self, sim, row): rows.append(row)
+        def on_end(self, sim, result): ...
+
+    result = run(sim, 0.1, [Keep()])
+    return result, rows
+
+
+def test_pid_with_zero_ki_kd_reproduces_a_proportional_surf_run_bit_for_bit():
+    a, rows_a = _short_surf([])
+    b, rows_b = _short_surf(["controller.law=pid", "controller.ki=0", "controller.kd=0"])
+    assert a.status == b.status == "completed" and a.steps == b.steps
+    assert len(rows_a) == len(rows_b) > 10
+    for ra, rb in zip(rows_a, rows_b):
+        assert ra == rb  # every column of every sample, exactly
+    assert any(abs(r["T"] - 0.5) > 1e-3 for r in rows_a)  # the weight shift was at work
