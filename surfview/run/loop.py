@@ -26,7 +26,7 @@ from ..scene.build import (board_orientation, board_points, build_particles, cou
 from ..scene.live import check_live_value
 from ..scene.loader import ConfigError
 from ..scene.schema import SceneConfig
-from . import timestep, watchdog
+from . import stability, timestep, watchdog
 from .board import BoardSystem, contact_points
 from .observables import Observables
 
@@ -42,6 +42,7 @@ class Simulation:
 
     def __init__(self, config: SceneConfig):
         self.config = config
+        stability.refuse_if_too_large(config)  # before a single array of the scene exists
         self.state = build_particles(config)
         if not (self.state.kind == FLUID).any():
             raise ConfigError("fluid = []: the scene has no fluid; add at least one block under 'fluid'")
@@ -60,6 +61,7 @@ class Simulation:
         fluid = self.state.kind == FLUID
         self.limits = timestep.estimate_limits(config, self.state.pos, self.state.vel, fluid)
         timestep.check_fixed_step(config, self.limits)
+        stability.refuse_if_short_of_memory(config, self.state.n)
         self.stepper = FluidStepper(self.state, fluid_parameters(config), config.domain.min,
                                     config.domain.max)
         self.board = self._board()
@@ -329,8 +331,8 @@ def run(sim: Simulation, duration: float, observers: list[Observer] = (),
         failed_at = {"step": sim.steps, "time": sim.time}
     end = time.perf_counter()
     try:
-        if sim.time > last_emitted[0] and sim.time >= 0:
-            emit()  # the state where the run ended, even between samples
+        if sim.time > last_emitted[0] and sim.time >= 0 and _finite_state(sim):
+            emit()  # the state where the run ended, even between samples (unless it is NaN)
     except Exception:  # a diverged state may not even be sampleable; keep what we have
         log.exception("could not sample the final state")
     stepping = end - after_first if after_first is not None else 0.0
@@ -340,6 +342,11 @@ def run(sim: Simulation, duration: float, observers: list[Observer] = (),
     for obs in observers:
         obs.on_end(sim, result)
     return result
+
+
+def _finite_state(sim: Simulation) -> bool:
+    s = sim.state
+    return bool(np.isfinite(s.pos).all() and np.isfinite(s.vel).all() and np.isfinite(s.rho).all())
 
 
 class _Stopped(Exception):

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 import time
 from pathlib import Path
@@ -22,9 +23,24 @@ from .observables import scene_figures
 
 
 def write_json_atomic(path: Path, data: dict) -> None:
+    """Write ``data`` as strict JSON (NaN and infinities become null) through a temporary file,
+    so that a reader never sees half a file."""
     tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2, default=_jsonable) + "\n", encoding="utf-8")
+    tmp.write_text(json.dumps(_finite(data), indent=2, default=_jsonable, allow_nan=False) + "\n",
+                   encoding="utf-8")
     os.replace(tmp, path)
+
+
+def _finite(value):
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _finite(value.tolist())
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    return value
 
 
 def _jsonable(value):
@@ -55,7 +71,9 @@ class RunDirectory:
 
     def on_sample(self, sim: Simulation, row: dict[str, float]) -> None:
         self.rows.append(row)
-        self._csv.writerow({k: f"{row[k]:.9g}" for k in self.columns})
+        # an undefined value (a probe with no fluid near it) is an empty cell, never "nan"
+        self._csv.writerow({k: f"{row[k]:.9g}" if math.isfinite(row[k]) else ""
+                            for k in self.columns})
         self._file.flush()
 
     def on_end(self, sim: Simulation, result: RunResult) -> None:
