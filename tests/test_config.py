@@ -71,7 +71,7 @@ def test_empty_file_is_an_error(tmp_path):
 def test_python_tags_are_refused(tmp_path):
     """The safe loader never builds Python objects from a scene file."""
     path = write(tmp_path, "scene: !!python/object/apply:os.system ['echo owned']\n")
-    with pytest.raises(ConfigError, match="invalid YAML"):
+    with pytest.raises(ConfigError, match="tags that build Python objects are refused"):
         load_scene(path)
 
 

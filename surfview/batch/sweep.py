@@ -38,7 +38,7 @@ from typing import Any
 
 import yaml
 
-from ..scene.loader import ConfigError, load_scene
+from ..scene.loader import ConfigError, load_scene, yaml_error_message
 
 SWEEP_KEYS = ("scene", "set", "grid", "runs", "name", "baseline")
 
@@ -75,7 +75,7 @@ def load_sweep(path: str | Path, extra: list[str] = ()) -> Sweep:
     try:
         data = yaml.safe_load(path.read_text(encoding="utf-8"))
     except yaml.YAMLError as err:
-        raise ConfigError(f"{path}: not valid YAML: {err}") from None
+        raise ConfigError(yaml_error_message(err, f"sweep file {path}")) from None
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: a sweep file is a mapping with keys {', '.join(SWEEP_KEYS)}")
     unknown = sorted(set(data) - set(SWEEP_KEYS))

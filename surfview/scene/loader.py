@@ -53,6 +53,19 @@ def resolve_scene_path(scene: str) -> Path:
     )
 
 
+def yaml_error_message(err: yaml.YAMLError, what: str) -> str:
+    """One line naming the file, the place and the problem of a YAML error."""
+    where = ""
+    mark = getattr(err, "problem_mark", None)
+    if mark is not None:
+        where = f" at line {mark.line + 1}, column {mark.column + 1}"
+    problem = getattr(err, "problem", None) or str(err).splitlines()[0]
+    if isinstance(err, yaml.constructor.ConstructorError) and "tag" in problem:
+        return (f"{what}{where}: {problem}; tags that build Python objects are refused (files "
+                f"are read with YAML's safe loader: plain mappings, lists, numbers and strings)")
+    return f"{what}: invalid YAML{where}: {problem}"
+
+
 def read_yaml(path: Path) -> dict:
     """Parse a scene file with the safe loader; tags that build Python objects are refused."""
     try:
@@ -62,12 +75,7 @@ def read_yaml(path: Path) -> dict:
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as err:
-        where = ""
-        mark = getattr(err, "problem_mark", None)
-        if mark is not None:
-            where = f" at line {mark.line + 1}, column {mark.column + 1}"
-        problem = getattr(err, "problem", None) or str(err).splitlines()[0]
-        raise ConfigError(f"scene file {path}: invalid YAML{where}: {problem}") from None
+        raise ConfigError(yaml_error_message(err, f"scene file {path}")) from None
     if data is None:
         raise ConfigError(f"scene file {path} is empty: it needs at least a 'scene' section")
     if not isinstance(data, dict):
@@ -80,10 +88,30 @@ def read_yaml(path: Path) -> dict:
 def load_scene(scene: str, overrides: list[str] | tuple[str, ...] = ()) -> SceneConfig:
     """Load a bundled scene or YAML file, apply ``KEY=VALUE`` overrides, and validate it."""
     data = read_yaml(resolve_scene_path(scene))
+    _check_file_paths(data, scene)
     for item in overrides:
         key, value = parse_override(item)
         set_dotted(data, key, value)
     return build(SceneConfig, data, "")
+
+
+# Keys of a scene file that name a place to write. A scene file may come from anyone, so it may
+# only name a folder below the working directory; a command-line flag (--recordings, --out) is
+# the user's own choice and may name any place.
+OUTPUT_PATH_KEYS = (("run", "recordings"),)
+
+
+def _check_file_paths(data: dict, scene: str) -> None:
+    for section, name in OUTPUT_PATH_KEYS:
+        value = (data.get(section) or {}).get(name) if isinstance(data.get(section), dict) else None
+        if not isinstance(value, str):
+            continue
+        path = Path(value)
+        if path.is_absolute() or ".." in path.parts:
+            raise ConfigError(f"{section}.{name} = {value!r} in scene file {scene}: a scene file "
+                              f"may only name a folder inside the working directory (relative, "
+                              f"without '..'); give --recordings DIR on the command line to "
+                              f"write elsewhere")
 
 
 def parse_override(item: str) -> tuple[str, Any]:

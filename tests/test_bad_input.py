@@ -1,0 +1,120 @@
+"""Bad input at every entry point -- ``run``, ``check``, ``serve``, ``sweep``, ``--set`` and the
+live parameters behind the sliders: a one-line error naming the key, the value and what is
+allowed, exit code 2, and nothing written."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from conftest import run_cli
+from surfview.run.loop import Simulation
+from surfview.scene.loader import ConfigError, load_scene
+
+SCENE_FILES = {
+    "malformed": ("scene: {name: x\n", "invalid YAML at line 2"),
+    "empty": ("", "is empty"),
+    "unknown-key": ("scene: {name: x}\nphysics: {sound_spede: 20}\n",
+                    "did you mean 'sound_speed'"),
+    "python-tag": ("scene: !!python/object/apply:os.system ['echo owned']\n",
+                   "tags that build Python objects are refused"),
+    "path-outside": ("scene: {name: x}\nrun: {recordings: ../../elsewhere}\n",
+                     "may only name a folder inside the working directory"),
+    "wrong-type": ("scene: {name: x}\nphysics: {h: fine}\n", "physics.h = 'fine': must be a number"),
+}
+
+OVERRIDES = {
+    "wrong-type": ("physics.h=abc", "physics.h = 'abc': must be a number (> 0 and <= 1)"),
+    "nan": ("physics.h=.nan", "physics.h = nan: must be a finite number (> 0 and <= 1)"),
+    "inf": ("run.duration=.inf", "run.duration = inf: must be a finite number (> 0 and <= 10000)"),
+    "nan-text": ("physics.h=nan", "physics.h = 'nan': must be a number (> 0 and <= 1)"),
+    "negative": ("physics.h=-0.02", "physics.h = -0.02: must be > 0"),
+    "unknown": ("controler.sigma=1", "unknown key 'controler'; did you mean 'controller'?"),
+    "choice": ("controller.law=fuzzy", "controller.law = 'fuzzy'"),
+    "no-value": ("controller.sigma", "must look like KEY=VALUE"),
+}
+
+
+def assert_refused(result, words, folder, before):
+    assert result.returncode == 2, (result.returncode, result.stdout, result.stderr)
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), result.stderr
+    assert "Traceback" not in result.stderr
+    assert words in lines[0], lines[0]
+    assert sorted(p.name for p in folder.iterdir()) == before, "something was written"
+
+
+@pytest.mark.parametrize("command", ["run", "check", "serve"])
+@pytest.mark.parametrize("case", sorted(SCENE_FILES))
+def test_a_bad_scene_file_is_refused_at_every_entry_point(tmp_path, command, case):
+    text, words = SCENE_FILES[case]
+    (tmp_path / "scene.yaml").write_text(text)
+    extra = ["--port", "0"] if command == "serve" else []
+    result = run_cli(command, "scene.yaml", *extra, cwd=tmp_path, timeout=120)
+    assert_refused(result, words, tmp_path, ["scene.yaml"])
+
+
+@pytest.mark.parametrize("command", ["run", "check", "serve", "config"])
+@pytest.mark.parametrize("case", sorted(OVERRIDES))
+def test_a_bad_override_is_refused_at_every_entry_point(tmp_path, command, case):
+    override, words = OVERRIDES[case]
+    result = run_cli(command, "surf", "--set", override, cwd=tmp_path, timeout=120)
+    assert_refused(result, words, tmp_path, [])
+
+
+SWEEP_FILES = {
+    "malformed": ("scene: surf\ngrid: {controller.sigma: [1, 2}\n", "invalid YAML at line 2"),
+    "empty": ("", "a sweep file is a mapping"),
+    "python-tag": ("scene: surf\ngrid:\n  controller.sigma: !!python/object/apply:os.system [x]\n",
+                   "tags that build Python objects are refused"),
+    "unknown-sweep-key": ("scene: surf\ngird: {controller.sigma: [1]}\n", "unknown key(s) gird"),
+    "grid-key-missing": ("scene: surf\ngrid: {controller.sigmaa: [1, 2]}\n",
+                         "unknown key 'controller.sigmaa'"),
+    "nan-in-grid": ("scene: surf\ngrid: {controller.sigma: [1, .nan]}\n",
+                    "controller.sigma = 'NaN': must be a number"),
+    "not-a-list": ("scene: surf\ngrid: {controller.sigma: 5}\n", "must be a non-empty list"),
+    "both": ("scene: surf\ngrid: {controller.sigma: [5]}\nruns: [{controller.sigma: 5}]\n",
+             "either 'grid'"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(SWEEP_FILES))
+def test_a_bad_sweep_file_is_refused_before_any_run(tmp_path, case):
+    text, words = SWEEP_FILES[case]
+    (tmp_path / "sweep.yaml").write_text(text)
+    result = run_cli("sweep", "sweep.yaml", cwd=tmp_path, timeout=120)
+    assert_refused(result, words, tmp_path, ["sweep.yaml"])
+
+
+def test_a_bad_set_on_a_sweep_is_refused_before_any_run(tmp_path):
+    (tmp_path / "sweep.yaml").write_text("scene: surf\ngrid: {controller.sigma: [5, 10]}\n")
+    result = run_cli("sweep", "sweep.yaml", "--set", "run.duration=-1", cwd=tmp_path, timeout=120)
+    assert_refused(result, "run.duration = -1", tmp_path, ["sweep.yaml"])
+
+
+@pytest.fixture(scope="module")
+def small_surf():
+    return Simulation(load_scene("surf", ["physics.h=0.04"]))
+
+
+@pytest.mark.parametrize("key, value, words", [
+    ("controller.sigma", 5000.0, "allowed while running: 0.1 .. 1000"),
+    ("controller.sigma", math.nan, "allowed while running"),
+    ("controller.z_target", math.inf, "allowed while running"),
+    ("controller.mu", 0.0, "not 0"),
+    ("controller.mu", "fast", "expected a number"),
+    ("surfer.weight", -1.0, "allowed while running: 0 .. 20"),
+    ("physics.h", 0.01, "cannot change while the scene runs"),
+    ("controller.ki", 5.0, "applies only with controller.law: pid"),
+])
+def test_a_live_value_outside_its_range_never_reaches_the_run(small_surf, key, value, words):
+    """What a slider (or a browser sending anything) may set: the declared live range only."""
+    before = (small_surf.config.controller.sigma, small_surf.config.controller.mu,
+              small_surf.config.controller.z_target, small_surf.config.surfer.weight)
+    with pytest.raises(ConfigError, match=words):
+        small_surf.set_parameter(key, value, "slider")
+    after = (small_surf.config.controller.sigma, small_surf.config.controller.mu,
+             small_surf.config.controller.z_target, small_surf.config.surfer.weight)
+    assert after == before
+    assert small_surf.parameter_log == []
