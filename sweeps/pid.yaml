@@ -10,7 +10,7 @@ baseline: sweeps-out/table1
 set:
   controller.law: pid
 grid:
-  controller.sigma: [5, 10, 20]
-  controller.ki: [0, 20, 60]
+  controller.sigma: [10, 20, 50]
+  controller.ki: [0, 40, 200]
   controller.kd: [0, 0.1]
   controller.z_target: [-0.6, -0.5, -0.4, -0.3, -0.2]

@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from surfview.control.weight_shift import PidShift
 from surfview.scene.loader import ConfigError
 
 from conftest import REPO
@@ -280,6 +281,26 @@ def test_a_diverged_run_shows_its_status_and_stays_on_screen(browser, tmp_path):
         first = viewer.live
         page.get_by_role("button", name="Reset").click()
         wait_for(lambda: viewer.live is not first, 20, "a new run after reset")
+        page.close()
+    finally:
+        viewer.stop()
+
+
+def test_the_pid_law_brings_its_gains_to_the_sliders(browser, tmp_path):
+    from surfview.viewer.app import ViewerApp
+
+    viewer = ViewerApp("surf", ["controller.law=pid", "physics.h=0.04"], port=free_port(),
+                       out_root=tmp_path, record=False)
+    try:
+        wait_for(lambda: viewer.live.sim is not None and viewer.live.steps > 5, 120,
+                 "the first steps of the run")
+        page = browser.new_page(viewport={"width": 1280, "height": 800})
+        page.goto(viewer.url)
+        page.get_by_text("K_i (integral gain) [1/(rad s)]").wait_for(timeout=30_000)
+        page.get_by_text("K_d (derivative gain) [s/rad]").wait_for(timeout=30_000)
+        type_value(page, "K_i (integral gain) [1/(rad s)]", 20)
+        wait_for(lambda: viewer.live.sim.config.controller.ki == 20.0, 20, "K_i = 20 in the run")
+        assert isinstance(viewer.live.sim.board.weight_shift, PidShift)
         page.close()
     finally:
         viewer.stop()

@@ -98,8 +98,10 @@ def write_table1(out: Path, runs: list[dict]) -> None:
     for r in runs:
         p = r["point"]
         if SIGMA in p and TARGET in p:
-            cells[(float(p[TARGET]), float(p[SIGMA]))] = (_error(r["summary"]),
-                                                          (r["summary"] or {}).get("status"))
+            status = (r["summary"] or {}).get("status")
+            if status == "completed" and off_the_wave(r["summary"]):
+                status = "off the wave"
+            cells[(float(p[TARGET]), float(p[SIGMA]))] = (_error(r["summary"]), status)
     if not cells:
         return
     targets = sorted({t for t, _ in cells})
@@ -138,7 +140,9 @@ def write_table1(out: Path, runs: list[dict]) -> None:
     held = [(m, s) for m, s in finite if completed[s]]
     lines.append("")
     lines.append("A cell marked with a status other than completed is the mean up to the step where "
-                 "the run stopped; a mean row with such cells is marked *.")
+                 "the run stopped (\"off the wave\": it ran 10 s but the board ended past the "
+                 "water's region, on the bed beyond the crest); a mean row with such cells is "
+                 "marked *.")
     if held:
         best = min(held)
         lines.append(f"Best sigma among those whose runs all completed: {best[1]:g} (mean "
@@ -169,16 +173,17 @@ def write_figures(out: Path, runs: list[dict]) -> None:
         for wall, err, status, point in points:
             writer.writerow([json.dumps(point), f"{wall:.4g}", f"{err:.6g}", label, status])
     fig, ax = plt.subplots(figsize=(5, 3.5), dpi=100)
-    for wall, err, status, _ in points:
-        ax.plot(wall / 60, err, "o" if status == "completed" else "x",
-                color="C0" if status == "completed" else "C3")
+    kept = {id(r["point"]): not lost_board(r["summary"]) for r in runs if r["summary"]}
+    for wall, err, status, point in points:
+        ax.plot(wall / 60, err, "o" if kept[id(point)] else "x",
+                color="C0" if kept[id(point)] else "C3")
     ax.set_xlabel("wall time [min]")
     for wall, err, _, point in points:
         if len(point) == 1:  # a one-key study (resolution): name each point
             ax.annotate(" ".join(f"{k.split('.')[-1]}={v}" for k, v in point.items()),
                         (wall / 60, err), fontsize=7, textcoords="offset points", xytext=(4, 4))
     ax.set_ylabel(label)
-    ax.set_title("error against run time (x: not completed)")
+    ax.set_title("error against run time (x: stopped early or board lost)", fontsize=10)
     fig.tight_layout()
     fig.savefig(out / "error_vs_runtime.png")
     plt.close(fig)
@@ -232,6 +237,24 @@ def _response(run: dict) -> dict[str, float]:
     return step_response(t, z, float(target))
 
 
+def off_the_wave(summary: dict | None) -> bool:
+    """A completed run whose board ended outside the water's region along the flow (past the
+    crest and the outlet, resting on the bed beyond): the board was lost to the wave though it
+    stayed in the domain."""
+    if not summary:
+        return False
+    z_end = (summary.get("scene_figures") or {}).get("z_end")
+    region = (summary.get("parameters") or {}).get("free_boundary")
+    if not isinstance(z_end, (int, float)) or not region:
+        return False
+    return not region["min"][2] <= z_end <= region["max"][2]
+
+
+def lost_board(summary: dict | None) -> bool:
+    """The board was lost: the run stopped early, or it ended off the wave."""
+    return bool(summary) and (summary.get("status") != "completed" or off_the_wave(summary))
+
+
 def _label(setting: dict) -> str:
     if not setting:
         return "(fixed settings)"
@@ -260,7 +283,7 @@ def controller_settings(runs: list[dict]) -> list[dict]:
                 missing += 1
                 continue
             errors[t] = _error(r["summary"])
-            if r["summary"].get("status") != "completed":
+            if lost_board(r["summary"]):
                 lost += 1  # a lost board's excursion is not an overshoot: counted here only
             else:
                 response = _response(r)
@@ -323,8 +346,8 @@ def write_comparison(out: Path, runs: list[dict], baseline: Path | None = None) 
         lines.append(row(("**best** " if s is best else "") + s["label"], s))
     if best is not None:
         chosen.append((best["label"], best))
-    lines += ["", "A mean marked * includes runs that lost the board (their error up to the step "
-              "where they stopped). Settling time: from release until abs(Z - Z~) stays within "
+    lines += ["", "A mean marked * includes runs that lost the board (stopped early: their error up "
+              "to the step where they stopped; or ended off the wave, past the water's region). Settling time: from release until abs(Z - Z~) stays within "
               "the band; a run that never settles counts 10 s. Overshoot and settling time are over the "
               "runs that completed.", ""]
     targets = sorted({t for _, s in chosen for t in s["targets"]} | {t for t in paper if t != "mean"})
@@ -337,6 +360,8 @@ def write_comparison(out: Path, runs: list[dict], baseline: Path | None = None) 
             for _, s in chosen:
                 r = s["runs"].get(t)
                 status = (r["summary"] or {}).get("status") if r else None
+                if status == "completed" and off_the_wave(r["summary"]):
+                    status = "off the wave"
                 cells.append(num(s["errors"].get(t, float("nan")))
                              + ("" if status in (None, "completed") else f" ({status})"))
             lines.append(f"| {t:g} | {paper.get(t, {}).get(paper_best, float('nan')):.3g} | "
@@ -375,13 +400,13 @@ def write_stability_map(out: Path, runs: list[dict]) -> None:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
-    fig, ax = plt.subplots(figsize=(5.5, 4), dpi=100)
+    fig, ax = plt.subplots(figsize=(6, 4.5), dpi=100)
     for row in rows:
         ok = row["status"] == "completed"
         ax.plot(row["dt"] * 1e3, row["c"], "o" if ok else "x", color="C2" if ok else "C3", ms=7)
         if not ok and row["failed_t"] is not None:
-            ax.annotate(f"{row['failed_t']:.2g} s", (row["dt"] * 1e3, row["c"]), fontsize=7,
-                        textcoords="offset points", xytext=(4, 3))
+            ax.annotate(f"{row['failed_t']:.2g}", (row["dt"] * 1e3, row["c"]), fontsize=6,
+                        textcoords="offset points", xytext=(3, 4))
     h, u_max, cfl = rows[0]["h"], rows[0]["u_max"], rows[0]["cfl"]
     cs = np.linspace(min(r["c"] for r in rows) * 0.8, max(r["c"] for r in rows) * 1.2, 200)
     ax.plot(cfl * h / (cs + u_max) * 1e3, cs, "k-", lw=1,
@@ -390,15 +415,23 @@ def write_stability_map(out: Path, runs: list[dict]) -> None:
             label=f"C = {MEASURED_COURANT_EDGE:g} (dam break's measured edge)")
     ax.plot([0.5], [20], "*", color="C0", ms=12, label="paper: dt = 0.5 ms, c = 20 m/s")
     ax.plot([], [], "o", color="C2", label="completed")
-    ax.plot([], [], "x", color="C3", label="diverged (at t)")
+    ax.plot([], [], "x", color="C3", label="diverged (at t [s])")
+    from matplotlib.ticker import FixedLocator, NullLocator, ScalarFormatter
+
     ax.set_xscale("log")
     ax.set_yscale("log")
+    for axis, values in ((ax.xaxis, sorted({r["dt"] * 1e3 for r in rows})),
+                         (ax.yaxis, sorted({r["c"] for r in rows}))):
+        axis.set_major_locator(FixedLocator(values))
+        axis.set_minor_locator(NullLocator())
+        axis.set_major_formatter(ScalarFormatter())
+    ax.tick_params(axis="x", labelsize=7)
     ax.set_xlabel("dt [ms]")
     ax.set_ylabel("c [m/s]")
     scene = table[0]["summary"].get("scene", "")
-    ax.set_title(f"{scene}: stability of the fixed step (h = {h:g} m)")
-    ax.legend(fontsize=7, loc="lower left")
-    fig.tight_layout()
+    ax.set_title(f"{scene}: stability of the fixed step (h = {h:g} m)", fontsize=10)
+    fig.legend(fontsize=7, loc="lower center", ncol=3, frameon=False)
+    fig.tight_layout(rect=(0, 0.12, 1, 1))
     fig.savefig(out / "stability_map.png")
     plt.close(fig)
 
