@@ -66,6 +66,14 @@ def cmd_check(args) -> int:
     stability.refuse_if_too_large(config)
     state = build_particles(config)
     counts = count_particles(state)
+    if counts["fluid"]:
+        # build the run as `surfview run` would, so that check refuses what run refuses and
+        # counts what run counts (the inflow buffer); the time step is judged by the report
+        from .run.loop import Simulation
+        from .scene.loader import load_scene
+
+        probe = Simulation(load_scene(args.scene, [*args.overrides, "time.allow_unstable=true"]))
+        state, counts = probe.state, probe.counts
     report = stability.stability_report(config, state.pos, state.vel, state.kind, counts)
     for line in stability.format_report(config, report):
         print(line)

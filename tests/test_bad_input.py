@@ -21,6 +21,7 @@ SCENE_FILES = {
                    "tags that build Python objects are refused"),
     "path-outside": ("scene: {name: x}\nrun: {recordings: ../../elsewhere}\n",
                      "may only name a folder inside the working directory"),
+    "name-a-path": ("scene: {name: ../../x}\n", "scene.name = '../../x': used in output file names"),
     "wrong-type": ("scene: {name: x}\nphysics: {h: fine}\n", "physics.h = 'fine': must be a number"),
 }
 
@@ -72,8 +73,10 @@ SWEEP_FILES = {
     "grid-key-missing": ("scene: surf\ngrid: {controller.sigmaa: [1, 2]}\n",
                          "unknown key 'controller.sigmaa'"),
     "nan-in-grid": ("scene: surf\ngrid: {controller.sigma: [1, .nan]}\n",
-                    "controller.sigma = 'NaN': must be a number"),
+                    "controller.sigma = nan: must be a finite number"),
     "not-a-list": ("scene: surf\ngrid: {controller.sigma: 5}\n", "must be a non-empty list"),
+    "path-outside": ("scene: surf\nset: {run.recordings: /tmp/elsewhere}\n"
+                     "grid: {controller.sigma: [5]}\n", "a file may only name a folder inside"),
     "both": ("scene: surf\ngrid: {controller.sigma: [5]}\nruns: [{controller.sigma: 5}]\n",
              "either 'grid'"),
 }

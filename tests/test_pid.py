@@ -47,27 +47,48 @@ def test_integral_action_removes_a_steady_error_the_proportional_law_leaves():
     assert abs(settle(PidShift(), gains(ki=20.0))) < 1e-5
 
 
-def test_the_integral_stops_winding_up_while_t_is_saturated():
-    """A small nose-up error held for 5 s: T reaches 1 when 0.6 - 50 I = 1, I = -0.008 rad s,
-    and the integral stays there instead of winding on to -0.05."""
-    pid, g, dt = PidShift(), gains(sigma=10.0, ki=50.0), 1e-3
+@pytest.mark.parametrize("side", [+1.0, -1.0])
+def test_the_integral_stops_winding_up_while_t_is_saturated(side):
+    """A small error held for 5 s: T reaches its bound when 0.5 + 0.1 - K_i I = 1 (nose up,
+    side +1) or 0 (side -1), i.e. K_i I = -0.4 or +0.4, and the integral stays there instead
+    of winding on to K_i I = -/+2.5."""
+    ki, e, dt = 50.0, -0.01 * side, 1e-3
+    pid, g = PidShift(), gains(sigma=10.0, ki=ki)
     for _ in range(5000):
-        t = pid.ratio(g, -0.01, 0.0, dt)
-    assert t == pytest.approx(1.0, abs=1e-9)  # the integral halts where T meets the bound
-    assert pid.integral == pytest.approx(-0.008, abs=2 * 0.01 * dt)
-    # on the error's reversal T leaves saturation at once: 0.5 - (0.1 - 0.4) = 0.8 (a wound-up
-    # integral of -0.05 would hold it at 1: 0.5 - (0.1 - 2.5) = 2.9)
-    assert pid.ratio(g, 0.01, 0.0, dt) == pytest.approx(0.8, abs=1e-3)
+        t = pid.ratio(g, e, 0.0, dt)
+    bound = 1.0 if side > 0 else 0.0
+    step = ki * abs(e) * dt  # the integral halts within one step of the bound
+    assert t == pytest.approx(bound, abs=step)
+    assert pid.integral_term == pytest.approx(-0.4 * side, abs=step)
+    # on the error's reversal T leaves its bound at once: 0.5 - (-/+0.1 -/+ 0.4) = 1 -/+ 0.2
+    # (a wound-up integral term of -/+2.5 would hold it there: 0.5 + 0.1 + 2.5 > 1)
+    assert pid.ratio(g, -e, 0.0, dt) == pytest.approx(0.5 + 0.5 * side - 0.2 * side, abs=2 * step)
     assert not pid.saturated
 
 
-def test_the_integral_still_moves_out_of_saturation():
-    pid, g, dt = PidShift(), gains(sigma=10.0, ki=50.0), 1e-3
-    for _ in range(5000):
-        pid.ratio(g, -0.01, 0.0, dt)
-    before = pid.integral
-    pid.ratio(g, 0.01, 0.0, dt)  # an error that drives T back into [0, 1] is integrated
-    assert pid.integral == pytest.approx(before + 0.01 * dt, rel=1e-12)
+def test_the_integral_keeps_integrating_an_error_that_leads_out_of_saturation():
+    """T saturated by a derivative kick while the error already points back: the integral must
+    follow that error (a law that freezes it whenever T is saturated would not)."""
+    ki, dt = 50.0, 1e-3
+    pid, g = PidShift(), gains(sigma=1.0, ki=ki, kd=1.0, tau=0.05)
+    for _ in range(1000):  # nose-down error: the integral term settles where T meets 0
+        pid.ratio(g, 0.2, 0.0, dt)
+    before = pid.integral_term
+    # the error falls to +0.01 in one step: D swings far negative and holds T above 1, while
+    # the error (still positive) drives T down, back into [0, 1]
+    t = pid.ratio(g, 0.01, 0.0, dt)
+    assert t == 1.0 and pid.saturated
+    assert pid.integral_term == pytest.approx(before + ki * 0.01 * dt, rel=1e-12)
+
+
+def test_a_change_of_k_i_while_running_changes_the_integral_rate_not_its_value():
+    pid, dt = PidShift(), 1e-3
+    for _ in range(1000):
+        pid.ratio(gains(ki=0.0), -0.01, 0.0, dt)
+    assert pid.integral_term == 0.0  # K_i = 0: nothing accumulates to jump later
+    t0 = pid.ratio(gains(ki=0.0), -0.01, 0.0, dt)
+    t1 = pid.ratio(gains(ki=20.0), -0.01, 0.0, dt)
+    assert t1 - t0 == pytest.approx(20.0 * 0.01 * dt, rel=1e-9)
 
 
 def test_the_derivative_is_filtered_with_its_time_constant():

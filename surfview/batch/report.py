@@ -288,17 +288,21 @@ def controller_settings(runs: list[dict]) -> list[dict]:
             else:
                 response = _response(r)
                 overshoots.append(response["overshoot"])
-                settling.append(response["settling_time"])
-        finite = [e for e in errors.values() if math.isfinite(e)]
+                duration = ((r["summary"].get("parameters") or {}).get("run") or {}).get(
+                    "duration", r["summary"].get("sim_time", float("nan")))
+                settling.append((response["settling_time"], float(duration)))
+        complete = errors and not missing and all(map(math.isfinite, errors.values()))
         out.append(dict(
             g, targets=targets, errors=errors, lost=lost, missing=missing,
-            mean=float(np.mean(finite)) if finite and not missing else float("nan"),
+            # a mean over every target or none: a run without an error (the board never
+            # released) must not drop out and flatter its setting
+            mean=float(np.mean(list(errors.values()))) if complete else float("nan"),
             overshoot=float(np.nanmax(overshoots)) if any(map(math.isfinite, overshoots)) else float("nan"),
-            # NaN (never settled) counts as the whole run, so a setting that never settles is
-            # not flattered by averaging over the targets where it did
-            settling=(float(np.mean([s if math.isfinite(s) else 10.0 for s in settling]))
+            # never settled counts as the whole run, so a setting that never settles is not
+            # flattered by averaging over the targets where it did
+            settling=(float(np.mean([s if math.isfinite(s) else d for s, d in settling]))
                       if settling else float("nan")),
-            unsettled=sum(1 for s in settling if not math.isfinite(s))))
+            unsettled=sum(1 for s, _ in settling if not math.isfinite(s))))
     return out
 
 
@@ -338,7 +342,10 @@ def write_comparison(out: Path, runs: list[dict], baseline: Path | None = None) 
     elif baseline is not None:
         _, base_runs = load_runs(Path(baseline))
         base = best_setting(controller_settings(base_runs))
-        if base is not None:
+        if base is None:
+            lines.append(f"| baseline {baseline}: no setting with an error at every target | "
+                         f"— | — | — | — |")
+        else:
             lines.append(row(f"best of {Path(baseline).name}: {base['label']}", base))
             chosen.append(("baseline " + base["label"], base))
     best = best_setting(settings)
@@ -346,10 +353,11 @@ def write_comparison(out: Path, runs: list[dict], baseline: Path | None = None) 
         lines.append(row(("**best** " if s is best else "") + s["label"], s))
     if best is not None:
         chosen.append((best["label"], best))
-    lines += ["", "A mean marked * includes runs that lost the board (stopped early: their error up "
-              "to the step where they stopped; or ended off the wave, past the water's region). Settling time: from release until abs(Z - Z~) stays within "
-              "the band; a run that never settles counts 10 s. Overshoot and settling time are over the "
-              "runs that completed.", ""]
+    lines += ["", "A mean marked * includes runs that lost the board (stopped early: their error "
+              "up to the step where they stopped; or ended off the wave, past the water's "
+              "region). Settling time: from release until abs(Z - Z~) stays within the band; a "
+              "run that never settles counts its whole duration. Overshoot and settling time "
+              "are over the runs that completed.", ""]
     targets = sorted({t for _, s in chosen for t in s["targets"]} | {t for t in paper if t != "mean"})
     if chosen:
         lines += ["## Per target: mean abs(Z - Z~) [m]", "",

@@ -28,6 +28,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import math
 import os
 import shutil
 import time
@@ -38,7 +39,7 @@ from typing import Any
 
 import yaml
 
-from ..scene.loader import ConfigError, load_scene, yaml_error_message
+from ..scene.loader import ConfigError, check_file_path, load_scene, yaml_error_message
 
 SWEEP_KEYS = ("scene", "set", "grid", "runs", "name", "baseline")
 
@@ -59,11 +60,19 @@ class Sweep:
         return keys
 
     def overrides(self, point: dict[str, Any]) -> list[str]:
-        return [*self.fixed, *(f"{k}={json.dumps(v)}" for k, v in point.items())]
+        return [*self.fixed, *(_as_override(k, v) for k, v in point.items())]
+
+
+def _yaml_value(value: Any) -> str:
+    """A value as YAML text for an override: JSON, except non-finite floats, which JSON writes
+    as NaN/Infinity (strings to YAML) and YAML as .nan/.inf."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return ".nan" if math.isnan(value) else (".inf" if value > 0 else "-.inf")
+    return json.dumps(value)
 
 
 def _as_override(key: str, value: Any) -> str:
-    return f"{key}={json.dumps(value)}"
+    return f"{key}={_yaml_value(value)}"
 
 
 def load_sweep(path: str | Path, extra: list[str] = ()) -> Sweep:
@@ -84,6 +93,10 @@ def load_sweep(path: str | Path, extra: list[str] = ()) -> Sweep:
                           f"{', '.join(SWEEP_KEYS)}")
     if "scene" not in data:
         raise ConfigError(f"{path}: 'scene' is missing (a bundled name or a YAML file)")
+    if not isinstance(data.get("set") or {}, dict):
+        raise ConfigError(f"{path}: 'set' maps dotted keys to values")
+    for key, value in (data.get("set") or {}).items():
+        check_file_path(str(key), value, f"sweep file {path}")
     fixed = [_as_override(k, v) for k, v in (data.get("set") or {}).items()]
     fixed += list(extra)
     if ("grid" in data) == ("runs" in data):
@@ -101,6 +114,9 @@ def load_sweep(path: str | Path, extra: list[str] = ()) -> Sweep:
         if not isinstance(runs, list) or not all(isinstance(r, dict) for r in runs) or not runs:
             raise ConfigError(f"{path}: 'runs' is a list of mappings of dotted keys to values")
         points = [dict(r) for r in runs]
+    for point in points:
+        for key, value in point.items():
+            check_file_path(str(key), value, f"sweep file {path}")
     scene = str(data["scene"])
     if not Path(scene).is_absolute() and (path.parent / scene).is_file():
         scene = str(path.parent / scene)

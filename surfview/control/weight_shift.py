@@ -24,6 +24,7 @@ Laws are chosen by name (``controller.law``) from :data:`WEIGHT_SHIFT_LAWS`.
 
 from __future__ import annotations
 
+import math
 from typing import Protocol
 
 
@@ -53,29 +54,34 @@ class PidShift:
     """T = 0.5 - (K_p e + K_i I + K_d D), clipped to [0, 1]; see the module docstring.
 
     K_p = ``gains.sigma`` [1/rad], K_i = ``gains.ki`` [1/(rad s)], K_d = ``gains.kd`` [s/rad],
-    tau_f = ``gains.derivative_filter`` [s]. State: the integral I [rad s], the filtered
-    derivative D [rad/s] and the last error."""
+    tau_f = ``gains.derivative_filter`` [s]. State: the integral term K_i I (integrated as
+    K_i e dt, so that a change of K_i while running changes its rate, not its value, and with
+    K_i = 0 it stays 0), the filtered derivative D [rad/s] and the last error."""
 
     def __init__(self) -> None:
-        self.integral = 0.0
+        self.integral_term = 0.0  # K_i I, dimensionless like T
         self.derivative = 0.0
         self.last_error: float | None = None
         self.saturated = False
 
     def ratio(self, gains, pitch_observed: float, theta: float, dt: float) -> float:
         error = pitch_observed - min(theta, gains.theta_max)
+        if not math.isfinite(error):  # an undefined pitch: even weight, and the state starts afresh
+            self.__init__()
+            return 0.5
         if self.last_error is not None and dt > 0:
             # backward Euler of tau_f dD/dt = de/dt - D: stable for any dt, D -> de/dt as tau_f -> 0
             slope = (error - self.last_error) / dt
             self.derivative += dt / (gains.derivative_filter + dt) * (slope - self.derivative)
         self.last_error = error
-        candidate = self.integral + error * dt
-        t = 0.5 - (gains.sigma * error + gains.ki * candidate + gains.kd * self.derivative)
+        increment = gains.ki * error * dt
+        candidate = self.integral_term + increment
+        t = 0.5 - (gains.sigma * error + candidate + gains.kd * self.derivative)
         # conditional integration: keep the step only if it does not push T further out of [0, 1]
-        winding = (t > 1.0 and gains.ki * error < 0.0) or (t < 0.0 and gains.ki * error > 0.0)
+        winding = (t > 1.0 and increment < 0.0) or (t < 0.0 and increment > 0.0)
         if not winding:
-            self.integral = candidate
-        t = 0.5 - (gains.sigma * error + gains.ki * self.integral + gains.kd * self.derivative)
+            self.integral_term = candidate
+        t = 0.5 - (gains.sigma * error + self.integral_term + gains.kd * self.derivative)
         self.saturated = not 0.0 <= t <= 1.0
         return min(max(t, 0.0), 1.0)
 

@@ -120,7 +120,11 @@ class Simulation:
         if c.surfer is not None and c.surfer.carried:
             g = float(np.linalg.norm(c.physics.gravity)) or 9.81
             feet = [(point, 0.5 * c.surfer.weight / g) for point in contact_points(c)]
-        body = RigidBody(board_points(c), c.board.density * dx**3, c.board.center,
+        points = board_points(c)
+        if len(points) == 0:
+            raise ConfigError(f"board.size = {list(c.board.size)}: the board has no particles at "
+                              f"physics.h = {dx:g} m; make each side at least physics.h")
+        body = RigidBody(points, c.board.density * dx**3, c.board.center,
                          board_orientation(c), planar=c.board.motion == "planar",
                          point_masses=feet)
         return BoardSystem(c, self.stepper, body)

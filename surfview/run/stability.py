@@ -152,8 +152,7 @@ def stability_report(config: SceneConfig, pos: np.ndarray, vel: np.ndarray, kind
     warn = report.warnings.append
 
     if counts["fluid"] == 0:
-        report.problems.append("the scene has no fluid: add a block under 'fluid' or an "
-                               "'inflow' section")
+        report.problems.append("the scene has no fluid: add a block under 'fluid'")
     if tm.stepping == "fixed" and dt > binding and not tm.allow_unstable:
         try:
             timestep.check_fixed_step(config, lim)
@@ -184,9 +183,9 @@ def stability_report(config: SceneConfig, pos: np.ndarray, vel: np.ndarray, kind
                             f"stable, but {binding / dt:.0f} x more steps than needed")
     if config.board is not None:
         board = config.board
-        carried = (config.surfer.weight / float(np.linalg.norm(ph.gravity))
-                   if config.surfer is not None and config.surfer.carried
-                   and np.linalg.norm(ph.gravity) > 0 else 0.0)
+        g = float(np.linalg.norm(ph.gravity)) or 9.81  # as the run does without gravity
+        carried = (config.surfer.weight / g
+                   if config.surfer is not None and config.surfer.carried else 0.0)
         volume = counts.get("board", 0) * ph.h**3
         if volume > 0:
             density = board.density + carried / volume
@@ -198,10 +197,15 @@ def stability_report(config: SceneConfig, pos: np.ndarray, vel: np.ndarray, kind
                              f"{ph.rho0 / density:.0f} g and the explicit fluid-body coupling "
                              f"may oscillate; board.density={LIGHT_BODY_RATIO * ph.rho0:g} or "
                              f"more is safe"))
-        if counts.get("board", 0) and counts["board"] < 8:
-            warn(Warning("board.size", f"the board has {counts['board']} particles: thinner "
-                         f"than two spacings, the fluid can pass through it; make board.size at "
-                         f"least 2 x physics.h = {2 * ph.h:g} m in each direction"))
+        thinnest = min(board.size)
+        if counts.get("board", 0) == 0:
+            report.problems.append(f"board.size = {list(board.size)}: the board has no "
+                                   f"particles at h = {ph.h:g} m; make each side at least "
+                                   f"physics.h")
+        elif thinnest < 2 * ph.h:
+            warn(Warning("board.size", f"board.size = {list(board.size)}: {thinnest:g} m is "
+                         f"thinner than two spacings (2 x physics.h = {2 * ph.h:g} m); the "
+                         f"fluid's kernel reaches through it"))
     if config.controller is not None:
         c = config.controller
         if c.sigma * 0.01 >= 0.5:
@@ -218,7 +222,7 @@ def stability_report(config: SceneConfig, pos: np.ndarray, vel: np.ndarray, kind
             warn(Warning("controller.z_target", f"controller.z_target = {c.z_target:g} m lies "
                          f"outside the water, z in [{z_lo:g}, {z_hi:g}] m: the controller will "
                          f"drive the board toward it until the board leaves the domain"))
-        if c.theta_max <= 0 < c.theta_target:
+        if c.theta_max < c.theta_target:
             warn(Warning("controller.theta_max", f"controller.theta_max = {c.theta_max:g} rad is "
                          f"below theta~ = {c.theta_target:g}: the target inclination is capped "
                          f"before it can reach the trim"))
@@ -236,7 +240,7 @@ def format_report(config: SceneConfig, report: StabilityReport) -> list[str]:
     """The lines ``surfview check`` prints."""
     c = report.counts
     lim = report.limits
-    parts = [f"{c[k]} {k}" for k in ("fluid", "wall", "board") if c.get(k)]
+    parts = [f"{c[k]} {k}" for k in ("fluid", "wall", "board", "ghost") if c.get(k)]
     lines = [f"scene {config.scene.name}: {' + '.join(parts) or 'no'} particles = {c['total']}"]
     if report.memory_available is not None:
         lines.append(f"memory: about {report.memory_bytes / 1e6:.0f} MB needed, "

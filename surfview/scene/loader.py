@@ -92,7 +92,9 @@ def load_scene(scene: str, overrides: list[str] | tuple[str, ...] = ()) -> Scene
     for item in overrides:
         key, value = parse_override(item)
         set_dotted(data, key, value)
-    return build(SceneConfig, data, "")
+    config = build(SceneConfig, data, "")
+    _check_scene_name(config)
+    return config
 
 
 # Keys of a scene file that name a place to write. A scene file may come from anyone, so it may
@@ -101,17 +103,33 @@ def load_scene(scene: str, overrides: list[str] | tuple[str, ...] = ()) -> Scene
 OUTPUT_PATH_KEYS = (("run", "recordings"),)
 
 
+def check_file_path(key: str, value: Any, origin: str) -> None:
+    """Refuse an output folder named by a file (scene or sweep) that leaves the working
+    directory; ``origin`` names the file for the message."""
+    if tuple(key.split(".")) not in OUTPUT_PATH_KEYS:
+        return
+    if not isinstance(value, str):
+        return
+    path = Path(value)
+    if path.is_absolute() or ".." in path.parts:
+        raise ConfigError(f"{key} = {value!r} in {origin}: a file may only name a folder inside "
+                          f"the working directory (relative, without '..'); give --recordings "
+                          f"DIR on the command line to write elsewhere")
+
+
 def _check_file_paths(data: dict, scene: str) -> None:
     for section, name in OUTPUT_PATH_KEYS:
-        value = (data.get(section) or {}).get(name) if isinstance(data.get(section), dict) else None
-        if not isinstance(value, str):
-            continue
-        path = Path(value)
-        if path.is_absolute() or ".." in path.parts:
-            raise ConfigError(f"{section}.{name} = {value!r} in scene file {scene}: a scene file "
-                              f"may only name a folder inside the working directory (relative, "
-                              f"without '..'); give --recordings DIR on the command line to "
-                              f"write elsewhere")
+        part = data.get(section)
+        if isinstance(part, dict):
+            check_file_path(f"{section}.{name}", part.get(name), f"scene file {scene}")
+
+
+def _check_scene_name(config: SceneConfig) -> None:
+    """The name goes into output file and folder names: a plain word, never a path."""
+    name = config.scene.name
+    if not name or any(c in name for c in "/\\") or name in (".", "..") or name.startswith("."):
+        raise ConfigError(f"scene.name = {name!r}: used in output file names, so it must be a "
+                          f"plain name (letters, digits, '-', '_'; no '/' and no leading '.')")
 
 
 def parse_override(item: str) -> tuple[str, Any]:
