@@ -331,7 +331,12 @@ def write_comparison(out: Path, runs: list[dict], baseline: Path | None = None) 
         return (f"| {name} | {num(s['mean'])}{'' if not s['lost'] else '*'} | "
                 f"{num(s['overshoot'])} | {settle} | {lost} |")
 
-    lines = [f"# Controllers compared over the targets (settling band {SETTLING_BAND:g} m)", "",
+    spec = json.loads((out / "sweep.json").read_text()) if (out / "sweep.json").is_file() else {}
+    fixed = [f for f in spec.get("fixed", []) if f.startswith("controller.")]
+    lines = [f"# Controllers compared over the targets (settling band {SETTLING_BAND:g} m)", ""]
+    if fixed:
+        lines += ["Every run of this sweep has " + ", ".join(f"`{f}`" for f in fixed) + ".", ""]
+    lines += [
              "| controller | mean abs(Z - Z~) [m] | worst overshoot [m] | mean settling time [s] "
              "| runs lost |", "|---|---|---|---|---|",
              f"| paper, best sigma = {paper_best:g} | {paper['mean'][paper_best]:.3g} | — | — | "
