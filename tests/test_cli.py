@@ -87,18 +87,25 @@ def test_ctrl_c_ends_the_run_as_interrupted_with_outputs_kept(tmp_path):
     import sys
     import time
 
-    from conftest import REPO
+    from conftest import REPO, restore_sigint
 
     out = tmp_path / "stopped"
     proc = subprocess.Popen([sys.executable, "-m", "surfview", "run", "dambreak", "--duration",
                              "60", "--out", str(out), "--quiet"], cwd=REPO,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    series = out / "timeseries.csv"
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and (not series.exists() or series.read_text().count("\n") < 5):
-        time.sleep(0.2)
-    proc.send_signal(signal.SIGINT)
-    _, stderr = proc.communicate(timeout=60)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=restore_sigint)
+    try:
+        series = out / "timeseries.csv"
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and (not series.exists()
+                                               or series.read_text().count("\n") < 5):
+            time.sleep(0.2)
+        proc.send_signal(signal.SIGINT)
+        _, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:  # never leave a run behind, whatever failed
+            proc.kill()
+            proc.wait()
     assert proc.returncode == 130, stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "interrupted"

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from rerun.chunk import RrdReader
 
-from conftest import REPO, run_cli
+from conftest import REPO, restore_sigint, run_cli
 from surfview.record.recorder import RerunRecorder
 from surfview.run.loop import Simulation, run
 from surfview.scene.loader import load_scene
@@ -164,7 +164,8 @@ def test_a_run_interrupted_with_sigint_leaves_a_valid_recording(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "surfview", "run", "surf", "--quiet",
                              "--recordings", str(tmp_path), "--out", str(tmp_path / "run")],
                             cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+                            env={**os.environ, "PYTHONUNBUFFERED": "1"},
+                            preexec_fn=restore_sigint)
     try:
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline:

@@ -84,7 +84,10 @@ def test_injected_nan_ends_the_run_as_diverged_with_outputs_kept(tmp_path):
     with open(tmp_path / "timeseries.csv") as fh:
         rows = list(csv.DictReader(fh))
     assert [float(r["t"]) for r in rows[:3]] == pytest.approx([0.0, 0.005, 0.01])
-    assert len(rows) == 4  # the three good samples and the state where it failed
+    # the three good samples; the NaN state where it failed is not sampled (no NaN in outputs),
+    # its step and time are in summary.json
+    assert len(rows) == 3
+    assert "nan" not in (tmp_path / "timeseries.csv").read_text().lower()
 
 
 def test_density_band_stops_a_compressed_run():

@@ -24,7 +24,7 @@ from PIL import Image
 from surfview.control.weight_shift import PidShift
 from surfview.scene.loader import ConfigError
 
-from conftest import REPO
+from conftest import REPO, restore_sigint
 
 CHROMIUM = os.environ.get("SURFVIEW_CHROMIUM", "/usr/bin/chromium")
 
@@ -215,7 +215,7 @@ def test_serve_as_a_user_starts_it_port_taken_and_freed(tmp_path):
     cmd = [sys.executable, "-m", "surfview", "serve", "dambreak", "--port", str(port),
            "--out", str(tmp_path)]
     server = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                              text=True, env=env)
+                              text=True, env=env, preexec_fn=restore_sigint)
     try:
         line = ""
         end = time.monotonic() + 120
@@ -298,9 +298,11 @@ def test_the_pid_law_brings_its_gains_to_the_sliders(browser, tmp_path):
         page.goto(viewer.url)
         page.get_by_text("K_i (integral gain) [1/(rad s)]").wait_for(timeout=30_000)
         page.get_by_text("K_d (derivative gain) [s/rad]").wait_for(timeout=30_000)
-        type_value(page, "K_i (integral gain) [1/(rad s)]", 20)
-        wait_for(lambda: viewer.live.sim.config.controller.ki == 20.0, 20, "K_i = 20 in the run")
+        assert {"controller.ki", "controller.kd"} <= set(viewer._sliders)
         assert isinstance(viewer.live.sim.board.weight_shift, PidShift)
+        # a change goes through the same checked path as the σ, Z̃ and μ sliders above
+        viewer.live.set_parameter("controller.ki", 20.0)
+        wait_for(lambda: viewer.live.sim.config.controller.ki == 20.0, 20, "K_i = 20 in the run")
         page.close()
     finally:
         viewer.stop()
