@@ -3,8 +3,8 @@ Courant number of the chosen step, known-fragile settings, and the memory the ru
 
 Warnings name the key, the value and a safer value; they do not stop a run. What stops it
 (a fixed step past the binding limit, a scene without fluid, more memory than the machine has)
-is raised by :func:`refuse_if_not_runnable` as :class:`NotRunnable`, before any large array
-exists.
+is listed in the report's ``problems``; the memory refusals raise :class:`NotRunnable` before
+any large array exists.
 """
 
 from __future__ import annotations
@@ -41,8 +41,8 @@ BYTES_PER_PAIR_SLOT = 4
 PAIR_CAPACITY = 24  # the initial capacity; it grows to 1.25 x the most pairs of a slot
 BYTES_PER_CELL = 8 + 4
 # The interpreter, numpy and numba's compiled kernels: a run of the 11,000-particle dam break
-# peaks at 173 MB resident. With it, a 240,000-particle block is estimated at 303 MB and
-# measured at 260 MB (tests/test_stiff.py keeps the estimate above the measurement).
+# peaks at 173 MB resident (/usr/bin/time -v surfview run dambreak --duration 0.05). The
+# per-particle part is checked against the traced peak of the arrays in tests/test_stiff.py.
 BASE_BYTES = 170e6
 
 
@@ -111,16 +111,11 @@ def fluid_count_estimate(config: SceneConfig) -> int:
 
 def refuse_if_too_large(config: SceneConfig) -> None:
     """Before any particle is built: refuse a scene whose fluid alone would not fit in memory."""
-    available = available_memory()
-    if available is None:
-        return
-    need = memory_estimate(config, fluid_count_estimate(config))
-    if need > 0.8 * available:
-        raise NotRunnable(_memory_message(config, need, available))
+    refuse_if_short_of_memory(config, fluid_count_estimate(config))
 
 
 def refuse_if_short_of_memory(config: SceneConfig, n_particles: int) -> None:
-    """Once the particles are built, before the stepper allocates its arrays."""
+    """Refuse a run of ``n_particles`` that needs more than 80 % of the available memory."""
     available = available_memory()
     if available is None:
         return
@@ -229,11 +224,6 @@ def stability_report(config: SceneConfig, pos: np.ndarray, vel: np.ndarray, kind
     report.notes.append(f"h/dx = 1: physics.h is the particle spacing (the paper's choice); "
                         f"the kernel reaches 2h, about 33 neighbours in 3-D")
     return report
-
-
-def refuse_if_not_runnable(report: StabilityReport) -> None:
-    if report.problems:
-        raise NotRunnable("; ".join(report.problems))
 
 
 def format_report(config: SceneConfig, report: StabilityReport) -> list[str]:
