@@ -55,13 +55,15 @@ def wall_points(wall: Wall, dx: float) -> np.ndarray:
     if wall.kind == "slab":
         return lattice(lo, hi, dx)
     if wall.kind == "ramp":
-        top = float(ramp_surface(wall, np.array([hi[2]]))[0])
-        bottom = min(wall.max[1], top) - wall.layers * dx
-        y0 = np.floor(bottom / dx) * dx
-        pts = lattice([lo[0], y0, lo[2]], [hi[0], np.ceil(max(top, wall.max[1]) / dx) * dx, hi[2]], dx)
-        surface = ramp_surface(wall, pts[:, 2])
-        keep = (pts[:, 1] < surface) & (pts[:, 1] > surface - wall.layers * dx)
-        return pts[keep]
+        # Each column of the fluid lattice's (x, z) gets ``layers`` particles hung from the
+        # ramp's surface at depths (k + 1/2) dx: on the flat parts these are the lattice points
+        # themselves, and on the slope the bed stays smooth. (Lattice points cut at the
+        # surface would make a staircase of dx-high steps, one every dx / tan(slope) along the
+        # flow, and each step costs the sheet running over it head.)
+        xs, zs = _axis(lo[0], hi[0], dx), _axis(lo[2], hi[2], dx)
+        depths = (np.arange(wall.layers) + 0.5) * dx
+        x, z, depth = (a.ravel() for a in np.meshgrid(xs, zs, depths, indexing="ij"))
+        return np.stack([x, ramp_surface(wall, z) - depth, z], axis=1)
     pad = wall.layers * dx
     outer_hi = hi + pad
     if wall.kind == "tank":
