@@ -46,3 +46,21 @@ def test_weight_ratio_saturates_and_follows_eq_25():
     assert weight_ratio(100.0, 0.5, 0.0, 0.2) == 0.0
     # the target is capped at theta_m
     assert weight_ratio(1.0, 0.2, 0.9, 0.2) == 0.5
+
+
+def test_theta_min_bounds_the_nose_up_target_and_by_default_never_binds():
+    # by default Eq. 25 as printed, for any target a board can have
+    for theta in np.linspace(-1.5, 0.19, 50):
+        assert weight_ratio(10.0, 0.0, theta, 0.2) == weight_ratio(10.0, 0.0, theta, 0.2, -np.pi / 2)
+        assert weight_ratio(1.0, 0.0, theta, 0.2) == pytest.approx(min(max(0.5 + theta, 0), 1))
+    # with theta_min, a target more nose-up than it is steered as theta_min
+    assert weight_ratio(1.0, 0.0, -0.3, 0.2, -0.05) == pytest.approx(0.45)
+    assert weight_ratio(1.0, 0.0, -0.01, 0.2, -0.05) == pytest.approx(0.49)
+    # in both laws, from the live controller section
+    from types import SimpleNamespace
+
+    from surfview.control.weight_shift import WEIGHT_SHIFT_LAWS
+    gains = SimpleNamespace(sigma=1.0, ki=0.0, kd=0.0, derivative_filter=0.02, theta_max=0.2,
+                            theta_min=-0.05)
+    for law in WEIGHT_SHIFT_LAWS.values():
+        assert law().ratio(gains, 0.0, -0.3, 5e-4) == pytest.approx(0.45)

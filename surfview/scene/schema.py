@@ -305,6 +305,12 @@ class ControllerConfig:
         live=(-0.5, 0.5, 0.01),
         doc="largest target inclination passed to the weight shift, min(theta, theta_m)",
     )
+    theta_min: float = param(
+        -1.5707963267948966, unit="rad", ge=-1.5707963267948966, le=1.0,
+        label="θ_min (most nose-up target)", live=(-1.5, 0.5, 0.01),
+        doc="not in the paper: the most nose-up target passed to the weight shift, "
+        "max(min(theta, theta_m), theta_min); the default -pi/2 never binds",
+    )
     law: str = param(
         "proportional", choices=("proportional", "pid"),
         doc="weight-shift law: proportional is the paper's Eq. 25 with gain sigma; pid adds an "
