@@ -1,5 +1,5 @@
 """The force along the flow on a held board against its inclination: the plant the controller
-steers (the table in surfview/scene/scenes/surf.yaml).
+steers.
 
     python studies/board_force_vs_pitch.py [--pitches=-0.3,-0.2,-0.1,0.0,0.1] [--set KEY=VALUE ...]
 

@@ -121,11 +121,16 @@ def test_a_target_outside_the_wave_is_warned_about_and_ends_with_a_status(tmp_pa
 
 
 def test_a_zero_largest_inclination_runs(tmp_path):
-    summary, rows = run_case(tmp_path, "surf", [*SMALL_SURF, "controller.theta_max=0"], 0.5)
-    # the cap is at work: the controller asks for nose-down (theta > 0) and the weight shift
-    # aims at 0 instead, so the board does not go nose-down past a few hundredths of a radian
-    assert column(rows, "theta_target").max() > 0.02
-    assert column(rows, "theta_observed").max() < column(rows, "theta_target").max()
+    # a target 0.2 m downstream of the level board: the controller asks for nose-down
+    # (theta > 0, which pushes the board downstream on this sheet)
+    overrides = [*SMALL_SURF, "controller.theta_max=0", "controller.z_target=-0.2",
+                 "board.pitch=0.0"]
+    summary, rows = run_case(tmp_path, "surf", overrides, 0.5)
+    # the cap is at work: the weight shift aims at 0 instead, so the board goes nose-down by
+    # a fraction of what the controller asks
+    asked = column(rows, "theta_target").max()
+    assert asked > 0.1
+    assert column(rows, "theta_observed").max() < 0.5 * asked
 
 
 # -- the board in unusual places --------------------------------------------------------------

@@ -1,32 +1,37 @@
-# The paper's system on a sheet wave (as in a FlowRider): water enters at z = -1.0 m with
-# V_f = 2.5 m/s along +z, 8 cm deep in a channel 0.3 m wide, runs up a ramp that rises at
-# 0.2 rad from z = -0.6 to -0.1 m and leaves at the crest through the ghost-point free
-# boundary (outlet at z = -0.05; with the outlet farther on, the flow over the flat top chokes
-# and water piles up on the ramp). The board (0.12 x 0.04 x 0.24 m, rho_b = 100, nose at +z)
-# starts at z = -0.4 m whatever the target; the ODE controller and the surfer's weight shift
-# steer it. The surfer (W = 8 N) stands at the board's ends (contact_inset 0) and their mass
-# W/g rides on the board (surfer.carried): without it a 0.115-kg board under 8 N of forces
+# The paper's system on a sheet wave (as in a FlowRider): water enters at z = -1.1 m with
+# V_f = 2.5 m/s along +z, 8 cm deep in a channel 0.3 m wide, runs up a smooth ramp that rises
+# at 0.155 rad from z = -0.9 to +0.05 m (0.148 m in all) and leaves at z = +0.1 through the
+# ghost-point free boundary. The board (0.12 x 0.04 x 0.24 m, rho_b = 100, nose at +z) starts
+# at z = -0.4 m whatever the target; the ODE controller and the surfer's weight shift steer
+# it. The surfer (W = 8 N) stands at the board's ends (contact_inset 0) and their mass W/g
+# rides on the board (surfer.carried): without it a 0.115-kg board under 8 N of forces
 # pitches and surges far faster than any weight shift can follow.
 #
-# Why these values. With the board held at z = -0.4 (python studies/board_force_vs_pitch.py,
-# in the 0.2-m channel this scene first had) the force along the flow against the inclination
-# is
-#     theta   -0.3   -0.2   -0.1    0.0    0.1   rad
-#     F_z     +7.1   +9.2   -1.0   -0.5   +0.4   N
-# Flatter than about -0.15 the board planes on the sheet: the pressure on its bottom is normal
-# to it, so F_z ~ N sin(theta) with N ~ 9 N the load, and nose-down (theta > 0) pushes it
-# downstream: the plant is dV/dt = +(N/M) theta, the opposite sign of the paper's, with
-# N/M ~ 9.1 N / 0.93 kg ~ 10. mu = -5 (a = 60/mu = -12, b = -9.2) asks for twice the plant's
-# gain, which keeps the paper's loop stable (its polynomial s^3 + 12 s^2 + 46 r s + 60 r is
-# stable for any r = plant gain / mu > 0) and halves the steady offset that a trim theta~ away
-# from the sheet's own costs: Z - Z~ = 12 (theta_trim - theta~) / a. theta~ = 0.05 is the trim
-# near z = -0.4; theta_m = 0.35 caps the nose-down target. More nose-up than about -0.15 (less
-# when the board runs downstream) the blunt tail dips into the sheet, the stagnation pressure on
-# it pushes the board downstream hard (F_z jumps by 10 N) and the controller, which asks for
-# still more nose-up to brake, loses it: the plant's cliff. The 0.3-m channel lets the water
-# pass beside the board; in a 0.2-m one the water banked up behind the board until it was swept
-# away after 7-9 s. wall_viscosity = 0.2 lowers the channel's wall friction so that inflow and
-# outflow balance.
+# Why this ramp. The board must sit on the slope at every target of Table 1: from the tail at
+# Z~ = -0.6 (z = -0.72) to the nose at Z~ = -0.2 (z = -0.08), with room on both sides, because
+# the sheet bends at the toe and falls away at the crest and the board is not held there. How
+# high a ramp the sheet can climb is set by its energy: a sheet of depth d and speed v, with
+# q = v d, passes a rise of at most d + v^2/2g - 1.5 (q^2/g)^(1/3) = 0.159 m for d = 0.08 m,
+# V_f = 2.5 m/s; past that it chokes, a hydraulic jump runs up the ramp and the water piles up
+# behind the board (tried: 0.2 rad from -0.85 to +0.05, 0.18 m of rise). The rise left for
+# 0.95 m of ramp gives the slope. The bed's particles hang from the sloping surface (a lattice
+# cut at the surface would make a staircase of 2-cm steps that costs the sheet a fifth of its
+# head, tests/test_sheet_flow.py).
+#
+# Why these controller values. Flatter than about -0.1 rad the board planes on the sheet and
+# nose-down pushes it downstream: the plant is dV/dt = +k theta with k ~ 10 s^-2, the opposite
+# sign of the paper's, so mu is negative. mu = -5 (a = 60/mu = -12, b = -9.2) keeps the paper's
+# loop stable (its polynomial s^3 + 12 s^2 + 46 r s + 60 r is stable for any r = k/|mu| > 0).
+# The controller settles where dtheta/dt = 0, Z - Z~ = 12 (theta_trim - theta~)/a with
+# theta_trim the pitch at which the sheet holds the board; measured: about 0.03 rad at
+# z = -0.2 and -0.4 and 0.05 at -0.6 once the flow round the board has settled, so
+# theta~ = 0.04. More nose-up than about -0.1 the blunt tail digs into the sheet, the
+# stagnation pressure on it pushes the board downstream hard, and a controller that asks for
+# more nose-up to brake loses it: the plant's cliff. Released 0.2 m from Z~ = -0.6, the paper's
+# controller asks for -0.2 rad at once, over that edge, so theta_min = -0.05 (not in the paper;
+# the weight shift steers to max(min(theta, theta_m), theta_min)) keeps the surfer from leaning
+# back past it. theta_m = 0.35 caps the nose-down side. The 0.3-m channel lets the water pass
+# beside the board; wall_viscosity = 0.2 lowers the channel's wall friction.
 # Measured at sigma = 10: README, "Where the surfing scene stands".
 scene:
   name: surf
@@ -49,33 +54,33 @@ watchdog:
   density_band: 0.3
   out_of_band: remove
 domain:
-  min: [-0.1, -0.3, -1.2]
-  max: [0.4, 1.0, 0.5]
+  min: [-0.1, -0.3, -1.3]
+  max: [0.4, 1.0, 0.55]
 fluid:
-  - min: [0.0, 0.0, -1.0]
+  - min: [0.0, 0.0, -1.1]
     max: [0.3, 0.08, 0.1]
     velocity: [0.0, 0.0, 2.5]
 walls:
   - kind: ramp
-    min: [0.0, 0.0, -1.1]
-    max: [0.3, 0.0, 0.2]
-    rise_start: -0.6
-    rise_end: -0.1
-    slope: 0.2
+    min: [0.0, 0.0, -1.2]
+    max: [0.3, 0.0, 0.25]
+    rise_start: -0.9
+    rise_end: 0.05
+    slope: 0.155
   - kind: slab
-    min: [-0.04, -0.04, -1.1]
-    max: [0.0, 0.4, 0.2]
+    min: [-0.04, -0.04, -1.2]
+    max: [0.0, 0.4, 0.25]
   - kind: slab
-    min: [0.3, -0.04, -1.1]
-    max: [0.34, 0.4, 0.2]
+    min: [0.3, -0.04, -1.2]
+    max: [0.34, 0.4, 0.25]
 inflow:
-  z: -1.0
+  z: -1.1
   x: [0.0, 0.3]
   y: [0.0, 0.08]
   speed: 2.5
 free_boundary:
-  min: [0.0, -0.1, -1.0]
-  max: [0.3, 0.6, -0.05]
+  min: [0.0, -0.1, -1.1]
+  max: [0.3, 0.8, 0.1]
 board:
   size: [0.12, 0.04, 0.24]
   center: [0.15, 0.24, -0.4]
@@ -91,8 +96,9 @@ controller:
   sigma: 10.0
   z_target: -0.4
   mu: -5.0
-  theta_target: 0.05
+  theta_target: 0.04
   theta_max: 0.35
+  theta_min: -0.05
 relaxation:
   duration: 1.0
 observe:
