@@ -32,15 +32,19 @@ from __future__ import annotations
 import math
 from typing import Protocol
 
+# controller.theta_min's default: the nose straight up, a bound no target reaches
+NO_NOSE_UP_BOUND = -0.5 * math.pi
+
 
 def weight_ratio(sigma: float, pitch_observed: float, theta: float, theta_max: float,
-                 theta_min: float = -0.5 * math.pi) -> float:
+                 theta_min: float = NO_NOSE_UP_BOUND) -> float:
     """T of Eq. 25, clipped to [0, 1]."""
     t = 0.5 - sigma * (pitch_observed - bounded_target(theta, theta_max, theta_min))
     return min(max(t, 0.0), 1.0)
 
 
-def bounded_target(theta: float, theta_max: float, theta_min: float = -0.5 * math.pi) -> float:
+def bounded_target(theta: float, theta_max: float,
+                   theta_min: float = NO_NOSE_UP_BOUND) -> float:
     """The target the weight shift steers to: min(theta, theta_m) (Eq. 25), and not below
     theta_min (see the module docstring)."""
     return max(min(theta, theta_max), theta_min)

@@ -306,7 +306,7 @@ class ControllerConfig:
         doc="largest target inclination passed to the weight shift, min(theta, theta_m)",
     )
     theta_min: float = param(
-        -1.5707963267948966, unit="rad", ge=-1.5707963267948966, le=1.0,
+        -0.5 * math.pi, unit="rad", ge=-0.5 * math.pi, le=1.0,
         label="θ_min (most nose-up target)", live=(-1.5, 0.5, 0.01),
         doc="not in the paper: the most nose-up target passed to the weight shift, "
         "max(min(theta, theta_m), theta_min); the default -pi/2 never binds",

@@ -13,8 +13,8 @@
 # high a ramp the sheet can climb is set by its energy: a sheet of depth d and speed v, with
 # q = v d, passes a rise of at most d + v^2/2g - 1.5 (q^2/g)^(1/3) = 0.159 m for d = 0.08 m,
 # V_f = 2.5 m/s; past that it chokes, a hydraulic jump runs up the ramp and the water piles up
-# behind the board (tried: 0.2 rad from -0.85 to +0.05, 0.18 m of rise). The rise left for
-# 0.95 m of ramp gives the slope. The bed's particles hang from the sloping surface (a lattice
+# behind the board (tried, on the earlier staircase bed: 0.2 rad from -0.85 to +0.05, 0.18 m
+# of rise). The rise left for 0.95 m of ramp gives the slope. The bed's particles hang from the sloping surface (a lattice
 # cut at the surface would make a staircase of 2-cm steps that costs the sheet a fifth of its
 # head, tests/test_sheet_flow.py).
 #
