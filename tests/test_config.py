@@ -100,3 +100,20 @@ def test_every_parameter_is_documented():
     for row in parameter_table():
         assert row["doc"], row["key"]
         assert row["range"], row["key"]
+
+
+def test_the_papers_parameters_are_the_defaults(tmp_path):
+    """README: h = 0.02 m, h/dx = 1, m = rho0 h^3, c = 20 m/s, gamma = 7, dt = 0.0005 s,
+    rho0 = 1000, gravity -9.81 in y. A scene that names none of them gets the paper's, and
+    every bundled scene runs with the paper's gamma, rho0 and gravity."""
+    minimal = load_scene(write(tmp_path, "scene: {name: bare}\n"))
+    p, t = minimal.physics, minimal.time
+    assert (p.h, p.rho0, p.sound_speed, p.gamma) == (0.02, 1000.0, 20.0, 7.0)
+    assert tuple(p.gravity) == (0.0, -9.81, 0.0)
+    assert (t.stepping, t.dt) == ("fixed", 0.0005)
+    for name in ("dambreak", "still-tank", "floating-board", "surf", "surf-free"):
+        config = load_scene(name)
+        assert config.physics.gamma == 7.0 and config.physics.rho0 == 1000.0
+        assert tuple(config.physics.gravity) == (0.0, -9.81, 0.0)
+        assert config.physics.h == 0.02 and config.physics.sound_speed == 20.0
+

@@ -7,10 +7,28 @@ from surfview.control.ode_controller import OdeController, closed_loop_matrix
 from surfview.control.weight_shift import weight_ratio
 
 
+def linearised_loop(mu: float) -> np.ndarray:
+    """d/dt (Z - Z~, V, theta - theta~) read off the controller itself: its rate's derivatives
+    in Z, V and theta (exact, the rate is linear), with the paper's plant dZ/dt = V,
+    dV/dt = -mu (theta - theta~)."""
+    ctrl = OdeController(z_target=-0.4, theta_target=-0.07, mu=mu, theta=-0.07)
+    base = ctrl.rate(z=-0.4, v=0.0)
+    d_z = ctrl.rate(z=-0.4 + 1.0, v=0.0) - base
+    d_v = ctrl.rate(z=-0.4, v=1.0) - base
+    ctrl.theta += 1.0
+    d_theta = ctrl.rate(z=-0.4, v=0.0) - base
+    assert base == 0.0  # at the target, at rest, at theta~: nothing moves
+    return np.array([[0.0, 1.0, 0.0], [0.0, 0.0, -mu], [d_z, d_v, d_theta]])
+
+
 @pytest.mark.parametrize("mu", [0.1, 1.0, 5.0, 50.0, 1000.0])
 def test_closed_loop_eigenvalues_are_minus_6_and_minus_3_plus_minus_i(mu):
-    eig = np.sort_complex(np.linalg.eigvals(closed_loop_matrix(mu)))
-    assert np.allclose(eig, np.sort_complex(np.array([-6, -3 - 1j, -3 + 1j])), atol=1e-8)
+    """The controller's own rate on the paper's plant: characteristic polynomial
+    s^3 + 12 s^2 + 46 s + 60 = (s + 6)(s^2 + 6 s + 10) whatever mu."""
+    A = linearised_loop(mu)
+    eig = np.sort_complex(np.linalg.eigvals(A))
+    assert np.allclose(eig, np.sort_complex(np.array([-6, -3 - 1j, -3 + 1j])), atol=1e-6)
+    assert np.allclose(A, closed_loop_matrix(mu), rtol=1e-12)
 
 
 def test_response_on_the_paper_plant_matches_the_exact_solution():

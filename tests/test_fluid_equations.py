@@ -1,15 +1,26 @@
-"""The numba momentum and continuity kernels against a naive O(N^2) NumPy transcription."""
+"""The numba kernels against naive O(N^2) NumPy transcriptions of the equations they implement.
+
+The fixture has every kind of particle a run has (fluid, two wall layers, a block of board
+particles moving with the board's velocity, a few ghosts), random velocities and densities, and
+a wall friction other than 1, so that no term of a kernel can be wrong without a difference
+far above round-off. Each transcription is written from the formulas in
+:mod:`surfview.physics.fluid`'s docstring, pair by pair, not from the kernels.
+"""
 
 import numpy as np
 import pytest
 
 from surfview.physics import fluid
-from surfview.physics.kernel import kernel_gradients
-from surfview.physics.neighbours import FLUID, WALL, NeighbourGrid
+from surfview.physics.kernel import kernel_gradients, kernel_values
+from surfview.physics.neighbours import BODY, FLUID, GHOST, WALL, NeighbourGrid
 
 H, RHO0, C, GAMMA = 0.02, 1000.0, 20.0, 7.0
 B = C**2 * RHO0 / GAMMA
 G = np.array([0.0, -9.81, 0.0])
+ALPHA, BETA = 0.1, 0.2
+WALL_VISCOSITY = 0.3
+DELTA = 0.1
+BODY_ACC = np.array([1.5, -4.0, 2.5])  # the board's acceleration, for its extrapolated pressure
 
 
 @pytest.fixture
@@ -17,88 +28,264 @@ def particles():
     rng = np.random.default_rng(7)
     k = np.arange(8)
     x, y, z = np.meshgrid(k, k, k, indexing="ij")
-    pos = np.stack([x.ravel(), y.ravel(), z.ravel()], axis=1) * H
-    pos += rng.normal(0, 0.1 * H, pos.shape)
+    lattice = np.stack([x.ravel(), y.ravel(), z.ravel()], axis=1)
+    pos = lattice * H + rng.normal(0, 0.1 * H, lattice.shape)
     n = len(pos)
+    kind = np.full(n, FLUID, dtype=np.int8)
+    kind[lattice[:, 1] < 2] = WALL  # two layers of bed
+    in_board = np.all((lattice >= [3, 4, 3]) & (lattice <= [4, 4, 5]), axis=1)
+    kind[in_board] = BODY  # a slab of board inside the water
+    kind[(lattice[:, 1] == 7) & (lattice[:, 0] == 0)] = GHOST  # a row beyond an open boundary
     vel = rng.normal(0, 0.3, (n, 3))
-    rho = RHO0 * (1 + rng.normal(0, 0.005, n))
-    kind = np.where(pos[:, 1] < 1.5 * H, WALL, FLUID).astype(np.int8)
     vel[kind == WALL] = 0.0
-    rho[kind == WALL] = np.maximum(rho[kind == WALL], RHO0)
+    vel[kind == BODY] = [0.2, -0.1, 0.4]
+    rho = RHO0 * (1 + rng.normal(0.002, 0.004, n))  # mostly compressed, some in tension
+    solid = (kind == WALL) | (kind == BODY)
+    rho[solid] = np.maximum(rho[solid], RHO0)
     mass = np.full(n, RHO0 * H**3)
+    assert {FLUID, WALL, BODY, GHOST} <= set(kind.tolist())
     return pos, vel, rho, mass, kind
 
 
+def grid_of(pos, kind):
+    grid = NeighbourGrid(pos.min(0), pos.max(0), H, len(pos))
+    grid.build(pos, kind)
+    return grid
+
+
 def pairs(pos):
+    """r_ij = r_i - r_j, |r_ij|, grad_i W_ij for every ordered pair, and which pairs interact
+    (at least one fluid particle, not the particle with itself)."""
     rij = pos[:, None, :] - pos[None, :, :]
     r = np.sqrt((rij**2).sum(axis=2))
     grad = kernel_gradients(rij.reshape(-1, 3), H).reshape(rij.shape)
     return rij, r, grad
 
 
-def naive_momentum(pos, vel, rho, mass, kind, alpha, beta):
+def listed(kind):
+    """Pairs the neighbour list holds: at least one fluid particle; never a particle with
+    itself (its kernel gradient is zero anyway)."""
+    fluid_i = kind == FLUID
+    both = fluid_i[:, None] | fluid_i[None, :]
+    np.fill_diagonal(both, False)
+    return both
+
+
+def tait(rho):
+    return B * ((rho / RHO0) ** GAMMA - 1)
+
+
+def naive_momentum(pos, vel, rho, mass, kind):
+    """du_i/dt = -sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2 + Pi_ij) grad_i W_ij + g for fluid;
+    the same sum, without gravity, for board particles; nothing for walls and ghosts. Against a
+    solid, viscosity is scaled by the wall friction and only positive pressures act."""
     rij, r, grad = pairs(pos)
-    p = B * ((rho / RHO0) ** GAMMA - 1)
-    P = p / rho**2
+    P = tait(rho) / rho**2
     vij = vel[:, None, :] - vel[None, :, :]
     vr = (vij * rij).sum(axis=2)
     mu = H * vr / (r**2 + 0.01 * H**2)
     rho_bar = 0.5 * (rho[:, None] + rho[None, :])
-    visc = np.where(vr < 0, (-alpha * C * mu + beta * mu**2) / rho_bar, 0.0)
-    mixed = (kind[:, None] != FLUID) | (kind[None, :] != FLUID)
-    visc = np.where(mixed, visc * 1.0, visc)  # wall_viscosity = 1 in this test
-    # against a solid only positive pressures act
-    press = np.where(mixed, np.maximum(P[:, None], 0) + np.maximum(P[None, :], 0),
+    visc = np.where(vr < 0, (-ALPHA * C * mu + BETA * mu**2) / rho_bar, 0.0)
+    solid = (kind == WALL) | (kind == BODY)
+    against_solid = solid[:, None] | solid[None, :]  # a ghost is water, not a solid
+    visc = np.where(against_solid, WALL_VISCOSITY * visc, visc)
+    press = np.where(against_solid, np.maximum(P[:, None], 0) + np.maximum(P[None, :], 0),
                      P[:, None] + P[None, :])
-    coef = mass[None, :] * (press + visc)
-    np.fill_diagonal(coef, 0.0)
-    acc = -(coef[:, :, None] * grad).sum(axis=1) + G
-    acc[kind != FLUID] = 0.0
-    return acc
+    coef = np.where(listed(kind), mass[None, :] * (press + visc), 0.0)
+    acc = -(coef[:, :, None] * grad).sum(axis=1)
+    acc[kind == FLUID] += G
+    acc[(kind == WALL) | (kind == GHOST)] = 0.0
+    # paper Eq. 20's sum on board particles: -sum_j m_j p_j/rho_j^2 grad W over fluid j
+    fluid_j = (kind[None, :] == FLUID) & (kind[:, None] == BODY)
+    body_pressure = -((np.where(fluid_j, mass[None, :] * P[None, :], 0.0))[:, :, None]
+                      * grad).sum(axis=1)
+    return acc, body_pressure
 
 
-def naive_continuity(pos, vel, rho, mass, kind, diffusion, delta):
+def hydrostatic_difference(rji, first_order=True):
+    """rho^H_ji of Fourtakas et al. (2019): exact, or its first-order form rho0 g . r_ji/c^2."""
+    if first_order:
+        return RHO0 * (rji @ G) / C**2
+    return RHO0 * ((1 + RHO0 * (rji @ G) / B) ** (1 / GAMMA) - 1)
+
+
+def naive_continuity(pos, vel, rho, mass, kind, diffusion):
+    """drho_i/dt = rho_i sum_j (m_j/rho_j) u_ij . grad_i W_ij + D_i, D_i between fluid pairs."""
     rij, r, grad = pairs(pos)
     vij = vel[:, None, :] - vel[None, :, :]
     vol = mass / rho
-    both_walls = (kind[:, None] != FLUID) & (kind[None, :] != FLUID)
-    div = np.where(both_walls, 0.0, vol[None, :] * (vij * grad).sum(axis=2))
+    div = np.where(listed(kind), vol[None, :] * (vij * grad).sum(axis=2), 0.0)
     drho = rho * div.sum(axis=1)
     if diffusion != "none":
         rji = -rij
         drho_ji = rho[None, :] - rho[:, None]
         if diffusion == "fourtakas":
-            drho_ji = drho_ji - RHO0 * ((1 + RHO0 * (rji @ G) / B) ** (1 / GAMMA) - 1)
+            drho_ji = drho_ji - hydrostatic_difference(rji)
         with np.errstate(invalid="ignore", divide="ignore"):
             psi = (rji * grad).sum(axis=2) / (r**2 + 0.01 * H**2)
-        fluid_pair = (kind[:, None] == FLUID) & (kind[None, :] == FLUID)
-        term = np.where(fluid_pair & (r > 0), drho_ji * psi * vol[None, :], 0.0)
-        drho += 2 * delta * H * C * term.sum(axis=1)
+        fluid_pair = (kind[:, None] == FLUID) & (kind[None, :] == FLUID) & (r > 0)
+        term = np.where(fluid_pair, drho_ji * psi * vol[None, :], 0.0)
+        drho += 2 * DELTA * H * C * term.sum(axis=1)
     return drho
+
+
+def naive_boundary_pressure(pos, rho, kind):
+    """Adami et al. (2012): p_w = [sum_f p_f W_wf + (g - a_w) . sum_f rho_f (r_w - r_f) W_wf]
+    / sum_f W_wf over fluid f, clamped at 0; rho_w from the Tait EOS; rho0 with no fluid near."""
+    rwf = pos[:, None, :] - pos[None, :, :]
+    dist = np.sqrt((rwf**2).sum(axis=2))
+    W = kernel_values(dist.ravel(), H).reshape(dist.shape)
+    W = np.where(kind[None, :] == FLUID, W, 0.0)
+    acc = np.where((kind == BODY)[:, None], BODY_ACC[None, :], 0.0)
+    weight = W.sum(axis=1)
+    p_sum = (tait(rho)[None, :] * W).sum(axis=1)
+    g_sum = (rho[None, :] * W * ((G[None, None, :] - acc[:, None, :]) * rwf).sum(axis=2)).sum(1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        p = np.maximum((p_sum + g_sum) / weight, 0.0)
+    new_rho = np.where(weight > 0, RHO0 * (p / B + 1) ** (1 / GAMMA), RHO0)
+    solid = (kind == WALL) | (kind == BODY)
+    return np.where(solid, new_rho, rho)
+
+
+def kernel_momentum(pos, vel, rho, mass, kind, paper_coupling=True):
+    grid = grid_of(pos, kind)
+    P, volume = np.zeros(len(pos)), np.zeros(len(pos))
+    fluid.pressure_terms(rho, mass, RHO0, B, GAMMA, P, volume)
+    acc, body_pressure = np.zeros_like(pos), np.zeros_like(pos)
+    fluid.momentum(pos, vel, rho, mass, kind, P, grid.order, grid.pairs, grid.count,
+                   grid.chunk_len, H, C, ALPHA, BETA, WALL_VISCOSITY, G, acc, paper_coupling,
+                   body_pressure)
+    return acc, body_pressure
+
+
+def kernel_continuity(pos, vel, rho, mass, kind, diffusion):
+    grid = grid_of(pos, kind)
+    drho = np.zeros(len(pos))
+    fluid.continuity(pos, vel, rho, mass / rho, kind, grid.order, grid.pairs, grid.count,
+                     grid.chunk_len, H, C, RHO0, G, fluid.DIFFUSION_CODES[diffusion], DELTA, drho)
+    return drho
+
+
+def close(actual, expected, tol=1e-9):
+    scale = np.abs(expected).max()
+    assert scale > 0
+    return np.allclose(actual, expected, rtol=tol, atol=tol * scale)
 
 
 def test_momentum_matches_naive(particles):
     pos, vel, rho, mass, kind = particles
-    grid = NeighbourGrid(pos.min(0), pos.max(0), H, len(pos))
-    grid.build(pos, kind)
+    acc, body_pressure = kernel_momentum(pos, vel, rho, mass, kind)
+    expected, expected_body = naive_momentum(pos, vel, rho, mass, kind)
+    assert close(acc, expected)
+    assert close(body_pressure[kind == BODY], expected_body[kind == BODY])
+    assert np.abs(acc[kind == BODY]).max() > 1.0  # the board particles really felt the fluid
+
+
+def test_momentum_feels_the_wall_friction(particles):
+    """Between fluid and solids the viscosity is scaled by ``wall_viscosity``: 0 and 1 give
+    different accelerations next to the bed, and the same in the fluid far from it."""
+    pos, vel, rho, mass, kind = particles
+    grid = grid_of(pos, kind)
     P, volume = np.zeros(len(pos)), np.zeros(len(pos))
     fluid.pressure_terms(rho, mass, RHO0, B, GAMMA, P, volume)
-    acc = np.zeros_like(pos)
-    fluid.momentum(pos, vel, rho, mass, kind, P, grid.order, grid.pairs, grid.count, grid.chunk_len,
-                   H, C, 0.1, 0.2, 1.0, G, acc, False, np.zeros_like(acc))
-    expected = naive_momentum(pos, vel, rho, mass, kind, 0.1, 0.2)
-    assert np.allclose(acc, expected, rtol=1e-9, atol=1e-9 * np.abs(expected).max())
+    out = []
+    for friction in (0.0, 1.0):
+        acc = np.zeros_like(pos)
+        fluid.momentum(pos, vel, rho, mass, kind, P, grid.order, grid.pairs, grid.count,
+                       grid.chunk_len, H, C, ALPHA, BETA, friction, G, acc, False,
+                       np.zeros_like(acc))
+        out.append(acc)
+    solid = (kind == WALL) | (kind == BODY)
+    dist = np.sqrt(((pos[:, None, :] - pos[None, solid, :]) ** 2).sum(axis=2)).min(axis=1)
+    near_solid = (kind == FLUID) & (dist < 2 * H)
+    far = (kind == FLUID) & (dist > 2 * H)
+    assert near_solid.sum() > 50 and far.sum() > 20
+    assert np.abs(out[1] - out[0])[near_solid].max() > 0.1
+    assert np.abs(out[1] - out[0])[far].max() < 1e-12
 
 
 @pytest.mark.parametrize("diffusion", ["none", "molteni", "fourtakas"])
 def test_continuity_matches_naive(particles, diffusion):
     pos, vel, rho, mass, kind = particles
-    grid = NeighbourGrid(pos.min(0), pos.max(0), H, len(pos))
-    grid.build(pos, kind)
-    drho = np.zeros(len(pos))
-    fluid.continuity(pos, vel, rho, mass / rho, kind, grid.order, grid.pairs, grid.count,
-                     grid.chunk_len, H, C, RHO0, G, fluid.DIFFUSION_CODES[diffusion], 0.1, drho)
-    expected = naive_continuity(pos, vel, rho, mass, kind, diffusion, 0.1)
-    # The kernel uses the first-order form of Fourtakas' hydrostatic density difference.
-    tol = 1e-3 if diffusion == "fourtakas" else 1e-9
-    assert np.allclose(drho, expected, rtol=tol, atol=tol * np.abs(expected).max())
+    drho = kernel_continuity(pos, vel, rho, mass, kind, diffusion)
+    expected = naive_continuity(pos, vel, rho, mass, kind, diffusion)
+    fluid_i = kind == FLUID  # the only densities the update reads
+    assert close(drho[fluid_i], expected[fluid_i])
+
+
+@pytest.mark.parametrize("diffusion", ["molteni", "fourtakas"])
+def test_density_diffusion_at_rest_matches_naive(particles, diffusion):
+    """At zero velocity the continuity rate is the diffusion term alone."""
+    pos, _, rho, mass, kind = particles
+    vel = np.zeros_like(pos)
+    drho = kernel_continuity(pos, vel, rho, mass, kind, diffusion)
+    expected = naive_continuity(pos, vel, rho, mass, kind, diffusion)
+    fluid_i = kind == FLUID
+    assert close(drho[fluid_i], expected[fluid_i])
+
+
+def test_fourtakas_leaves_water_at_rest_in_hydrostatic_balance(particles):
+    """Density stratified as p = rho0 g (H - y) in its first-order form, rho = rho0 + p/c^2,
+    and at rest: Fourtakas' correction cancels the density difference of every pair, so the
+    rate is zero to round-off, where Molteni's term diffuses the stratification away."""
+    pos, _, _, mass, kind = particles
+    vel = np.zeros_like(pos)
+    rho = RHO0 + RHO0 * 9.81 * (0.2 - pos[:, 1]) / C**2
+    fourtakas = kernel_continuity(pos, vel, rho, mass, kind, "fourtakas")
+    molteni = kernel_continuity(pos, vel, rho, mass, kind, "molteni")
+    fluid_i = kind == FLUID
+    scale = np.abs(molteni[fluid_i]).max()
+    assert scale > 1e-3  # Molteni moves it: there is something to cancel
+    assert np.abs(fourtakas[fluid_i]).max() < 1e-9 * scale
+
+
+def test_fourtakas_first_order_form_is_within_a_few_thousandths_of_the_exact_one():
+    """The kernel's rho0 g . r_ji / c^2 against rho0 ((1 + rho0 g . r_ji / B)^(1/gamma) - 1)
+    over a kernel support at c = 20 m/s: 3e-3 at |r_ji| = 2h, as the module docstring says."""
+    rji = np.array([[0.0, dy, 0.0] for dy in np.linspace(-2 * H, 2 * H, 41) if dy != 0])
+    exact = hydrostatic_difference(rji, first_order=False)
+    first = hydrostatic_difference(rji, first_order=True)
+    assert np.abs(first / exact - 1).max() < 3e-3
+
+
+def test_boundary_pressure_matches_naive(particles):
+    pos, vel, rho, mass, kind = particles
+    grid = grid_of(pos, kind)
+    n = len(pos)
+    rho_out = rho.copy()
+    P, volume = np.zeros(n), np.zeros(n)
+    fluid.boundary_pressure(pos, rho_out, kind, grid.order, grid.pairs, grid.count,
+                            grid.chunk_len, H, RHO0, B, GAMMA, G, BODY_ACC, np.zeros(n),
+                            np.zeros(n), np.zeros(n), P, volume, mass)
+    expected = naive_boundary_pressure(pos, rho, kind)
+    solid = (kind == WALL) | (kind == BODY)
+    assert np.allclose(rho_out[solid], expected[solid], rtol=1e-12, atol=0)
+    assert np.array_equal(rho_out[~solid], rho[~solid])  # fluid and ghosts untouched
+    # the pressures are really extrapolated: pushing walls and board, not all at rho0
+    assert (rho_out[kind == WALL] > RHO0 * 1.001).sum() > 20
+    assert (rho_out[kind == BODY] > RHO0 * 1.001).sum() >= 3
+    assert np.allclose(P[solid], tait(rho_out[solid]) / rho_out[solid] ** 2, rtol=1e-12)
+    assert np.allclose(volume[solid], mass[solid] / rho_out[solid], rtol=1e-12)
+
+
+def test_boundary_pressure_of_a_wall_under_water_at_rest_is_hydrostatic():
+    """A wall particle one spacing below a column of water in hydrostatic balance, at rest:
+    its extrapolated pressure is the fluid's continued to its depth, rho0 g (H - y_w), within
+    the kernel-weighted error of the first-order density (a few Pa of 2 kPa)."""
+    k = np.arange(-3, 4)
+    x, y, z = np.meshgrid(k, np.arange(0, 12), k, indexing="ij")
+    pos = np.stack([x.ravel(), y.ravel(), z.ravel()], axis=1) * H
+    depth = 0.24
+    kind = np.full(len(pos), FLUID, dtype=np.int8)
+    kind[pos[:, 1] < 0.5 * H] = WALL
+    p = RHO0 * 9.81 * (depth - pos[:, 1])
+    rho = RHO0 * (p / B + 1) ** (1 / GAMMA)
+    grid = grid_of(pos, kind)
+    n = len(pos)
+    out = rho.copy()
+    fluid.boundary_pressure(pos, out, kind, grid.order, grid.pairs, grid.count, grid.chunk_len,
+                            H, RHO0, B, GAMMA, G, np.zeros(3), np.zeros(n), np.zeros(n),
+                            np.zeros(n), np.zeros(n), np.zeros(n), np.full(n, RHO0 * H**3))
+    centre = (kind == WALL) & (np.abs(pos[:, 0]) < 1e-9) & (np.abs(pos[:, 2]) < 1e-9)
+    p_wall = tait(out[centre])[0]
+    assert p_wall == pytest.approx(RHO0 * 9.81 * depth, rel=2e-3)

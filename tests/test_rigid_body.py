@@ -98,3 +98,19 @@ def test_rocker_raises_the_ends_and_the_contacts_follow():
     nose0, _ = contact_points(flat)
     nose1, tail1 = contact_points(bent)
     assert nose1[1] == pytest.approx(tail1[1]) and nose1[1] > nose0[1]
+
+
+def test_planar_rotation_follows_the_torque_as_the_full_equations_do():
+    """A torque about x: the planar step (rotation about x only) and Euler's equations in 3-D
+    give the same spin and pose, and a positive torque about x turns the nose (+z) down."""
+    planar = RigidBody(box(6, 2, 12), 0.0008, [0, 0, 0], [1, 0, 0, 0], planar=True)
+    full = RigidBody(box(6, 2, 12), 0.0008, [0, 0, 0], [1, 0, 0, 0])
+    torque = np.array([2e-4, 0.0, 0.0])
+    for _ in range(200):
+        planar.step(np.zeros(3), torque, 1e-3)
+        full.step(np.zeros(3), torque, 1e-3)
+    spin = 0.2 * torque[0] / planar.inertia[0, 0]  # omega = K t / J_xx
+    assert planar.omega_body[0] == pytest.approx(spin, rel=1e-9)
+    assert np.allclose(planar.omega_body, full.omega_body, rtol=1e-9, atol=1e-12)
+    assert np.allclose(planar.orientation, full.orientation, atol=1e-12)
+    assert planar.pitch() == pytest.approx(0.5 * spin * 0.2, rel=0.01) and planar.pitch() > 0

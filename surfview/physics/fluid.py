@@ -22,8 +22,8 @@ r_ij = r_i - r_j, grad_i W_ij = r_ij (dW/dr)/r.
   hydrostatic density difference rho^H_ji = rho0 ((1 + rho0 g . r_ji / B)^(1/gamma) - 1),
   B = c^2 rho0/gamma, so that water at rest is not diffused toward uniform density. Over a
   kernel support rho0 g . r_ji / B is below 1e-2, so we use its first-order form
-  rho^H_ji = rho0 g . r_ji / c^2 (relative difference < 1e-3 of a term that is itself small),
-  which saves a power per pair. The term acts between fluid particles only, as in DualSPHysics.
+  rho^H_ji = rho0 g . r_ji / c^2 (relative difference under 3e-3 at c = 20 m/s, of a term that
+  is itself small), which saves a power per pair. The term acts between fluid particles only, as in DualSPHysics.
 * Walls are dynamic boundary particles (Crespo et al. 2007): fixed in place, their density follows
   the continuity equation from the fluid around them and their pressure the same EOS, so an
   approaching fluid particle compresses the wall and is pushed back by ordinary SPH pressure. A
@@ -65,6 +65,11 @@ def pressure_terms(rho, mass, rho0, b, gamma, p_over_rho2, volume):
 @nb.njit(inline="always")
 def _feels_force(k) -> bool:
     return k == FLUID or k == BODY
+
+
+@nb.njit(inline="always")
+def _is_solid(k) -> bool:
+    return k == WALL or k == BODY
 
 
 @nb.njit(cache=True, nogil=True, parallel=True, fastmath=True)
@@ -119,7 +124,8 @@ def momentum(pos, vel, rho, mass, kind, p_over_rho2, order, pairs, count, chunk_
                     mu = h * min(vr, 0.0) / (r2 + eta2)
                     visc = (-alpha * c * mu + beta * mu * mu) * 2.0 / (rho_i + rho[j])
                     press = pi + p_over_rho2[j]
-                    if kind[i] != FLUID or kind[j] != FLUID:
+                    if _is_solid(kind[i]) or _is_solid(kind[j]):
+                        # (a ghost is water beyond the open boundary, not a solid)
                         visc *= wall_viscosity
                         # a wall or the board never pulls fluid: against a solid, the fluid's
                         # own tension (p < 0) is dropped, else a particle sticks to it

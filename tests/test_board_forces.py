@@ -1,0 +1,94 @@
+"""The loads on the board, one step at a time: the fluid's force and torque against hydrostatics,
+and the surfer's mass in the board's mass and inertia. Each test builds a scene and steps it
+once or not at all, so a wrong sign or a dropped term fails in seconds, not after a run."""
+
+import numpy as np
+import pytest
+
+from surfview.run.board import contact_points
+from surfview.run.loop import Simulation
+from surfview.scene.loader import load_scene
+
+RHO0, G, DX = 1000.0, 9.81, 0.02
+HELD_BOX = ["board.size=[0.16, 0.08, 0.16]", "board.center=[0.15, 0.1, 0.3]",
+            "board.density=100", "relaxation.hold=fixed"]
+SURFACE = 0.2  # the still water's surface in floating-board
+
+
+def first_step_force(overrides):
+    sim = Simulation(load_scene("floating-board", overrides))
+    sim.step()
+    force, torque = sim.board.fluid_force()
+    return sim, force, torque
+
+
+def test_a_held_submerged_box_feels_archimedes_from_the_first_step():
+    """The water starts in hydrostatic balance, so the walls' extrapolated pressure on the
+    box's faces is rho0 g depth from the first step: the fluid pushes it up with rho0 V g
+    (within 3 %; the held-box test over 0.8 s gives the same within 5 %), and sideways with
+    nothing."""
+    sim, force, _ = first_step_force(HELD_BOX)
+    archimedes = RHO0 * len(sim.board.body.local) * DX**3 * G
+    assert force[1] == pytest.approx(archimedes, rel=0.03)
+    assert abs(force[0]) < 1e-9 * archimedes and abs(force[2]) < 0.01 * archimedes
+
+
+def test_paper_coupling_feels_a_fraction_of_it_from_the_first_step():
+    """Eq. 20 literally: rho_b h^3 of each neighbour's pressure term, about rho_b/rho0 of the
+    reaction at rho_b = 100."""
+    sim, force, _ = first_step_force(HELD_BOX + ["board.coupling=paper"])
+    archimedes = RHO0 * len(sim.board.body.local) * DX**3 * G
+    assert 0.03 * archimedes < force[1] < 0.3 * archimedes
+
+
+@pytest.mark.parametrize("pitch", [0.3, -0.3])
+def test_a_tilted_board_half_in_the_water_feels_buoyancy_at_its_centre_of_buoyancy(pitch):
+    """Held with its centre at the surface and the nose down (pitch > 0) or up: the fluid's
+    torque about the centre of mass is the buoyancy's, r_B x F with r_B the mean offset of the
+    submerged particles (within 15 %), and it turns the deeper end up."""
+    sim, force, torque = first_step_force([f"board.center=[0.15, {SURFACE}, 0.3]",
+                                           f"board.pitch={pitch}", "relaxation.hold=fixed"])
+    body = sim.board.body
+    pos = sim.state.pos[sim.stepper.body_index]
+    submerged = pos[:, 1] < SURFACE
+    assert 0.3 < submerged.mean() < 0.7
+    arm = pos[submerged].mean(axis=0) - body.center_of_mass
+    assert force[1] > 0
+    assert torque[0] == pytest.approx(np.cross(arm, force)[0], rel=0.15)
+    # the deeper end is the nose when pitch > 0; a torque about -x lifts the +z end
+    assert np.sign(torque[0]) == -np.sign(pitch)
+
+
+def test_the_surfers_mass_rides_on_the_board_in_its_mass_and_inertia():
+    """surfer.carried: W/g at the two contact points adds to M, moves the centre of mass up
+    toward the feet and adds (W/2g) |r|^2 about it for each foot -- twenty times the board's
+    own pitch inertia on `surf`."""
+    config = load_scene("surf", ["physics.h=0.04", "relaxation.duration=0"])
+    sim = Simulation(config)
+    body = sim.board.body
+    m_b = config.board.density * config.physics.h**3
+    points = body.local
+    feet = np.array(contact_points(config))
+    foot_mass = 0.5 * config.surfer.weight / G
+    assert body.mass == pytest.approx(m_b * len(points) + 2 * foot_mass)
+    com = (m_b * points.sum(axis=0) + foot_mass * feet.sum(axis=0)) / body.mass
+    assert np.allclose(body.com_local, com)
+    assert com[1] > 0.5 * points[:, 1].max()  # the surfer dominates: the centre rises
+    # pitch (about x) inertia, written out: sum m (y^2 + z^2) about the centre of mass
+    own = m_b * (((points - com)[:, 1:] ** 2).sum())
+    surfer = foot_mass * (((feet - com)[:, 1:] ** 2).sum())
+    assert body.inertia[0, 0] == pytest.approx(own + surfer)
+    assert surfer > 10 * own
+    # and it is what a torque meets
+    body.held = False
+    body.step(np.zeros(3), np.array([0.01, 0.0, 0.0]), 1e-3)
+    assert body.omega_body[0] == pytest.approx(1e-3 * 0.01 / (own + surfer))
+
+
+def test_without_carried_mass_the_board_has_its_own_mass_only():
+    config = load_scene("surf", ["physics.h=0.04", "relaxation.duration=0",
+                                 "surfer.carried=false"])
+    body = Simulation(config).board.body
+    m_b = config.board.density * config.physics.h**3
+    assert body.mass == pytest.approx(m_b * len(body.local))
+    assert np.allclose(body.com_local, 0.0, atol=1e-12)
