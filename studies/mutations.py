@@ -67,7 +67,7 @@ MUTATIONS = [
              "self.inertia += inertia_tensor((point - self.com_local)[None, :], m)", "pass"),
     Mutation("surfer's carried mass left out altogether",
              "surfview/run/loop.py",
-             "if c.surfer is not None and c.surfer.carried:", "if False:"),
+             "if c.surfer is None or not c.surfer.carried:", "if True:"),
     Mutation("fluid force on the board flipped",
              "surfview/run/board.py",
              "return per_particle.sum(axis=0), np.cross(arm, per_particle).sum(axis=0)",

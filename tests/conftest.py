@@ -1,3 +1,4 @@
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -5,12 +6,59 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
+# what installing and importing the package writes beside it; anything else is a test's output
+NOT_OUTPUTS = {".git", "__pycache__", ".pytest_cache", "build"}
+
+
+def repo_files() -> set[str]:
+    found = set()
+    for root, dirs, files in os.walk(REPO):
+        dirs[:] = [d for d in dirs if d not in NOT_OUTPUTS and not d.endswith(".egg-info")]
+        found.update(os.path.relpath(os.path.join(root, f), REPO) for f in files)
+    return found
+
+
+def pytest_sessionstart(session):
+    session.config._repo_files_before = repo_files()
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """Tests write into their tmp_path, never into the repository (recordings/, runs/,
+    sweeps-out/ included): a file that appeared during the session fails it."""
+    before = getattr(session.config, "_repo_files_before", None)
+    if before is None:
+        return
+    written = sorted(repo_files() - before)
+    if written:
+        reporter = session.config.pluginmanager.get_plugin("terminalreporter")
+        message = ("tests wrote into the repository: " + ", ".join(written[:10])
+                   + (f" and {len(written) - 10} more" if len(written) > 10 else ""))
+        if reporter is not None:
+            reporter.write_line(message, red=True)
+        else:
+            print(message, file=sys.stderr)
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
 
 
 def run_cli(*args: str, timeout: float = 600, cwd: Path | None = None) -> subprocess.CompletedProcess:
     """Run ``surfview ARGS`` as a user would, in a subprocess."""
     return subprocess.run([sys.executable, "-m", "surfview", *args], capture_output=True,
                           text=True, timeout=timeout, cwd=cwd or REPO)
+
+
+def rrd_verify(path: Path) -> subprocess.CompletedProcess:
+    """``rerun rrd verify PATH`` with the viewer binary that ships in the rerun-sdk wheel."""
+    import shutil
+
+    rerun = shutil.which("rerun")
+    command = [rerun] if rerun else [sys.executable, "-m", "rerun"]
+    return subprocess.run([*command, "rrd", "verify", str(path)], capture_output=True, text=True,
+                          timeout=120)
+
+
+def running_under_ci() -> bool:
+    """CI sets CI to true (or 1, yes); there a test that cannot run must fail, not skip."""
+    return os.environ.get("CI", "").strip().lower() not in ("", "0", "false", "no", "off")
 
 
 @pytest.fixture

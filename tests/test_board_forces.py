@@ -92,3 +92,33 @@ def test_without_carried_mass_the_board_has_its_own_mass_only():
     m_b = config.board.density * config.physics.h**3
     assert body.mass == pytest.approx(m_b * len(body.local))
     assert np.allclose(body.com_local, 0.0, atol=1e-12)
+
+
+def test_a_live_change_of_w_changes_the_weight_and_the_carried_mass_keeping_the_motion():
+    """The W slider means a heavier (or lighter) surfer: the contact forces are T W and
+    (1 - T) W with the new W, and with ``surfer.carried`` the board's mass and inertia are those
+    of a board built with that W; the board's pose and rigid velocity do not jump."""
+    overrides = ["physics.h=0.04", "relaxation.duration=0"]
+    sim = Simulation(load_scene("surf", overrides))
+    for _ in range(5):
+        sim.step()
+    body = sim.board.body
+    body.omega_body[:] = [0.3, 0.0, 0.0]  # a board in motion: its velocity field must carry over
+    probe = body.world(np.array([[0.0, 0.0, 0.1], [0.0, 0.01, -0.1]]))
+    before_pose = body.position.copy(), body.orientation.copy()
+    before_velocity = body.point_velocity(probe)
+    sim.set_parameter("surfer.weight", 12.0, "slider")
+    fresh = Simulation(load_scene("surf", overrides + ["surfer.weight=12"])).board.body
+    assert body.mass == pytest.approx(fresh.mass)
+    assert np.allclose(body.inertia, fresh.inertia) and np.allclose(body.com_local,
+                                                                    fresh.com_local)
+    assert np.allclose(body.position, before_pose[0]) and np.allclose(body.orientation,
+                                                                      before_pose[1])
+    assert np.allclose(body.point_velocity(probe), before_velocity, atol=1e-12)
+    # the surfer's forces: T W + (1 - T) W = W, straight down
+    sim.step()
+    board = sim.board
+    weight_only = board.force - board.fluid_force()[0] - board.board_mass * board.gravity
+    if not board.touching:
+        assert weight_only[1] == pytest.approx(-12.0, rel=1e-9)
+    assert sim.parameter_log[-1][2:] == ("surfer.weight", 12.0, "slider")

@@ -55,4 +55,5 @@ def test_free_box_of_density_500_settles_at_half_its_thickness(tmp_path):
     assert proc.returncode == 0, proc.stderr
     figures = json.loads((tmp_path / "summary.json").read_text())["scene_figures"]
     assert figures["draft_archimedes"] == pytest.approx(0.02)
-    assert abs(figures["draft"] - figures["draft_archimedes"]) < 0.02  # one particle spacing
+    # README: 16.7 mm for 20 mm; a quarter of a particle spacing
+    assert abs(figures["draft"] - figures["draft_archimedes"]) < 0.005

@@ -62,7 +62,7 @@ def test_run_writes_summary_and_timeseries(cli, tmp_path):
 def test_diverging_run_exits_3_and_keeps_outputs(cli, tmp_path):
     out = tmp_path / "boom"
     proc = cli("run", "dambreak", "--set", "time.dt=0.004", "--allow-unstable",
-               "--duration", "0.5", "--out", str(out), "--quiet")
+               "--duration", "0.5", "--out", str(out), "--quiet", "--no-record")
     assert proc.returncode == 3, proc.stdout + proc.stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "diverged"
@@ -91,7 +91,7 @@ def test_ctrl_c_ends_the_run_as_interrupted_with_outputs_kept(tmp_path):
 
     out = tmp_path / "stopped"
     proc = subprocess.Popen([sys.executable, "-m", "surfview", "run", "dambreak", "--duration",
-                             "60", "--out", str(out), "--quiet"], cwd=REPO,
+                             "60", "--out", str(out), "--quiet", "--no-record"], cwd=REPO,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             preexec_fn=restore_sigint)
     try:

@@ -1,4 +1,4 @@
-"""Invariants of the discrete equations: momentum of an isolated fluid."""
+"""Invariants of the discrete equations: momentum and angular momentum of an isolated fluid."""
 
 import numpy as np
 
@@ -6,9 +6,12 @@ from surfview.run.loop import Simulation
 from surfview.scene.loader import load_scene
 
 
-def test_total_momentum_conserved_without_gravity(tmp_path):
-    """A blob of fluid with random velocities, no gravity and nothing to push against: the
-    pairwise-antisymmetric pressure and viscous forces conserve total momentum to round-off."""
+def test_total_momentum_and_angular_momentum_conserved_without_gravity(tmp_path):
+    """A blob of fluid with random velocities, no gravity and nothing to push against. The
+    pressure and viscous forces of a pair are equal, opposite and along r_ij, so the kick
+    conserves P = sum m u and L = sum m x x u exactly; the drift x += dt u^{n+1} leaves L
+    unchanged too (u x u = 0). Both hold to round-off over 200 steps, while the forces change
+    every particle's velocity by far more than that."""
     scene = tmp_path / "blob.yaml"
     scene.write_text(
         "scene: {name: blob}\n"
@@ -18,12 +21,25 @@ def test_total_momentum_conserved_without_gravity(tmp_path):
     )
     sim = Simulation(load_scene(str(scene)))
     rng = np.random.default_rng(0)
-    sim.state.vel[:] = rng.normal(0.0, 0.5, sim.state.vel.shape)
-    p0 = (sim.state.mass[:, None] * sim.state.vel).sum(axis=0)
-    scale = (sim.state.mass[:, None] * np.abs(sim.state.vel)).sum()
+    s = sim.state
+    s.vel[:] = rng.normal(0.0, 0.5, s.vel.shape)
+    by_id = np.argsort(s.ids)
+    v0 = s.vel[by_id].copy()
+    x0 = s.pos[by_id].copy()
+    m = s.mass[:, None]
+    p0 = (m * s.vel).sum(axis=0)
+    l0 = (m * np.cross(s.pos, s.vel)).sum(axis=0)
+    scale = (m * np.abs(s.vel)).sum()
     for _ in range(200):
         sim.step()
-    p1 = (sim.state.mass[:, None] * sim.state.vel).sum(axis=0)
+    s = sim.state
+    m = s.mass[:, None]
+    p1 = (m * s.vel).sum(axis=0)
+    l1 = (m * np.cross(s.pos, s.vel)).sum(axis=0)
     assert np.abs(p1 - p0).max() < 1e-12 * scale * 200
-    assert np.abs(sim.state.vel).max() > 0.1  # the blob really moved
-
+    assert np.abs(l1 - l0).max() < 1e-12 * scale * 1.0 * 200  # lever arms under 1 m
+    # the forces acted: every particle's velocity changed by much more than the drift alone
+    by_id = np.argsort(s.ids)
+    dv = np.linalg.norm(s.vel[by_id] - v0, axis=1)
+    assert np.median(dv) > 0.1
+    assert np.abs(s.pos[by_id] - x0).max() > 0.02

@@ -70,23 +70,34 @@ free_boundary: {min: [0.0, -0.1, 0.0], max: [0.1, 0.4, 0.4]}
 
 
 def test_inflow_and_outflow_balance_in_a_flat_channel(tmp_path):
-    """Water enters and leaves a flat channel 0.4 m long: the particle count stays within 5 %
-    over 0.6 s, the inlet feeding what the outlet removes."""
+    """Water enters and leaves a flat channel 0.4 m long at 2.5 m/s for 0.6 s (3.75 transits).
+    Counting the fluid alone (the walls would hide a loss): once the first water has crossed
+    (0.2 s), the count stays within one inflow layer (5 x 3 = 15 particles, 5 %) of its mean,
+    does not drift, and the mean is within 8 % of the 300 particles it started with (measured:
+    313-325, the layers entering in steps while the outlet removes particle by particle)."""
     scene = tmp_path / "channel.yaml"
     scene.write_text(CHANNEL)
     sim = Simulation(load_scene(str(scene)))
-    counts = []
+    times, counts = [], []
 
     class Count:
         def on_start(self, sim): ...
-        def on_sample(self, sim, row): counts.append(row["particles"])
+        def on_sample(self, sim, row):
+            times.append(row["t"])
+            counts.append(row["fluid_particles"])
         def on_end(self, sim, result): self.result = result
 
     obs = Count()
     run(sim, 0.6, [obs])
     assert obs.result.status == "completed"
-    counts = np.array(counts)
-    assert counts.max() < 1.05 * counts.min()
+    times, counts = np.array(times), np.array(counts)
+    assert counts[0] == 300
+    steady = counts[times >= 0.2]
+    layer = 15
+    assert np.abs(steady - steady.mean()).max() <= layer
+    third, fourth = steady[: len(steady) // 2], steady[len(steady) // 2:]
+    assert abs(third.mean() - fourth.mean()) < 0.02 * steady.mean()
+    assert abs(steady.mean() / counts[0] - 1) < 0.08
     assert sim.open_boundary.added > 1000 and sim.open_boundary.removed > 1000
 
 

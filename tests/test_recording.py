@@ -5,7 +5,6 @@ from __future__ import annotations
 import csv
 import json
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -17,7 +16,7 @@ import numpy as np
 import pytest
 from rerun.chunk import RrdReader
 
-from conftest import REPO, restore_sigint, run_cli
+from conftest import REPO, restore_sigint, rrd_verify, run_cli
 from surfview.record.recorder import RerunRecorder
 from surfview.run.loop import Simulation, run
 from surfview.scene.loader import load_scene
@@ -38,13 +37,6 @@ def read_entities(path: Path) -> dict[str, list[dict]]:
     for entity in rows:
         rows[entity].sort(key=lambda r: r.get("step") if r.get("step") is not None else -1)
     return dict(rows)
-
-
-def rrd_verify(path: Path) -> subprocess.CompletedProcess:
-    rerun = shutil.which("rerun")
-    command = [rerun] if rerun else [sys.executable, "-m", "rerun"]
-    return subprocess.run([*command, "rrd", "verify", str(path)], capture_output=True, text=True,
-                          timeout=120)
 
 
 def one_recording(folder: Path) -> Path:
@@ -76,7 +68,7 @@ def test_surf_recording_holds_the_scene_entities_and_no_others(surf_run):
     entities = set(read_entities(path)) - {"/__properties"}
     observables = {f"/metrics/observables/{k}" for k in
                    ("kinetic_energy", "max_speed", "min_density", "max_density", "particles",
-                    "y", "v")}
+                    "fluid_particles", "y", "v")}
     expected = {"/world/boundary", "/world/fluid", "/world/board", "/world/board/shape",
                 "/world/contacts", "/metrics/position/Z", "/metrics/position/Z_target",
                 "/metrics/error/abs_error", "/metrics/inclination/theta",

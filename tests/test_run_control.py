@@ -134,3 +134,79 @@ def test_out_of_band_remove_drops_single_particles_and_stops_on_many():
     result = run(sim, config.run.duration)
     assert result.status == "diverged"
     assert "max_removed_fraction" in result.reason and result.failed_at["step"] == 1
+
+
+# -- the stability report's warnings ---------------------------------------------------------
+
+WARNING_CASES = {
+    # key: (overrides that must draw it, what the warning says)
+    "physics.sound_speed": ([], "largest expected speed"),
+    "time.dt": (["time.dt=0.0008", "time.allow_unstable=true"], "time.allow_unstable is set"),
+    "time.cfl": (["time.cfl=1.6"], "past the measured edge"),
+    "board.density": (["board.density=1", "surfer.weight=0"], "lighter than the water"),
+    "board.size": (["board.size=[0.12, 0.02, 0.24]"], "thinner than two spacings"),
+    "controller.mu": (["controller.mu=0.05"], "much faster or slower than designed"),
+    "controller.theta_max": (["controller.theta_max=-0.2"], "capped before it can reach"),
+    "controller.theta_min": (["controller.theta_min=0.3"], "steers to theta_min"),
+}
+
+
+def warnings_for(overrides):
+    from surfview.run import stability
+    from surfview.scene.build import build_particles, count_particles
+
+    config = load_scene("surf", overrides)
+    state = build_particles(config)
+    report = stability.stability_report(config, state.pos, state.vel, state.kind,
+                                        count_particles(state))
+    return {w.key: w.message for w in report.warnings}
+
+
+@pytest.mark.parametrize("key", sorted(WARNING_CASES))
+def test_each_fragile_setting_draws_its_warning_and_only_then(key):
+    overrides, words = WARNING_CASES[key]
+    found = warnings_for(overrides)
+    assert key in found and words in found[key], found
+    if overrides:  # the scene as shipped does not draw it
+        assert key not in warnings_for([])
+    else:  # the paper's c = 20 m/s is 8 x the inflow; 30 m/s is past the 10 x the check asks
+        assert key not in warnings_for(["physics.sound_speed=30", "time.dt=0.0003"])
+
+
+# -- the watchdog's speed stop and the exit codes of a failed run ----------------------------
+
+def test_a_particle_faster_than_half_the_sound_speed_stops_the_run_with_exit_3(tmp_path):
+    """Weak compressibility needs u << c: the watchdog stops a run at the step where a fluid
+    particle passes watchdog.max_speed_fraction (0.5) x c, as diverged, with the reason."""
+    from conftest import run_cli
+
+    out = tmp_path / "fast"
+    proc = run_cli("run", "dambreak", "--set", "fluid.0.velocity=[11, 0, 0]", "--set",
+                   "time.stepping=adaptive", "--duration", "0.1", "--out", str(out),
+                   "--no-record", "--quiet")
+    assert proc.returncode == 3, proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "diverged"
+    assert "exceeds 10.00 m/s (0.5 c)" in summary["reason"]
+    assert summary["failed_at"]["step"] <= 2
+    # just under the limit runs on
+    ok = run_cli("run", "dambreak", "--set", "fluid.0.velocity=[8, 0, 0]", "--set",
+                 "time.stepping=adaptive", "--duration", "0.001", "--out", str(tmp_path / "ok"),
+                 "--no-record", "--quiet")
+    assert ok.returncode == 0, ok.stderr
+
+
+def test_a_board_that_leaves_the_domain_ends_the_run_with_exit_3(tmp_path):
+    """A board beside the tank, over nothing, falls out of the domain's bottom: status
+    body_left_domain at about t = sqrt(2 x 0.32 m / g) = 0.26 s, exit 3, outputs kept."""
+    from conftest import run_cli
+
+    out = tmp_path / "gone"
+    proc = run_cli("run", "floating-board", "--set", "board.center=[0.42, 0.22, 0.3]",
+                   "--set", "domain.max=[0.6, 0.6, 0.7]", "--set", "relaxation.duration=0",
+                   "--duration", "1", "--out", str(out), "--no-record", "--quiet")
+    assert proc.returncode == 3, proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "body_left_domain"
+    assert summary["failed_at"]["time"] == pytest.approx(math.sqrt(2 * 0.32 / 9.81), abs=0.02)
+    assert (out / "timeseries.csv").read_text().count("\n") > 10

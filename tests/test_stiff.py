@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 import re
 import textwrap
 import time
@@ -15,13 +14,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import run_cli
+from conftest import rrd_verify, run_cli
+from surfview.physics.neighbours import FLUID
 from surfview.record.recorder import RerunRecorder
 from surfview.run import stability, watchdog
 from surfview.run.loop import Simulation, run
 from surfview.run.outputs import RunDirectory
 from surfview.scene.loader import load_scene
-from test_recording import rrd_verify
 
 STATUSES = {watchdog.COMPLETED, watchdog.DIVERGED, watchdog.BODY_LEFT_DOMAIN}
 # the surf scene, coarse and short: about 1,500 particles, 0.1 s held, then released
@@ -106,8 +105,23 @@ def test_huge_weight_shift_gains_saturate_and_end_with_a_status(tmp_path, sigma)
 
 @pytest.mark.parametrize("mu", [0.01, 1000.0])
 def test_tiny_and_huge_controller_gains_end_with_a_status(tmp_path, mu):
+    """theta - theta~ is Eq. 22's first-order lag of u = a (Z - Z~) + b V with pole -12, so it
+    never leaves the range of u/12 over the run. At mu = 1000 (a = 0.06) that keeps theta
+    within milliradians of theta~; at mu = 0.01 (a = 6000) the same error asks for radians."""
     summary, rows = run_case(tmp_path, "surf", [*SMALL_SURF, f"controller.mu={mu}"], 1.0)
-    assert np.isfinite(column(rows, "theta_target")).all()
+    theta = column(rows, "theta_target")
+    assert np.isfinite(theta).all()
+    released = column(rows, "t") >= 0
+    z, v = column(rows, "z")[released], column(rows, "v")[released]
+    offset = theta[released] - summary["parameters"]["controller"]["theta_target"]
+    u = (60.0 * (z - summary["parameters"]["controller"]["z_target"]) + 46.0 * v) / mu / 12.0
+    slack = 0.1 * np.abs(u).max() + 1e-9  # samples every 0.01 s miss the peaks between them
+    assert offset.max() <= max(u.max(), 0.0) + slack
+    assert offset.min() >= min(u.min(), 0.0) - slack
+    if mu == 1000.0:
+        assert np.abs(offset).max() < 5e-3
+    else:
+        assert np.abs(offset).max() > 1.0  # the weakest error is amplified beyond any pitch
 
 
 def test_a_target_outside_the_wave_is_warned_about_and_ends_with_a_status(tmp_path):
@@ -135,19 +149,26 @@ def test_a_zero_largest_inclination_runs(tmp_path):
 
 # -- the board in unusual places --------------------------------------------------------------
 
-def test_a_board_dropped_from_half_a_metre_lands_and_ends_with_a_status(tmp_path):
-    # the still water's surface is at y = 0.2; the board's bottom starts 0.5 m above it
+def test_a_board_dropped_from_half_a_metre_lands_and_floats_back_to_its_draft(tmp_path):
+    """The still water's surface is at y = 0.2; the board's bottom starts 0.5 m above it and
+    hits the water at about 3 m/s. The run completes, the board never reaches the tank's floor,
+    and after the splash it floats at rest where a board released at the surface floats (the
+    equilibrium does not depend on the way there), within a quarter of a spacing."""
     overrides = ["board.center=[0.15, 0.72, 0.3]", "domain.max=[0.4, 1.0, 0.7]",
                  "relaxation.duration=0", "observe.sample_interval=0.005"]
-    summary, rows = run_case(tmp_path, "floating-board", overrides, 0.6)
-    figures = summary["scene_figures"]
-    assert summary["status"] in STATUSES
-    if summary["status"] == "completed":
-        # it fell onto the water and did not pass through the tank's floor
-        y = column(rows, "y") if "y" in rows[0] else None
-        if y is not None:
-            assert y.min() > 0.0 and y[-1] < 0.5
-    assert figures
+    summary, rows = run_case(tmp_path, "floating-board", overrides, 1.2)
+    assert summary["status"] == "completed"
+    t, y = column(rows, "t"), column(rows, "y")
+    assert y.min() > 0.1  # it never went through the water to the floor
+    free_fall = t < 0.2  # before it meets the water: y = y0 - g t^2 / 2
+    assert np.allclose(y[free_fall], 0.72 - 0.5 * 9.81 * t[free_fall] ** 2, atol=2e-3)
+    late = t > 0.9
+    assert np.ptp(y[late]) < 2e-3  # at rest
+    released, rows_released = run_case(tmp_path / "released", "floating-board",
+                                       ["relaxation.duration=0"], 1.2)
+    t1, y1 = column(rows_released, "t"), column(rows_released, "y")
+    assert np.ptp(y1[t1 > 0.9]) < 2e-3
+    assert abs(y[late].mean() - y1[t1 > 0.9].mean()) < 5e-3  # a quarter of a spacing
 
 
 def test_a_board_starting_half_out_of_the_domain_is_refused_naming_the_domain(tmp_path):
@@ -179,12 +200,37 @@ ONE_PARTICLE = """\
 """
 
 
-def test_a_single_particle_falls_and_the_run_completes(tmp_path):
+def test_a_single_particle_falls_as_g_t2_over_2_until_it_meets_the_bed(tmp_path):
+    """Alone, a fluid particle has no neighbour until the bed's particles are within 2h: it
+    falls freely (semi-implicit Euler: y_n = y_0 - g dt^2 n (n + 1)/2), then the wall's
+    extrapolated pressure stops it above the bed and throws it back up, never higher than it
+    fell from (the wall's viscosity takes energy, nothing adds any)."""
     scene = tmp_path / "one.yaml"
     scene.write_text(textwrap.dedent(ONE_PARTICLE))
     summary, rows = run_case(tmp_path, str(scene), [], 0.3)
     assert summary["status"] == "completed"
     assert summary["particles"]["fluid"] == 1
+    sim = Simulation(load_scene(str(scene)))
+    def height():  # particles are reordered in memory as the run goes: find it each time
+        return float(sim.state.pos[sim.state.kind == FLUID][0, 1])
+
+    y0 = height()
+    bed_top = 0.0  # the tank's inner floor: its wall particles lie at y <= 0
+    dt, g, h = 0.0005, 9.81, 0.02
+    ys = []
+    for _ in range(600):
+        sim.step()
+        ys.append(height())
+    ys = np.array(ys)
+    n = np.arange(1, len(ys) + 1)
+    exact = y0 - g * dt**2 * n * (n + 1) / 2
+    free = exact > bed_top + 2 * h + 1e-9
+    assert free.sum() > 200
+    assert np.allclose(ys[free], exact[free], rtol=0, atol=1e-12)
+    lowest = int(np.argmin(ys))
+    assert ys[lowest] > bed_top - 0.25 * h  # stopped at the bed, not through it
+    assert ys[lowest:].max() > ys[lowest] + 0.5 * h  # it bounced
+    assert ys[lowest:].max() < y0  # with no energy gained
 
 
 BLOCK_200K = """\

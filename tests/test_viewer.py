@@ -24,7 +24,7 @@ from PIL import Image
 from surfview.control.weight_shift import PidShift
 from surfview.scene.loader import ConfigError
 
-from conftest import REPO, restore_sigint
+from conftest import REPO, restore_sigint, rrd_verify, running_under_ci
 
 CHROMIUM = os.environ.get("SURFVIEW_CHROMIUM", "/usr/bin/chromium")
 
@@ -39,7 +39,7 @@ def _require_browser():
         missing.append("Playwright's Python package is not installed (pip install -e '.[test]')")
     if missing:
         reason = "; ".join(missing)
-        if os.environ.get("CI") == "true":
+        if running_under_ci():
             pytest.fail(f"browser tests cannot run under CI: {reason}")
         pytest.skip(reason)
 
@@ -212,8 +212,9 @@ def test_serve_as_a_user_starts_it_port_taken_and_freed(tmp_path):
     """`surfview serve` in a subprocess: prints the URL, refuses a taken port, frees its own."""
     port = free_port()
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    recordings = tmp_path / "rec"
     cmd = [sys.executable, "-m", "surfview", "serve", "dambreak", "--port", str(port),
-           "--out", str(tmp_path)]
+           "--out", str(tmp_path), "--recordings", str(recordings)]
     server = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                               text=True, env=env, preexec_fn=restore_sigint)
     try:
@@ -231,6 +232,11 @@ def test_serve_as_a_user_starts_it_port_taken_and_freed(tmp_path):
         assert port_is_free(port)
         runs = list(tmp_path.glob("dambreak-*"))
         assert len(runs) == 1 and (runs[0] / "summary.json").exists()
+        # serve records its run like `surfview run` does, and the file verifies
+        made = list(recordings.glob("dambreak-*.rrd"))
+        assert len(made) == 1
+        verified = rrd_verify(made[0])
+        assert verified.returncode == 0, verified.stdout + verified.stderr
     finally:
         if server.poll() is None:
             server.kill()
@@ -239,7 +245,8 @@ def test_serve_as_a_user_starts_it_port_taken_and_freed(tmp_path):
 def test_serve_warns_when_bound_beyond_this_machine(tmp_path):
     port = free_port()
     proc = subprocess.Popen([sys.executable, "-m", "surfview", "serve", "still-tank", "--host",
-                             "0.0.0.0", "--port", str(port), "--out", str(tmp_path)], cwd=REPO,
+                             "0.0.0.0", "--port", str(port), "--out", str(tmp_path),
+                             "--no-record"], cwd=REPO,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             env={**os.environ, "PYTHONUNBUFFERED": "1"})
     try:

@@ -82,6 +82,18 @@ class RigidBody:
         self.local = np.asarray(local, dtype=np.float64)
         self.particle_mass = float(particle_mass)
         self.particle_total = self.particle_mass * len(self.local)
+        self._mass_properties(point_masses)
+        self.orientation = np.asarray(orientation, dtype=np.float64).copy()
+        self.center_of_mass = (np.asarray(position, dtype=np.float64)
+                               + self.rotation @ self.com_local)
+        self.com_velocity = np.zeros(3)
+        self.omega_body = np.zeros(3)
+        self.planar = planar
+        self.held: bool | str = False  # True/"floating": only y moves; "fixed": nothing moves
+
+    def _mass_properties(self, point_masses) -> None:
+        """M, the centre of mass in the body frame and J about it, from the particles and the
+        carried point masses (paper Eqs. 13, 18, 19)."""
         points = np.array([p for p, _ in point_masses], dtype=np.float64).reshape(-1, 3)
         masses = np.array([m for _, m in point_masses], dtype=np.float64)
         self.mass = self.particle_total + masses.sum()
@@ -91,13 +103,15 @@ class RigidBody:
         for point, m in zip(points, masses):
             self.inertia += inertia_tensor((point - self.com_local)[None, :], m)
         self.inertia_inv = np.linalg.inv(self.inertia)
-        self.orientation = np.asarray(orientation, dtype=np.float64).copy()
-        self.center_of_mass = (np.asarray(position, dtype=np.float64)
-                               + self.rotation @ self.com_local)
-        self.com_velocity = np.zeros(3)
-        self.omega_body = np.zeros(3)
-        self.planar = planar
-        self.held: bool | str = False  # True/"floating": only y moves; "fixed": nothing moves
+
+    def set_point_masses(self, point_masses) -> None:
+        """Change the carried point masses during a run (a heavier or lighter surfer): the pose
+        and the rigid velocity field stay as they are; M, the centre of mass and J follow."""
+        origin, origin_velocity, omega = self.position, self.velocity, self.omega
+        self._mass_properties(point_masses)
+        arm = self.rotation @ self.com_local
+        self.center_of_mass = origin + arm
+        self.com_velocity = origin_velocity + np.cross(omega, arm)
 
     @property
     def position(self) -> np.ndarray:

@@ -86,6 +86,9 @@ class Simulation:
         controller = self.board.controller if self.board is not None else None
         if controller is not None and section == "controller" and hasattr(controller, name):
             setattr(controller, name, value)
+        if key == "surfer.weight" and self.board is not None and self.config.surfer.carried:
+            # a heavier surfer is heavier on the board too: its carried mass follows W
+            self.board.body.set_point_masses(surfer_point_masses(self.config))
         self.parameter_log.append((self.steps, self.time, key, value, source))
         return value
 
@@ -116,10 +119,7 @@ class Simulation:
         if c.controller is not None and c.surfer is None:
             raise ConfigError("controller acts through the surfer's weight: add a surfer section")
         dx = c.physics.h
-        feet = ()
-        if c.surfer is not None and c.surfer.carried:
-            g = float(np.linalg.norm(c.physics.gravity)) or 9.81
-            feet = [(point, 0.5 * c.surfer.weight / g) for point in contact_points(c)]
+        feet = surfer_point_masses(c)
         points = board_points(c)
         if len(points) == 0:
             raise ConfigError(f"board.size = {list(c.board.size)}: the board has no particles at "
@@ -190,6 +190,15 @@ class Simulation:
 
     def sample(self) -> dict[str, float]:
         return self.observables.sample(self.stepper)
+
+
+def surfer_point_masses(c: SceneConfig) -> list:
+    """The surfer's mass W/g carried on the board, half at each contact point
+    (``surfer.carried``); none without a surfer or with ``carried: false``."""
+    if c.surfer is None or not c.surfer.carried:
+        return []
+    g = float(np.linalg.norm(c.physics.gravity)) or 9.81
+    return [(point, 0.5 * c.surfer.weight / g) for point in contact_points(c)]
 
 
 @dataclass
@@ -264,13 +273,14 @@ def relax(sim: Simulation, control: RunControl | None = None,
     ke = np.array([e[1] for e in energies])
     late = t >= -0.2 * duration
     if not late.any():
-        return {"duration": duration, "settled": False, "particles_at_release": sim.state.n}
+        return {"duration": duration, "settled": False, "particles_at_release": sim.state.n,
+                "fluid_at_release": int((sim.state.kind == FLUID).sum())}
     change = float((ke[late].max() - ke[late].min()) / max(ke[late].mean(), 1e-30))
     fluid = sim.state.kind == FLUID
     per_kg = float(ke[late].max() / sim.state.mass[fluid].sum())
     return {"duration": duration, "kinetic_energy_change_last_fifth": change,
             "kinetic_energy_per_kg": per_kg, "settled": change < 0.05 or per_kg < 1e-4,
-            "particles_at_release": sim.state.n}
+            "particles_at_release": sim.state.n, "fluid_at_release": int(fluid.sum())}
 
 
 def run(sim: Simulation, duration: float, observers: list[Observer] = (),

@@ -39,7 +39,8 @@ class Observables:
         self.config = config
         self.board = board
         obs = config.observe
-        self.columns = ["kinetic_energy", "max_speed", "min_density", "max_density", "particles"]
+        self.columns = ["kinetic_energy", "max_speed", "min_density", "max_density", "particles",
+                        "fluid_particles"]
         if board is not None:
             self.columns += board.columns()
             if self.floating:
@@ -63,6 +64,7 @@ class Observables:
             "min_density": float(rho.min()) if rho.size else float("nan"),
             "max_density": float(rho.max()) if rho.size else float("nan"),
             "particles": float(s.n),
+            "fluid_particles": float(fluid.sum()),  # what inflow and outflow must balance
         }
         if self.board is not None:
             out.update(self.board.sample())

@@ -268,7 +268,7 @@ class BoardConfig:
 
 @dataclass
 class SurferConfig:
-    weight: float = param(2.0, unit="N", ge=0.0, le=1.0e4, doc="the surfer's weight W",
+    weight: float = param(2.0, unit="N", ge=0.0, le=1.0e4, doc="the surfer's weight W (changed live, the carried mass W/g follows it)",
                           label="W (surfer's weight)", live=(0.0, 20.0, 0.5))
     contact_inset: float = param(
         0.02, unit="m", ge=0.0, le=10.0,
