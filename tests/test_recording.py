@@ -196,3 +196,30 @@ def test_replay_without_a_display_says_how_to_use_the_web_viewer(tmp_path, surf_
     missing = subprocess.run([sys.executable, "-m", "surfview", "replay", str(tmp_path / "x.rrd")],
                              cwd=REPO, capture_output=True, text=True, timeout=60)
     assert missing.returncode == 2 and "no such recording" in missing.stderr
+
+
+def index_rows(path: Path, entity: str) -> list[tuple[int, float]]:
+    """(step, sim_time in s) of every row of ``entity``."""
+    out = []
+    for chunk in RrdReader(path).stream().to_chunks():
+        if chunk.entity_path != entity:
+            continue
+        batch = chunk.to_record_batch()
+        steps = batch.column("step").to_pylist()
+        times = batch.column("sim_time").to_pylist()
+        out += [(s, t.total_seconds()) for s, t in zip(steps, times)]
+    return sorted(out)
+
+
+def test_the_sim_time_timeline_is_negative_during_the_relaxation(surf_run):
+    """Timelines step and sim_time: t = step dt - relaxation, so the fluid frames of the
+    0.05-s relaxation (every 20 steps) are at negative times, and the series sampled after the
+    release start at t = 0."""
+    _, path = surf_run
+    dt, relaxation = 0.0005, 0.05
+    fluid = index_rows(path, "/world/fluid")
+    assert [t for _, t in fluid if t < 0] == pytest.approx([-0.05, -0.04, -0.03, -0.02, -0.01])
+    for step, t in fluid + index_rows(path, "/world/board"):
+        assert t == pytest.approx(step * dt - relaxation, abs=1e-9)
+    z = index_rows(path, "/metrics/position/Z")
+    assert z[0] == (100, pytest.approx(0.0, abs=1e-9))

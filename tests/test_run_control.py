@@ -210,3 +210,67 @@ def test_a_board_that_leaves_the_domain_ends_the_run_with_exit_3(tmp_path):
     assert summary["status"] == "body_left_domain"
     assert summary["failed_at"]["time"] == pytest.approx(math.sqrt(2 * 0.32 / 9.81), abs=0.02)
     assert (out / "timeseries.csv").read_text().count("\n") > 10
+
+
+# -- the relaxation report ----------------------------------------------------------------------
+
+def test_the_relaxation_says_whether_the_water_settled():
+    """`settled`: the fluid's kinetic energy changed by under 5 % over the last fifth of the
+    stage, or stayed below 1e-4 J/kg. Still water with a board held at its surface settles; a
+    dam break given the same stage is still collapsing at its end."""
+    calm = Simulation(load_scene("floating-board", ["relaxation.duration=0.3"]))
+    run(calm, 0.001)
+    assert calm.relaxation["settled"] is True
+    assert calm.relaxation["kinetic_energy_per_kg"] < 1e-4
+    assert calm.relaxation["duration"] == 0.3
+    assert calm.relaxation["fluid_at_release"] == 4500
+    falling = Simulation(load_scene("dambreak", ["relaxation.duration=0.2"]))
+    run(falling, 0.001)
+    assert falling.relaxation["settled"] is False
+    assert falling.relaxation["kinetic_energy_change_last_fifth"] > 0.05
+    assert falling.relaxation["kinetic_energy_per_kg"] > 1e-4
+
+
+# -- live changes ------------------------------------------------------------------------------
+
+def test_a_change_from_another_thread_is_applied_between_two_steps_and_logged(tmp_path):
+    """The viewer's path: LiveRun.set_parameter from the page's thread while the stepper runs.
+    The change lands at one step boundary (every step before it saw the old sigma, every step
+    after the new), and summary.json lists it under parameter_changes with its step, time and
+    source."""
+    import time
+
+    from surfview.viewer.live import LiveRun
+
+    seen = []
+
+    class Watch:
+        def on_start(self, sim): ...
+        def on_sample(self, sim, row): ...
+        def on_end(self, sim, result): ...
+        def on_step(self, sim):
+            seen.append((sim.steps, sim.config.controller.sigma))
+
+    config = load_scene("surf", ["physics.h=0.04", "relaxation.duration=0.01"])
+    writer = RunDirectory(tmp_path / "live")
+    live = LiveRun(config, observers=[writer, Watch()]).start()
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and len(seen) < 30:
+            time.sleep(0.01)
+        live.set_parameter("controller.sigma", 30.0, "slider")
+        while time.monotonic() < deadline and seen[-1][1] != 30.0:
+            time.sleep(0.01)
+        steps_now = len(seen)
+        while time.monotonic() < deadline and len(seen) < steps_now + 5:
+            time.sleep(0.01)
+    finally:
+        live.stop()
+    (step, t, key, value, source), = live.sim.parameter_log
+    assert (key, value, source) == ("controller.sigma", 30.0, "slider")
+    assert all(sigma == 10.0 for s, sigma in seen if s <= step)
+    assert all(sigma == 30.0 for s, sigma in seen if s > step)
+    assert t == pytest.approx(-0.01 + step * 0.0005, abs=1e-12)
+    summary = json.loads((tmp_path / "live" / "summary.json").read_text())
+    assert summary["parameter_changes"] == [
+        {"step": step, "t": t, "key": "controller.sigma", "value": 30.0, "source": "slider"}]

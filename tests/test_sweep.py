@@ -130,3 +130,61 @@ def test_an_interrupted_run_is_not_counted_as_finished(tmp_path):
     assert finished(tmp_path, point) is None
     (folder / "summary.json").write_text(json.dumps({"status": "diverged"}))
     assert finished(tmp_path, point)["status"] == "diverged"
+
+
+def summaries(out: Path) -> dict[tuple, dict]:
+    found = {}
+    for path in (out / "runs").glob("*/summary.json"):
+        s = json.loads(path.read_text())
+        c = s["parameters"]["controller"]
+        found[(c["sigma"], c["z_target"])] = s
+    return found
+
+
+def test_comparison_against_a_baseline_sweep_run_by_two_workers(tmp_path):
+    """comparison.md sets each controller setting over the targets beside the paper's best
+    sigma and, with `baseline:`, the best setting of another sweep; two worker processes give
+    the runs the one-worker sweep gave (the pair loops' order does not depend on threads)."""
+    first = tmp_path / "first"
+    made = run_cli("sweep", str(write(tmp_path, TINY.format(duration=0.05))), "--out", str(first),
+                   "--no-record")
+    assert made.returncode == 0, made.stderr
+    comparison = (first / "comparison.md").read_text()
+    assert "| paper, best sigma = 10 | 0.0417 |" in comparison
+    assert comparison.count("**best**") == 1
+    second = tmp_path / "second"
+    spec = (f"scene: surf\nname: second\nbaseline: {first}\n"
+            "set: {run.duration: 0.05, relaxation.duration: 0.02}\n"
+            "grid:\n  controller.sigma: [10, 20]\n  controller.z_target: [-0.4, -0.3]\n")
+    ran = run_cli("sweep", str(write(tmp_path, spec, "second.yaml")), "--out", str(second),
+                  "--workers", "2", "--no-record")
+    assert ran.returncode == 0, ran.stderr
+    compared = (second / "comparison.md").read_text()
+    assert "| best of first: sigma=" in compared, compared
+    a, b = summaries(first), summaries(second)
+    for point in ((10.0, -0.4), (10.0, -0.3)):
+        assert (b[point]["scene_figures"]["mean_abs_error"]
+                == pytest.approx(a[point]["scene_figures"]["mean_abs_error"], rel=1e-9))
+    # the same comparison from `surfview report --baseline`
+    os.remove(second / "comparison.md")
+    again = run_cli("report", str(second), "--baseline", str(first))
+    assert again.returncode == 0, again.stderr
+    assert (second / "comparison.md").read_text() == compared
+
+
+def test_a_sound_speed_by_time_step_sweep_draws_the_stability_map(tmp_path):
+    spec = ("scene: dambreak\nset: {run.duration: 0.02, time.allow_unstable: true}\n"
+            "grid:\n  physics.sound_speed: [20, 80]\n  time.dt: [0.0005, 0.002]\n")
+    out = tmp_path / "map"
+    ran = run_cli("sweep", str(write(tmp_path, spec)), "--out", str(out), "--no-record")
+    assert ran.returncode == 0, ran.stderr
+    assert (out / "stability_map.png").stat().st_size > 0
+    with open(out / "stability_map.csv") as fh:
+        table = {(float(r["c"]), float(r["dt"])): r for r in csv.DictReader(fh)}
+    assert set(table) == {(20.0, 0.0005), (20.0, 0.002), (80.0, 0.0005), (80.0, 0.002)}
+    assert table[(20.0, 0.0005)]["status"] == "completed"
+    # c = 80 m/s at dt = 2 ms is a Courant number of 8: it fails within a few steps
+    assert table[(80.0, 0.002)]["status"] == "diverged"
+    assert float(table[(80.0, 0.002)]["courant_number"]) > 5
+    assert float(table[(20.0, 0.0005)]["predicted_limit_s"]) == pytest.approx(
+        0.6 * 0.02 / (20 + float(table[(20.0, 0.0005)]["u_max"])))
