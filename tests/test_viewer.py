@@ -103,7 +103,9 @@ def open_page(browser, app):
 
 def number_input(page, label: str):
     """The number box of the widget labelled ``label`` (sliders show one beside the track)."""
-    return page.locator(f"xpath=//label[normalize-space(text())='{label}']"
+    quoted = f'"{label}"' if "'" in label else f"'{label}'"
+    # normalize-space(.), not text(): viser breaks "θ_m" with a <wbr> element
+    return page.locator(f"xpath=//label[normalize-space(.)={quoted}]"
                         "/ancestor::div[contains(@class,'mantine-Flex-root')][1]"
                         "//input[contains(@class,'NumberInput-input')]").first
 
@@ -158,10 +160,35 @@ def test_sliders_set_the_values_the_running_controller_uses(browser, app):
             live.set_parameter("controller.sigma", 5000.0)
         with pytest.raises(ConfigError, match="not 0"):
             live.set_parameter("controller.mu", 0.0)
+        # W, theta~ and theta_m reach the run the same way, paused here so that the board is
+        # not disturbed for the next tests (a paused run still applies changes between steps);
+        # a heavier surfer is heavier on the board too (the carried mass follows W)
+        live.pause()
+        config = live.sim.config
+        mass_before = live.sim.board.body.mass
+        weight_before = config.surfer.weight
+        type_value(page, "W (surfer's weight) [N]", weight_before + 4)
+        wait_for(lambda: config.surfer.weight == weight_before + 4, 20, "W in the run")
+        assert live.sim.board.body.mass == pytest.approx(mass_before + 4 / 9.81)
+        trim_before, cap_before = config.controller.theta_target, config.controller.theta_max
+        type_value(page, "θ̃ (trim inclination) [rad]", 0.05)
+        wait_for(lambda: controller().theta_target == 0.05, 20, "theta~ in the controller")
+        type_value(page, "θ_m (largest target inclination) [rad]", 0.15)
+        wait_for(lambda: config.controller.theta_max == 0.15, 20, "theta_m in the weight shift")
+        changes = [(key, value, source) for _, _, key, value, source in live.sim.parameter_log]
+        assert ("surfer.weight", weight_before + 4, "slider") in changes
+        assert ("controller.theta_target", 0.05, "slider") in changes
+        assert ("controller.theta_max", 0.15, "slider") in changes
         # back to the scene's values, so that the run goes on for the next tests
         type_value(page, "σ (weight shift gain)", 10)
         type_value(page, "μ (plant gain)", -5)
+        type_value(page, "W (surfer's weight) [N]", weight_before)
+        type_value(page, "θ̃ (trim inclination) [rad]", trim_before)
+        type_value(page, "θ_m (largest target inclination) [rad]", cap_before)
         wait_for(lambda: live.sim.config.controller.sigma == 10.0, 20, "sigma = 10 again")
+        wait_for(lambda: config.controller.theta_max == cap_before, 20, "theta_m again")
+        wait_for(lambda: config.surfer.weight == weight_before, 20, "W again")
+        live.resume()
     finally:
         page.close()
 
@@ -237,6 +264,35 @@ def test_serve_as_a_user_starts_it_port_taken_and_freed(tmp_path):
         assert len(made) == 1
         verified = rrd_verify(made[0])
         assert verified.returncode == 0, verified.stdout + verified.stderr
+    finally:
+        if server.poll() is None:
+            server.kill()
+
+
+def test_serve_preset_live_steps_the_preview_resolution(browser, tmp_path):
+    """`surfview serve --preset live`: the scene at h = 0.04 m, and the page says so."""
+    port = free_port()
+    server = subprocess.Popen([sys.executable, "-m", "surfview", "serve", "surf", "--preset",
+                               "live", "--port", str(port), "--out", str(tmp_path),
+                               "--no-record"], cwd=REPO, stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, text=True,
+                              env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    try:
+        line = ""
+        end = time.monotonic() + 120
+        while time.monotonic() < end and "surfview serving" not in line:
+            line = server.stdout.readline()
+            assert line or server.poll() is None, "serve exited early"
+        page = browser.new_page(viewport={"width": 1280, "height": 800})
+        page.goto(f"http://127.0.0.1:{port}")
+        page.get_by_text("0.04 m", exact=True).first.wait_for(timeout=60_000)
+        page.close()
+        server.send_signal(signal.SIGTERM)
+        assert server.wait(60) == 0
+        runs = list(tmp_path.glob("surf-*"))
+        assert len(runs) == 1
+        summary = __import__("json").loads((runs[0] / "summary.json").read_text())
+        assert summary["parameters"]["physics"]["h"] == 0.04
     finally:
         if server.poll() is None:
             server.kill()
