@@ -13,7 +13,8 @@ The copy is the working tree (tracked and untracked files, not ``.git``), with t
 numba cache of the unchanged modules carried over (file times kept), so that only a mutated
 module recompiles. The package is imported from the copy (``PYTHONPATH``), never from this tree,
 and this tree is never written. Prints a Markdown table: mutation, caught or not, the first
-failing test, and the wall time of the fast tests on it; exits 1 if any mutation survives.
+failing test, and the wall time of the fast tests on it; exits 1 if any mutation survives
+(``.ci/run`` runs it after the test suite).
 """
 
 from __future__ import annotations
@@ -209,6 +210,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"| {k} | {m.label} | {'**no**' if ok else 'yes'} | {failed} | {seconds:.0f} |",
                   flush=True)
     print(f"\n{len(chosen) - survivors} of {len(chosen)} mutations caught")
+    # the closing line CI reads: a mutation passes when a test caught it
+    print(f"mutations: {len(chosen) - survivors} passed, {survivors} failed")
     return 1 if survivors else 0
 
 

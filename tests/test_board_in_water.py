@@ -34,9 +34,9 @@ def held_buoyancy(coupling: str) -> tuple[float, float]:
 @pytest.mark.slow
 def test_held_submerged_box_feels_archimedes_with_the_momentum_coupling():
     """A box 8 x 4 x 8 particles at mid-depth; the excess is a surface effect of the particle
-    boundary (about 1 % here, 6 % for a box only 3 particles thick)."""
+    boundary (README: 1.1 % here, 6 % for a box only 3 particles thick)."""
     force, archimedes = held_buoyancy("momentum")
-    assert force == pytest.approx(archimedes, rel=0.05)
+    assert force == pytest.approx(archimedes, rel=0.03)
 
 
 @pytest.mark.slow

@@ -113,6 +113,14 @@ def test_particles_leaving_the_domain(tmp_path):
     assert result.status == "left_domain"
     # the top layer (y = 0.09 m) crosses y = 0.15 m after 0.06 s
     assert result.failed_at["time"] == pytest.approx(0.06, abs=0.002)
+    # and from the command line: exit 3, the status in summary.json
+    from conftest import run_cli
+
+    proc = run_cli("run", str(scene), "--duration", "0.2", "--out", str(tmp_path / "cli"),
+                   "--no-record", "--quiet")
+    assert proc.returncode == 3, proc.stderr
+    summary = json.loads((tmp_path / "cli" / "summary.json").read_text())
+    assert summary["status"] == "left_domain"
 
 
 def test_out_of_band_remove_drops_single_particles_and_stops_on_many():

@@ -63,16 +63,18 @@ def dambreak(tmp_path_factory):
 def test_dambreak_front_against_martin_moyce(dambreak):
     """Front x/a against the experiment at h = 0.02 (a = 10 h) and the paper's dt.
 
-    Taken as is, the simulated front leads the experiment by 13.5 % at T = 1.2 and 7-10 % at
-    T = 2-2.5: the simulation releases the column at once, the experiment's gate did not.
-    Shifted by the best release delay (about T = 0.2, i.e. 20 ms), the front is within 3 % at
-    every point up to T = 3: the speed of the surge is right."""
+    Taken as is, the simulated front leads the experiment by 11 %, 13.5 %, 10.1 % and 6.8 % at
+    T = 0.83, 1.22, 2.0 and 2.55 (README; each within a percentage point here): the simulation
+    releases the column at once, the experiment's gate did not. Shifted by the best release
+    delay (T = 0.2, i.e. 20 ms), the front is within 1.5 % at every point up to T = 3: the
+    speed of the surge is right."""
     figures = dambreak["scene_figures"]
     assert figures["column_width"] == pytest.approx(0.2)
     points = figures["front_vs_martin_moyce"]
     assert [p["T"] for p in points] == [0.832, 1.219, 1.997, 2.547]
+    readme = {0.832: 0.11, 1.219: 0.135, 1.997: 0.101, 2.547: 0.068}
     for p in points:
         assert p["Z_simulated"] > p["Z_experiment"]  # an instantaneous release leads
-        assert p["relative_error"] < (0.12 if p["T"] >= 1.9 else 0.16), p
-    assert 0.1 <= figures["front_release_delay_T"] <= 0.3
-    assert figures["front_max_relative_error_after_delay"] < 0.03
+        assert p["relative_error"] == pytest.approx(readme[p["T"]], abs=0.01), p
+    assert figures["front_release_delay_T"] == pytest.approx(0.2, abs=0.05)
+    assert figures["front_max_relative_error_after_delay"] < 0.016  # README's 1.5 %
