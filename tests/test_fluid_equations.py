@@ -289,3 +289,43 @@ def test_boundary_pressure_of_a_wall_under_water_at_rest_is_hydrostatic():
     centre = (kind == WALL) & (np.abs(pos[:, 0]) < 1e-9) & (np.abs(pos[:, 2]) < 1e-9)
     p_wall = tait(out[centre])[0]
     assert p_wall == pytest.approx(RHO0 * 9.81 * depth, rel=2e-3)
+
+
+def test_pressure_terms_kick_and_drift_update_only_what_they_own(particles):
+    """p/rho^2 and m/rho from the Tait EOS; the kick moves fluid velocities only; the drift
+    integrates fluid density and position, lets ghosts drift at their fixed density and leaves
+    walls and board particles to the boundary pressure and the rigid body; its statistics are
+    the fluid's."""
+    pos, vel, rho, mass, kind = particles
+    n, dt = len(pos), 1e-3
+    P, volume = np.zeros(n), np.zeros(n)
+    fluid.pressure_terms(rho, mass, RHO0, B, GAMMA, P, volume)
+    assert np.allclose(P, tait(rho) / rho**2, rtol=1e-12)
+    assert np.allclose(volume, mass / rho, rtol=1e-12)
+    rng = np.random.default_rng(3)
+    acc = rng.normal(0, 5.0, (n, 3))
+    drho = rng.normal(0, 50.0, n)
+    v1 = vel.copy()
+    fluid.kick(v1, acc, kind, dt)
+    moved = kind == FLUID
+    assert np.allclose(v1[moved], vel[moved] + dt * acc[moved], rtol=1e-14)
+    assert np.array_equal(v1[~moved], vel[~moved])
+    x1, r1 = pos.copy(), rho.copy()
+    P1, vol1 = P.copy(), volume.copy()
+    lower, upper = pos.min(0) + 0.02, pos.max(0)  # some fluid lies outside this box
+    stats = fluid.drift_and_update(x1, v1, acc, r1, drho, mass, kind, P1, vol1, dt, RHO0, B,
+                                   GAMMA, lower, upper, 4)
+    ghost, solid = kind == GHOST, (kind == WALL) | (kind == BODY)
+    assert np.allclose(r1[moved], rho[moved] + dt * drho[moved], rtol=1e-14)
+    assert np.allclose(x1[moved | ghost], pos[moved | ghost] + dt * v1[moved | ghost], rtol=1e-14)
+    assert np.array_equal(r1[ghost | solid], rho[ghost | solid])
+    assert np.array_equal(x1[solid], pos[solid])
+    assert np.allclose(P1[moved | ghost], tait(r1[moved | ghost]) / r1[moved | ghost] ** 2)
+    speed2 = (v1[moved] ** 2).sum(axis=1)
+    assert stats[:, fluid.STAT_MAX_SPEED2].max() == pytest.approx(speed2.max())
+    assert stats[:, fluid.STAT_MAX_ACC2].max() == pytest.approx((acc[moved] ** 2).sum(1).max())
+    assert stats[:, fluid.STAT_MIN_RHO].min() == pytest.approx(r1[moved].min())
+    assert stats[:, fluid.STAT_MAX_RHO].max() == pytest.approx(r1[moved].max())
+    outside = ((x1[moved] < lower) | (x1[moved] > upper)).sum()
+    assert outside > 0 and stats[:, fluid.STAT_OUTSIDE].sum() == outside
+    assert stats[:, fluid.STAT_NOT_FINITE].sum() == 0
