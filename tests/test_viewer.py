@@ -8,6 +8,7 @@ values the running controller uses), not on what a widget displays.
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import socket
@@ -67,6 +68,16 @@ def wait_for(predicate, timeout: float = 60.0, what: str = "condition"):
             return value
         time.sleep(0.05)
     raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+def wait_until_serving(server: subprocess.Popen, timeout: float = 120.0) -> str:
+    """Read a `surfview serve` child's output up to its "surfview serving URL" line."""
+    line = ""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end and "surfview serving" not in line:
+        line = server.stdout.readline()
+        assert line or server.poll() is None, "serve exited early"
+    return line
 
 
 @pytest.fixture(scope="module")
@@ -245,11 +256,7 @@ def test_serve_as_a_user_starts_it_port_taken_and_freed(tmp_path):
     server = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                               text=True, env=env, preexec_fn=restore_sigint)
     try:
-        line = ""
-        end = time.monotonic() + 120
-        while time.monotonic() < end and "surfview serving" not in line:
-            line = server.stdout.readline()
-            assert line or server.poll() is None, "serve exited early"
+        line = wait_until_serving(server)
         assert f"http://127.0.0.1:{port}" in line
         second = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=120)
         assert second.returncode == 2
@@ -278,11 +285,7 @@ def test_serve_preset_live_steps_the_preview_resolution(browser, tmp_path):
                               stderr=subprocess.STDOUT, text=True,
                               env={**os.environ, "PYTHONUNBUFFERED": "1"})
     try:
-        line = ""
-        end = time.monotonic() + 120
-        while time.monotonic() < end and "surfview serving" not in line:
-            line = server.stdout.readline()
-            assert line or server.poll() is None, "serve exited early"
+        wait_until_serving(server)
         page = browser.new_page(viewport={"width": 1280, "height": 800})
         page.goto(f"http://127.0.0.1:{port}")
         page.get_by_text("0.04 m", exact=True).first.wait_for(timeout=60_000)
@@ -291,7 +294,7 @@ def test_serve_preset_live_steps_the_preview_resolution(browser, tmp_path):
         assert server.wait(60) == 0
         runs = list(tmp_path.glob("surf-*"))
         assert len(runs) == 1
-        summary = __import__("json").loads((runs[0] / "summary.json").read_text())
+        summary = json.loads((runs[0] / "summary.json").read_text())
         assert summary["parameters"]["physics"]["h"] == 0.04
     finally:
         if server.poll() is None:
