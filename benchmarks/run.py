@@ -10,6 +10,13 @@ dt = 0.0005 s in float64; the fastest block is reported.
 (``../shared/tools/peer-splash/run.sh``); ``block50k`` the same with 37^3 = 50,653 particles.
 Particle-steps count fluid particles (the peer has no boundary particles); the wall particles'
 work is included in the time and their count is printed beside it.
+
+``surf`` is the scene a user runs, timed as ``surfview run`` steps it: after its 1-s relaxation
+(the sheet established, the board released), each step with the open boundary, the board and
+the controller, the watchdog's checks and the observers' samples at the scene's cadence. Its
+time is split into every phase of the step, Python included (``ms_per_phase``): neighbours,
+reorder, boundary pressure, momentum, continuity, update, open boundary, board, observers
+(watchdog and sampling), and the remainder.
 """
 
 from __future__ import annotations
@@ -20,7 +27,7 @@ import time
 
 import numba
 
-from surfview.run.loop import Simulation
+from surfview.run.loop import Simulation, check_step, run
 from surfview.scene.loader import load_scene
 
 
@@ -42,7 +49,21 @@ CASES = {
     "dambreak": ("dambreak", []),
     "block24k": ("dambreak", _block(29 * 0.02)),
     "block50k": ("dambreak", _block(37 * 0.02)),
+    "surf": ("surf", []),
 }
+SCENE_CASES = {"surf"}  # run through their relaxation first, timed with observers
+
+
+def _scene_step(sim: Simulation, profile: dict, next_sample: list) -> None:
+    """One step as the run loop takes it: the step, the watchdog, a sample when one is due."""
+    stats = sim.step()
+    start = time.perf_counter()
+    if sim.steps % sim.config.watchdog.every == 0:
+        check_step(sim, stats)
+    if sim.time >= next_sample[0] - 1e-12:
+        sim.sample()
+        next_sample[0] += sim.config.observe.sample_interval
+    profile["observers"] = profile.get("observers", 0.0) + time.perf_counter() - start
 
 
 def measure(case: str, threads: int, steps: int, repeats: int = 8, warmup: int = 5) -> dict:
@@ -51,26 +72,37 @@ def measure(case: str, threads: int, steps: int, repeats: int = 8, warmup: int =
     scene, overrides = CASES[case]
     numba.set_num_threads(threads)
     sim = Simulation(load_scene(scene, overrides))
+    if case in SCENE_CASES:
+        run(sim, 0.05)  # the relaxation, the release and 0.05 s: compiled and established
     for _ in range(warmup):
         sim.step()
-    elapsed, phases = float("inf"), {}
+    next_sample = [sim.time]
+    elapsed, phases, fluid = float("inf"), {}, 0
     for _ in range(repeats):
         sim.stepper.profile = {}
+        fluid_before = int((sim.state.kind == 0).sum())
         start = time.perf_counter()
         for _ in range(steps):
-            sim.step()
+            if case in SCENE_CASES:
+                _scene_step(sim, sim.stepper.profile, next_sample)
+            else:
+                sim.step()
         block = time.perf_counter() - start
         if block < elapsed:
             elapsed = block
-            phases = {k: round(100 * v / block, 1) for k, v in sim.stepper.profile.items()}
-    fluid = sim.counts["fluid"]
+            phases = dict(sim.stepper.profile)
+            phases["remainder"] = block - sum(phases.values())
+            fluid = 0.5 * (fluid_before + int((sim.state.kind == 0).sum()))
+    if case not in SCENE_CASES:
+        fluid = sim.counts["fluid"]
     return dict(
-        case=case, threads=threads, particles=fluid, wall_particles=sim.counts["wall"],
+        case=case, threads=threads, particles=int(fluid), wall_particles=sim.counts["wall"],
         steps=steps, ms_per_step=1e3 * elapsed / steps,
         particle_steps_per_s=fluid * steps / elapsed,
-        all_particle_steps_per_s=sim.counts["total"] * steps / elapsed,
+        all_particle_steps_per_s=sim.state.n * steps / elapsed,
         real_time_factor=sim.config.time.dt * steps / elapsed, precision="float64",
-        percent_of_step=phases,
+        percent_of_step={k: round(100 * v / elapsed, 1) for k, v in phases.items()},
+        ms_per_phase={k: round(1e3 * v / steps, 3) for k, v in phases.items()},
     )
 
 
@@ -95,10 +127,11 @@ def main() -> None:
                   f"{r['ms_per_step']:8.2f} {r['particle_steps_per_s'] / 1e6:11.2f} "
                   f"{r['all_particle_steps_per_s'] / 1e6:7.2f} {r['real_time_factor']:9.3f}",
                   flush=True)
-    print("\nshare of the step (%):")
+    print("\nms per step, by phase (share of the step):")
     for r in records:
         print(f"  {r['case']:10s} {r['threads']} threads: "
-              + ", ".join(f"{k} {v:.0f}" for k, v in r["percent_of_step"].items()))
+              + ", ".join(f"{k} {r['ms_per_phase'][k]:.2f} ({v:.0f} %)"
+                          for k, v in r["percent_of_step"].items()))
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump(records, fh, indent=2)

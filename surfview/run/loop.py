@@ -144,12 +144,18 @@ class Simulation:
 
     def step(self) -> StepStats:
         dt = self.next_dt()
+        profile = self.stepper.profile  # {} to time each phase (benchmarks/run.py)
+        lap = time.perf_counter() if profile is not None else 0.0
         if self.board is not None:
             self.board.place_particles()
+            lap = _lap(profile, "board", lap)
         self.stepper.compute_forces()
+        lap = time.perf_counter() if profile is not None else 0.0
         if self.board is not None:
             self.board.advance(dt, self.released)
+            lap = _lap(profile, "board", lap)
         stats = self.stepper.advance(dt)
+        lap = time.perf_counter() if profile is not None else 0.0
         changed = False
         if self.config.watchdog.out_of_band == "remove":
             changed = self._remove_out_of_band(stats)
@@ -157,6 +163,8 @@ class Simulation:
             changed = True
         if changed:
             self.stepper.particles_changed()
+        if self.open_boundary is not None or self.config.watchdog.out_of_band == "remove":
+            _lap(profile, "open_boundary", lap)
         self.particle_steps += self.state.n
         self.steps += 1
         if self.config.time.stepping == "fixed":
@@ -190,6 +198,15 @@ class Simulation:
 
     def sample(self) -> dict[str, float]:
         return self.observables.sample(self.stepper)
+
+
+def _lap(profile: dict | None, phase: str, since: float) -> float:
+    """Add the wall time since ``since`` to ``profile[phase]`` (when profiling); the time now."""
+    if profile is None:
+        return 0.0
+    now = time.perf_counter()
+    profile[phase] = profile.get(phase, 0.0) + now - since
+    return now
 
 
 def surfer_point_masses(c: SceneConfig) -> list:
@@ -233,7 +250,7 @@ class RunControl(Protocol):
     def between_steps(self, sim: Simulation) -> bool: ...
 
 
-def _check(sim: Simulation, stats: StepStats) -> watchdog.Failure | None:
+def check_step(sim: Simulation, stats: StepStats) -> watchdog.Failure | None:
     failure = watchdog.check(stats, sim.config)
     if failure is None and sim.removed_out_of_band:
         failure = watchdog.removed_too_many(sim.removed_out_of_band,
@@ -263,7 +280,7 @@ def relax(sim: Simulation, control: RunControl | None = None,
         stats = sim.step()
         for obs in step_observers:
             obs.on_step(sim)
-        failure = _check(sim, stats)
+        failure = check_step(sim, stats)
         if failure is not None:
             return {"failure": failure, "step": sim.steps, "time": sim.time}
         if sim.steps % every == 0:
@@ -330,7 +347,7 @@ def run(sim: Simulation, duration: float, observers: list[Observer] = (),
                 after_first = time.perf_counter()
                 first_particle_steps = sim.particle_steps
             if sim.steps % config.watchdog.every == 0 or sim.time >= end_time:
-                failure = _check(sim, stats)
+                failure = check_step(sim, stats)
                 if failure is not None:
                     raise _Stopped(failure.status, failure.reason)
             if sim.time >= next_sample - 1e-12:
