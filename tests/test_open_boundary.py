@@ -124,3 +124,85 @@ def test_surf_run_writes_the_control_series_and_the_paper_error(tmp_path):
     assert figures["z_start"] == -0.4 and figures["error_steps"] == 100
     assert figures["mean_abs_error"] >= 0.0
     assert summary["relaxation"]["duration"] == 0.05
+
+
+class NumpyOpenBoundary(OpenBoundary):
+    """The free-boundary rules as they were written in NumPy before they were compiled: the
+    reference the compiled pass must reproduce particle for particle."""
+
+    def update(self, state, dt):
+        pos, kind = state.pos, state.kind
+        below = np.maximum(self.lower - pos, 0.0)
+        above = np.maximum(pos - self.upper, 0.0)
+        outside = np.maximum(below, above).max(axis=1)
+        changed = False
+        leaving = (kind == FLUID) & (outside > 0.0)
+        if leaving.any():
+            kind[leaving] = GHOST
+            state.rho[leaving] = self.rho0
+            changed = True
+        back = (kind == GHOST) & (outside == 0.0)
+        if back.any():
+            kind[back] = FLUID
+            changed = True
+        gone = (kind == GHOST) & (outside > self.h)
+        if self.inflow is not None:
+            buffer_zone = ((pos[:, 2] >= self.inflow.z - (self.inflow.layers + 1) * self.dx)
+                           & (pos[:, 2] < self.lower[2]) & (above.max(axis=1) == 0.0)
+                           & (below[:, 0] == 0.0) & (below[:, 1] == 0.0))
+            gone &= ~buffer_zone
+        if gone.any():
+            self.removed += int(gone.sum())
+            state.keep(~gone)
+            changed = True
+        if self.inflow is not None and self._upstream_z is not None:
+            self._upstream_z += self.inflow.speed * dt
+            new_layers = []
+            while self._upstream_z - self.dx >= self._upstream_start - 1e-12:
+                self._upstream_z -= self.dx
+                new_layers.append(self._upstream_z)
+            if new_layers:
+                fresh = self._layers(new_layers)
+                self.added += len(fresh["pos"])
+                state.append(**fresh)
+                changed = True
+        return changed
+
+
+def test_the_compiled_open_boundary_matches_the_numpy_rules_step_by_step(tmp_path):
+    """The flat channel stepped twice, once with each implementation: the same particles
+    enter and leave (same ids), the same count every step, and the same state to the bit."""
+    scene = tmp_path / "channel.yaml"
+    scene.write_text(CHANNEL)
+    compiled = Simulation(load_scene(str(scene)))
+    reference = Simulation(load_scene(str(scene)))
+    ob = compiled.open_boundary
+    ref = NumpyOpenBoundary(ob.lower, ob.upper, ob.h, ob.dx, ob.rho0, ob.particle_mass,
+                            ob.inflow)
+    ref._upstream_z = ob._upstream_z
+    reference.open_boundary = ref
+    for _ in range(400):  # 0.2 s: the first water crosses the outlet
+        compiled.step()
+        reference.step()
+        assert compiled.state.n == reference.state.n
+        assert np.array_equal(compiled.state.ids, reference.state.ids)
+    assert ob.added == ref.added == 25 * 15  # 0.2 s at 2.5 m/s: 25 layers of 5 x 3
+    assert ob.removed == ref.removed > 0
+    for name in ("pos", "vel", "rho", "kind"):
+        assert np.array_equal(getattr(compiled.state, name), getattr(reference.state, name)), name
+
+
+def test_the_particle_arrays_do_not_reallocate_as_layers_enter(tmp_path):
+    """The state's buffers grow geometrically: once grown to hold the channel's steady count,
+    the 75 layers that enter in 0.6 s are written into the room already there."""
+    scene = tmp_path / "channel.yaml"
+    scene.write_text(CHANNEL)
+    sim = Simulation(load_scene(str(scene)))
+    buffers = []
+    for _ in range(1200):
+        sim.step()
+        buffers.append(id(sim.state._buffers["pos"]))
+    assert sim.open_boundary.added == 75 * 15
+    assert sim.state.reallocations <= 1
+    assert len(set(buffers)) <= 2
+    assert sim.state.capacity >= sim.state.n

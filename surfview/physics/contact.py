@@ -54,6 +54,34 @@ def _contact_forces(points, velocities, wall_sorted, cell_start, origin, cell, d
     return touching
 
 
+@nb.njit(cache=True, nogil=True)
+def _contact_resultant(pos, vel, index, center, wall_sorted, cell_start, origin, cell, dims,
+                       reach, k, c, out):
+    """The contact forces of the particles ``index`` summed into a force and a torque about
+    ``center`` (out[:3], out[3:]); the number of touching pairs."""
+    points = np.empty((len(index), 3))
+    velocities = np.empty((len(index), 3))
+    for q in range(len(index)):
+        for d in range(3):
+            points[q, d] = pos[index[q], d]
+            velocities[q, d] = vel[index[q], d]
+    forces = np.zeros((len(index), 3))
+    touching = _contact_forces(points, velocities, wall_sorted, cell_start, origin, cell, dims,
+                               reach, k, c, forces)
+    for d in range(6):
+        out[d] = 0.0
+    for q in range(len(index)):
+        fx, fy, fz = forces[q, 0], forces[q, 1], forces[q, 2]
+        rx, ry, rz = points[q, 0] - center[0], points[q, 1] - center[1], points[q, 2] - center[2]
+        out[0] += fx
+        out[1] += fy
+        out[2] += fz
+        out[3] += ry * fz - rz * fy
+        out[4] += rz * fx - rx * fz
+        out[5] += rx * fy - ry * fx
+    return touching
+
+
 class WallContact:
     """Penalty contact of moving points against a fixed set of wall particles."""
 
@@ -80,4 +108,14 @@ class WallContact:
         touching = _contact_forces(np.ascontiguousarray(points), np.ascontiguousarray(velocities),
                                    self.sorted, self.cell_start, self.origin, self.reach,
                                    self.dims, self.reach, self.k, self.c, out)
+        return out, touching
+
+    def resultant(self, pos: np.ndarray, vel: np.ndarray, index: np.ndarray,
+                  center: np.ndarray) -> tuple[np.ndarray, int]:
+        """Contact force and torque about ``center`` on the particles ``index`` of ``pos`` and
+        ``vel`` ([6]: force, torque) and the number of touching pairs, in one compiled pass."""
+        out = np.zeros(6)
+        touching = _contact_resultant(pos, vel, index, center, self.sorted, self.cell_start,
+                                      self.origin, self.reach, self.dims, self.reach, self.k,
+                                      self.c, out)
         return out, touching

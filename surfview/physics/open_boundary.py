@@ -17,10 +17,59 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
 from .neighbours import FLUID, GHOST
 from .stepper import ParticleState
+
+
+@nb.njit(cache=True, nogil=True)
+def apply_free_boundary(pos, kind, rho, lower, upper, h, rho0, buffer_z_min, keep):
+    """The paper's ghost rules, one pass over the particles, in place:
+
+    * fluid outside the region (by any distance): a ghost, at rho0 with its velocity;
+    * a ghost back inside: fluid again;
+    * a ghost farther than h outside: ``keep[i] = False`` (removed by the caller), except in
+      the inflow buffer (z in [buffer_z_min, lower z), inside the region across the flow and
+      below its top), which lies upstream of the inlet and is not outflow. No buffer: -inf.
+
+    Returns (particles converted either way, particles to remove).
+    """
+    converted = 0
+    removed = 0
+    for i in range(pos.shape[0]):
+        keep[i] = True
+        k = kind[i]
+        if k != FLUID and k != GHOST:
+            continue
+        outside = 0.0
+        above_top = 0.0
+        across = 0.0
+        for d in range(3):
+            below = lower[d] - pos[i, d]
+            above = pos[i, d] - upper[d]
+            outside = max(outside, below, above)
+            above_top = max(above_top, above)
+            if d < 2:
+                across = max(across, below)
+        if k == FLUID and outside > 0.0:
+            kind[i] = GHOST
+            rho[i] = rho0
+            k = GHOST
+            converted += 1
+        elif k == GHOST and outside <= 0.0:
+            kind[i] = FLUID
+            converted += 1
+            continue
+        if k == GHOST and outside > h:
+            z = pos[i, 2]
+            in_buffer = (z >= buffer_z_min and z < lower[2] and above_top <= 0.0
+                         and across <= 0.0)
+            if not in_buffer:
+                keep[i] = False
+                removed += 1
+    return converted, removed
 
 
 @dataclass
@@ -50,6 +99,7 @@ class OpenBoundary:
         self.inflow = inflow
         self.removed = 0
         self.added = 0
+        self._keep = np.ones(0, dtype=np.bool_)  # per particle: survives this update
         if inflow is not None:
             xs = inflow.x_range[0] + (np.arange(round((inflow.x_range[1] - inflow.x_range[0]) / dx)) + 0.5) * dx
             ys = inflow.y_range[0] + (np.arange(round((inflow.y_range[1] - inflow.y_range[0]) / dx)) + 0.5) * dx
@@ -77,33 +127,23 @@ class OpenBoundary:
 
     def update(self, state: ParticleState, dt: float) -> bool:
         """Convert, remove and feed particles; True when the particle set changed in a way
-        that needs the stepper's work arrays refreshed (any conversion, removal or addition)."""
-        pos, kind = state.pos, state.kind
-        below = np.maximum(self.lower - pos, 0.0)
-        above = np.maximum(pos - self.upper, 0.0)
-        outside = np.maximum(below, above).max(axis=1)
-        changed = False
-
-        leaving = (kind == FLUID) & (outside > 0.0)
-        if leaving.any():
-            kind[leaving] = GHOST
-            state.rho[leaving] = self.rho0
-            changed = True
-        back = (kind == GHOST) & (outside == 0.0)
-        if back.any():
-            kind[back] = FLUID
-            changed = True
-
-        gone = (kind == GHOST) & (outside > self.h)
-        if self.inflow is not None:
-            # the inflow buffer lies upstream of the inlet face; it is not outflow
-            buffer_zone = ((pos[:, 2] >= self.inflow.z - (self.inflow.layers + 1) * self.dx)
-                           & (pos[:, 2] < self.lower[2]) & (above.max(axis=1) == 0.0)
-                           & (below[:, 0] == 0.0) & (below[:, 1] == 0.0))
-            gone &= ~buffer_zone
-        if gone.any():
-            self.removed += int(gone.sum())
-            state.keep(~gone)
+        that needs the stepper's work arrays refreshed (any conversion, removal or addition).
+        The rules run compiled in one pass; removal compacts the state's buffers in place and
+        a new inflow layer is written after the live particles, so nothing is reallocated
+        until the buffers are full."""
+        n = state.n
+        if len(self._keep) < n:
+            self._keep = np.ones(max(n, int(1.5 * len(self._keep))), dtype=np.bool_)
+        keep = self._keep[:n]
+        buffer_z_min = (self.inflow.z - (self.inflow.layers + 1) * self.dx
+                        if self.inflow is not None else -np.inf)
+        converted, removed = apply_free_boundary(state.pos, state.kind, state.rho, self.lower,
+                                                 self.upper, self.h, self.rho0, buffer_z_min,
+                                                 keep)
+        changed = converted > 0
+        if removed:
+            self.removed += removed
+            state.keep(keep)
             changed = True
 
         if self.inflow is not None and self._upstream_z is not None:

@@ -21,6 +21,7 @@ the horizontal, negative when the nose is higher than the tail.
 
 from __future__ import annotations
 
+import numba as nb
 import numpy as np
 
 
@@ -66,6 +67,47 @@ def inertia_tensor(offsets: np.ndarray, particle_mass: float) -> np.ndarray:
     return particle_mass * (r2.sum() * np.eye(3) - offsets.T @ offsets)
 
 
+@nb.njit(cache=True, nogil=True)
+def cross3(a, b):
+    """a x b of two 3-vectors (np.cross costs tens of microseconds on one pair)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
+
+
+@nb.njit(cache=True, nogil=True)
+def resultant(values, weights, scale, index, pos, center, out):
+    """Force and torque about ``center`` of per-particle forces f_k = scale w_k v_k over the
+    particles ``index`` (``weights`` empty: w_k = 1): out[:3] = sum f_k, out[3:] = sum
+    (x_k - center) x f_k. One pass, no temporary arrays."""
+    for d in range(6):
+        out[d] = 0.0
+    weighted = weights.shape[0] > 0
+    for k in index:
+        w = scale * weights[k] if weighted else scale
+        fx, fy, fz = w * values[k, 0], w * values[k, 1], w * values[k, 2]
+        rx, ry, rz = pos[k, 0] - center[0], pos[k, 1] - center[1], pos[k, 2] - center[2]
+        out[0] += fx
+        out[1] += fy
+        out[2] += fz
+        out[3] += ry * fz - rz * fy
+        out[4] += rz * fx - rx * fz
+        out[5] += rx * fy - ry * fx
+
+
+@nb.njit(cache=True, nogil=True)
+def place_points(local, index, rotation, origin, center, center_velocity, omega, pos, vel):
+    """x_k = X + R r_k and u_k = U + omega x (x_k - X_c) for the particles ``index`` (body-frame
+    offsets ``local``), written into ``pos`` and ``vel`` in place."""
+    for k in index:
+        for d in range(3):
+            pos[k, d] = origin[d] + (rotation[d, 0] * local[k, 0] + rotation[d, 1] * local[k, 1]
+                                     + rotation[d, 2] * local[k, 2])
+        rx, ry, rz = pos[k, 0] - center[0], pos[k, 1] - center[1], pos[k, 2] - center[2]
+        vel[k, 0] = center_velocity[0] + omega[1] * rz - omega[2] * ry
+        vel[k, 1] = center_velocity[1] + omega[2] * rx - omega[0] * rz
+        vel[k, 2] = center_velocity[2] + omega[0] * ry - omega[1] * rx
+
+
 class RigidBody:
     """Pose and motion of a rigid body whose shape is a set of particles.
 
@@ -83,7 +125,7 @@ class RigidBody:
         self.particle_mass = float(particle_mass)
         self.particle_total = self.particle_mass * len(self.local)
         self._mass_properties(point_masses)
-        self.orientation = np.asarray(orientation, dtype=np.float64).copy()
+        self.orientation = np.asarray(orientation, dtype=np.float64)
         self.center_of_mass = (np.asarray(position, dtype=np.float64)
                                + self.rotation @ self.com_local)
         self.com_velocity = np.zeros(3)
@@ -111,7 +153,7 @@ class RigidBody:
         self._mass_properties(point_masses)
         arm = self.rotation @ self.com_local
         self.center_of_mass = origin + arm
-        self.com_velocity = origin_velocity + np.cross(omega, arm)
+        self.com_velocity = origin_velocity + cross3(omega, arm)
 
     @property
     def position(self) -> np.ndarray:
@@ -121,11 +163,21 @@ class RigidBody:
     @property
     def velocity(self) -> np.ndarray:
         """Velocity of the frame origin."""
-        return self.point_velocity(self.position[None, :])[0]
+        return self.com_velocity + cross3(self.omega, self.position - self.center_of_mass)
+
+    @property
+    def orientation(self) -> np.ndarray:
+        """Unit quaternion (w, x, y, z), body -> world."""
+        return self._orientation
+
+    @orientation.setter
+    def orientation(self, q) -> None:
+        self._orientation = np.array(q, dtype=np.float64)
+        self._rotation = quat_to_matrix(self._orientation)  # read many times per step
 
     @property
     def rotation(self) -> np.ndarray:
-        return quat_to_matrix(self.orientation)
+        return self._rotation
 
     @property
     def omega(self) -> np.ndarray:
@@ -153,7 +205,7 @@ class RigidBody:
         return float(-np.arctan2(d[1], np.hypot(d[0], d[2])))
 
     def _euler_rate(self, w: np.ndarray, torque_body: np.ndarray) -> np.ndarray:
-        return self.inertia_inv @ (torque_body - np.cross(w, self.inertia @ w))
+        return self.inertia_inv @ (torque_body - cross3(w, self.inertia @ w))
 
     def step(self, force: np.ndarray, torque: np.ndarray, dt: float) -> None:
         """Advance by dt under a world-frame force and a torque about the centre of mass.

@@ -48,7 +48,18 @@ class FluidParameters:
         return self.sound_speed**2 * self.rho0 / self.gamma
 
 
-@dataclass
+@nb.njit(cache=True, nogil=True)
+def _compact(values, keep, n):
+    """Move the rows i < n with keep[i] to the front, in order, in place; their count."""
+    j = 0
+    for i in range(n):
+        if keep[i]:
+            if j != i:
+                values[j] = values[i]
+            j += 1
+    return j
+
+
 class ParticleState:
     """Every particle of a run, in flat arrays.
 
@@ -57,40 +68,85 @@ class ParticleState:
     ids [n] int64 (unique, in order of creation: arrays are reordered in memory for locality and
     particles come and go through open boundaries, ids follow them), local [n, 3] m (a board
     particle's position in the body frame; zero for the others).
+
+    Each field is a view of the first ``n`` rows of a buffer with room for ``capacity``
+    particles. Particles that enter (an inflow layer) are written after the live ones, and the
+    buffers grow geometrically only when they are full, as the pair list does; particles that
+    leave are compacted in place. So an open boundary reallocates nothing step after step, and
+    a view taken before a change of ``n`` must be taken again after it.
     """
 
-    pos: np.ndarray
-    vel: np.ndarray
-    rho: np.ndarray
-    mass: np.ndarray
-    kind: np.ndarray
-    ids: np.ndarray
-    local: np.ndarray
-
     FIELDS = ("pos", "vel", "rho", "mass", "kind", "ids", "local")
+    GROWTH = 1.5  # capacity factor when the buffers are full
+
+    def __init__(self, pos, vel, rho, mass, kind, ids, local):
+        values = dict(pos=pos, vel=vel, rho=rho, mass=mass, kind=kind, ids=ids, local=local)
+        self._n = len(pos)
+        self._buffers = {name: np.ascontiguousarray(values[name]) for name in self.FIELDS}
+        for name, buf in self._buffers.items():
+            if len(buf) != self._n:
+                raise ValueError(f"ParticleState.{name} has {len(buf)} rows, pos has {self._n}")
+        self._next_id = int(self._buffers["ids"].max()) + 1 if self._n else 0
+        self.reallocations = 0  # times the buffers grew
 
     @property
     def n(self) -> int:
-        return self.pos.shape[0]
+        return self._n
+
+    @property
+    def capacity(self) -> int:
+        return len(self._buffers["pos"])
 
     def reorder(self, order: np.ndarray) -> None:
-        for name in self.FIELDS:
-            setattr(self, name, np.ascontiguousarray(getattr(self, name)[order]))
+        """Permute the live particles: particle k becomes ``order[k]``."""
+        n = self._n
+        for buf in self._buffers.values():
+            buf[:n] = buf[:n][order]
 
     def keep(self, mask: np.ndarray) -> None:
-        """Drop the particles where ``mask`` is False."""
-        self.reorder(np.flatnonzero(mask))
+        """Drop the particles where ``mask`` is False (the others keep their order)."""
+        keep = np.ascontiguousarray(mask, dtype=np.bool_)
+        n = self._n
+        for buf in self._buffers.values():
+            kept = _compact(buf, keep, n)
+        self._n = kept
+
+    def _reserve(self, total: int) -> None:
+        if total <= self.capacity:
+            return
+        capacity = max(total, int(self.GROWTH * self.capacity) + 64)
+        for name, buf in self._buffers.items():
+            grown = np.zeros((capacity, *buf.shape[1:]), dtype=buf.dtype)
+            grown[:self._n] = buf[:self._n]
+            self._buffers[name] = grown
+        self.reallocations += 1
 
     def append(self, pos, vel, rho, mass, kind) -> None:
         """Add particles (fluid or ghosts) with fresh ids."""
         k = len(pos)
-        start = int(self.ids.max()) + 1 if self.n else 0
+        n = self._n
+        self._reserve(n + k)
         extra = dict(pos=pos, vel=vel, rho=rho, mass=mass, kind=kind,
-                     ids=np.arange(start, start + k, dtype=np.int64), local=np.zeros((k, 3)))
-        for name in self.FIELDS:
-            joined = np.concatenate([getattr(self, name), np.asarray(extra[name]).astype(
-                getattr(self, name).dtype)])
-            setattr(self, name, np.ascontiguousarray(joined))
+                     ids=np.arange(self._next_id, self._next_id + k, dtype=np.int64),
+                     local=np.zeros((k, 3)))
+        for name, buf in self._buffers.items():
+            buf[n:n + k] = np.asarray(extra[name]).astype(buf.dtype)
+        self._next_id += k
+        self._n = n + k
+
+
+def _field(name: str) -> property:
+    def get(self):
+        return self._buffers[name][:self._n]
+
+    def set(self, value):
+        self._buffers[name][:self._n] = value
+
+    return property(get, set, doc=f"the live particles' {name} (a view of the buffer)")
+
+
+for _name in ParticleState.FIELDS:
+    setattr(ParticleState, _name, _field(_name))
 
 
 @dataclass
@@ -126,20 +182,25 @@ class FluidStepper:
         self.profile: dict[str, float] | None = None  # set to {} to time each phase
         self.particles_changed()
 
+    # work arrays, one row per particle: views of buffers as large as the state's
+    WORK = {"acc": 3, "body_pressure": 3, "drho": 0, "p_over_rho2": 0, "volume": 0,
+            "_weight": 0, "_p_sum": 0, "_g_sum": 0}
+
     def particles_changed(self) -> None:
-        """Resize the work arrays and recompute p/rho^2 and m/rho after particles were added,
-        removed, reordered or had their density set."""
-        n = self.state.n
+        """Fit the work arrays to the particles and recompute p/rho^2 and m/rho after
+        particles were added, removed, reordered or had their density set. The buffers behind
+        them grow with the state's capacity, never per step."""
         s, p = self.state, self.params
-        self.acc = np.zeros((n, 3))
-        self.body_pressure = np.zeros((n, 3))
-        self.drho = np.zeros(n)
-        self.p_over_rho2 = np.zeros(n)
-        self.volume = np.zeros(n)
+        n = s.n
+        buffers = getattr(self, "_work", None)
+        if buffers is None or len(buffers["acc"]) < s.capacity:
+            size = s.capacity
+            buffers = self._work = {name: np.zeros((size, width) if width else size)
+                                    for name, width in self.WORK.items()}
+        for name in self.WORK:
+            # no clearing: every step's kernels write these before anything reads them
+            setattr(self, name, buffers[name][:n])
         self.body_index = np.flatnonzero(s.kind == BODY)  # board particles, for the rigid body
-        self._weight = np.zeros(n)
-        self._p_sum = np.zeros(n)
-        self._g_sum = np.zeros(n)
         fluid.pressure_terms(s.rho, s.mass, p.rho0, p.tait_b, p.gamma, self.p_over_rho2,
                              self.volume)
 

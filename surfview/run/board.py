@@ -30,7 +30,7 @@ from ..control.ode_controller import OdeController
 from ..control.weight_shift import make_weight_shift
 from ..physics.contact import WallContact
 from ..physics.neighbours import WALL
-from ..physics.rigid_body import RigidBody
+from ..physics.rigid_body import RigidBody, cross3, place_points, resultant
 from ..physics.stepper import FluidStepper
 from ..scene.schema import SceneConfig
 
@@ -81,6 +81,8 @@ class BoardSystem:
         self.weight_ratio = 0.5
         self.force = np.zeros(3)
         self.torque = np.zeros(3)
+        self._loads = np.zeros(6)  # force and torque, filled by the resultant kernel
+        self._no_weights = np.zeros(0)
         self.error_sum = 0.0
         self.error_steps = 0
         self.board_mass = body.particle_total  # the board's own, without the surfer
@@ -107,24 +109,22 @@ class BoardSystem:
 
     def place_particles(self) -> None:
         """Put the board particles where the pose says, with the rigid-body velocity."""
-        s = self.stepper.state
-        idx = self.indices()
-        world = self.body.world(s.local[idx])
-        s.pos[idx] = world
-        s.vel[idx] = self.body.point_velocity(world)
+        s, b = self.stepper.state, self.body
+        place_points(s.local, self.indices(), b.rotation, b.position, b.center_of_mass,
+                     b.com_velocity, b.omega, s.pos, s.vel)
 
     # -- one step ----------------------------------------------------------------------------
 
     def fluid_force(self) -> tuple[np.ndarray, np.ndarray]:
         """Total fluid force and torque (about the centre of mass) on the board."""
         s = self.stepper.state
-        idx = self.indices()
-        if self.paper:
-            per_particle = self.paper_mass * self.stepper.body_pressure[idx]
-        else:
-            per_particle = s.mass[idx, None] * self.stepper.acc[idx]
-        arm = s.pos[idx] - self.body.center_of_mass
-        return per_particle.sum(axis=0), np.cross(arm, per_particle).sum(axis=0)
+        if self.paper:  # m_k c_V times the pressure sum of Eq. 20
+            values, weights, scale = self.stepper.body_pressure, self._no_weights, self.paper_mass
+        else:  # the reaction m_k a_k of what the fluid receives
+            values, weights, scale = self.stepper.acc, s.mass, 1.0
+        resultant(values, weights, scale, self.indices(), s.pos, self.body.center_of_mass,
+                  self._loads)
+        return self._loads[:3].copy(), self._loads[3:].copy()
 
     def advance(self, dt: float, released: bool) -> None:
         """Controller, weight shift and rigid-body step, from the forces of this step."""
@@ -132,13 +132,12 @@ class BoardSystem:
         com = self.body.center_of_mass
         weight = self.board_mass * self.gravity  # acts at the particles' centroid
         force = force + weight
-        torque = torque + np.cross(self.body.position - com, weight)
+        torque = torque + cross3(self.body.position - com, weight)
         s = self.stepper.state
-        idx = self.indices()
-        push, self.touching = self.contact.forces(s.pos[idx], s.vel[idx])
+        push, self.touching = self.contact.resultant(s.pos, s.vel, self.indices(), com)
         if self.touching:
-            force = force + push.sum(axis=0)
-            torque = torque + np.cross(s.pos[idx] - com, push).sum(axis=0)
+            force = force + push[:3]
+            torque = torque + push[3:]
         if self.config.surfer is not None:
             w = self.config.surfer.weight
             pitch = self.body.pitch()
@@ -147,12 +146,12 @@ class BoardSystem:
                 self.controller.step(z, v, dt)
                 self.weight_ratio = self.weight_shift.ratio(self.config.controller, pitch,
                                                             self.controller.theta, dt)
+            origin, rotation = self.body.position, self.body.rotation
             for local, share in ((self.nose_local, self.weight_ratio),
                                  (self.tail_local, 1.0 - self.weight_ratio)):
                 f = share * w * self.down
-                point = self.body.world(local[None, :])[0]
                 force = force + f
-                torque = torque + np.cross(point - com, f)
+                torque = torque + cross3(origin + rotation @ local - com, f)
         self.force, self.torque = force, torque
         hold = self.config.relaxation.hold if self.config.relaxation else "floating"
         self.body.held = False if released else hold
