@@ -135,6 +135,51 @@ def _list_pairs(cell_of, cell_start, fluid_in_cell, order, sorted_pos, sorted_ki
     return most.max(), offset.max()
 
 
+@nb.njit(cache=True, nogil=True)
+def _dilate_axis(src, dst, dims, axis, reach):
+    """dst[c] = number of marked cells within ``reach`` cells of c along ``axis``."""
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    if axis == 0:
+        length, stride, lines_a, lines_b, step_a, step_b = nx, 1, ny, nz, nx, nx * ny
+    elif axis == 1:
+        length, stride, lines_a, lines_b, step_a, step_b = ny, nx, nx, nz, 1, nx * ny
+    else:
+        length, stride, lines_a, lines_b, step_a, step_b = nz, nx * ny, nx, ny, 1, nx
+    for b in range(lines_b):
+        for a in range(lines_a):
+            base = a * step_a + b * step_b
+            window = 0
+            for k in range(min(reach, length)):
+                window += src[base + k * stride] > 0
+            for k in range(length):
+                ahead = k + reach
+                if ahead < length:
+                    window += src[base + ahead * stride] > 0
+                behind = k - reach - 1
+                if behind >= 0:
+                    window -= src[base + behind * stride] > 0
+                dst[base + k * stride] = window
+
+
+@nb.njit(cache=True, nogil=True)
+def mark_needed(cell_of, kind, dims, reach, marks, work, needed):
+    """needed[i]: particle i takes part in the step -- it is not a wall, or it is a wall whose
+    cell lies within ``reach`` cells (in every axis) of a cell holding a fluid, ghost or board
+    particle. Returns how many are needed."""
+    marks[:] = 0
+    for i in range(cell_of.shape[0]):
+        if kind[i] != WALL:
+            marks[cell_of[i]] = 1
+    _dilate_axis(marks, work, dims, 0, reach)
+    _dilate_axis(work, marks, dims, 1, reach)
+    _dilate_axis(marks, work, dims, 2, reach)
+    count = 0
+    for i in range(cell_of.shape[0]):
+        needed[i] = kind[i] != WALL or work[cell_of[i]] > 0
+        count += needed[i]
+    return count
+
+
 class NeighbourGrid:
     """Cell grid over a box and the pair list it produces.
 
@@ -157,25 +202,40 @@ class NeighbourGrid:
         self.fluid_in_cell = np.zeros(ncell, dtype=np.int32)
         self.capacity = capacity
         self.chunk_len = max(n, 1)
+        self._pairs_buffer = np.zeros((0, capacity), dtype=np.int32)
         self.resize(n)
 
     def resize(self, n: int) -> None:
-        """Make room for ``n`` particles (the particle count may change between steps)."""
-        self.cell_of = np.zeros(n, dtype=np.int64)
-        self.order = np.zeros(n, dtype=np.int64)
-        self.sorted_pos = np.zeros((n, 3), dtype=np.float64)
-        self.sorted_kind = np.zeros(n, dtype=np.int8)
-        self.count = np.zeros(n, dtype=np.int32)
-        self.pairs = np.zeros((n, self.capacity), dtype=np.int32)
+        """Fit the arrays to ``n`` particles (the count may change between steps): views of
+        buffers that grow geometrically, so a count that goes up and down reallocates
+        nothing."""
+        room = getattr(self, "_room", -1)
+        if n > room or self._pairs_buffer.shape[1] != self.capacity:
+            room = max(n, int(1.5 * room) + 64) if n > room else room
+            self._room = room
+            self._buffers = dict(cell_of=np.zeros(room, dtype=np.int64),
+                                 order=np.zeros(room, dtype=np.int64),
+                                 sorted_pos=np.zeros((room, 3), dtype=np.float64),
+                                 sorted_kind=np.zeros(room, dtype=np.int8),
+                                 count=np.zeros(room, dtype=np.int32))
+            self._pairs_buffer = np.zeros((room, self.capacity), dtype=np.int32)
+        for name, buf in self._buffers.items():
+            setattr(self, name, buf[:n])
+        self.pairs = self._pairs_buffer[:n]
 
-    def build(self, pos: np.ndarray, kind: np.ndarray) -> None:
-        """Bin the particles and list every pair closer than 2h; grows the capacity if needed."""
+    def bin(self, pos: np.ndarray, kind: np.ndarray) -> None:
+        """Counting-sort the particles into cells (``order``, ``cell_of``), no pair list."""
         n = pos.shape[0]
         if n != self.order.shape[0]:
             self.resize(n)
         _bin_particles(pos, kind, self.origin, self.cell_size, self.dims, self.cell_of,
                        self.cell_start, self.fluid_in_cell, self.order, self.sorted_pos,
                        self.sorted_kind)
+
+    def build(self, pos: np.ndarray, kind: np.ndarray) -> None:
+        """Bin the particles and list every pair closer than 2h; grows the capacity if needed."""
+        n = pos.shape[0]
+        self.bin(pos, kind)
         while True:
             most, max_offset = _list_pairs(self.cell_of, self.cell_start, self.fluid_in_cell,
                                            self.order, self.sorted_pos, self.sorted_kind,
@@ -185,7 +245,8 @@ class NeighbourGrid:
                 break
             # A compressed region has more pairs than the list holds: grow and search again.
             self.capacity = int(most * 1.25) + 1
-            self.pairs = np.zeros((n, self.capacity), dtype=np.int32)
+            self._pairs_buffer = np.zeros((self._room, self.capacity), dtype=np.int32)
+            self.pairs = self._pairs_buffer[:n]
         # Many chunks balance the threads; none may be shorter than the longest pair.
         self.chunk_len = max(int(max_offset) + 1, -(-n // (16 * nb.get_num_threads())), 1)
 

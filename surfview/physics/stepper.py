@@ -17,6 +17,7 @@ dt. The price is one extra pass over the pair list per step, not a second neighb
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -24,7 +25,7 @@ import numba as nb
 import numpy as np
 
 from . import fluid
-from .neighbours import BODY, NeighbourGrid
+from .neighbours import BODY, WALL, NeighbourGrid, mark_needed
 
 
 @dataclass
@@ -88,6 +89,7 @@ class ParticleState:
                 raise ValueError(f"ParticleState.{name} has {len(buf)} rows, pos has {self._n}")
         self._next_id = int(self._buffers["ids"].max()) + 1 if self._n else 0
         self.reallocations = 0  # times the buffers grew
+        self.appended = 0  # particles added since construction
 
     @property
     def n(self) -> int:
@@ -133,6 +135,7 @@ class ParticleState:
             buf[n:n + k] = np.asarray(extra[name]).astype(buf.dtype)
         self._next_id += k
         self._n = n + k
+        self.appended += k
 
 
 def _field(name: str) -> property:
@@ -161,21 +164,52 @@ class StepStats:
     outside: int
 
 
+@nb.njit(cache=True, nogil=True)
+def _largest_moving_speed(vel, kind):
+    """The largest speed of a particle that moves (anything but a wall)."""
+    most = 0.0
+    for i in range(vel.shape[0]):
+        if kind[i] != WALL:
+            most = max(most, vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2)
+    return math.sqrt(most)
+
+
 class FluidStepper:
     """Advances a :class:`ParticleState` one step at a time.
 
-    ``lower``/``upper`` bound the domain; the neighbour grid covers it. Arrays are reordered into
-    cell order every ``reorder_every`` steps so that neighbours are near in memory.
+    ``lower``/``upper`` bound the domain; the neighbour grid covers it.
+
+    Wall particles far from everything that moves are *parked*: they are kept at the end of
+    the arrays and left out of the step, binning included (``park_far_walls``; DualSPHysics
+    does the same by cell). A wall takes part while its cell lies within 2h + ``skin`` of a
+    cell holding a fluid, ghost or board particle (``reach`` cells in every axis), so it is
+    at least 2h + skin away from every moving particle when the set is chosen; the set is
+    chosen again, with the arrays put in cell order for cache locality, once the moving
+    particles may have travelled 0.9 skin (the sum over the steps of dt times the largest
+    speed), or when particles were added. A parked wall has no pair within 2h and its
+    extrapolated pressure is computed afresh before it is used again, so the results are
+    those of the full step to round-off (``tests/test_wall_parking.py``). Without parking the
+    arrays are put in cell order every ``reorder_every`` steps.
     """
 
     def __init__(self, state: ParticleState, params: FluidParameters, lower, upper,
-                 reorder_every: int = 20):
+                 reorder_every: int = 20, park_far_walls: bool = True):
         self.state = state
         self.params = params
         self.lower = np.asarray(lower, dtype=np.float64)
         self.upper = np.asarray(upper, dtype=np.float64)
         self.grid = NeighbourGrid(self.lower, self.upper, params.h, state.n)
         self.reorder_every = reorder_every
+        self.park_far_walls = park_far_walls
+        self.skin = params.h
+        self.reach = int(math.ceil((2.0 * params.h + self.skin) / self.grid.cell_size - 1e-9))
+        ncell = int(np.prod(self.grid.dims))
+        self._marks = np.zeros(ncell, dtype=np.int32)
+        self._marks_work = np.zeros(ncell, dtype=np.int32)
+        self.active = state.n  # particles [0, active) take part in the step
+        self._moved = math.inf  # distance the moving particles may have gone since parking
+        self._appended_seen = state.appended
+        self._n_seen = state.n
         self.paper_coupling = False  # collect paper Eq. 20's pressure sum on board particles
         self.body_acc = np.zeros(3)  # the board's acceleration, for its boundary pressure
         self.steps = 0
@@ -192,6 +226,15 @@ class FluidStepper:
         them grow with the state's capacity, never per step."""
         s, p = self.state, self.params
         n = s.n
+        if not self.park_far_walls:
+            self.active = n
+        elif s.appended != self._appended_seen:
+            self.active = n  # new particles lie after the parked walls: choose again
+            self._moved = math.inf
+        else:
+            self.active -= self._n_seen - n  # only moving particles are removed
+        self._appended_seen, self._n_seen = s.appended, n
+        m = self.active
         buffers = getattr(self, "_work", None)
         if buffers is None or len(buffers["acc"]) < s.capacity:
             size = s.capacity
@@ -199,10 +242,26 @@ class FluidStepper:
                                     for name, width in self.WORK.items()}
         for name in self.WORK:
             # no clearing: every step's kernels write these before anything reads them
-            setattr(self, name, buffers[name][:n])
-        self.body_index = np.flatnonzero(s.kind == BODY)  # board particles, for the rigid body
-        fluid.pressure_terms(s.rho, s.mass, p.rho0, p.tait_b, p.gamma, self.p_over_rho2,
+            setattr(self, name, buffers[name][:m])
+        self.body_index = np.flatnonzero(s.kind[:m] == BODY)  # board particles
+        fluid.pressure_terms(s.rho[:m], s.mass[:m], p.rho0, p.tait_b, p.gamma, self.p_over_rho2,
                              self.volume)
+
+    def park_walls(self) -> None:
+        """Choose the walls that take part (see the class docstring) and put the arrays in
+        cell order, the parked walls last."""
+        s, g = self.state, self.grid
+        g.bin(s.pos, s.kind)
+        needed = np.empty(s.n, dtype=np.bool_)
+        mark_needed(g.cell_of, s.kind, g.dims, self.reach, self._marks, self._marks_work,
+                    needed)
+        in_cell_order = g.order
+        take = needed[in_cell_order]
+        s.reorder(np.concatenate([in_cell_order[take], in_cell_order[~take]]))
+        self.active = int(take.sum())
+        self._moved = 0.0
+        self._appended_seen, self._n_seen = s.appended, s.n
+        self.particles_changed()
 
     def reorder(self) -> None:
         """Put particles in cell order (after a neighbour build) for cache locality."""
@@ -225,19 +284,25 @@ class FluidStepper:
         """Neighbour search and accelerations at the current state (into ``self.acc``)."""
         s, p = self.state, self.params
         self._last_lap = time.perf_counter()
-        if self.steps % self.reorder_every == 0:
+        if self.park_far_walls:
+            if self._moved >= 0.9 * self.skin:
+                self.park_walls()
+                self._lap("reorder")
+        elif self.steps % self.reorder_every == 0:
             self.grid.build(s.pos, s.kind)
             self.reorder()
             self._lap("reorder")
-        self.grid.build(s.pos, s.kind)
+        m = self.active
+        pos, vel, rho, mass, kind = s.pos[:m], s.vel[:m], s.rho[:m], s.mass[:m], s.kind[:m]
+        self.grid.build(pos, kind)
         self._lap("neighbours")
         g = self.grid
-        fluid.boundary_pressure(s.pos, s.rho, s.kind, g.order, g.pairs, g.count, g.chunk_len,
+        fluid.boundary_pressure(pos, rho, kind, g.order, g.pairs, g.count, g.chunk_len,
                                 p.h, p.rho0, p.tait_b, p.gamma, p.gravity, self.body_acc,
                                 self._weight, self._p_sum, self._g_sum, self.p_over_rho2,
-                                self.volume, s.mass)
+                                self.volume, mass)
         self._lap("boundary")
-        fluid.momentum(s.pos, s.vel, s.rho, s.mass, s.kind, self.p_over_rho2, g.order, g.pairs,
+        fluid.momentum(pos, vel, rho, mass, kind, self.p_over_rho2, g.order, g.pairs,
                        g.count, g.chunk_len, p.h, p.sound_speed, p.viscosity_alpha,
                        p.viscosity_beta, p.wall_viscosity, p.gravity, self.acc, self.paper_coupling,
                        self.body_pressure)
@@ -247,16 +312,20 @@ class FluidStepper:
         """Kick, continuity with the new velocities, drift (see the module docstring)."""
         s, p = self.state, self.params
         self._last_lap = time.perf_counter()
-        fluid.kick(s.vel, self.acc, s.kind, dt)
+        m = self.active
+        pos, vel, rho, mass, kind = s.pos[:m], s.vel[:m], s.rho[:m], s.mass[:m], s.kind[:m]
+        fluid.kick(vel, self.acc, kind, dt)
         g = self.grid
-        fluid.continuity(s.pos, s.vel, s.rho, self.volume, s.kind, g.order, g.pairs, g.count,
+        fluid.continuity(pos, vel, rho, self.volume, kind, g.order, g.pairs, g.count,
                          g.chunk_len, p.h, p.sound_speed, p.rho0, p.gravity, p.diffusion, p.delta,
                          self.drho)
         self._lap("continuity")
         chunks = 4 * nb.get_num_threads()
-        raw = fluid.drift_and_update(s.pos, s.vel, self.acc, s.rho, self.drho, s.mass, s.kind,
+        raw = fluid.drift_and_update(pos, vel, self.acc, rho, self.drho, mass, kind,
                                      self.p_over_rho2, self.volume, dt, p.rho0, p.tait_b,
                                      p.gamma, self.lower, self.upper, chunks)
+        if self.park_far_walls:
+            self._moved += dt * _largest_moving_speed(vel, kind)
         self._lap("update")
         self.steps += 1
         return StepStats(
