@@ -32,7 +32,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 
 # The fast tests: physics unit and reference tests, a few seconds of simulation each, under a
-# minute in all on two cores once numba's cache is warm.
+# minute in all on two cores once numba's cache is warm (about 30 s).
 FAST_TESTS = [
     "tests/test_kernel.py",
     "tests/test_fluid_equations.py",
@@ -45,6 +45,7 @@ FAST_TESTS = [
     "tests/test_pid.py",
     "tests/test_run_control.py",
     "tests/test_open_boundary.py",
+    "tests/test_wall_parking.py",
 ]
 
 
@@ -70,9 +71,8 @@ MUTATIONS = [
              "surfview/run/loop.py",
              "if c.surfer is None or not c.surfer.carried:", "if True:"),
     Mutation("fluid force on the board flipped",
-             "surfview/run/board.py",
-             "return per_particle.sum(axis=0), np.cross(arm, per_particle).sum(axis=0)",
-             "return -per_particle.sum(axis=0), -np.cross(arm, per_particle).sum(axis=0)"),
+             "surfview/run/board.py", "values, weights, scale = self.stepper.acc, s.mass, 1.0",
+             "values, weights, scale = self.stepper.acc, s.mass, -1.0"),
     Mutation("wall friction factor (wall_viscosity) ignored",
              "surfview/physics/fluid.py", "visc *= wall_viscosity", "visc *= 1.0"),
     Mutation("planar torque sign flipped",
@@ -104,9 +104,12 @@ MUTATIONS = [
     Mutation("kernel: normalisation 1/(pi h^3) off by a factor 10/7",
              "surfview/physics/kernel.py", "sigma = 1.0 / (math.pi * h * h * h)",
              "sigma = 10.0 / (7.0 * math.pi * h * h * h)"),
+    Mutation("parked walls never chosen again as the water moves",
+             "surfview/physics/stepper.py", "if self._moved >= 0.9 * self.skin:",
+             "if self._moved >= 1e9 * self.skin:"),
     Mutation("open boundary: ghosts beyond h kept instead of removed",
-             "surfview/physics/open_boundary.py", "(outside > self.h)",
-             "(outside > 1e9 * self.h)"),
+             "surfview/physics/open_boundary.py", "if k == GHOST and outside > h:",
+             "if k == GHOST and outside > 1e9 * h:"),
 ]
 
 
