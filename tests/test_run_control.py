@@ -237,6 +237,12 @@ def test_the_relaxation_says_whether_the_water_settled():
     assert falling.relaxation["settled"] is False
     assert falling.relaxation["kinetic_energy_change_last_fifth"] > 0.05
     assert falling.relaxation["kinetic_energy_per_kg"] > 1e-4
+    # a stage of 20 steps is sampled often enough to see the column start to fall (every
+    # 0.01 s it would hold one sample, and one sample never changes)
+    brief = Simulation(load_scene("dambreak", ["relaxation.duration=0.01"]))
+    run(brief, 0.001)
+    assert brief.relaxation["settled"] is False
+    assert brief.relaxation["kinetic_energy_change_last_fifth"] > 0.05
 
 
 # -- live changes ------------------------------------------------------------------------------

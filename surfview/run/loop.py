@@ -200,6 +200,9 @@ class Simulation:
         return self.observables.sample(self.stepper)
 
 
+RELAXATION_SAMPLE_INTERVAL = 0.01  # s between the relaxation's kinetic-energy samples
+
+
 def _lap(profile: dict | None, phase: str, since: float) -> float:
     """Add the wall time since ``since`` to ``profile[phase]`` (when profiling); the time now."""
     if profile is None:
@@ -268,12 +271,15 @@ def relax(sim: Simulation, control: RunControl | None = None,
 
     Settled means that over the last fifth of the stage the fluid's kinetic energy changed by
     less than 5 % (a flow such as the sheet on the ramp has reached its steady state) or stayed
-    below 1e-4 J/kg (water at rest: rms speed under 1 cm/s).
+    below 1e-4 J/kg (water at rest: rms speed under 1 cm/s). The energy is sampled every
+    0.01 s, or 25 times over a shorter stage, so that its last fifth holds several samples;
+    with fewer than three there (a stage of a few steps) only the energy level can tell.
     """
     if sim.time >= 0:
         return {}
     energies = []
-    every = max(1, int(round(0.01 / sim.next_dt())))
+    interval = min(RELAXATION_SAMPLE_INTERVAL, -sim.time / 25.0)
+    every = max(1, int(round(interval / sim.next_dt())))
     while sim.time < -0.5 * sim.next_dt():
         if control is not None and not control.between_steps(sim):
             raise _Stopped(watchdog.STOPPED, "stopped during relaxation")
@@ -295,8 +301,9 @@ def relax(sim: Simulation, control: RunControl | None = None,
     change = float((ke[late].max() - ke[late].min()) / max(ke[late].mean(), 1e-30))
     fluid = sim.state.kind == FLUID
     per_kg = float(ke[late].max() / sim.state.mass[fluid].sum())
+    steady = change < 0.05 and late.sum() >= 3
     return {"duration": duration, "kinetic_energy_change_last_fifth": change,
-            "kinetic_energy_per_kg": per_kg, "settled": change < 0.05 or per_kg < 1e-4,
+            "kinetic_energy_per_kg": per_kg, "settled": steady or per_kg < 1e-4,
             "particles_at_release": sim.state.n, "fluid_at_release": int(fluid.sum())}
 
 
