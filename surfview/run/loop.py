@@ -301,7 +301,7 @@ def relax(sim: Simulation, control: RunControl | None = None,
     change = float((ke[late].max() - ke[late].min()) / max(ke[late].mean(), 1e-30))
     fluid = sim.state.kind == FLUID
     per_kg = float(ke[late].max() / sim.state.mass[fluid].sum())
-    steady = change < 0.05 and late.sum() >= 3
+    steady = bool(change < 0.05 and late.sum() >= 3)
     return {"duration": duration, "kinetic_energy_change_last_fifth": change,
             "kinetic_energy_per_kg": per_kg, "settled": steady or per_kg < 1e-4,
             "particles_at_release": sim.state.n, "fluid_at_release": int(fluid.sum())}
