@@ -128,7 +128,8 @@ def test_surf_run_writes_the_control_series_and_the_paper_error(tmp_path):
 
 class NumpyOpenBoundary(OpenBoundary):
     """The free-boundary rules as they were written in NumPy before they were compiled: the
-    reference the compiled pass must reproduce particle for particle."""
+    reference the compiled pass must reproduce particle for particle (the inflow's feeding,
+    unchanged, is shared)."""
 
     def update(self, state, dt):
         pos, kind = state.pos, state.kind
@@ -155,18 +156,7 @@ class NumpyOpenBoundary(OpenBoundary):
             self.removed += int(gone.sum())
             state.keep(~gone)
             changed = True
-        if self.inflow is not None and self._upstream_z is not None:
-            self._upstream_z += self.inflow.speed * dt
-            new_layers = []
-            while self._upstream_z - self.dx >= self._upstream_start - 1e-12:
-                self._upstream_z -= self.dx
-                new_layers.append(self._upstream_z)
-            if new_layers:
-                fresh = self._layers(new_layers)
-                self.added += len(fresh["pos"])
-                state.append(**fresh)
-                changed = True
-        return changed
+        return self.feed(state, dt) or changed  # the inflow was not rewritten
 
 
 def test_the_compiled_open_boundary_matches_the_numpy_rules_step_by_step(tmp_path):

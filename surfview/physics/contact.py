@@ -17,6 +17,8 @@ import math
 import numba as nb
 import numpy as np
 
+from .rigid_body import resultant
+
 
 @nb.njit(cache=True, nogil=True)
 def _contact_forces(points, velocities, wall_sorted, cell_start, origin, cell, dims, reach, k, c,
@@ -68,17 +70,7 @@ def _contact_resultant(pos, vel, index, center, wall_sorted, cell_start, origin,
     forces = np.zeros((len(index), 3))
     touching = _contact_forces(points, velocities, wall_sorted, cell_start, origin, cell, dims,
                                reach, k, c, forces)
-    for d in range(6):
-        out[d] = 0.0
-    for q in range(len(index)):
-        fx, fy, fz = forces[q, 0], forces[q, 1], forces[q, 2]
-        rx, ry, rz = points[q, 0] - center[0], points[q, 1] - center[1], points[q, 2] - center[2]
-        out[0] += fx
-        out[1] += fy
-        out[2] += fz
-        out[3] += ry * fz - rz * fy
-        out[4] += rz * fx - rx * fz
-        out[5] += rx * fy - ry * fx
+    resultant(forces, np.zeros(0), 1.0, np.arange(len(index)), points, center, out)
     return touching
 
 

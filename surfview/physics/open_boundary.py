@@ -145,16 +145,21 @@ class OpenBoundary:
             self.removed += removed
             state.keep(keep)
             changed = True
+        return self.feed(state, dt) or changed
 
-        if self.inflow is not None and self._upstream_z is not None:
-            self._upstream_z += self.inflow.speed * dt
-            new_layers = []
-            while self._upstream_z - self.dx >= self._upstream_start - 1e-12:
-                self._upstream_z -= self.dx
-                new_layers.append(self._upstream_z)
-            if new_layers:
-                fresh = self._layers(new_layers)
-                self.added += len(fresh["pos"])
-                state.append(**fresh)
-                changed = True
-        return changed
+    def feed(self, state: ParticleState, dt: float) -> bool:
+        """Advance the inflow buffer by dt and lay a new layer upstream for every spacing it
+        has travelled; True when a layer was added."""
+        if self.inflow is None or self._upstream_z is None:
+            return False
+        self._upstream_z += self.inflow.speed * dt
+        new_layers = []
+        while self._upstream_z - self.dx >= self._upstream_start - 1e-12:
+            self._upstream_z -= self.dx
+            new_layers.append(self._upstream_z)
+        if not new_layers:
+            return False
+        fresh = self._layers(new_layers)
+        self.added += len(fresh["pos"])
+        state.append(**fresh)
+        return True
