@@ -76,3 +76,21 @@ def test_each_pair_listed_once_and_chunks_cover_every_pair():
             assert pair not in seen and pair[::-1] not in seen
             seen.add(pair)
     assert len(seen) == sum(len(n) for n in brute_force_neighbours(pos, 2 * H)) // 2
+
+
+def test_a_cluster_in_a_large_grid_bins_into_its_own_box():
+    """The particles occupy a corner of a large grid: only the block of cells they span is
+    cleared and summed, and pairs across its faces, and a particle sitting exactly on a cell
+    edge, are still found."""
+    rng = np.random.default_rng(6)
+    pos = rng.uniform(0.40, 0.52, size=(900, 3))
+    pos[:20] = np.round(pos[:20] / H) * H  # on cell edges, where round-off decides the cell
+    kind = np.where(rng.random(len(pos)) < 0.7, FLUID, WALL).astype(np.int8)
+    grid = NeighbourGrid([0, 0, 0], [2.0, 2.0, 2.0], H, len(pos))
+    grid.build(pos, kind)
+    assert np.prod(grid.box_dims) < np.prod(grid.dims) / 100
+    assert np.all(grid.box_origin >= grid.origin)
+    reference = brute_force_neighbours(pos, 2 * H)
+    for i in range(len(pos)):
+        expected = reference[i] if kind[i] == FLUID else {j for j in reference[i] if kind[j] == FLUID}
+        assert listed(grid, i) == expected

@@ -4,7 +4,8 @@ Cells have side 2h/k (``cells_per_support`` k = 2 by default: side h, so a parti
 fill 125 h^3 instead of the 216 h^3 of cells of side 2h). Every step the particles are
 counting-sorted into cells, x fastest; a particle's place in that order is its *slot*. The
 cells of a row ``(ix-k .. ix+k, iy, iz)`` are then one contiguous run of slots, read from a
-sorted copy of the positions.
+sorted copy of the positions. The sort spans only the block of cells that holds particles
+(the grid covers the whole domain, the particles of a step a fifth of it on ``surf``).
 
 Only the forward half of the stencil is searched: for the particle in slot s, the rest of its
 own row after s and the rows (jy, jz) that come after its own. Every pair within 2h is thus
@@ -40,7 +41,8 @@ GHOST = 3  # outside the open boundary: fixed density and velocity, drifts, stil
 
 @nb.njit(cache=True, nogil=True, parallel=True)
 def _cell_indices(pos, origin, cell_size, dims, cell_of):
-    """Cell of every particle, clamped into the grid (x fastest, z slowest)."""
+    """Cell (ix, iy, iz) of every particle in the whole grid, clamped into it, packed as
+    ``(iz * ny + iy) * nx + ix``."""
     nx, ny, nz = dims[0], dims[1], dims[2]
     inv = 1.0 / cell_size
     for i in nb.prange(pos.shape[0]):
@@ -52,25 +54,53 @@ def _cell_indices(pos, origin, cell_size, dims, cell_of):
 
 @nb.njit(cache=True, nogil=True)
 def _bin_particles(pos, kind, origin, cell_size, dims, cell_of, cell_start, fluid_in_cell, order,
-                   sorted_pos, sorted_kind):
-    """Counting sort of particles into cells; fills ``order`` (slot -> particle)."""
+                   sorted_pos, sorted_kind, box):
+    """Counting sort of the particles into the cells of their bounding box.
+
+    The box is the smallest block of the grid's cells that holds every particle: its first
+    cell and its size go to ``box[0:3]`` and ``box[3:6]``, and ``cell_of`` holds cell indices
+    within it (x fastest). Cells outside it hold nothing, so slot order is that of the whole
+    grid, but the per-cell arrays (``cell_start``, ``fluid_in_cell``) that are cleared and
+    summed every step are only as large as the box: on ``surf`` a fifth of the grid.
+    """
     n = pos.shape[0]
-    nx, ny, nz = dims[0], dims[1], dims[2]
-    cell_start[:] = 0
-    fluid_in_cell[:] = 0
+    nx, ny = dims[0], dims[1]
     _cell_indices(pos, origin, cell_size, dims, cell_of)
+    lo = np.empty(3, dtype=np.int64)
+    hi = np.empty(3, dtype=np.int64)
+    lo[:] = dims
+    hi[:] = -1
     for i in range(n):
         c = cell_of[i]
-        cell_start[c + 1] += 1
+        ijk = (c % nx, (c // nx) % ny, c // (nx * ny))
+        for a in range(3):
+            lo[a] = min(lo[a], ijk[a])
+            hi[a] = max(hi[a], ijk[a])
+    if n == 0:
+        lo[:] = 0
+        hi[:] = 0
+    bx, by, bz = hi[0] - lo[0] + 1, hi[1] - lo[1] + 1, hi[2] - lo[2] + 1
+    box[0], box[1], box[2], box[3], box[4], box[5] = lo[0], lo[1], lo[2], bx, by, bz
+    ncell = bx * by * bz
+    cell_start[:ncell + 1] = 0
+    fluid_in_cell[:ncell] = 0
+    for i in range(n):
+        c = cell_of[i]
+        local = ((c // (nx * ny) - lo[2]) * by + (c // nx) % ny - lo[1]) * bx + c % nx - lo[0]
+        cell_of[i] = local
+        cell_start[local] += 1
         if kind[i] == FLUID:
-            fluid_in_cell[c] += 1
-    for c in range(nx * ny * nz):
-        cell_start[c + 1] += cell_start[c]
-    fill = cell_start[:-1].copy()
-    for i in range(n):
+            fluid_in_cell[local] += 1
+    # inclusive sums (cell_start[c] = end of cell c), then each particle, from the last,
+    # takes the slot before its cell's end: cell_start[c] ends at the start of cell c and the
+    # particles of a cell keep their order, with no second array
+    for c in range(1, ncell):
+        cell_start[c] += cell_start[c - 1]
+    cell_start[ncell] = n
+    for i in range(n - 1, -1, -1):
         c = cell_of[i]
-        s = fill[c]
-        fill[c] = s + 1
+        s = cell_start[c] - 1
+        cell_start[c] = s
         order[s] = i
         sorted_pos[s, 0] = pos[i, 0]
         sorted_pos[s, 1] = pos[i, 1]
@@ -78,17 +108,33 @@ def _bin_particles(pos, kind, origin, cell_size, dims, cell_of, cell_start, flui
         sorted_kind[s] = kind[i]
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def _gap(value, low_edge, cell_size, j, i):
+    """Distance from a coordinate in cell i to the nearest edge of cell j along one axis (0 in
+    its own cell), less a hair so that round-off at a cell edge never hides a partner."""
+    if j > i:
+        return max(low_edge + j * cell_size - value - 1e-9 * cell_size, 0.0)
+    if j < i:
+        return max(value - (low_edge + (j + 1) * cell_size) - 1e-9 * cell_size, 0.0)
+    return 0.0
+
+
 @nb.njit(cache=True, nogil=True, parallel=True, fastmath=True)
-def _list_pairs(cell_of, cell_start, fluid_in_cell, order, sorted_pos, sorted_kind, dims, reach,
-                radius, pairs, count):
+def _list_pairs(cell_of, cell_start, fluid_in_cell, order, sorted_pos, sorted_kind, box_origin,
+                box_dims, cell_size, reach, radius, pairs, count):
     """Fill ``pairs[s]`` with the partners of slot s found in the forward half-stencil.
+
+    A row (jy, jz) of the stencil whose nearest point lies farther than 2h is skipped (an
+    eighth of the rows). Narrowing each row to the cells the sphere crosses as well would
+    drop a further fifth of the candidates, but on ``surf`` (fewer than two particles a cell)
+    the arithmetic per row cost more than the candidates it saved: 2.2 ms against 1.6 ms.
 
     Returns (largest count seen, which may exceed the capacity; largest slot distance t - s of a
     listed pair).
     """
     n = order.shape[0]
     capacity = pairs.shape[1]
-    nx, ny, nz = dims[0], dims[1], dims[2]
+    nx, ny, nz = box_dims[0], box_dims[1], box_dims[2]
     r2max = radius * radius
     most = np.zeros(n, dtype=np.int64)
     offset = np.zeros(n, dtype=np.int64)
@@ -106,8 +152,12 @@ def _list_pairs(cell_of, cell_start, fluid_in_cell, order, sorted_pos, sorted_ki
         k = 0
         far = 0
         for jz in range(iz, min(iz + reach + 1, nz)):
+            gz = _gap(z0, box_origin[2], cell_size, jz, iz)
             jy_first = iy if jz == iz else max(iy - reach, 0)
             for jy in range(jy_first, min(iy + reach + 1, ny)):
+                gy = _gap(y0, box_origin[1], cell_size, jy, iy)
+                if gy * gy + gz * gz >= r2max:
+                    continue  # the whole row lies farther than 2h
                 row = (jz * ny + jy) * nx
                 if wall:
                     has_fluid = 0
@@ -203,7 +253,19 @@ class NeighbourGrid:
         self.capacity = capacity
         self.chunk_len = max(n, 1)
         self._pairs_buffer = np.zeros((0, capacity), dtype=np.int32)
+        self.box = np.zeros(6, dtype=np.int64)  # the last bin's first cell and size (cells)
         self.resize(n)
+
+    @property
+    def box_dims(self) -> np.ndarray:
+        """Size in cells of the block of the grid that the last bin used (``cell_of``,
+        ``cell_start`` and ``fluid_in_cell`` index its cells, x fastest)."""
+        return self.box[3:6]
+
+    @property
+    def box_origin(self) -> np.ndarray:
+        """Lower corner of that block [m]."""
+        return self.origin + self.box[0:3] * self.cell_size
 
     def resize(self, n: int) -> None:
         """Fit the arrays to ``n`` particles (the count may change between steps): views of
@@ -230,17 +292,18 @@ class NeighbourGrid:
             self.resize(n)
         _bin_particles(pos, kind, self.origin, self.cell_size, self.dims, self.cell_of,
                        self.cell_start, self.fluid_in_cell, self.order, self.sorted_pos,
-                       self.sorted_kind)
+                       self.sorted_kind, self.box)
 
     def build(self, pos: np.ndarray, kind: np.ndarray) -> None:
         """Bin the particles and list every pair closer than 2h; grows the capacity if needed."""
         n = pos.shape[0]
         self.bin(pos, kind)
+        box_origin, box_dims = self.box_origin, self.box_dims
         while True:
             most, max_offset = _list_pairs(self.cell_of, self.cell_start, self.fluid_in_cell,
                                            self.order, self.sorted_pos, self.sorted_kind,
-                                           self.dims, self.reach, self.radius, self.pairs,
-                                           self.count)
+                                           box_origin, box_dims, self.cell_size, self.reach,
+                                           self.radius, self.pairs, self.count)
             if most <= self.capacity:
                 break
             # A compressed region has more pairs than the list holds: grow and search again.

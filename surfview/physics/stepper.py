@@ -253,7 +253,7 @@ class FluidStepper:
         s, g = self.state, self.grid
         g.bin(s.pos, s.kind)
         needed = np.empty(s.n, dtype=np.bool_)
-        mark_needed(g.cell_of, s.kind, g.dims, self.reach, self._marks, self._marks_work,
+        mark_needed(g.cell_of, s.kind, g.box_dims, self.reach, self._marks, self._marks_work,
                     needed)
         in_cell_order = g.order
         take = needed[in_cell_order]
