@@ -1,0 +1,127 @@
+"""Would float32 pay on ``surf``? The step's compiled kernels timed on the same state in float64
+and in float32.
+
+    python studies/float32_trial.py [--threads 2] [--repeats 200]
+
+The scene is stepped through its relaxation and 0.05 s after (as ``benchmarks/run.py --cases
+surf`` does); then the neighbour build and the five kernels of a step (wall and board pressure,
+momentum, kick, continuity, drift and update) are called ``--repeats`` times on copies of that
+state: once as the engine holds it (float64), once with every float array and float constant
+cast to float32 (positions, velocities, densities, masses, the work arrays, the sorted
+positions of the neighbour grid; the accumulators inside the kernels follow their inputs).
+Only the kernels are timed, not the open boundary, the board or the Python between them, so
+the float32 column is the most a float32 engine could gain on this scene; the last line puts
+that gain on the whole step that ``benchmarks/run.py --cases surf`` measures.
+
+The engine keeps float64 unless the step is at least 1.3 times faster in float32. The last
+line bounds what float32 could do with the kernels rewritten for it (every literal typed, so
+that no pair's arithmetic is promoted back to float64): the neighbour build is the same speed in
+both (it is bound by index arithmetic and memory, not by the width of a float), and the other
+kernels are granted twice their float64 speed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numba
+import numpy as np
+
+from surfview.physics import fluid
+from surfview.physics import neighbours as nbr
+from surfview.run.loop import Simulation, run
+from surfview.scene.loader import load_scene
+
+
+def kernel_times(sim: Simulation, dtype, repeats: int) -> dict[str, float]:
+    """ms per call of each phase, the state cast to ``dtype``."""
+    st, g, p = sim.stepper, sim.stepper.grid, sim.stepper.params
+    m = st.active
+    f = np.dtype(dtype).type
+    cast = lambda a: np.ascontiguousarray(a, dtype=dtype)  # noqa: E731
+    s = sim.state
+    pos, vel, rho, mass = cast(s.pos[:m]), cast(s.vel[:m]), cast(s.rho[:m]), cast(s.mass[:m])
+    kind = s.kind[:m].copy()
+    acc, body_pressure = np.zeros((m, 3), dtype), np.zeros((m, 3), dtype)
+    still = np.zeros((m, 3), dtype)  # a kick that leaves the velocities as they are
+    drho, p_over_rho2, volume = np.zeros(m, dtype), np.zeros(m, dtype), np.zeros(m, dtype)
+    weight, p_sum, g_sum = np.zeros(m, dtype), np.zeros(m, dtype), np.zeros(m, dtype)
+    gravity, body_acc = cast(p.gravity), cast(st.body_acc)
+    lower, upper = cast(st.lower), cast(st.upper)
+    h, rho0, b, gamma, c = f(p.h), f(p.rho0), f(p.tait_b), f(p.gamma), f(p.sound_speed)
+    dt = f(sim.config.time.dt)
+    fluid.pressure_terms(rho, mass, rho0, b, gamma, p_over_rho2, volume)
+    sorted_pos = np.zeros((m, 3), dtype)
+    chunks = 4 * numba.get_num_threads()
+
+    def neighbours():
+        nbr._bin_particles(pos, kind, cast(g.origin), f(g.cell_size), g.dims, g.cell_of,
+                           g.cell_start, g.fluid_in_cell, g.order, sorted_pos, g.sorted_kind,
+                           g.box)
+        nbr._list_pairs(g.cell_of, g.cell_start, g.fluid_in_cell, g.order, sorted_pos,
+                        g.sorted_kind, cast(g.box_origin), g.box_dims, f(g.cell_size), g.reach,
+                        f(g.radius), g.pairs, g.count)
+
+    phases = {
+        "neighbours": neighbours,
+        "boundary": lambda: fluid.boundary_pressure(
+            pos, rho, kind, g.order, g.pairs, g.count, g.chunk_len, h, rho0, b, gamma, gravity,
+            body_acc, weight, p_sum, g_sum, p_over_rho2, volume, mass),
+        "momentum": lambda: fluid.momentum(
+            pos, vel, rho, mass, kind, p_over_rho2, g.order, g.pairs, g.count, g.chunk_len, h, c,
+            f(p.viscosity_alpha), f(p.viscosity_beta), f(p.wall_viscosity), gravity, acc, False,
+            body_pressure),
+        "kick": lambda: fluid.kick(vel, still, kind, dt),
+        "continuity": lambda: fluid.continuity(
+            pos, vel, rho, volume, kind, g.order, g.pairs, g.count, g.chunk_len, h, c, rho0,
+            gravity, p.diffusion, f(p.delta), drho),
+        # a zero step: the same arithmetic, and the state stays as it was for the next call
+        "update": lambda: fluid.drift_and_update(
+            pos, vel, acc, rho, drho, mass, kind, p_over_rho2, volume, f(0.0), rho0, b, gamma,
+            lower, upper, chunks),
+    }
+    out = {}
+    for name, call in phases.items():
+        call()  # compile this precision
+        best = float("inf")
+        for _ in range(5):
+            start = time.perf_counter()
+            for _ in range(repeats // 5):
+                call()
+            best = min(best, (time.perf_counter() - start) / (repeats // 5))
+        out[name] = 1e3 * best
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--repeats", type=int, default=200)
+    parser.add_argument("--step-ms", type=float, default=None,
+                        help="the whole step's ms to put the gain on (default: measured here)")
+    args = parser.parse_args()
+    numba.set_num_threads(args.threads)
+    sim = Simulation(load_scene("surf", []))
+    run(sim, 0.05)
+    start = time.perf_counter()
+    for _ in range(100):
+        sim.step()
+    step_ms = args.step_ms or 1e3 * (time.perf_counter() - start) / 100
+    f64 = kernel_times(sim, np.float64, args.repeats)
+    f32 = kernel_times(sim, np.float32, args.repeats)
+    print(f"surf, {sim.stepper.active} particles in the step, {args.threads} threads")
+    print(f"{'phase':12s} {'float64 ms':>10s} {'float32 ms':>10s} {'ratio':>6s}")
+    for name in f64:
+        print(f"{name:12s} {f64[name]:10.3f} {f32[name]:10.3f} {f64[name] / f32[name]:6.2f}")
+    t64, t32 = sum(f64.values()), sum(f32.values())
+    print(f"{'kernels':12s} {t64:10.3f} {t32:10.3f} {t64 / t32:6.2f}")
+    print(f"whole step {step_ms:.3f} ms in float64; with float32 kernels at most "
+          f"{step_ms / (step_ms - t64 + t32):.2f} times faster")
+    rest = t64 - f64["neighbours"]
+    print(f"bound: the neighbour build kept, every other kernel twice as fast in float32: "
+          f"{step_ms / (step_ms - 0.5 * rest):.2f} times faster")
+
+
+if __name__ == "__main__":
+    main()
