@@ -30,11 +30,12 @@ def main() -> None:
         fs.compute_forces()
         g = fs.grid
         # the density rate from the old velocities, *then* the kick: forward Euler
-        fluid.continuity(s.pos, s.vel, s.rho, fs.volume, s.kind, g.order, g.pairs, g.count,
-                         g.chunk_len, p.h, p.sound_speed, p.rho0, p.gravity, p.diffusion, p.delta,
-                         fs.drho)
-        fluid.kick(s.vel, fs.acc, s.kind, dt)
-        raw = fluid.drift_and_update(s.pos, s.vel, fs.acc, s.rho, fs.drho, s.mass, s.kind,
+        m = fs.active  # the particles in the step (far walls are parked after them)
+        pos, vel, rho, mass, kind = s.pos[:m], s.vel[:m], s.rho[:m], s.mass[:m], s.kind[:m]
+        fluid.continuity(pos, vel, rho, fs.volume, kind, g.order, g.pairs, g.count,
+                         g.chunk_len, fs.constants, fs.drho)
+        fluid.kick(vel, fs.acc, kind, dt)
+        raw = fluid.drift_and_update(pos, vel, fs.acc, rho, fs.drho, mass, kind,
                                      fs.p_over_rho2, fs.volume, dt, p.rho0, p.tait_b, p.gamma,
                                      fs.lower, fs.upper, 8)
         fs.steps += 1

@@ -23,6 +23,12 @@ DELTA = 0.1
 BODY_ACC = np.array([1.5, -4.0, 2.5])  # the board's acceleration, for its extrapolated pressure
 
 
+def constants(diffusion: str = "none", wall_viscosity: float = WALL_VISCOSITY):
+    return fluid.FluidConstants(h=H, rho0=RHO0, c=C, b=B, gamma=GAMMA, gravity=tuple(G),
+                                alpha=ALPHA, beta=BETA, wall_viscosity=wall_viscosity,
+                                diffusion=fluid.DIFFUSION_CODES[diffusion], delta=DELTA)
+
+
 @pytest.fixture
 def particles():
     rng = np.random.default_rng(7)
@@ -153,8 +159,10 @@ def kernel_momentum(pos, vel, rho, mass, kind, paper_coupling=True):
     fluid.pressure_terms(rho, mass, RHO0, B, GAMMA, P, volume)
     acc, body_pressure = np.zeros_like(pos), np.zeros_like(pos)
     fluid.momentum(pos, vel, rho, mass, kind, P, grid.order, grid.pairs, grid.count,
-                   grid.chunk_len, H, C, ALPHA, BETA, WALL_VISCOSITY, G, acc, paper_coupling,
-                   body_pressure)
+                   grid.chunk_len, constants(), acc)
+    if paper_coupling:
+        fluid.paper_body_pressure(pos, mass, kind, P, grid.order, grid.pairs, grid.count,
+                                  grid.chunk_len, H, body_pressure)
     return acc, body_pressure
 
 
@@ -162,7 +170,7 @@ def kernel_continuity(pos, vel, rho, mass, kind, diffusion):
     grid = grid_of(pos, kind)
     drho = np.zeros(len(pos))
     fluid.continuity(pos, vel, rho, mass / rho, kind, grid.order, grid.pairs, grid.count,
-                     grid.chunk_len, H, C, RHO0, G, fluid.DIFFUSION_CODES[diffusion], DELTA, drho)
+                     grid.chunk_len, constants(diffusion), drho)
     return drho
 
 
@@ -192,8 +200,7 @@ def test_momentum_feels_the_wall_friction(particles):
     for friction in (0.0, 1.0):
         acc = np.zeros_like(pos)
         fluid.momentum(pos, vel, rho, mass, kind, P, grid.order, grid.pairs, grid.count,
-                       grid.chunk_len, H, C, ALPHA, BETA, friction, G, acc, False,
-                       np.zeros_like(acc))
+                       grid.chunk_len, constants(wall_viscosity=friction), acc)
         out.append(acc)
     solid = (kind == WALL) | (kind == BODY)
     dist = np.sqrt(((pos[:, None, :] - pos[None, solid, :]) ** 2).sum(axis=2)).min(axis=1)
@@ -255,7 +262,7 @@ def test_boundary_pressure_matches_naive(particles):
     rho_out = rho.copy()
     P, volume = np.zeros(n), np.zeros(n)
     fluid.boundary_pressure(pos, rho_out, kind, grid.order, grid.pairs, grid.count,
-                            grid.chunk_len, H, RHO0, B, GAMMA, G, BODY_ACC, np.zeros(n),
+                            grid.chunk_len, constants(), BODY_ACC, np.zeros(n),
                             np.zeros(n), np.zeros(n), P, volume, mass)
     expected = naive_boundary_pressure(pos, rho, kind)
     solid = (kind == WALL) | (kind == BODY)
@@ -284,7 +291,7 @@ def test_boundary_pressure_of_a_wall_under_water_at_rest_is_hydrostatic():
     n = len(pos)
     out = rho.copy()
     fluid.boundary_pressure(pos, out, kind, grid.order, grid.pairs, grid.count, grid.chunk_len,
-                            H, RHO0, B, GAMMA, G, np.zeros(3), np.zeros(n), np.zeros(n),
+                            constants(), np.zeros(3), np.zeros(n), np.zeros(n),
                             np.zeros(n), np.zeros(n), np.zeros(n), np.full(n, RHO0 * H**3))
     centre = (kind == WALL) & (np.abs(pos[:, 0]) < 1e-9) & (np.abs(pos[:, 2]) < 1e-9)
     p_wall = tait(out[centre])[0]

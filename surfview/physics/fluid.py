@@ -33,6 +33,7 @@ r_ij = r_i - r_j, grad_i W_ij = r_ij (dW/dr)/r.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
@@ -45,6 +46,44 @@ DIFFUSION_MOLTENI = 1
 DIFFUSION_FOURTAKAS = 2
 DIFFUSION_CODES = {"none": DIFFUSION_NONE, "molteni": DIFFUSION_MOLTENI,
                    "fourtakas": DIFFUSION_FOURTAKAS}
+
+
+class FluidConstants(NamedTuple):
+    """The fluid model's constants as the kernels take them (one argument, not a dozen)."""
+
+    h: float  # smoothing length [m]
+    rho0: float  # reference density [kg/m^3]
+    c: float  # numerical sound speed [m/s]
+    b: float  # Tait B = c^2 rho0 / gamma [Pa]
+    gamma: float  # Tait exponent
+    gravity: tuple  # (gx, gy, gz) [m/s^2]
+    alpha: float  # artificial viscosity, linear term
+    beta: float  # artificial viscosity, quadratic term
+    wall_viscosity: float  # factor of the viscosity between fluid and a solid
+    diffusion: int  # DIFFUSION_* code
+    delta: float  # delta-SPH coefficient
+
+
+@nb.njit(inline="always")
+def coloured_chunks(n, chunk_len, colour):
+    """How many chunks of ``chunk_len`` slots have this colour (0: even chunks, 1: odd).
+
+    The force loops scatter each pair into both of its particles. A pair found in chunk c
+    touches only chunks c and c + 1 (see :mod:`surfview.physics.neighbours`), so the even
+    chunks run in parallel, then the odd ones, and no two threads write the same particle::
+
+        for colour in range(2):
+            for q in nb.prange(coloured_chunks(n, chunk_len, colour)):
+                for s in range(*chunk_slots(q, colour, chunk_len, n)):
+    """
+    return ((n + chunk_len - 1) // chunk_len - colour + 1) // 2
+
+
+@nb.njit(inline="always")
+def chunk_slots(q, colour, chunk_len, n):
+    """First and past-the-last slot of the q-th chunk of this colour."""
+    chunk = 2 * q + colour
+    return chunk * chunk_len, min(n, (chunk + 1) * chunk_len)
 
 
 @nb.njit(inline="always", cache=True, fastmath=True)
@@ -73,8 +112,7 @@ def _is_solid(k) -> bool:
 
 
 @nb.njit(cache=True, nogil=True, parallel=True, fastmath=True)
-def momentum(pos, vel, rho, mass, kind, p_over_rho2, order, pairs, count, chunk_len, h, c, alpha,
-             beta, wall_viscosity, gravity, acc, paper_coupling, body_pressure):
+def momentum(pos, vel, rho, mass, kind, p_over_rho2, order, pairs, count, chunk_len, k, acc):
     """Acceleration of every fluid particle (paper Eq. 11 plus artificial viscosity).
 
     Each listed pair (i, j) is evaluated once: with S_ij = p_i/rho_i^2 + p_j/rho_j^2 + Pi_ij,
@@ -82,26 +120,20 @@ def momentum(pos, vel, rho, mass, kind, p_over_rho2, order, pairs, count, chunk_
     -m_j S_ij grad_i W_ij and j receives +m_i S_ij grad_i W_ij. Walls and ghosts receive nothing;
     board particles receive the same SPH term (without gravity), so that the force on the board,
     mass times that acceleration, is exactly the reaction of what the fluid receives from it.
-    With ``paper_coupling`` the board particles also collect, in ``body_pressure``, the sum
-    -sum_j m_j p_j/rho_j^2 grad_i W_ij over their fluid neighbours that paper Eq. 20 uses.
-    Slots run in coloured chunks (see :mod:`surfview.physics.neighbours`).
+    ``k`` is the :class:`FluidConstants`. Slots run in coloured chunks (:func:`coloured_chunks`).
     """
     n = pos.shape[0]
+    h, c, alpha, beta, wall_viscosity = k.h, k.c, k.alpha, k.beta, k.wall_viscosity
+    gravity = k.gravity
     for i in nb.prange(n):
         fluid_i = kind[i] == FLUID
         acc[i, 0] = gravity[0] if fluid_i else 0.0
         acc[i, 1] = gravity[1] if fluid_i else 0.0
         acc[i, 2] = gravity[2] if fluid_i else 0.0
-        if paper_coupling:
-            body_pressure[i, 0] = 0.0
-            body_pressure[i, 1] = 0.0
-            body_pressure[i, 2] = 0.0
     eta2 = 0.01 * h * h
-    n_chunks = (n + chunk_len - 1) // chunk_len
     for colour in range(2):
-        for q in nb.prange((n_chunks - colour + 1) // 2):
-            chunk = 2 * q + colour
-            for s in range(chunk * chunk_len, min(n, (chunk + 1) * chunk_len)):
+        for q in nb.prange(coloured_chunks(n, chunk_len, colour)):
+            for s in range(*chunk_slots(q, colour, chunk_len, n)):
                 i = order[s]
                 xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
                 ui, vi, wi = vel[i, 0], vel[i, 1], vel[i, 2]
@@ -111,8 +143,8 @@ def momentum(pos, vel, rho, mass, kind, p_over_rho2, order, pairs, count, chunk_
                 ax = 0.0
                 ay = 0.0
                 az = 0.0
-                for k in range(count[s]):
-                    j = pairs[s, k]
+                for slot in range(count[s]):
+                    j = pairs[s, slot]
                     dx = xi - pos[j, 0]
                     dy = yi - pos[j, 1]
                     dz = zi - pos[j, 2]
@@ -140,17 +172,6 @@ def momentum(pos, vel, rho, mass, kind, p_over_rho2, order, pairs, count, chunk_
                         acc[j, 0] += si * dx
                         acc[j, 1] += si * dy
                         acc[j, 2] += si * dz
-                    if paper_coupling:
-                        if kind[i] == BODY:
-                            sp = mass[j] * p_over_rho2[j] * f
-                            body_pressure[i, 0] -= sp * dx
-                            body_pressure[i, 1] -= sp * dy
-                            body_pressure[i, 2] -= sp * dz
-                        elif kind[j] == BODY:
-                            sp = m_i * pi * f
-                            body_pressure[j, 0] += sp * dx
-                            body_pressure[j, 1] += sp * dy
-                            body_pressure[j, 2] += sp * dz
                 if _feels_force(kind[i]):
                     acc[i, 0] += ax
                     acc[i, 1] += ay
@@ -158,27 +179,64 @@ def momentum(pos, vel, rho, mass, kind, p_over_rho2, order, pairs, count, chunk_
 
 
 @nb.njit(cache=True, nogil=True, parallel=True, fastmath=True)
-def continuity(pos, vel, rho, volume, kind, order, pairs, count, chunk_len, h, c, rho0, gravity,
-               diffusion, delta, drho):
+def paper_body_pressure(pos, mass, kind, p_over_rho2, order, pairs, count, chunk_len, h,
+                        body_pressure):
+    """The pressure sum of paper Eq. 20 on every board particle, from its fluid neighbours:
+
+        body_pressure_i = - sum_j m_j p_j / rho_j^2 grad_i W_ij
+
+    (zero on the other particles). Only ``board.coupling: paper`` uses it, so it is a pass
+    of its own that the default coupling never runs.
+    """
+    n = pos.shape[0]
+    for i in nb.prange(n):
+        body_pressure[i, 0] = 0.0
+        body_pressure[i, 1] = 0.0
+        body_pressure[i, 2] = 0.0
+    for colour in range(2):
+        for q in nb.prange(coloured_chunks(n, chunk_len, colour)):
+            for s in range(*chunk_slots(q, colour, chunk_len, n)):
+                i = order[s]
+                for slot in range(count[s]):
+                    j = pairs[s, slot]
+                    if kind[i] == BODY:
+                        b, f = i, j
+                    elif kind[j] == BODY:
+                        b, f = j, i
+                    else:
+                        continue
+                    if kind[f] != FLUID:
+                        continue
+                    dx = pos[b, 0] - pos[f, 0]
+                    dy = pos[b, 1] - pos[f, 1]
+                    dz = pos[b, 2] - pos[f, 2]
+                    sp = mass[f] * p_over_rho2[f] * cubic_dwdr_over_r(
+                        math.sqrt(dx * dx + dy * dy + dz * dz), h)
+                    body_pressure[b, 0] -= sp * dx
+                    body_pressure[b, 1] -= sp * dy
+                    body_pressure[b, 2] -= sp * dz
+
+
+@nb.njit(cache=True, nogil=True, parallel=True, fastmath=True)
+def continuity(pos, vel, rho, volume, kind, order, pairs, count, chunk_len, k, drho):
     """Density rate of every fluid and wall particle (paper Eq. 10 plus delta-SPH).
 
     ``volume`` is m/rho of every particle, computed once per step. Each pair is evaluated once:
     u_ij . grad_i W_ij and the diffusion factor psi_ij = (r_ji . grad_i W_ij)/|r_ij|^2 are the
     same seen from j, so i gains rho_i V_j u_ij.grad W + D-term and j gains rho_j V_i u_ij.grad W
-    with the opposite density difference.
+    with the opposite density difference. ``k`` is the :class:`FluidConstants`.
     """
     n = pos.shape[0]
+    h, c, rho0, gravity, diffusion, delta = k.h, k.c, k.rho0, k.gravity, k.diffusion, k.delta
     for i in nb.prange(n):
         drho[i] = 0.0
     eta2 = 0.01 * h * h
     diff_coef = 2.0 * delta * h * c
     hydro = rho0 / (c * c) if diffusion == DIFFUSION_FOURTAKAS else 0.0
     gx, gy, gz = gravity[0] * hydro, gravity[1] * hydro, gravity[2] * hydro
-    n_chunks = (n + chunk_len - 1) // chunk_len
     for colour in range(2):
-        for q in nb.prange((n_chunks - colour + 1) // 2):
-            chunk = 2 * q + colour
-            for s in range(chunk * chunk_len, min(n, (chunk + 1) * chunk_len)):
+        for q in nb.prange(coloured_chunks(n, chunk_len, colour)):
+            for s in range(*chunk_slots(q, colour, chunk_len, n)):
                 i = order[s]
                 xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
                 ui, vi, wi = vel[i, 0], vel[i, 1], vel[i, 2]
@@ -188,8 +246,8 @@ def continuity(pos, vel, rho, volume, kind, order, pairs, count, chunk_len, h, c
                 diffuse = diffusion != DIFFUSION_NONE and fluid_i
                 div_i = 0.0
                 diff_i = 0.0
-                for k in range(count[s]):
-                    j = pairs[s, k]
+                for slot in range(count[s]):
+                    j = pairs[s, slot]
                     dx = xi - pos[j, 0]
                     dy = yi - pos[j, 1]
                     dz = zi - pos[j, 2]
@@ -211,8 +269,8 @@ def continuity(pos, vel, rho, volume, kind, order, pairs, count, chunk_len, h, c
 
 
 @nb.njit(cache=True, nogil=True, parallel=True, fastmath=True)
-def boundary_pressure(pos, rho, kind, order, pairs, count, chunk_len, h, rho0, b, gamma, gravity,
-                      body_acc, weight, p_sum, g_sum, p_over_rho2, volume, mass):
+def boundary_pressure(pos, rho, kind, order, pairs, count, chunk_len, k, body_acc, weight, p_sum,
+                      g_sum, p_over_rho2, volume, mass):
     """Pressure of wall and board particles extrapolated from the fluid (Adami et al. 2012):
 
         p_w = [sum_f p_f W_wf + (g - a_w) . sum_f rho_f (r_w - r_f) W_wf] / sum_f W_wf
@@ -221,24 +279,23 @@ def boundary_pressure(pos, rho, kind, order, pairs, count, chunk_len, h, rho0, b
     a_w is ``body_acc`` for board particles and 0 for walls. A boundary particle with no fluid
     within 2h keeps rho0. Unlike a density integrated by the continuity equation (dynamic
     boundary particles), this leaves no gap between fluid and boundary, so a submerged body
-    feels rho0 V g.
+    feels rho0 V g. ``k`` is the :class:`FluidConstants`.
     """
     n = pos.shape[0]
+    h, rho0, b, gamma, gravity = k.h, k.rho0, k.b, k.gamma, k.gravity
     for i in nb.prange(n):
         weight[i] = 0.0
         p_sum[i] = 0.0
         g_sum[i] = 0.0
-    n_chunks = (n + chunk_len - 1) // chunk_len
     for colour in range(2):
-        for q in nb.prange((n_chunks - colour + 1) // 2):
-            chunk = 2 * q + colour
-            for s in range(chunk * chunk_len, min(n, (chunk + 1) * chunk_len)):
+        for q in nb.prange(coloured_chunks(n, chunk_len, colour)):
+            for s in range(*chunk_slots(q, colour, chunk_len, n)):
                 i = order[s]
                 ki = kind[i]
                 if ki == GHOST:
                     continue
-                for k in range(count[s]):
-                    j = pairs[s, k]
+                for slot in range(count[s]):
+                    j = pairs[s, slot]
                     kj = kind[j]
                     if ki == FLUID and (kj == FLUID or kj == GHOST):
                         continue

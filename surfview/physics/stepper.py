@@ -48,6 +48,15 @@ class FluidParameters:
         """B = c^2 rho0 / gamma of the Tait EOS (paper Eq. 12)."""
         return self.sound_speed**2 * self.rho0 / self.gamma
 
+    def constants(self) -> fluid.FluidConstants:
+        """The same values as the kernels take them."""
+        return fluid.FluidConstants(
+            h=float(self.h), rho0=float(self.rho0), c=float(self.sound_speed),
+            b=float(self.tait_b), gamma=float(self.gamma),
+            gravity=tuple(float(g) for g in self.gravity), alpha=float(self.viscosity_alpha),
+            beta=float(self.viscosity_beta), wall_viscosity=float(self.wall_viscosity),
+            diffusion=int(self.diffusion), delta=float(self.delta))
+
 
 @nb.njit(cache=True, nogil=True)
 def _compact(values, keep, n):
@@ -199,6 +208,7 @@ class FluidStepper:
         self.lower = np.asarray(lower, dtype=np.float64)
         self.upper = np.asarray(upper, dtype=np.float64)
         self.grid = NeighbourGrid(self.lower, self.upper, params.h, state.n)
+        self.constants = params.constants()  # (params are fixed for a stepper's life)
         self.reorder_every = reorder_every
         self.park_far_walls = park_far_walls
         self.skin = params.h
@@ -296,16 +306,16 @@ class FluidStepper:
         pos, vel, rho, mass, kind = s.pos[:m], s.vel[:m], s.rho[:m], s.mass[:m], s.kind[:m]
         self.grid.build(pos, kind)
         self._lap("neighbours")
-        g = self.grid
-        fluid.boundary_pressure(pos, rho, kind, g.order, g.pairs, g.count, g.chunk_len,
-                                p.h, p.rho0, p.tait_b, p.gamma, p.gravity, self.body_acc,
-                                self._weight, self._p_sum, self._g_sum, self.p_over_rho2,
-                                self.volume, mass)
+        g, k = self.grid, self.constants
+        fluid.boundary_pressure(pos, rho, kind, g.order, g.pairs, g.count, g.chunk_len, k,
+                                self.body_acc, self._weight, self._p_sum, self._g_sum,
+                                self.p_over_rho2, self.volume, mass)
         self._lap("boundary")
         fluid.momentum(pos, vel, rho, mass, kind, self.p_over_rho2, g.order, g.pairs,
-                       g.count, g.chunk_len, p.h, p.sound_speed, p.viscosity_alpha,
-                       p.viscosity_beta, p.wall_viscosity, p.gravity, self.acc, self.paper_coupling,
-                       self.body_pressure)
+                       g.count, g.chunk_len, k, self.acc)
+        if self.paper_coupling:
+            fluid.paper_body_pressure(pos, mass, kind, self.p_over_rho2, g.order, g.pairs,
+                                      g.count, g.chunk_len, p.h, self.body_pressure)
         self._lap("momentum")
 
     def advance(self, dt: float) -> StepStats:
@@ -317,8 +327,7 @@ class FluidStepper:
         fluid.kick(vel, self.acc, kind, dt)
         g = self.grid
         fluid.continuity(pos, vel, rho, self.volume, kind, g.order, g.pairs, g.count,
-                         g.chunk_len, p.h, p.sound_speed, p.rho0, p.gravity, p.diffusion, p.delta,
-                         self.drho)
+                         g.chunk_len, self.constants, self.drho)
         self._lap("continuity")
         chunks = 4 * nb.get_num_threads()
         raw = fluid.drift_and_update(pos, vel, self.acc, rho, self.drho, mass, kind,
