@@ -47,7 +47,7 @@ def kernel_times(sim: Simulation, dtype, repeats: int) -> dict[str, float]:
     still = np.zeros((m, 3), dtype)  # a kick that leaves the velocities as they are
     drho, p_over_rho2, volume = np.zeros(m, dtype), np.zeros(m, dtype), np.zeros(m, dtype)
     weight, p_sum, g_sum = np.zeros(m, dtype), np.zeros(m, dtype), np.zeros(m, dtype)
-    gravity, body_acc = cast(p.gravity), cast(st.body_acc)
+    gravity, body_motion = cast(p.gravity), cast(st.body_motion)
     lower, upper = cast(st.lower), cast(st.upper)
     h, rho0, b, gamma, c = f(p.h), f(p.rho0), f(p.tait_b), f(p.gamma), f(p.sound_speed)
     dt = f(sim.config.time.dt)
@@ -67,7 +67,7 @@ def kernel_times(sim: Simulation, dtype, repeats: int) -> dict[str, float]:
         "neighbours": neighbours,
         "boundary": lambda: fluid.boundary_pressure(
             pos, rho, kind, g.order, g.pairs, g.count, g.chunk_len, h, rho0, b, gamma, gravity,
-            body_acc, weight, p_sum, g_sum, p_over_rho2, volume, mass),
+            body_motion, weight, p_sum, g_sum, p_over_rho2, volume, mass),
         "momentum": lambda: fluid.momentum(
             pos, vel, rho, mass, kind, p_over_rho2, g.order, g.pairs, g.count, g.chunk_len, h, c,
             f(p.viscosity_alpha), f(p.viscosity_beta), f(p.wall_viscosity), gravity, acc, False,

@@ -5,6 +5,7 @@ once or not at all, so a wrong sign or a dropped term fails in seconds, not afte
 import numpy as np
 import pytest
 
+from surfview.physics.rigid_body import Hold
 from surfview.run.board import contact_points
 from surfview.run.loop import Simulation
 from surfview.scene.loader import load_scene
@@ -55,8 +56,8 @@ def test_a_tilted_board_half_in_the_water_feels_buoyancy_at_its_centre_of_buoyan
     arm = pos[submerged].mean(axis=0) - body.center_of_mass
     assert force[1] > 0
     assert torque[0] == pytest.approx(np.cross(arm, force)[0], rel=0.15)
-    # the deeper end is the nose when pitch > 0; a torque about -x lifts the +z end
-    assert np.sign(torque[0]) == -np.sign(pitch)
+    # the deeper end is the nose (-z) when pitch > 0; a torque about +x lifts the -z end
+    assert np.sign(torque[0]) == np.sign(pitch)
 
 
 def test_the_surfers_mass_rides_on_the_board_in_its_mass_and_inertia():
@@ -80,7 +81,7 @@ def test_the_surfers_mass_rides_on_the_board_in_its_mass_and_inertia():
     assert body.inertia[0, 0] == pytest.approx(own + surfer)
     assert surfer > 10 * own
     # and it is what a torque meets
-    body.held = False
+    body.held = Hold.FREE
     body.step(np.zeros(3), np.array([0.01, 0.0, 0.0]), 1e-3)
     assert body.omega_body[0] == pytest.approx(1e-3 * 0.01 / (own + surfer))
 

@@ -1,5 +1,7 @@
 """The paper's ODE controller (Eq. 22) and the weight shift (Eq. 25)."""
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -11,7 +13,7 @@ def linearised_loop(mu: float) -> np.ndarray:
     """d/dt (Z - Z~, V, theta - theta~) read off the controller itself: its rate's derivatives
     in Z, V and theta (exact, the rate is linear), with the paper's plant dZ/dt = V,
     dV/dt = -mu (theta - theta~)."""
-    ctrl = OdeController(z_target=-0.4, theta_target=-0.07, mu=mu, theta=-0.07)
+    ctrl = OdeController(SimpleNamespace(z_target=-0.4, theta_target=-0.07, mu=mu), theta=-0.07)
     base = ctrl.rate(z=-0.4, v=0.0)
     d_z = ctrl.rate(z=-0.4 + 1.0, v=0.0) - base
     d_v = ctrl.rate(z=-0.4, v=1.0) - base
@@ -35,7 +37,8 @@ def test_response_on_the_paper_plant_matches_the_exact_solution():
     """dZ/dt = V, dV/dt = -mu (theta - theta~), theta from the controller: the discrete loop
     follows exp(A t) x0 (A from closed_loop_matrix)."""
     mu, z_target, theta_target = 5.0, -0.4, -0.07
-    ctrl = OdeController(z_target, theta_target, mu, theta=theta_target)
+    ctrl = OdeController(SimpleNamespace(z_target=z_target, theta_target=theta_target, mu=mu),
+                         theta=theta_target)
     z, v = -0.1, 0.0
     dt, steps = 1e-4, 30000
     for _ in range(steps):
@@ -52,7 +55,7 @@ def test_response_on_the_paper_plant_matches_the_exact_solution():
 
 
 def test_positive_position_error_turns_theta_toward_nose_down():
-    ctrl = OdeController(z_target=-0.4, theta_target=-0.07, mu=5.0, theta=-0.07)
+    ctrl = OdeController(SimpleNamespace(z_target=-0.4, theta_target=-0.07, mu=5.0), theta=-0.07)
     assert ctrl.rate(z=-0.3, v=0.0) > 0  # theta grows: nose down (theta < 0 is nose up)
     assert ctrl.rate(z=-0.5, v=0.0) < 0
 
@@ -66,19 +69,15 @@ def test_weight_ratio_saturates_and_follows_eq_25():
     assert weight_ratio(1.0, 0.2, 0.9, 0.2) == 0.5
 
 
-def test_theta_min_bounds_the_nose_up_target_and_by_default_never_binds():
-    # by default Eq. 25 as printed, for any target a board can have
+def test_theta_m_caps_only_the_nose_down_target_in_both_laws():
+    """Eq. 25's min(theta, theta_m): a nose-down target past theta_m is steered as theta_m, and
+    any target below it, however nose-up, as itself."""
     for theta in np.linspace(-1.5, 0.19, 50):
-        assert weight_ratio(10.0, 0.0, theta, 0.2) == weight_ratio(10.0, 0.0, theta, 0.2, -np.pi / 2)
         assert weight_ratio(1.0, 0.0, theta, 0.2) == pytest.approx(min(max(0.5 + theta, 0), 1))
-    # with theta_min, a target more nose-up than it is steered as theta_min
-    assert weight_ratio(1.0, 0.0, -0.3, 0.2, -0.05) == pytest.approx(0.45)
-    assert weight_ratio(1.0, 0.0, -0.01, 0.2, -0.05) == pytest.approx(0.49)
-    # in both laws, from the live controller section
-    from types import SimpleNamespace
-
+    assert weight_ratio(1.0, 0.0, 0.3, 0.05) == pytest.approx(0.55)
+    assert weight_ratio(1.0, 0.0, 0.01, 0.05) == pytest.approx(0.51)
     from surfview.control.weight_shift import WEIGHT_SHIFT_LAWS
-    gains = SimpleNamespace(sigma=1.0, ki=0.0, kd=0.0, derivative_filter=0.02, theta_max=0.2,
-                            theta_min=-0.05)
+    gains = SimpleNamespace(sigma=1.0, ki=0.0, kd=0.0, derivative_filter=0.02, theta_max=0.05)
     for law in WEIGHT_SHIFT_LAWS.values():
-        assert law().ratio(gains, 0.0, -0.3, 5e-4) == pytest.approx(0.45)
+        assert law().ratio(gains, 0.0, 0.3, 5e-4) == pytest.approx(0.55)
+        assert law().ratio(gains, 0.0, -0.3, 5e-4) == pytest.approx(0.2)

@@ -20,7 +20,9 @@ G = np.array([0.0, -9.81, 0.0])
 ALPHA, BETA = 0.1, 0.2
 WALL_VISCOSITY = 0.3
 DELTA = 0.1
-BODY_ACC = np.array([1.5, -4.0, 2.5])  # the board's acceleration, for its extrapolated pressure
+# the board's motion, for its extrapolated pressure: centre-of-mass acceleration, angular
+# acceleration, angular velocity, centre of mass (each board particle's own acceleration)
+BODY_MOTION = np.array([1.5, -4.0, 2.5, 30.0, -12.0, 8.0, 5.0, 2.0, -3.0, 0.07, 0.08, 0.09])
 
 
 def constants(diffusion: str = "none", wall_viscosity: float = WALL_VISCOSITY):
@@ -142,7 +144,10 @@ def naive_boundary_pressure(pos, rho, kind):
     dist = np.sqrt((rwf**2).sum(axis=2))
     W = kernel_values(dist.ravel(), H).reshape(dist.shape)
     W = np.where(kind[None, :] == FLUID, W, 0.0)
-    acc = np.where((kind == BODY)[:, None], BODY_ACC[None, :], 0.0)
+    a, alpha, omega, center = BODY_MOTION.reshape(4, 3)
+    r = pos - center
+    rigid = a + np.cross(alpha, r) + np.cross(omega, np.cross(omega, r))
+    acc = np.where((kind == BODY)[:, None], rigid, 0.0)
     weight = W.sum(axis=1)
     p_sum = (tait(rho)[None, :] * W).sum(axis=1)
     g_sum = (rho[None, :] * W * ((G[None, None, :] - acc[:, None, :]) * rwf).sum(axis=2)).sum(1)
@@ -218,6 +223,7 @@ def test_continuity_matches_naive(particles, diffusion):
     expected = naive_continuity(pos, vel, rho, mass, kind, diffusion)
     fluid_i = kind == FLUID  # the only densities the update reads
     assert close(drho[fluid_i], expected[fluid_i])
+    assert np.all(drho[~fluid_i] == 0.0)  # walls, board and ghosts get theirs elsewhere
 
 
 @pytest.mark.parametrize("diffusion", ["molteni", "fourtakas"])
@@ -262,7 +268,7 @@ def test_boundary_pressure_matches_naive(particles):
     rho_out = rho.copy()
     P, volume = np.zeros(n), np.zeros(n)
     fluid.boundary_pressure(pos, rho_out, kind, grid.order, grid.pairs, grid.count,
-                            grid.chunk_len, constants(), BODY_ACC, np.zeros(n),
+                            grid.chunk_len, constants(), BODY_MOTION, np.zeros(n),
                             np.zeros(n), np.zeros(n), P, volume, mass)
     expected = naive_boundary_pressure(pos, rho, kind)
     solid = (kind == WALL) | (kind == BODY)
@@ -291,7 +297,7 @@ def test_boundary_pressure_of_a_wall_under_water_at_rest_is_hydrostatic():
     n = len(pos)
     out = rho.copy()
     fluid.boundary_pressure(pos, out, kind, grid.order, grid.pairs, grid.count, grid.chunk_len,
-                            constants(), np.zeros(3), np.zeros(n), np.zeros(n),
+                            constants(), np.zeros(12), np.zeros(n), np.zeros(n),
                             np.zeros(n), np.zeros(n), np.zeros(n), np.full(n, RHO0 * H**3))
     centre = (kind == WALL) & (np.abs(pos[:, 0]) < 1e-9) & (np.abs(pos[:, 2]) < 1e-9)
     p_wall = tait(out[centre])[0]

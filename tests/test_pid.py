@@ -14,9 +14,8 @@ from surfview.scene.live import check_live_value, live_parameters
 from surfview.scene.loader import ConfigError, load_scene
 
 
-def gains(sigma=10.0, ki=0.0, kd=0.0, tau=0.02, theta_max=0.35, theta_min=-1.5707963267948966):
-    return SimpleNamespace(sigma=sigma, ki=ki, kd=kd, derivative_filter=tau, theta_max=theta_max,
-                           theta_min=theta_min)
+def gains(sigma=10.0, ki=0.0, kd=0.0, tau=0.02, theta_max=0.35):
+    return SimpleNamespace(sigma=sigma, ki=ki, kd=kd, derivative_filter=tau, theta_max=theta_max)
 
 
 def test_the_registry_names_both_laws_and_refuses_others():

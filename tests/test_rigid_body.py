@@ -65,9 +65,10 @@ def test_constant_force_gives_uniform_acceleration():
 
 
 def test_pitch_is_negative_when_the_nose_is_up():
-    up = RigidBody(box(6, 2, 12), 1.0, [0, 0, 0], quat_from_axis_angle([1, 0, 0], -0.1))
-    nose = up.world(np.array([[0.0, 0.0, 0.12]]))[0]
-    tail = up.world(np.array([[0.0, 0.0, -0.12]]))[0]
+    """The nose is the upstream (-z) end: turned about +x by +0.1 it rises."""
+    up = RigidBody(box(6, 2, 12), 1.0, [0, 0, 0], quat_from_axis_angle([1, 0, 0], 0.1))
+    nose = up.world(np.array([[0.0, 0.0, -0.12]]))[0]
+    tail = up.world(np.array([[0.0, 0.0, 0.12]]))[0]
     assert nose[1] > tail[1]
     assert up.pitch() == pytest.approx(-0.1)
 
@@ -102,7 +103,7 @@ def test_rocker_raises_the_ends_and_the_contacts_follow():
 
 def test_planar_rotation_follows_the_torque_as_the_full_equations_do():
     """A torque about x: the planar step (rotation about x only) and Euler's equations in 3-D
-    give the same spin and pose, and a positive torque about x turns the nose (+z) down."""
+    give the same spin and pose, and a positive torque about x turns the nose (-z) up."""
     planar = RigidBody(box(6, 2, 12), 0.0008, [0, 0, 0], [1, 0, 0, 0], planar=True)
     full = RigidBody(box(6, 2, 12), 0.0008, [0, 0, 0], [1, 0, 0, 0])
     torque = np.array([2e-4, 0.0, 0.0])
@@ -113,4 +114,4 @@ def test_planar_rotation_follows_the_torque_as_the_full_equations_do():
     assert planar.omega_body[0] == pytest.approx(spin, rel=1e-9)
     assert np.allclose(planar.omega_body, full.omega_body, rtol=1e-9, atol=1e-12)
     assert np.allclose(planar.orientation, full.orientation, atol=1e-12)
-    assert planar.pitch() == pytest.approx(0.5 * spin * 0.2, rel=0.01) and planar.pitch() > 0
+    assert planar.pitch() == pytest.approx(-0.5 * spin * 0.2, rel=0.01) and planar.pitch() < 0

@@ -155,7 +155,6 @@ WARNING_CASES = {
     "board.size": (["board.size=[0.12, 0.02, 0.24]"], "thinner than two spacings"),
     "controller.mu": (["controller.mu=0.05"], "much faster or slower than designed"),
     "controller.theta_max": (["controller.theta_max=-0.2"], "capped before it can reach"),
-    "controller.theta_min": (["controller.theta_min=0.3"], "steers to theta_min"),
 }
 
 

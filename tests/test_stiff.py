@@ -135,9 +135,9 @@ def test_a_target_outside_the_wave_is_warned_about_and_ends_with_a_status(tmp_pa
 
 
 def test_a_zero_largest_inclination_runs(tmp_path):
-    # a target 0.2 m downstream of the level board: the controller asks for nose-down
-    # (theta > 0, which pushes the board downstream on this sheet)
-    overrides = [*SMALL_SURF, "controller.theta_max=0", "controller.z_target=-0.2",
+    # a target 0.2 m upstream of the level board: the controller asks for nose-down
+    # (theta > 0, which brakes the board on this sheet, the paper's sign)
+    overrides = [*SMALL_SURF, "controller.theta_max=0", "controller.z_target=-0.6",
                  "board.pitch=0.0"]
     summary, rows = run_case(tmp_path, "surf", overrides, 0.5)
     # the cap is at work: the weight shift aims at 0 instead, so the board goes nose-down by

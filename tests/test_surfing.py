@@ -42,3 +42,31 @@ def test_with_the_controller_the_board_holds_its_target_and_the_sheet_its_water(
     assert np.abs(fluid / fluid[0] - 1).max() < 0.06
     windows = [fluid[(t >= a) & (t < a + 2)].mean() for a in (2, 4, 6, 8)]
     assert (max(windows) - min(windows)) / fluid[0] < 0.01
+
+
+def test_the_papers_printed_controller_set_holds_the_board(tmp_path):
+    """The paper's Fig. 7 set as printed, on the nose-upstream convention: Z~ = -0.2, mu = 5,
+    theta~ = -0.07, sigma = 10, 10 s. The board stays on the wave and settles near its target
+    (it was lost at 1.85 s when the nose was the downstream end). The paper's controller has no
+    integral term: it settles where a (Z - Z~) = 12 (theta - theta~), so a trim theta~ 0.04 rad
+    more nose-up than the pitch at which this sheet holds the board (about -0.03) leaves the
+    board about 0.05 m downstream of Z~ (measured: mean |Z - Z~| = 0.053 m, z = -0.149 m over
+    the last 6 s). The bound is that offset, not the paper's 0.05 m, which its own trim met."""
+    out = run_cli("run", "surf", "--no-record", "--quiet", "--out", str(tmp_path),
+                  "--set", "controller.z_target=-0.2", "--set", "controller.mu=5",
+                  "--set", "controller.theta_target=-0.07", "--set", "controller.sigma=10")
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["status"] == "completed", out.stderr
+    assert summary["sim_time"] == pytest.approx(10.0)
+    figures = summary["scene_figures"]
+    assert figures["mean_abs_error"] <= 0.06
+    with open(tmp_path / "timeseries.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    t = np.array([float(r["t"]) for r in rows])
+    z = np.array([float(r["z"]) for r in rows])
+    theta = np.array([float(r["theta_target"]) for r in rows])
+    late = t >= 4
+    # settled downstream of the target by the controller's own steady-state offset
+    offset = z[late].mean() + 0.2
+    assert 0.0 < offset < 0.07
+    assert offset == pytest.approx(12 * (theta[late].mean() + 0.07) / (60 / 5), abs=0.01)

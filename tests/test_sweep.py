@@ -188,3 +188,28 @@ def test_a_sound_speed_by_time_step_sweep_draws_the_stability_map(tmp_path):
     assert float(table[(80.0, 0.002)]["courant_number"]) > 5
     assert float(table[(20.0, 0.0005)]["predicted_limit_s"]) == pytest.approx(
         0.6 * 0.02 / (20 + float(table[(20.0, 0.0005)]["u_max"])))
+
+
+def test_a_lost_board_is_also_averaged_over_the_whole_run_as_the_paper_does(tmp_path):
+    """A run stopped at 4 s of 10 with mean |Z - Z~| 0.1 and the board 0.5 m from Z~ at the stop
+    counts (0.1 * 4 + 0.5 * 6) / 10 = 0.34 over the run, shown in braces beside its own 0.1 in
+    table1.md, with a mean row of such figures; a completed run keeps its own figure."""
+    from surfview.batch.report import error_over_duration, write_table1
+
+    def summary(status, stopped, error, z_end):
+        return {"status": status, "sim_time": stopped, "parameters": {"run": {"duration": 10.0}},
+                "scene_figures": {"mean_abs_error": error, "z_end": z_end, "z_target": -0.4}}
+
+    lost = summary("body_left_domain", 4.0, 0.1, 0.1)
+    held = summary("completed", 10.0, 0.02, -0.41)
+    assert error_over_duration(lost) == pytest.approx(0.34)
+    assert error_over_duration(held) == 0.02
+    runs = [{"point": {"controller.sigma": 5, "controller.z_target": -0.4}, "summary": lost},
+            {"point": {"controller.sigma": 5, "controller.z_target": -0.3}, "summary": held},
+            {"point": {"controller.sigma": 10, "controller.z_target": -0.4}, "summary": held},
+            {"point": {"controller.sigma": 10, "controller.z_target": -0.3}, "summary": held}]
+    write_table1(tmp_path, runs)
+    md = (tmp_path / "table1.md").read_text()
+    assert "0.1 (body_left_domain) {0.34}" in md
+    assert "| mean {over 10 s} | {0.18}" in md  # (0.34 + 0.02) / 2
+    assert "Best sigma among those whose runs all completed: 10" in md

@@ -156,13 +156,14 @@ def test_sliders_set_the_values_the_running_controller_uses(browser, app):
         wait_for(lambda: live.sim.config.controller.sigma == 25.0, 20, "sigma = 25 in the run")
         type_value(page, "Z̃ (target position) [m]", -0.5)
         wait_for(lambda: controller().z_target == -0.5, 20, "Z~ = -0.5 in the controller")
-        type_value(page, "μ (plant gain)", -20)
-        wait_for(lambda: controller().mu == -20.0, 20, "mu = -20 in the controller")
-        assert controller().a == pytest.approx(60.0 / -20.0)
+        mu_before = controller().mu
+        type_value(page, "μ (plant gain)", 20)
+        wait_for(lambda: controller().mu == 20.0, 20, "mu = 20 in the controller")
+        assert controller().a == pytest.approx(60.0 / 20.0)
         changes = [(key, value, source) for _, _, key, value, source in live.sim.parameter_log]
         assert ("controller.sigma", 25.0, "slider") in changes
         assert ("controller.z_target", -0.5, "slider") in changes
-        assert ("controller.mu", -20.0, "slider") in changes
+        assert ("controller.mu", 20.0, "slider") in changes
         # a value beyond the declared range never reaches the run
         type_value(page, "σ (weight shift gain)", 5000)
         time.sleep(1.0)
@@ -192,11 +193,12 @@ def test_sliders_set_the_values_the_running_controller_uses(browser, app):
         assert ("controller.theta_max", 0.15, "slider") in changes
         # back to the scene's values, so that the run goes on for the next tests
         type_value(page, "σ (weight shift gain)", 10)
-        type_value(page, "μ (plant gain)", -5)
+        type_value(page, "μ (plant gain)", mu_before)
         type_value(page, "W (surfer's weight) [N]", weight_before)
         type_value(page, "θ̃ (trim inclination) [rad]", trim_before)
         type_value(page, "θ_m (largest target inclination) [rad]", cap_before)
         wait_for(lambda: live.sim.config.controller.sigma == 10.0, 20, "sigma = 10 again")
+        wait_for(lambda: controller().mu == mu_before, 20, "mu again")
         wait_for(lambda: config.controller.theta_max == cap_before, 20, "theta_m again")
         wait_for(lambda: config.surfer.weight == weight_before, 20, "W again")
         live.resume()

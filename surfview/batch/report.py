@@ -49,6 +49,24 @@ def _error(summary: dict | None) -> float:
     return _figure(summary, "mean_abs_error")
 
 
+def error_over_duration(summary: dict | None) -> float:
+    """A run's mean |Z - Z~| over the whole run length, as the paper averages its lost runs
+    over their 10 s: a run that stopped early (the board lost) keeps its last distance from the
+    target for the rest of the run. Equal to the run's own figure when it ran to the end."""
+    error = _error(summary)
+    if not summary or not math.isfinite(error):
+        return float("nan")
+    figures = summary.get("scene_figures") or {}
+    duration = ((summary.get("parameters") or {}).get("run") or {}).get("duration")
+    stopped, z_end, target = summary.get("sim_time"), figures.get("z_end"), figures.get("z_target")
+    if not all(isinstance(x, (int, float)) for x in (duration, stopped, z_end, target)):
+        return float("nan")
+    if stopped >= duration or duration <= 0:
+        return error
+    stopped = max(float(stopped), 0.0)
+    return (error * stopped + abs(z_end - target) * (duration - stopped)) / duration
+
+
 def _front_error(summary: dict | None) -> float:
     """The dam break's: the surge front's largest relative error against Martin & Moyce."""
     return _figure(summary, "front_max_relative_error_T_le_3")
@@ -101,17 +119,20 @@ def write_table1(out: Path, runs: list[dict]) -> None:
             status = (r["summary"] or {}).get("status")
             if status == "completed" and off_the_wave(r["summary"]):
                 status = "off the wave"
-            cells[(float(p[TARGET]), float(p[SIGMA]))] = (_error(r["summary"]), status)
+            cells[(float(p[TARGET]), float(p[SIGMA]))] = (_error(r["summary"]), status,
+                                                           error_over_duration(r["summary"]))
     if not cells:
         return
     targets = sorted({t for t, _ in cells})
     sigmas = sorted({s for _, s in cells})
     _, paper = paper_table()
 
-    def fmt(value, status=None):
+    def fmt(value, status=None, held=None):
         if value is None or not math.isfinite(value):
             return "—" if status is None else f"({status})"
         mark = "" if status in (None, "completed") else f" ({status})"
+        if held is not None and math.isfinite(held) and held != value:
+            mark += f" {{{held:.3g}}}"
         return f"{value:.3g}{mark}"
 
     lines = ["# Mean |Z - Z~| [m] after release: ours, the paper's 10-s runs in brackets", "",
@@ -120,9 +141,10 @@ def write_table1(out: Path, runs: list[dict]) -> None:
     for t in targets:
         row = []
         for s in sigmas:
-            value, status = cells.get((t, s), (float("nan"), None))
+            value, status, held = cells.get((t, s), (float("nan"), None, None))
             theirs = paper.get(t, {}).get(s)
-            row.append(fmt(value, status) + (f" [{theirs:.3g}]" if theirs is not None else ""))
+            row.append(fmt(value, status, held)
+                       + (f" [{theirs:.3g}]" if theirs is not None else ""))
         lines.append(f"| {t:g} | " + " | ".join(row) + " |")
     means = []
     for s in sigmas:
@@ -134,15 +156,26 @@ def write_table1(out: Path, runs: list[dict]) -> None:
         fmt(m) + ("*" if math.isfinite(m) and not every_completed[s] else "")
         + (f" [{paper['mean'][s]:.3g}]" if s in paper.get("mean", {}) else "")
         for m, s in zip(means, sigmas)) + " |")
-    completed = {s: all(cells.get((t, s), (None, None))[1] == "completed" for t in targets)
-                 for s in sigmas}
+    held_means = []
+    for s in sigmas:
+        column = [(cells.get((t, s)) or (None, None, float("nan")))[2] for t in targets]
+        held_means.append(float(np.mean(column)) if all(map(math.isfinite, column))
+                          else float("nan"))
+    if any(m != h for m, h in zip(means, held_means) if math.isfinite(m)):
+        lines.append("| mean {over 10 s} | " + " | ".join(
+            (f"{{{h:.3g}}}" if math.isfinite(h) else "—")
+            + (f" [{paper['mean'][s]:.3g}]" if s in paper.get("mean", {}) else "")
+            for h, s in zip(held_means, sigmas)) + " |")
+    completed = every_completed
     finite = [(m, s) for m, s in zip(means, sigmas) if math.isfinite(m)]
     held = [(m, s) for m, s in finite if completed[s]]
     lines.append("")
     lines.append("A cell marked with a status other than completed is the mean up to the step where "
                  "the run stopped (\"off the wave\": it ran 10 s but the board ended past the "
                  "water's region, on the bed beyond the crest); a mean row with such cells is "
-                 "marked *.")
+                 "marked *. A figure in braces {} is the same run over the whole run length with "
+                 "the board's last distance from Z~ held from the stop to the end, the way the "
+                 "paper's lost runs are averaged over their 10 s.")
     if held:
         best = min(held)
         lines.append(f"Best sigma among those whose runs all completed: {best[1]:g} (mean "

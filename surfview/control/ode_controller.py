@@ -7,26 +7,39 @@ velocity V of the board along the flow:
 
 On the paper's linear plant dZ/dt = V, dV/dt = -mu (theta - theta~) the closed loop has the
 characteristic polynomial s^3 + 12 s^2 + 46 s + 60 = (s + 6)(s^2 + 6 s + 10): eigenvalues -6 and
--3 +/- i whatever mu. A positive position error (Z > Z~) drives theta up, toward nose-down.
+-3 +/- i whatever mu. With mu > 0 (the paper's 5), a board downstream of its target (Z > Z~)
+drives theta up, toward nose-down (theta > 0, the nose being the upstream end), which on the
+paper's plant slows the board (dV/dt = -mu (theta - theta~)) and brings it back upstream.
 """
 
 from __future__ import annotations
-
-from dataclasses import dataclass
 
 import numpy as np
 
 C_THETA = -12.0
 
 
-@dataclass
 class OdeController:
-    """State theta [rad] and the parameters Z~ [m], theta~ [rad], mu [1/s^2... per rad]."""
+    """The state theta [rad], advanced by Eq. 22 with the gains of ``gains``: any object with
+    ``z_target`` Z~ [m], ``theta_target`` theta~ [rad] and ``mu`` [1/s^2 per rad], read at every
+    step. In a run it is the scene's live controller section, which the weight shift reads too,
+    so a slider's change reaches both from one place."""
 
-    z_target: float
-    theta_target: float
-    mu: float
-    theta: float
+    def __init__(self, gains, theta: float):
+        self.gains = gains
+        self.theta = float(theta)
+
+    @property
+    def z_target(self) -> float:
+        return self.gains.z_target
+
+    @property
+    def theta_target(self) -> float:
+        return self.gains.theta_target
+
+    @property
+    def mu(self) -> float:
+        return self.gains.mu
 
     @property
     def a(self) -> float:

@@ -3,18 +3,16 @@
     F_c1 = T W at the nose contact,  F_c2 = (1 - T) W at the tail contact, both along gravity,
     T = 0.5 - sigma (theta^ - min(theta, theta_m)),
 
-theta^ the observed pitch (< 0 nose up), theta the controller's target, theta_m the largest
-target allowed. Not in the paper: ``controller.theta_min`` bounds the target from the other,
-nose-up side as well, max(min(theta, theta_m), theta_min). Its default, -pi/2 (the nose
-straight up), never binds, so that the law is Eq. 25 as printed; it is for a wave on which
-too much nose-up loses the board (the surf scene's, where the tail then digs into the sheet).
+theta^ the observed pitch (< 0 nose up; the nose is the upstream end), theta the controller's
+target, theta_m the largest target allowed: the paper's clip "to prevent a surfing board
+becomes too inclined that can cause a surfing board sunk", which caps the nose-down side,
+where the nose would dig into the oncoming water (pearl) and sink the board.
 T is clipped to [0, 1]: a surfer can put all of the weight on one foot but
 cannot pull the board up with the other. When the board is more nose-up than the target
 (theta^ < theta), T > 0.5 puts more weight on the nose, which turns the nose down.
 
 The paper closes by proposing a PID weight distribution to remove the overshoot it sees from
-sigma = 20 on. :class:`PidShift` is that law, with the error e = theta^ - min(theta, theta_m)
-(bounded by theta_min as well):
+sigma = 20 on. :class:`PidShift` is that law, with the error e = theta^ - min(theta, theta_m):
 
     T = 0.5 - (K_p e + K_i I + K_d D),   dI/dt = e (held while T is saturated, see below),
     tau_f dD/dt = de/dt - D               (a first-order filtered derivative)
@@ -32,22 +30,16 @@ from __future__ import annotations
 import math
 from typing import Protocol
 
-# controller.theta_min's default: the nose straight up, a bound no target reaches
-NO_NOSE_UP_BOUND = -0.5 * math.pi
 
-
-def weight_ratio(sigma: float, pitch_observed: float, theta: float, theta_max: float,
-                 theta_min: float = NO_NOSE_UP_BOUND) -> float:
+def weight_ratio(sigma: float, pitch_observed: float, theta: float, theta_max: float) -> float:
     """T of Eq. 25, clipped to [0, 1]."""
-    t = 0.5 - sigma * (pitch_observed - bounded_target(theta, theta_max, theta_min))
+    t = 0.5 - sigma * (pitch_observed - bounded_target(theta, theta_max))
     return min(max(t, 0.0), 1.0)
 
 
-def bounded_target(theta: float, theta_max: float,
-                   theta_min: float = NO_NOSE_UP_BOUND) -> float:
-    """The target the weight shift steers to: min(theta, theta_m) (Eq. 25), and not below
-    theta_min (see the module docstring)."""
-    return max(min(theta, theta_max), theta_min)
+def bounded_target(theta: float, theta_max: float) -> float:
+    """The target the weight shift steers to: min(theta, theta_m) (Eq. 25)."""
+    return min(theta, theta_max)
 
 
 class WeightShift(Protocol):
@@ -63,8 +55,7 @@ class ProportionalShift:
     """The paper's Eq. 25: T = 0.5 - sigma (theta^ - min(theta, theta_m)), clipped."""
 
     def ratio(self, gains, pitch_observed: float, theta: float, dt: float) -> float:
-        return weight_ratio(gains.sigma, pitch_observed, theta, gains.theta_max,
-                            gains.theta_min)
+        return weight_ratio(gains.sigma, pitch_observed, theta, gains.theta_max)
 
 
 class PidShift:
@@ -82,8 +73,7 @@ class PidShift:
         self.saturated = False
 
     def ratio(self, gains, pitch_observed: float, theta: float, dt: float) -> float:
-        error = pitch_observed - bounded_target(theta, gains.theta_max,
-                                                gains.theta_min)
+        error = pitch_observed - bounded_target(theta, gains.theta_max)
         if not math.isfinite(error):  # an undefined pitch: even weight, and the state starts afresh
             self.__init__()
             return 0.5

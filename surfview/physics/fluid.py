@@ -24,10 +24,10 @@ r_ij = r_i - r_j, grad_i W_ij = r_ij (dW/dr)/r.
   kernel support rho0 g . r_ji / B is below 1e-2, so we use its first-order form
   rho^H_ji = rho0 g . r_ji / c^2 (relative difference under 3e-3 at c = 20 m/s, of a term that
   is itself small), which saves a power per pair. The term acts between fluid particles only, as in DualSPHysics.
-* Walls are dynamic boundary particles (Crespo et al. 2007): fixed in place, their density follows
-  the continuity equation from the fluid around them and their pressure the same EOS, so an
-  approaching fluid particle compresses the wall and is pushed back by ordinary SPH pressure. A
-  wall density is not allowed below rho0, so walls push but never pull.
+* Walls and the board are boundary particles whose pressure is extrapolated from the fluid
+  around them every step (Adami, Hu & Adams 2012, :func:`boundary_pressure`), and their density
+  is the one the Tait EOS gives for it; the continuity equation is integrated for fluid
+  particles only. An extrapolated pressure is clamped at 0, so walls push but never pull.
 """
 
 from __future__ import annotations
@@ -219,7 +219,9 @@ def paper_body_pressure(pos, mass, kind, p_over_rho2, order, pairs, count, chunk
 
 @nb.njit(cache=True, nogil=True, parallel=True, fastmath=True)
 def continuity(pos, vel, rho, volume, kind, order, pairs, count, chunk_len, k, drho):
-    """Density rate of every fluid and wall particle (paper Eq. 10 plus delta-SPH).
+    """Density rate of every fluid particle (paper Eq. 10 plus delta-SPH); the other kinds'
+    densities come from :func:`boundary_pressure` (walls, board) or stay fixed (ghosts), so
+    their rows of ``drho`` are left at 0.
 
     ``volume`` is m/rho of every particle, computed once per step. Each pair is evaluated once:
     u_ij . grad_i W_ij and the diffusion factor psi_ij = (r_ji . grad_i W_ij)/|r_ij|^2 are the
@@ -264,19 +266,44 @@ def continuity(pos, vel, rho, volume, kind, order, pairs, count, chunk_len, k, d
                         d_ji = (rho[j] - rho_i + gx * dx + gy * dy + gz * dz) * psi
                         diff_i += d_ji * volume[j]
                         rate_j -= diff_coef * d_ji * vol_i
-                    drho[j] += rate_j
-                drho[i] += rho_i * div_i + diff_coef * diff_i
+                    if kind[j] == FLUID:
+                        drho[j] += rate_j
+                if fluid_i:
+                    drho[i] += rho_i * div_i + diff_coef * diff_i
+
+
+@nb.njit(inline="always")
+def _rigid_acceleration(motion, x, y, z):
+    """A + alpha x r + omega x (omega x r) at the point (x, y, z), r from the centre X_c;
+    ``motion`` = (A, alpha, omega, X_c)."""
+    rx, ry, rz = x - motion[9], y - motion[10], z - motion[11]
+    al0, al1, al2 = motion[3], motion[4], motion[5]
+    om0, om1, om2 = motion[6], motion[7], motion[8]
+    wx = om1 * rz - om2 * ry  # omega x r
+    wy = om2 * rx - om0 * rz
+    wz = om0 * ry - om1 * rx
+    return (motion[0] + al1 * rz - al2 * ry + om1 * wz - om2 * wy,
+            motion[1] + al2 * rx - al0 * rz + om2 * wx - om0 * wz,
+            motion[2] + al0 * ry - al1 * rx + om0 * wy - om1 * wx)
 
 
 @nb.njit(cache=True, nogil=True, parallel=True, fastmath=True)
-def boundary_pressure(pos, rho, kind, order, pairs, count, chunk_len, k, body_acc, weight, p_sum,
-                      g_sum, p_over_rho2, volume, mass):
+def boundary_pressure(pos, rho, kind, order, pairs, count, chunk_len, k, body_motion, weight,
+                      p_sum, g_sum, p_over_rho2, volume, mass):
     """Pressure of wall and board particles extrapolated from the fluid (Adami et al. 2012):
 
         p_w = [sum_f p_f W_wf + (g - a_w) . sum_f rho_f (r_w - r_f) W_wf] / sum_f W_wf
 
     clamped at 0 (walls push, never pull), and the density that the Tait EOS gives for it.
-    a_w is ``body_acc`` for board particles and 0 for walls. A boundary particle with no fluid
+    a_w is 0 for walls and, for a board particle at r = x_w - X_c from the board's centre of
+    mass, its own rigid-body acceleration
+
+        a_w = A + alpha x r + omega x (omega x r)
+
+    with ``body_motion`` = (A, alpha, omega, X_c), 12 numbers: the centre of mass's
+    acceleration and the angular acceleration over the last step, the angular velocity and the
+    centre now. (Using A alone for every particle misses the ends' alpha x r, as large as g when
+    the weight shift saturates.) A boundary particle with no fluid
     within 2h keeps rho0. Unlike a density integrated by the continuity equation (dynamic
     boundary particles), this leaves no gap between fluid and boundary, so a submerged body
     feels rho0 V g. ``k`` is the :class:`FluidConstants`.
@@ -310,7 +337,8 @@ def boundary_pressure(pos, rho, kind, order, pairs, count, chunk_len, k, body_ac
                     wk = cubic_w(math.sqrt(dx * dx + dy * dy + dz * dz), h)
                     ax, ay, az = 0.0, 0.0, 0.0
                     if kind[w] == BODY:
-                        ax, ay, az = body_acc[0], body_acc[1], body_acc[2]
+                        ax, ay, az = _rigid_acceleration(body_motion, pos[w, 0], pos[w, 1],
+                                                         pos[w, 2])
                     rf = rho[f]
                     weight[w] += wk
                     p_sum[w] += tait_pressure(rf, rho0, b, gamma) * wk

@@ -34,7 +34,7 @@ import numpy as np
 # Particle kinds. Only pairs with at least one fluid particle are listed: walls, the board and
 # ghosts do not interact with each other.
 FLUID = 0  # moves by the SPH equations
-WALL = 1  # fixed dynamic boundary particle
+WALL = 1  # fixed boundary particle (pressure extrapolated from the fluid)
 BODY = 2  # boundary particle of a rigid body, moved by the body
 GHOST = 3  # outside the open boundary: fixed density and velocity, drifts, still a neighbour
 

@@ -15,14 +15,25 @@ and the orientation is a unit quaternion q (w, x, y, z order), advanced by the e
 of the body-frame rotation. Each step the particles are placed from the pose,
 x_k = X + R(q) r_k, so the shape never drifts, and given the rigid velocity U + omega x (x_k - X).
 
-The board's pitch, as the paper reads it: the angle of its long axis (body z, nose at +z) to
-the horizontal, negative when the nose is higher than the tail.
+The board's pitch, as the paper reads it: the angle of its long axis (body z; the nose is the
+-z end, upstream, facing the oncoming water) to the horizontal, negative when the nose is
+higher than the tail.
 """
 
 from __future__ import annotations
 
+import enum
+
 import numba as nb
 import numpy as np
+
+
+class Hold(enum.Enum):
+    """How a body is held while the water settles (``relaxation.hold``)."""
+
+    FREE = "free"  # not held: the equations of motion apply
+    FLOATING = "floating"  # held along the flow and in attitude; free to find its floating height
+    FIXED = "fixed"  # does not move
 
 
 def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -131,7 +142,7 @@ class RigidBody:
         self.com_velocity = np.zeros(3)
         self.omega_body = np.zeros(3)
         self.planar = planar
-        self.held: bool | str = False  # True/"floating": only y moves; "fixed": nothing moves
+        self.held = Hold.FREE
 
     def _mass_properties(self, point_masses) -> None:
         """M, the centre of mass in the body frame and J about it, from the particles and the
@@ -196,8 +207,8 @@ class RigidBody:
         return self.rotation @ (self.inertia @ self.omega_body)
 
     def axis(self) -> np.ndarray:
-        """The long axis (body z, toward the nose) in world coordinates."""
-        return self.rotation[:, 2]
+        """The long axis toward the nose (body -z) in world coordinates."""
+        return -self.rotation[:, 2]
 
     def pitch(self) -> float:
         """Observed inclination: angle of the long axis to the horizontal, < 0 nose up."""
@@ -217,11 +228,11 @@ class RigidBody:
         """
         force = np.asarray(force, dtype=np.float64)
         torque = np.asarray(torque, dtype=np.float64)
-        if self.held == "fixed":
+        if self.held is Hold.FIXED:
             self.com_velocity[:] = 0.0
             self.omega_body[:] = 0.0
             return
-        if self.held:
+        if self.held is Hold.FLOATING:
             # held along the flow and in attitude; free to find its floating height
             self.omega_body[:] = 0.0
             self.com_velocity = np.array([0.0, self.com_velocity[1] + dt * force[1] / self.mass,

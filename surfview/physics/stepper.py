@@ -221,7 +221,9 @@ class FluidStepper:
         self._appended_seen = state.appended
         self._n_seen = state.n
         self.paper_coupling = False  # collect paper Eq. 20's pressure sum on board particles
-        self.body_acc = np.zeros(3)  # the board's acceleration, for its boundary pressure
+        # the board's motion for its boundary pressure: centre-of-mass acceleration, angular
+        # acceleration, angular velocity, centre of mass (fluid.boundary_pressure)
+        self.body_motion = np.zeros(12)
         self.steps = 0
         self.profile: dict[str, float] | None = None  # set to {} to time each phase
         self.particles_changed()
@@ -308,7 +310,7 @@ class FluidStepper:
         self._lap("neighbours")
         g, k = self.grid, self.constants
         fluid.boundary_pressure(pos, rho, kind, g.order, g.pairs, g.count, g.chunk_len, k,
-                                self.body_acc, self._weight, self._p_sum, self._g_sum,
+                                self.body_motion, self._weight, self._p_sum, self._g_sum,
                                 self.p_over_rho2, self.volume, mass)
         self._lap("boundary")
         fluid.momentum(pos, vel, rho, mass, kind, self.p_over_rho2, g.order, g.pairs,

@@ -30,7 +30,7 @@ from ..control.ode_controller import OdeController
 from ..control.weight_shift import make_weight_shift
 from ..physics.contact import WallContact
 from ..physics.neighbours import WALL
-from ..physics.rigid_body import RigidBody, cross3, place_points, resultant
+from ..physics.rigid_body import Hold, RigidBody, cross3, place_points, resultant
 from ..physics.stepper import FluidStepper
 from ..scene.schema import SceneConfig
 
@@ -42,8 +42,8 @@ def board_extent(config: SceneConfig) -> np.ndarray:
 
 
 def contact_points(config: SceneConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Body-frame nose (+z) and tail contact points on the board's top surface (raised by the
-    rocker there, in the particles' frame)."""
+    """Body-frame nose (-z, upstream) and tail (+z) contact points on the board's top surface
+    (raised by the rocker there, in the particles' frame)."""
     from ..scene.build import board_points, rocker_lift
 
     w, top, length = 0.5 * board_extent(config)
@@ -51,11 +51,11 @@ def contact_points(config: SceneConfig) -> tuple[np.ndarray, np.ndarray]:
     if config.board.rocker > 0:
         lattice_z = board_points(config)[:, 2]
         shift = rocker_lift(config, lattice_z).mean()
-        top_nose = top + float(rocker_lift(config, length - inset)) - shift
-        top_tail = top + float(rocker_lift(config, -length + inset)) - shift
+        top_nose = top + float(rocker_lift(config, -length + inset)) - shift
+        top_tail = top + float(rocker_lift(config, length - inset)) - shift
     else:
         top_nose = top_tail = top
-    return (np.array([0.0, top_nose, length - inset]), np.array([0.0, top_tail, -length + inset]))
+    return (np.array([0.0, top_nose, -length + inset]), np.array([0.0, top_tail, length - inset]))
 
 
 class BoardSystem:
@@ -75,12 +75,13 @@ class BoardSystem:
         self.extent = board_extent(config)
         self.nose_local, self.tail_local = contact_points(config)
         c = config.controller
-        self.controller = (OdeController(c.z_target, c.theta_target, c.mu, c.theta_target)
-                           if c is not None else None)
+        # the controller reads its gains from the live section, as the weight shift does
+        self.controller = OdeController(c, theta=c.theta_target) if c is not None else None
         self.weight_shift = make_weight_shift(c.law) if c is not None else None
         self.weight_ratio = 0.5
         self.force = np.zeros(3)
         self.torque = np.zeros(3)
+        self.loads: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # the last step's terms
         self._loads = np.zeros(6)  # force and torque, filled by the resultant kernel
         self._no_weights = np.zeros(0)
         self.error_sum = 0.0
@@ -127,38 +128,46 @@ class BoardSystem:
         return self._loads[:3].copy(), self._loads[3:].copy()
 
     def advance(self, dt: float, released: bool) -> None:
-        """Controller, weight shift and rigid-body step, from the forces of this step."""
-        force, torque = self.fluid_force()
-        com = self.body.center_of_mass
-        weight = self.board_mass * self.gravity  # acts at the particles' centroid
-        force = force + weight
-        torque = torque + cross3(self.body.position - com, weight)
+        """Controller, weight shift and rigid-body step, from the forces of this step.
+
+        The loads on the board, each a force and a torque about the centre of mass, kept by
+        name in ``loads``: ``fluid`` (Eq. 20 or the reaction, ``board.coupling``),
+        ``weight`` (M g at the particles' centroid), ``contact`` (the bed's penalty push, when
+        touching), ``nose`` and ``tail`` (T W and (1 - T) W at the contact points)."""
+        b = self.body
+        com = b.center_of_mass
+        loads = {"fluid": self.fluid_force()}
+        weight = self.board_mass * self.gravity
+        loads["weight"] = (weight, cross3(b.position - com, weight))
         s = self.stepper.state
         push, self.touching = self.contact.resultant(s.pos, s.vel, self.indices(), com)
         if self.touching:
-            force = force + push[:3]
-            torque = torque + push[3:]
+            loads["contact"] = (push[:3], push[3:])
         if self.config.surfer is not None:
             w = self.config.surfer.weight
-            pitch = self.body.pitch()
             if self.controller is not None and released:
-                z, v = float(self.body.position[2]), float(self.body.velocity[2])
+                z, v = float(b.position[2]), float(b.velocity[2])
                 self.controller.step(z, v, dt)
-                self.weight_ratio = self.weight_shift.ratio(self.config.controller, pitch,
+                self.weight_ratio = self.weight_shift.ratio(self.config.controller, b.pitch(),
                                                             self.controller.theta, dt)
-            origin, rotation = self.body.position, self.body.rotation
-            for local, share in ((self.nose_local, self.weight_ratio),
-                                 (self.tail_local, 1.0 - self.weight_ratio)):
+            for name, local, share in (("nose", self.nose_local, self.weight_ratio),
+                                       ("tail", self.tail_local, 1.0 - self.weight_ratio)):
                 f = share * w * self.down
-                force = force + f
-                torque = torque + cross3(origin + rotation @ local - com, f)
-        self.force, self.torque = force, torque
+                loads[name] = (f, cross3(b.position + b.rotation @ local - com, f))
+        self.loads = loads
+        self.force = sum(f for f, _ in loads.values())
+        self.torque = sum(t for _, t in loads.values())
+        force, torque = self.force, self.torque
         hold = self.config.relaxation.hold if self.config.relaxation else "floating"
-        self.body.held = False if released else hold
-        before = self.body.velocity.copy()
-        self.body.step(force, torque, dt)
-        # the wall pressure of the board particles accounts for the board's acceleration
-        self.stepper.body_acc = (self.body.velocity - before) / dt
+        b.held = Hold.FREE if released else Hold(hold)
+        com_velocity, omega = b.com_velocity.copy(), b.omega.copy()
+        b.step(force, torque, dt)
+        # the boundary pressure of each board particle accounts for its own acceleration
+        motion = self.stepper.body_motion
+        motion[0:3] = (b.com_velocity - com_velocity) / dt
+        motion[3:6] = (b.omega - omega) / dt
+        motion[6:9] = b.omega
+        motion[9:12] = b.center_of_mass
         if released and self.controller is not None:
             self.error_sum += abs(float(self.body.position[2]) - self.controller.z_target)
             self.error_steps += 1

@@ -82,10 +82,8 @@ class Simulation:
         the key may not change or the value is outside its live range. Returns the value."""
         value = check_live_value(self.config, key, value)
         section, name = key.split(".")
+        # the controller and the weight shift read the live section itself: one source
         setattr(getattr(self.config, section), name, value)
-        controller = self.board.controller if self.board is not None else None
-        if controller is not None and section == "controller" and hasattr(controller, name):
-            setattr(controller, name, value)
         if key == "surfer.weight" and self.board is not None and self.config.surfer.carried:
             # a heavier surfer is heavier on the board too: its carried mass follows W
             self.board.body.set_point_masses(surfer_point_masses(self.config))

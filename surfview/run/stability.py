@@ -221,11 +221,6 @@ def stability_report(config: SceneConfig, pos: np.ndarray, vel: np.ndarray, kind
             warn(Warning("controller.theta_max", f"controller.theta_max = {c.theta_max:g} rad is "
                          f"below theta~ = {c.theta_target:g}: the target inclination is capped "
                          f"before it can reach the trim"))
-        if c.theta_min > min(c.theta_target, c.theta_max):
-            warn(Warning("controller.theta_min", f"controller.theta_min = {c.theta_min:g} rad is "
-                         f"above theta~ = {c.theta_target:g} or theta_m = {c.theta_max:g}: the "
-                         f"weight shift then steers to theta_min whatever the controller asks; "
-                         f"set it below both"))
     report.notes.append(f"h/dx = 1: physics.h is the particle spacing (the paper's choice); "
                         f"the kernel reaches 2h, about 33 neighbours in 3-D")
     return report

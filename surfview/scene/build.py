@@ -101,11 +101,11 @@ def rocker_lift(config: SceneConfig, z) -> np.ndarray:
 
 
 def board_orientation(config: SceneConfig) -> np.ndarray:
-    """Unit quaternion (w, x, y, z) of the initial pitch: a rotation about +x by ``pitch``
-    (negative pitch lifts the nose, the +z end)."""
+    """Unit quaternion (w, x, y, z) of the initial pitch: a rotation about +x by ``-pitch``, so
+    that a negative pitch lifts the nose (the -z end, upstream)."""
     from ..physics.rigid_body import quat_from_axis_angle
 
-    return quat_from_axis_angle([1.0, 0.0, 0.0], config.board.pitch)
+    return quat_from_axis_angle([1.0, 0.0, 0.0], -config.board.pitch)
 
 
 def build_particles(config: SceneConfig) -> ParticleState:

@@ -238,7 +238,8 @@ class Wall:
 class BoardConfig:
     size: Vec3 = param(
         [0.12, 0.04, 0.30], unit="m", gt=0.0,
-        doc="width (x), thickness (y) and length (z, nose at +z) of the board, filled with "
+        doc="width (x), thickness (y) and length (z; the nose is the upstream, -z end) of the "
+        "board, filled with "
         "particles on the grid of spacing h",
     )
     rocker: float = param(
@@ -293,8 +294,8 @@ class ControllerConfig:
         5.0, ge=-1.0e4, le=1.0e4, nonzero=True, label="μ (plant gain)",
         live=(-50.0, 50.0, 0.5),
         doc="plant gain of Eq. 22, dV/dt = -mu theta + ...; sets a = 60/mu, b = 46/mu so that "
-        "the loop has eigenvalues -6, -3 +/- i (paper: 5). Negative for a wave on which "
-        "nose-down pushes the board downstream",
+        "the loop has eigenvalues -6, -3 +/- i (paper: 5). Positive when nose-up (theta < 0) "
+        "pushes the board downstream, as on the paper's wave and on surf's",
     )
     theta_target: float = param(
         -0.07, unit="rad", ge=-1.0, le=1.0, doc="trim inclination theta~ (paper: -0.07)",
@@ -303,13 +304,8 @@ class ControllerConfig:
     theta_max: float = param(
         0.2, unit="rad", ge=-1.0, le=1.0, label="θ_m (largest target inclination)",
         live=(-0.5, 0.5, 0.01),
-        doc="largest target inclination passed to the weight shift, min(theta, theta_m)",
-    )
-    theta_min: float = param(
-        -0.5 * math.pi, unit="rad", ge=-0.5 * math.pi, le=1.0,
-        label="θ_min (most nose-up target)", live=(-1.5, 0.5, 0.01),
-        doc="not in the paper: the most nose-up target passed to the weight shift, "
-        "max(min(theta, theta_m), theta_min); the default -pi/2 never binds",
+        doc="largest target inclination passed to the weight shift, min(theta, theta_m): "
+        "the most nose-down the surfer steers to, so that the nose does not dig in",
     )
     law: str = param(
         "proportional", choices=("proportional", "pid"),
@@ -390,7 +386,7 @@ class SceneConfig:
     watchdog: WatchdogConfig = section(WatchdogConfig, doc="checks that stop a failing run")
     domain: DomainConfig = section(DomainConfig, doc="box that every particle must stay in")
     fluid: list[FluidBlock] = param([], doc="blocks of fluid particles")
-    walls: list[Wall] = param([], doc="fixed boundary particles (dynamic boundary conditions)")
+    walls: list[Wall] = param([], doc="fixed boundary particles, their pressure extrapolated from the fluid (Adami et al. 2012)")
     observe: ObserveConfig = section(ObserveConfig, doc="what the run measures")
     # Optional parts: a scene has them only if it names them.
     board: BoardConfig | None = optional(BoardConfig, doc="a rigid board made of particles")

@@ -51,7 +51,7 @@ free_boundary:
 board:
   size: [0.12, 0.04, 0.24]
   center: [0.15, 0.24, -0.4]
-  pitch: 0.05
+  pitch: -0.05
   density: 100.0
   coupling: momentum
   motion: planar

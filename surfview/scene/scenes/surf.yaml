@@ -1,14 +1,14 @@
 # The paper's system on a sheet wave (as in a FlowRider): water enters at z = -1.1 m with
 # V_f = 2.5 m/s along +z, 8 cm deep in a channel 0.3 m wide, runs up a smooth ramp that rises
 # at 0.155 rad from z = -0.9 to +0.05 m (0.148 m in all) and leaves at z = +0.1 through the
-# ghost-point free boundary. The board (0.12 x 0.04 x 0.24 m, rho_b = 100, nose at +z) starts
-# at z = -0.4 m whatever the target; the ODE controller and the surfer's weight shift steer
+# ghost-point free boundary. The board (0.12 x 0.04 x 0.24 m, rho_b = 100, its nose upstream
+# at -z) starts at z = -0.4 m whatever the target; the ODE controller and the surfer's weight shift steer
 # it. The surfer (W = 8 N) stands at the board's ends (contact_inset 0) and their mass W/g
 # rides on the board (surfer.carried): without it a 0.115-kg board under 8 N of forces
 # pitches and surges far faster than any weight shift can follow.
 #
-# Why this ramp. The board must sit on the slope at every target of Table 1: from the tail at
-# Z~ = -0.6 (z = -0.72) to the nose at Z~ = -0.2 (z = -0.08), with room on both sides, because
+# Why this ramp. The board must sit on the slope at every target of Table 1: from the nose at
+# Z~ = -0.6 (z = -0.72) to the tail at Z~ = -0.2 (z = -0.08), with room on both sides, because
 # the sheet bends at the toe and falls away at the crest and the board is not held there. How
 # high a ramp the sheet can climb is set by its energy: a sheet of depth d and speed v, with
 # q = v d, passes a rise of at most d + v^2/2g - 1.5 (q^2/g)^(1/3) = 0.159 m for d = 0.08 m,
@@ -18,19 +18,20 @@
 # cut at the surface would make a staircase of 2-cm steps that costs the sheet a fifth of its
 # head, tests/test_sheet_flow.py).
 #
-# Why these controller values. Flatter than about -0.1 rad the board planes on the sheet and
-# nose-down pushes it downstream: the plant is dV/dt = +k theta with k ~ 10 s^-2, the opposite
-# sign of the paper's, so mu is negative. mu = -5 (a = 60/mu = -12, b = -9.2) keeps the paper's
-# loop stable (its polynomial s^3 + 12 s^2 + 46 r s + 60 r is stable for any r = k/|mu| > 0).
-# The controller settles where dtheta/dt = 0, Z - Z~ = 12 (theta_trim - theta~)/a with
-# theta_trim the pitch at which the sheet holds the board; measured: about 0.03 rad at
-# z = -0.2 and -0.4 and 0.05 at -0.6 once the flow round the board has settled, so
-# theta~ = 0.04. More nose-up than about -0.1 the blunt tail digs into the sheet, the
-# stagnation pressure on it pushes the board downstream hard, and a controller that asks for
-# more nose-up to brake loses it: the plant's cliff. Released 0.2 m from Z~ = -0.6, the paper's
-# controller asks for -0.2 rad at once, over that edge, so theta_min = -0.05 (not in the paper;
-# the weight shift steers to max(min(theta, theta_m), theta_min)) keeps the surfer from leaning
-# back past it. theta_m = 0.35 caps the nose-down side. The 0.3-m channel lets the water pass
+# Why these controller values. The nose is the upstream (-z) end, facing the oncoming water.
+# Flatter than about 0.1 rad nose-up the board planes on the sheet and nose-up (theta < 0)
+# pushes it downstream: the plant is dV/dt = -k theta with k ~ 10 s^-2, the paper's sign, so
+# mu = 5 as in the paper (a = 60/mu = 12, b = 9.2; the loop's polynomial s^3 + 12 s^2 + 46 r s
+# + 60 r is stable for any r = k/mu > 0). The controller settles where dtheta/dt = 0,
+# Z - Z~ = 12 (theta_trim - theta~)/a with theta_trim the pitch at which the sheet holds the
+# board; measured: about -0.03 rad at z = -0.2 and -0.4 and -0.05 at -0.6 once the flow round
+# the board has settled, so theta~ = -0.04. More nose-down than about 0.1 the blunt nose digs
+# into the oncoming sheet (it pearls), the stagnation pressure on it pushes the board
+# downstream hard, and a controller that asks for more nose-down to brake loses it: the
+# plant's cliff. Released 0.2 m from Z~ = -0.6, the controller asks for +0.2 rad at once, over
+# that edge; the paper's theta_m, which caps the target at min(theta, theta_m) "to prevent a
+# surfing board becomes too inclined that can cause a surfing board sunk", is set to 0.05 so
+# that the surfer does not lean forward past it. The 0.3-m channel lets the water pass
 # beside the board; wall_viscosity = 0.2 lowers the channel's wall friction.
 # Measured at sigma = 10: README, "Where the surfing scene stands".
 scene:
@@ -84,7 +85,7 @@ free_boundary:
 board:
   size: [0.12, 0.04, 0.24]
   center: [0.15, 0.24, -0.4]
-  pitch: 0.05
+  pitch: -0.05
   density: 100.0
   coupling: momentum
   motion: planar
@@ -95,10 +96,9 @@ surfer:
 controller:
   sigma: 10.0
   z_target: -0.4
-  mu: -5.0
-  theta_target: 0.04
-  theta_max: 0.35
-  theta_min: -0.05
+  mu: 5.0
+  theta_target: -0.04
+  theta_max: 0.05
 relaxation:
   duration: 1.0
 observe:
