@@ -23,6 +23,8 @@ SCENE_FILES = {
                      "may only name a folder inside the working directory"),
     "name-a-path": ("scene: {name: ../../x}\n", "scene.name = '../../x': used in output file names"),
     "wrong-type": ("scene: {name: x}\nphysics: {h: fine}\n", "physics.h = 'fine': must be a number"),
+    "duplicate-key": ("scene: {name: x}\nphysics: {h: 0.02}\nphysics: {h: 0.04}\n",
+                      "key 'physics' is given twice (first at line 2)"),
 }
 
 OVERRIDES = {
@@ -79,6 +81,8 @@ SWEEP_FILES = {
                      "grid: {controller.sigma: [5]}\n", "a file may only name a folder inside"),
     "both": ("scene: surf\ngrid: {controller.sigma: [5]}\nruns: [{controller.sigma: 5}]\n",
              "either 'grid'"),
+    "duplicate-key": ("scene: surf\ngrid: {controller.sigma: [5], controller.sigma: [10]}\n",
+                      "key 'controller.sigma' is given twice"),
 }
 
 
@@ -121,3 +125,37 @@ def test_a_live_value_outside_its_range_never_reaches_the_run(small_surf, key, v
              small_surf.config.controller.z_target, small_surf.config.surfer.weight)
     assert after == before
     assert small_surf.parameter_log == []
+
+
+# -- numbers as people write them (YAML 1.2 floats; PyYAML's YAML 1.1 reads 1e-4 as a string) --
+
+@pytest.mark.parametrize("text, value", [("1e-4", 1e-4), ("2E-4", 2e-4), ("-1.5e+2", -150.0),
+                                         (".5", 0.5), ("1_000", 1000.0), ("3.", 3.0)])
+def test_numbers_in_the_usual_notations_are_numbers(text, value):
+    from surfview.scene.loader import parse_override, safe_load
+
+    assert parse_override(f"run.duration={text}") == ("run.duration", value)
+    assert safe_load(f"dt: {text}") == {"dt": value}
+    assert safe_load("1") == 1 and isinstance(safe_load("1"), int)  # integers stay integers
+    assert safe_load("1e4x") == "1e4x" and safe_load("yes") is True  # the rest as before
+
+
+def test_1e_minus_4_on_the_command_line_in_a_scene_file_and_in_a_sweep_file(tmp_path):
+    result = run_cli("config", "dambreak", "--set", "time.dt=1e-4", cwd=tmp_path, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert "dt: 0.0001" in result.stdout
+    text = (resources_scene("dambreak").replace("dt: 0.0005", "dt: 2e-4"))
+    assert "dt: 2e-4" in text
+    (tmp_path / "scene.yaml").write_text(text)
+    assert load_scene(str(tmp_path / "scene.yaml")).time.dt == 2e-4
+    from surfview.batch.sweep import load_sweep
+
+    (tmp_path / "sweep.yaml").write_text("scene: dambreak\ngrid: {time.dt: [1e-4, 2.5E-4]}\n")
+    sweep = load_sweep(tmp_path / "sweep.yaml")
+    assert [p["time.dt"] for p in sweep.points] == [1e-4, 2.5e-4]
+
+
+def resources_scene(name: str) -> str:
+    from importlib import resources
+
+    return (resources.files("surfview.scene") / "scenes" / f"{name}.yaml").read_text()

@@ -39,7 +39,8 @@ from typing import Any
 
 import yaml
 
-from ..scene.loader import ConfigError, check_file_path, load_scene, yaml_error_message
+from ..scene.loader import (ConfigError, check_file_path, load_scene, safe_load,
+                            yaml_error_message)
 
 SWEEP_KEYS = ("scene", "set", "grid", "runs", "name", "baseline")
 
@@ -82,7 +83,7 @@ def load_sweep(path: str | Path, extra: list[str] = ()) -> Sweep:
     if not path.is_file():
         raise ConfigError(f"{path}: no such sweep file")
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+        data = safe_load(path.read_text(encoding="utf-8"))
     except yaml.YAMLError as err:
         raise ConfigError(yaml_error_message(err, f"sweep file {path}")) from None
     if not isinstance(data, dict):

@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
+import re
 import typing
 from functools import cache
 from importlib import resources
@@ -53,6 +54,61 @@ def resolve_scene_path(scene: str) -> Path:
     )
 
 
+class SceneYamlLoader(yaml.SafeLoader):
+    """PyYAML's safe loader (plain mappings, lists, numbers and strings; no tag builds a Python
+    object) with numbers read as people write them, and duplicate keys refused.
+
+    PyYAML follows YAML 1.1, where a float needs a dot: ``1e-4`` and ``2E3`` are strings there.
+    This loader reads floats as YAML 1.2's core schema does (``1e-4``, ``2E3``, ``-1.5e+2``,
+    ``.5``, ``1.``, ``.inf``, ``.nan``) and keeps YAML 1.1's ``_`` digit separators (``1_000``);
+    everything else resolves as in PyYAML. A key given twice in one mapping is an error, not the
+    silent "last one wins" of PyYAML."""
+
+
+# A float has a dot or an exponent; a plain integer stays an int.
+_FLOAT = re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*\.[0-9_]*|\.[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)?
+                        |[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+
+                        |[-+]?\.(?:inf|Inf|INF)
+                        |\.(?:nan|NaN|NAN))$""", re.X)
+SceneYamlLoader.yaml_implicit_resolvers = {
+    first: [(tag, regexp) for tag, regexp in resolvers if tag != "tag:yaml.org,2002:float"]
+    for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+# (no plain integer matches it, and no float the int resolver's pattern, so their order is free)
+SceneYamlLoader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT, list("-+0123456789."))
+
+
+def _construct_mapping_once(loader: SceneYamlLoader, node: yaml.MappingNode, deep: bool = False):
+    seen: dict = {}
+    for key_node, _ in node.value:
+        if key_node.tag == "tag:yaml.org,2002:merge":
+            continue
+        key = loader.construct_object(key_node, deep=True)
+        try:
+            first = seen.setdefault(key, key_node)
+        except TypeError:  # an unhashable key: the safe constructor refuses it itself
+            continue
+        if first is not key_node:
+            raise yaml.constructor.ConstructorError(
+                "while reading a mapping", node.start_mark,
+                f"key {key!r} is given twice (first at line {first.start_mark.line + 1}); "
+                f"give each key once", key_node.start_mark)
+    return yaml.SafeLoader.construct_mapping(loader, node, deep=deep)
+
+
+def _construct_yaml_map_once(loader: SceneYamlLoader, node):
+    data: dict = {}
+    yield data
+    data.update(_construct_mapping_once(loader, node))
+
+
+SceneYamlLoader.add_constructor("tag:yaml.org,2002:map", _construct_yaml_map_once)
+
+
+def safe_load(text: str):
+    """Parse YAML text with :class:`SceneYamlLoader` (scene files, sweep files, ``--set``)."""
+    return yaml.load(text, Loader=SceneYamlLoader)  # noqa: S506 -- a SafeLoader subclass
+
+
 def yaml_error_message(err: yaml.YAMLError, what: str) -> str:
     """One line naming the file, the place and the problem of a YAML error."""
     where = ""
@@ -73,7 +129,7 @@ def read_yaml(path: Path) -> dict:
     except OSError as err:
         raise ConfigError(f"cannot read scene file {path}: {err.strerror}") from None
     try:
-        data = yaml.safe_load(text)
+        data = safe_load(text)
     except yaml.YAMLError as err:
         raise ConfigError(yaml_error_message(err, f"scene file {path}")) from None
     if data is None:
@@ -139,7 +195,7 @@ def parse_override(item: str) -> tuple[str, Any]:
     if not sep or not key:
         raise ConfigError(f"override '{item}' must look like KEY=VALUE, e.g. run.duration=0.5")
     try:
-        value = yaml.safe_load(text) if text.strip() else None
+        value = safe_load(text) if text.strip() else None
     except yaml.YAMLError:
         raise ConfigError(f"override {key}: cannot read value '{text}' as YAML") from None
     if value is None:
