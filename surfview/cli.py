@@ -142,6 +142,14 @@ def cmd_serve(args) -> int:
     signal.signal(signal.SIGTERM, lambda *_: done.set())
     if args.threads:
         numba.set_num_threads(args.threads)
+    from .viewer.origin import OriginGuard
+
+    for origin in args.allowed_origins:
+        try:
+            OriginGuard.normalise_origin(origin)
+        except ValueError as err:
+            print(f"error: --allow-origin {err}", file=sys.stderr)
+            return EXIT_BAD_INPUT
     if not is_loopback(args.host):
         print(f"warning: serving on {args.host}: anyone who can reach this address can watch "
               f"and steer the run", file=sys.stderr)
@@ -150,7 +158,8 @@ def cmd_serve(args) -> int:
         if args.recordings:
             overrides.append(f"run.recordings={json.dumps(args.recordings)}")
         app = ViewerApp(args.scene, overrides, host=args.host, port=args.port,
-                        record=not args.no_record, out_root=Path(args.out), preset=args.preset)
+                        record=not args.no_record, out_root=Path(args.out), preset=args.preset,
+                        allowed_origins=args.allowed_origins)
     except PortInUse as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -284,6 +293,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--recordings", metavar="DIR",
                    help="folder of the recordings (run.recordings, default recordings/)")
     p.add_argument("--threads", type=int, metavar="N", help="numba threads (default: all cores)")
+    p.add_argument("--allow-origin", dest="allowed_origins", action="append", default=[],
+                   metavar="URL", help="another web origin (scheme://host[:port]) whose pages "
+                   "may connect, for a page that embeds the viewer (repeatable; by default "
+                   "only the viewer's own page may)")
     p.set_defaults(func=cmd_serve)
 
     p = sub.add_parser("sweep", help="many headless runs over a grid of keys (resumable)")

@@ -159,3 +159,9 @@ def resources_scene(name: str) -> str:
     from importlib import resources
 
     return (resources.files("surfview.scene") / "scenes" / f"{name}.yaml").read_text()
+
+
+def test_an_allowed_origin_that_is_not_an_origin_is_refused(tmp_path):
+    result = run_cli("serve", "surf", "--allow-origin", "lab.example.org/page", "--port", "0",
+                     cwd=tmp_path, timeout=120)
+    assert_refused(result, "--allow-origin 'lab.example.org/page' is not an origin", tmp_path, [])

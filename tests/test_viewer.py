@@ -374,3 +374,61 @@ def test_the_pid_law_brings_its_gains_to_the_sliders(browser, tmp_path):
         page.close()
     finally:
         viewer.stop()
+
+
+# -- only the viewer's own page may connect ------------------------------------------------------
+
+def handshake(port: int, origin: str | None, host: str | None = None) -> int:
+    """The HTTP status a websocket handshake to the viewer gets (101: accepted)."""
+    import viser
+
+    lines = [f"GET / HTTP/1.1", f"Host: {host or f'127.0.0.1:{port}'}", "Upgrade: websocket",
+             "Connection: Upgrade", "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==",
+             "Sec-WebSocket-Version: 13", f"Sec-WebSocket-Protocol: viser-v{viser.__version__}"]
+    if origin is not None:
+        lines.append(f"Origin: {origin}")
+    with socket.create_connection(("127.0.0.1", port), timeout=10) as sock:
+        sock.sendall(("\r\n".join(lines) + "\r\n\r\n").encode())
+        status = sock.recv(4096).split(b"\r\n", 1)[0].decode()
+    return int(status.split()[1])
+
+
+def test_a_forged_origin_or_host_is_refused_and_the_pages_own_origin_connects(app, caplog):
+    port = app.port
+    assert handshake(port, f"http://127.0.0.1:{port}") == 101
+    assert handshake(port, f"http://localhost:{port}", host=f"localhost:{port}") == 101
+    assert handshake(port, f"http://localhost:{port}") == 101  # the same page by another name
+    with caplog.at_level("WARNING", logger="surfview.viewer.origin"):
+        assert handshake(port, "http://evil.example") == 403
+        assert handshake(port, "http://evil.example") == 403
+        assert handshake(port, "null") == 403
+        assert handshake(port, None) == 403
+        assert handshake(port, f"http://127.0.0.1:{port + 1}") == 403  # another local server
+        # DNS rebinding: a foreign name for this address, with a matching origin
+        assert handshake(port, f"http://evil.example:{port}", host=f"evil.example:{port}") == 403
+    refusals = [r.getMessage() for r in caplog.records if "refused" in r.getMessage()]
+    assert sum("evil.example'" in m for m in refusals) == 1  # logged once per origin
+    # the page's own files by a foreign Host are refused as well
+    with socket.create_connection(("127.0.0.1", port), timeout=10) as sock:
+        sock.sendall(f"GET / HTTP/1.1\r\nHost: evil.example:{port}\r\n\r\n".encode())
+        assert sock.recv(4096).startswith(b"HTTP/1.1 403")
+
+
+def test_allowed_origins_and_hosts_by_bind_address():
+    from surfview.viewer.origin import OriginGuard
+
+    guard = OriginGuard("127.0.0.1", 8080, ["https://Lab.Example.org/"])
+    ok = {"Host": "127.0.0.1:8080"}
+    assert guard.refusal({**ok, "Origin": "https://lab.example.org"}, True) is None
+    assert guard.refusal({**ok, "Origin": "https://lab.example.org:8443"}, True) is not None
+    assert guard.refusal({"Host": "[::1]:8080", "Origin": "http://[::1]:8080"}, True) is None
+    assert guard.refusal({"Host": "127.0.0.1:8081", "Origin": "http://127.0.0.1:8081"}, True)
+    named = OriginGuard("192.168.1.5", 8080)
+    assert named.refusal({"Host": "192.168.1.5:8080", "Origin": "http://192.168.1.5:8080"},
+                         True) is None
+    assert named.refusal({"Host": "localhost:8080", "Origin": "http://localhost:8080"}, True)
+    anywhere = OriginGuard("0.0.0.0", 8080)
+    assert anywhere.refusal({"Host": "box.lan:8080", "Origin": "http://box.lan:8080"}, True) is None
+    assert anywhere.refusal({"Host": "box.lan:8080", "Origin": "http://evil.example"}, True)
+    with pytest.raises(ValueError, match="not an origin"):
+        OriginGuard.normalise_origin("lab.example.org/page")

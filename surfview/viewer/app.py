@@ -87,8 +87,10 @@ class ViewerApp:
 
     def __init__(self, scene: str, overrides: list[str] = (), host: str = "127.0.0.1",
                  port: int = 8080, record: bool = True, out_root: Path = Path("runs"),
-                 preset: str = "scene"):
+                 preset: str = "scene", allowed_origins=()):
         import viser
+
+        from .origin import OriginGuard, guarded_serve
 
         yield_idle_cores()
         self.cli_scene = scene
@@ -99,7 +101,11 @@ class ViewerApp:
         self.resolution = "live preview" if preset == "live" else "scene"
         config = self._config(scene, self.resolution)  # bad input fails before the port is taken
         check_port_free(host, port)
-        self.server = viser.ViserServer(host=host, port=port, verbose=False)
+        # every request must name this server in Host, a websocket must come from its own page
+        self.origin_guard = OriginGuard(host, port, allowed_origins)
+        with guarded_serve(self.origin_guard):
+            self.server = viser.ViserServer(host=host, port=port, verbose=False)
+        self.origin_guard.port = self.server.get_port()
         if self.server.get_port() != port:
             self.server.stop()
             raise PortInUse(f"--port {port}: {host}:{port} is already in use")
