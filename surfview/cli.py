@@ -99,6 +99,11 @@ def cmd_run(args) -> int:
         numba.set_num_threads(args.threads)
     out = Path(args.out) if args.out else Path("runs") / (
         f"{config.scene.name}-{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}")
+    from .scene.loader import check_output_folder
+
+    check_output_folder(out, "--out")
+    if config.run.record:
+        check_output_folder(Path(config.run.recordings), "run.recordings")
     sim = Simulation(config)
     recording = None
     if config.run.record:
@@ -142,17 +147,20 @@ def cmd_serve(args) -> int:
     signal.signal(signal.SIGTERM, lambda *_: done.set())
     if args.threads:
         numba.set_num_threads(args.threads)
+    from .scene.loader import check_output_folder
     from .viewer.origin import OriginGuard
 
+    if not 0 <= args.port <= 65535:
+        print(f"error: --port {args.port}: a port is a number from 0 to 65535 (0: any free "
+              f"port)", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    check_output_folder(Path(args.out), "--out")
     for origin in args.allowed_origins:
         try:
             OriginGuard.normalise_origin(origin)
         except ValueError as err:
             print(f"error: --allow-origin {err}", file=sys.stderr)
             return EXIT_BAD_INPUT
-    if not is_loopback(args.host):
-        print(f"warning: serving on {args.host}: anyone who can reach this address can watch "
-              f"and steer the run", file=sys.stderr)
     try:
         overrides = list(args.overrides)
         if args.recordings:
@@ -163,6 +171,9 @@ def cmd_serve(args) -> int:
     except PortInUse as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    if not is_loopback(args.host):
+        print(f"warning: serving on {args.host}: anyone who can reach this address can watch "
+              f"and steer the run", file=sys.stderr)
     print(f"surfview serving {args.scene} at {app.url} (Ctrl-C to stop)", flush=True)
     try:
         while not done.wait(0.5):
@@ -184,6 +195,9 @@ def cmd_sweep(args) -> int:
         overrides.append("run.record=false")
     sweep = load_sweep(args.file, overrides)
     out = Path(args.out) if args.out else Path("sweeps-out") / sweep.name
+    from .scene.loader import check_output_folder
+
+    check_output_folder(out, "--out")
     print(f"sweep {sweep.name}: {len(sweep.points)} runs of {sweep.scene} into {out}/",
           flush=True)
     try:

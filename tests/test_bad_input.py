@@ -165,3 +165,34 @@ def test_an_allowed_origin_that_is_not_an_origin_is_refused(tmp_path):
     result = run_cli("serve", "surf", "--allow-origin", "lab.example.org/page", "--port", "0",
                      cwd=tmp_path, timeout=120)
     assert_refused(result, "--allow-origin 'lab.example.org/page' is not an origin", tmp_path, [])
+
+
+@pytest.mark.parametrize("command", [
+    ["run", "dambreak", "--duration", "0.01", "--no-record", "--out", "taken"],
+    ["sweep", "sweep.yaml", "--out", "taken"],
+    ["serve", "--port", "0", "--out", "taken"],
+])
+def test_an_output_folder_that_is_a_file_is_refused(tmp_path, command):
+    (tmp_path / "taken").write_text("")
+    (tmp_path / "sweep.yaml").write_text("scene: surf\ngrid: {controller.sigma: [5]}\n")
+    result = run_cli(*command, cwd=tmp_path, timeout=120)
+    assert_refused(result, "--out taken: a file of that name exists", tmp_path,
+                   ["sweep.yaml", "taken"])
+
+
+@pytest.mark.parametrize("command", ["run", "check", "config", "serve", "sweep"])
+def test_a_file_that_is_not_utf8_text_is_refused(tmp_path, command):
+    (tmp_path / "bad.yaml").write_bytes(b"\xff\xfe\x00scene")
+    result = run_cli(command, "bad.yaml", cwd=tmp_path, timeout=120)
+    assert_refused(result, "bad.yaml is not UTF-8 text (byte 0xff at offset 0)", tmp_path,
+                   ["bad.yaml"])
+
+
+@pytest.mark.parametrize("flags, words", [
+    (["--port", "80000"], "--port 80000: a port is a number from 0 to 65535"),
+    (["--port", "-1"], "--port -1: a port is a number from 0 to 65535"),
+    (["--host", "no.such.host.invalid", "--port", "0"], "--host no.such.host.invalid: no such"),
+])
+def test_a_port_out_of_range_or_a_host_that_does_not_resolve_is_refused(tmp_path, flags, words):
+    result = run_cli("serve", "surf", *flags, cwd=tmp_path, timeout=120)
+    assert_refused(result, words, tmp_path, [])

@@ -39,7 +39,7 @@ from typing import Any
 
 import yaml
 
-from ..scene.loader import (ConfigError, check_file_path, load_scene, safe_load,
+from ..scene.loader import (ConfigError, check_file_path, load_scene, read_text, safe_load,
                             yaml_error_message)
 
 SWEEP_KEYS = ("scene", "set", "grid", "runs", "name", "baseline")
@@ -83,7 +83,7 @@ def load_sweep(path: str | Path, extra: list[str] = ()) -> Sweep:
     if not path.is_file():
         raise ConfigError(f"{path}: no such sweep file")
     try:
-        data = safe_load(path.read_text(encoding="utf-8"))
+        data = safe_load(read_text(path, "sweep file"))
     except yaml.YAMLError as err:
         raise ConfigError(yaml_error_message(err, f"sweep file {path}")) from None
     if not isinstance(data, dict):

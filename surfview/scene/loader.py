@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
+import os
 import re
 import typing
 from functools import cache
@@ -122,12 +123,39 @@ def yaml_error_message(err: yaml.YAMLError, what: str) -> str:
     return f"{what}: invalid YAML{where}: {problem}"
 
 
+def read_text(path: Path, what: str) -> str:
+    """A YAML file's text; ConfigError (one line) if it cannot be read or is not UTF-8 text."""
+    try:
+        return path.read_text(encoding="utf-8")
+    except IsADirectoryError:
+        raise ConfigError(f"{what} {path} is a folder, not a file") from None
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"{what} {path} is not UTF-8 text (byte 0x{err.object[err.start]:02x} "
+                          f"at offset {err.start}): a scene or sweep file is YAML text") from None
+    except OSError as err:
+        raise ConfigError(f"cannot read {what} {path}: {err.strerror}") from None
+
+
+def check_output_folder(path: Path, what: str) -> None:
+    """Refuse, before anything is written, an output folder that is a file or cannot be
+    created: its nearest existing ancestor must be a writable folder."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise ConfigError(f"{what} {path}: a file of that name exists; give a folder name")
+    ancestor = path
+    while not ancestor.exists():
+        if ancestor.parent == ancestor:
+            break
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise ConfigError(f"{what} {path}: {ancestor} is a file, so the folder cannot be made")
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise ConfigError(f"{what} {path}: {ancestor} is not writable; choose another folder")
+
+
 def read_yaml(path: Path) -> dict:
     """Parse a scene file with the safe loader; tags that build Python objects are refused."""
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as err:
-        raise ConfigError(f"cannot read scene file {path}: {err.strerror}") from None
+    text = read_text(path, "scene file")
     try:
         data = safe_load(text)
     except yaml.YAMLError as err:

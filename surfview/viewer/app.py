@@ -66,6 +66,11 @@ def check_port_free(host: str, port: int) -> None:
     with socket.socket(family, socket.SOCK_STREAM) as probe:
         try:
             probe.bind((host, port))
+        except socket.gaierror:
+            raise PortInUse(f"--host {host}: no such address on this machine (the name does "
+                            f"not resolve); give an address such as 127.0.0.1") from None
+        except OverflowError:
+            raise PortInUse(f"--port {port}: a port is a number from 0 to 65535") from None
         except OSError as err:
             if err.errno in (errno.EADDRINUSE, errno.EACCES):
                 raise PortInUse(f"--port {port}: {host}:{port} is already in use; stop what "
