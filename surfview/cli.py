@@ -155,6 +155,10 @@ def cmd_serve(args) -> int:
               f"port)", file=sys.stderr)
         return EXIT_BAD_INPUT
     check_output_folder(Path(args.out), "--out")
+    if not 0 <= args.recording_limit < 1e7:
+        print(f"error: --recording-limit {args.recording_limit:g}: give a size in MB from 0 "
+              f"(no limit) up", file=sys.stderr)
+        return EXIT_BAD_INPUT
     for origin in args.allowed_origins:
         try:
             OriginGuard.normalise_origin(origin)
@@ -167,7 +171,8 @@ def cmd_serve(args) -> int:
             overrides.append(f"run.recordings={json.dumps(args.recordings)}")
         app = ViewerApp(args.scene, overrides, host=args.host, port=args.port,
                         record=not args.no_record, out_root=Path(args.out), preset=args.preset,
-                        allowed_origins=args.allowed_origins)
+                        allowed_origins=args.allowed_origins,
+                        recording_limit_mb=args.recording_limit)
     except PortInUse as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -307,6 +312,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--recordings", metavar="DIR",
                    help="folder of the recordings (run.recordings, default recordings/)")
     p.add_argument("--threads", type=int, metavar="N", help="numba threads (default: all cores)")
+    p.add_argument("--recording-limit", type=float, default=500.0, metavar="MB",
+                   help="past this size a run's recording stops taking fluid frames and keeps "
+                   "the metrics (default 500; 0: no limit; a scene's run.recording_limit_mb "
+                   "wins)")
     p.add_argument("--allow-origin", dest="allowed_origins", action="append", default=[],
                    metavar="URL", help="another web origin (scheme://host[:port]) whose pages "
                    "may connect, for a page that embeds the viewer (repeatable; by default "

@@ -223,3 +223,25 @@ def test_the_sim_time_timeline_is_negative_during_the_relaxation(surf_run):
         assert t == pytest.approx(step * dt - relaxation, abs=1e-9)
     z = index_rows(path, "/metrics/position/Z")
     assert z[0] == (100, pytest.approx(0.0, abs=1e-9))
+
+
+def test_past_its_size_limit_a_recording_keeps_the_metrics_but_no_more_fluid_frames(tmp_path):
+    """run.recording_limit_mb: once the file on disk passes it, fluid frames stop, the metrics
+    go on to the end, the status says so once, and the file still verifies."""
+    out = run_cli("run", "dambreak", "--duration", "0.1", "--set", "run.record_fluid_every=2",
+                  "--set", "run.recording_limit_mb=0.3", "--recordings", str(tmp_path),
+                  "--out", str(tmp_path / "run"))
+    assert out.returncode == 0, out.stderr
+    assert "recording limit of 0.3 MB reached" in out.stderr
+    path = one_recording(tmp_path)
+    check = rrd_verify(path)
+    assert check.returncode == 0, check.stdout + check.stderr
+    entities = read_entities(path)
+    fluid_steps = [r["step"] for r in entities["/world/fluid"] if r.get("step") is not None]
+    metric_steps = [r["step"] for r in entities["/metrics/observables/front_x"]]
+    steps = json.loads((tmp_path / "run" / "summary.json").read_text())["steps"]
+    assert 2 < len(fluid_steps) < steps // 2 - 5  # stopped well before the end
+    assert max(metric_steps) > max(fluid_steps) + 20  # the metrics went on
+    notes = [r["TextLog:text"][0] for r in entities["/status"]]
+    assert sum("recording limit of 0.3 MB reached" in n for n in notes) == 1
+    assert notes[-1].startswith("completed")

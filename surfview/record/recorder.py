@@ -68,10 +68,13 @@ def _flatten(prefix: str, value, out: dict) -> None:
 class RerunRecorder:
     """Observer writing the run to ``path`` (a new file; its folder is created)."""
 
-    def __init__(self, path: Path, overrides: list[str] = (), fluid_every: int | None = None):
+    def __init__(self, path: Path, overrides: list[str] = (), fluid_every: int | None = None,
+                 limit_mb: float | None = None):
         self.path = Path(path)
         self.overrides = list(overrides)
         self.fluid_every = fluid_every
+        self.limit_mb = limit_mb  # None: run.recording_limit_mb; 0: no limit
+        self.limit_reached: str | None = None  # what was said when the budget ran out
         self.rec = None
         self._logged_changes = 0
         self._last_rate = (None, None)
@@ -86,6 +89,8 @@ class RerunRecorder:
         self.rec.save(str(self.path), default_blueprint=self._blueprint(sim))
         if self.fluid_every is None:
             self.fluid_every = sim.config.run.record_fluid_every
+        if self.limit_mb is None:
+            self.limit_mb = sim.config.run.recording_limit_mb
         self._time(sim)
         s = sim.state
         self.rec.log("world/boundary", rr.Points3D(s.pos[s.kind == WALL].astype(np.float32),
@@ -104,7 +109,10 @@ class RerunRecorder:
             self._log_changes(sim)
         if sim.steps % self.fluid_every == 0:
             self._time(sim)
-            self._log_fluid(sim)
+            if self.limit_reached is None and self._over_budget(sim):
+                self._stop_fluid_frames(sim)
+            if self.limit_reached is None:
+                self._log_fluid(sim)
             self._log_board(sim)
 
     def on_sample(self, sim, row: dict[str, float]) -> None:
@@ -139,7 +147,8 @@ class RerunRecorder:
                 self._log_changes(sim)
             self._time(sim)
             try:
-                self._log_fluid(sim)
+                if self.limit_reached is None:
+                    self._log_fluid(sim)
                 self._log_board(sim)
             except Exception:  # a diverged state may hold NaN; the status still goes in
                 log.exception("could not record the final state")
@@ -150,6 +159,27 @@ class RerunRecorder:
         finally:
             self.rec.flush()
             self.rec.disconnect()
+
+    # -- the size budget ----------------------------------------------------------------------
+
+    def _over_budget(self, sim) -> bool:
+        """The file on disk (what rerun has flushed so far) past ``limit_mb``."""
+        if not self.limit_mb:
+            return False
+        try:
+            size = self.path.stat().st_size
+        except OSError:
+            return False
+        return size >= self.limit_mb * 1e6
+
+    def _stop_fluid_frames(self, sim) -> None:
+        import rerun as rr
+
+        self.limit_reached = (f"recording limit of {self.limit_mb:g} MB reached at t = "
+                              f"{sim.time:.3f} s (step {sim.steps}): no more fluid frames; the "
+                              f"metrics, the board and the parameter log go on")
+        log.warning("%s: %s", self.path, self.limit_reached)
+        self.rec.log("status", rr.TextLog(self.limit_reached, level="WARN"))
 
     # -- parts --------------------------------------------------------------------------------
 

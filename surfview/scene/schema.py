@@ -171,6 +171,11 @@ class RunConfig:
     record_fluid_every: int = param(
         40, unit="steps", ge=1, le=1_000_000,
         doc="steps between two recorded fluid frames: the file grows as 1/k (README, Recording)")
+    recording_limit_mb: float = param(
+        0.0, unit="MB", ge=0.0, le=1.0e7,
+        doc="past this size the recording stops taking fluid frames and keeps the metrics, the "
+        "board and the parameter log; 0: no limit (surfview serve then uses its "
+        "--recording-limit, 500 MB by default)")
 
 
 @dataclass

@@ -38,6 +38,7 @@ from .live import Frame, LiveRun, default_output
 log = logging.getLogger(__name__)
 
 FRAME_RATE = 30.0
+SERVE_RECORDING_LIMIT_MB = 500.0  # a serve's recording stops taking fluid frames past this
 PLOT_POINTS = 1500  # the live plots show at most this many samples (evenly thinned)
 LIVE_PRESET_H = 0.04
 RESOLUTIONS = ("scene", "live preview")
@@ -92,7 +93,8 @@ class ViewerApp:
 
     def __init__(self, scene: str, overrides: list[str] = (), host: str = "127.0.0.1",
                  port: int = 8080, record: bool = True, out_root: Path = Path("runs"),
-                 preset: str = "scene", allowed_origins=()):
+                 preset: str = "scene", allowed_origins=(),
+                 recording_limit_mb: float = SERVE_RECORDING_LIMIT_MB):
         import viser
 
         from .origin import OriginGuard, guarded_serve
@@ -100,6 +102,7 @@ class ViewerApp:
         yield_idle_cores()
         self.cli_scene = scene
         self.cli_overrides = list(overrides)
+        self.recording_limit_mb = recording_limit_mb
         self.record = record
         self.out_root = Path(out_root)
         self.scene_name = scene
@@ -157,9 +160,13 @@ class ViewerApp:
             self.recording = recording_path(Path(config.run.recordings), config.scene.name)
         observers = [RunDirectory(out, extra_summary={
             "mode": "serve", "recording": str(self.recording) if self.recording else None})]
+        self.recorder = None
         if self.recording is not None:
             overrides = self.cli_overrides if self.scene_name == self.cli_scene else []
-            observers.append(RerunRecorder(self.recording, overrides))
+            # a viewer left running records without end: the scene's own limit, else serve's
+            limit = config.run.recording_limit_mb or self.recording_limit_mb
+            self.recorder = RerunRecorder(self.recording, overrides, limit_mb=limit)
+            observers.append(self.recorder)
         self.live = LiveRun(config, observers, initial_changes).start()
         self.output_dir = out
 
@@ -452,6 +459,9 @@ class ViewerApp:
                 ("particles", f"{n}"), ("h", f"{live.config.physics.h:g} m"),
                 ("output", f"`{self.output_dir}`"),
                 ("recording", f"`{self.recording}`" if self.recording else "off")]
+        recorder = getattr(self, "recorder", None)
+        if recorder is not None and recorder.limit_reached:
+            rows.append(("recording limit", recorder.limit_reached))
         self.readout_md.content = "\n".join(["| | |", "|---|---|"]
                                             + [f"| {k} | {v} |" for k, v in rows])
         self.pause_button.label = "Resume" if live.paused else "Pause"
