@@ -5,6 +5,11 @@ from pathlib import Path
 
 import pytest
 
+# Hypothesis keeps its example database and caches under .hypothesis/ in the working directory;
+# the tests must write nothing into the repository, so they go to a temporary folder
+os.environ.setdefault("HYPOTHESIS_STORAGE_DIRECTORY",
+                      __import__("tempfile").mkdtemp(prefix="surfview-hypothesis-"))
+
 REPO = Path(__file__).resolve().parents[1]
 # what installing and importing the package writes beside it; anything else is a test's output
 NOT_OUTPUTS = {".git", "__pycache__", ".pytest_cache", "build"}
