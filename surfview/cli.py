@@ -234,6 +234,13 @@ def cmd_report(args) -> int:
     except FileNotFoundError as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    from .batch.report import load_runs
+
+    statuses: dict = {}
+    for r in load_runs(Path(args.dir))[1]:
+        status = (r["summary"] or {}).get("status", "not run")
+        statuses[status] = statuses.get(status, 0) + 1
+    print("runs: " + ", ".join(f"{n} {status}" for status, n in statuses.items()))
     print("report: " + ", ".join(str(f) for f in files))
     return EXIT_OK
 
@@ -252,6 +259,19 @@ def cmd_replay(args) -> int:
     if path.suffix != ".rrd":
         print(f"error: {path}: not a rerun recording (.rrd)", file=sys.stderr)
         return EXIT_BAD_INPUT
+    from .record.recorder import repair_recording
+
+    try:
+        note = repair_recording(path)  # a recording of a run killed outright has no footer
+    except RuntimeError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if note:
+        print(note, flush=True)
+    if args.repair:
+        if not note:
+            print(f"{path} verifies; nothing to repair", flush=True)
+        return EXIT_OK
     viewer = shutil.which("rerun")
     command = [viewer] if viewer else [sys.executable, "-m", "rerun"]
     if args.web:
@@ -345,6 +365,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("file", help="a recording, e.g. recordings/surf-...rrd")
     p.add_argument("--web", action="store_true",
                    help="serve rerun's web viewer instead of opening a window")
+    p.add_argument("--repair", action="store_true",
+                   help="only make a recording cut off by a kill readable (replay does it "
+                   "first anyway) and exit")
     p.set_defaults(func=cmd_replay)
     return parser
 

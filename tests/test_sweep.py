@@ -65,9 +65,9 @@ def test_a_killed_sweep_resumes_without_redoing_finished_runs(tmp_path):
                             start_new_session=True)
     try:
         deadline = time.monotonic() + 300
-        while time.monotonic() < deadline and not list(out.glob("runs/*/summary.json")):
+        while time.monotonic() < deadline and not ended(out):
             time.sleep(0.1)
-        first = list(out.glob("runs/*/summary.json"))
+        first = ended(out)
         assert len(first) == 1, "the first run never finished"
         os.killpg(proc.pid, signal.SIGKILL)  # the sweep and its workers, mid-run
         proc.wait(30)
@@ -75,13 +75,30 @@ def test_a_killed_sweep_resumes_without_redoing_finished_runs(tmp_path):
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
     kept = first[0].read_text()
-    assert len(list(out.glob("runs/*/summary.json"))) == 1
+    assert len(ended(out)) == 1
+    # the run in flight left a summary that says "running"; with its process gone, the report
+    # counts it as killed
+    report = run_cli("report", str(out))
+    assert report.returncode == 0, report.stderr
+    assert "1 completed" in report.stdout and "1 killed" in report.stdout, report.stdout
     done = run_cli("sweep", str(sweep), "--out", str(out), "--no-record")
     assert done.returncode == 0, done.stderr
     assert "1 finished earlier" in done.stderr
     assert first[0].read_text() == kept  # not redone
     table = rows(out)
     assert len(table) == 4 and all(r["status"] == "completed" for r in table)
+
+
+def ended(out: Path) -> list[Path]:
+    """The summaries of the runs that ended (a run's summary says "running" until it ends)."""
+    found = []
+    for path in out.glob("runs/*/summary.json"):
+        try:
+            if json.loads(path.read_text())["status"] != "running":
+                found.append(path)
+        except (json.JSONDecodeError, FileNotFoundError):
+            pass
+    return found
 
 
 def test_a_diverged_run_is_a_result_with_its_status(tmp_path):
@@ -128,6 +145,8 @@ def test_an_interrupted_run_is_not_counted_as_finished(tmp_path):
     folder.mkdir(parents=True)
     (folder / "summary.json").write_text(json.dumps({"status": "interrupted"}))
     assert finished(tmp_path, point) is None
+    (folder / "summary.json").write_text(json.dumps({"status": "running"}))
+    assert finished(tmp_path, point) is None  # killed mid-run: run again
     (folder / "summary.json").write_text(json.dumps({"status": "diverged"}))
     assert finished(tmp_path, point)["status"] == "diverged"
 

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ..run.observables import SETTLING_BAND, step_response
+from ..run.outputs import KILLED, effective_status
 from .sweep import run_id
 
 PAPER_TABLE1 = Path(__file__).resolve().parents[1] / "data" / "paper_table1.csv"
@@ -40,6 +41,11 @@ def load_runs(out: Path) -> tuple[dict, list[dict]]:
     for point in spec["points"]:
         path = out / "runs" / run_id(point) / "summary.json"
         summary = json.loads(path.read_text()) if path.is_file() else None
+        if summary is not None and effective_status(summary) == KILLED:
+            # killed outright mid-run: its summary says how far it got, not how it ended
+            summary = {**summary, "status": KILLED,
+                       "reason": f"killed at t = {summary.get('sim_time', float('nan')):.4g} s "
+                                 f"(the last progress written)"}
         runs.append({"point": point, "summary": summary, "dir": path.parent})
     return spec, runs
 

@@ -39,6 +39,7 @@ from typing import Any
 
 import yaml
 
+from ..run.outputs import RUNNING
 from ..scene.loader import (ConfigError, check_file_path, load_scene, read_text, safe_load,
                             yaml_error_message)
 
@@ -179,15 +180,16 @@ def run_one(scene: str, overrides: list[str], run_dir: str, point: dict, record:
 
 
 def finished(out: Path, point: dict) -> dict | None:
-    """The run's summary if it finished; None if it never ran or was interrupted (Ctrl-C
-    reaches the workers too, and a run cut short that way is run again)."""
+    """The run's summary if it finished; None if it never ran, was interrupted (Ctrl-C
+    reaches the workers too, and a run cut short that way is run again) or was killed (its
+    summary still says ``running``: an earlier sweep was killed outright mid-run)."""
     path = out / "runs" / run_id(point) / "summary.json"
     if path.is_file():
         try:
             summary = json.loads(path.read_text())
         except json.JSONDecodeError:
             return None
-        return None if summary.get("status") == "interrupted" else summary
+        return None if summary.get("status") in ("interrupted", RUNNING) else summary
     return None
 
 

@@ -253,3 +253,51 @@ class RerunRecorder:
             vectors = shares[:, None] * weight * 0.02 * down  # 2 cm per newton
             self.rec.log("world/contacts", rr.Arrows3D(origins=np.array([nose, tail]) - vectors,
                                                        vectors=vectors, colors=(200, 30, 30)))
+
+
+def _rerun_command() -> list[str]:
+    """The rerun CLI that ships in the rerun-sdk wheel."""
+    import shutil
+    import sys
+
+    binary = shutil.which("rerun")
+    return [binary] if binary else [sys.executable, "-m", "rerun"]
+
+
+def verify_recording(path: Path) -> tuple[bool, str]:
+    """``rerun rrd verify``: whether the file loads, and what rerun said."""
+    import subprocess
+
+    check = subprocess.run([*_rerun_command(), "rrd", "verify", str(path)], capture_output=True,
+                           text=True, timeout=600)
+    return check.returncode == 0, (check.stdout + check.stderr).strip()
+
+
+def repair_recording(path: Path) -> str | None:
+    """Make a recording cut off by a kill readable again; None if it needed nothing.
+
+    A run killed outright (SIGKILL, the OOM killer) never reaches the recorder's flush, and
+    rerun 0.41 writes an .rrd's footer (its manifest) only when the stream is closed: the file
+    holds every message written so far but fails ``rerun rrd verify`` ("Missing RRD footer").
+    rerun's own ``rrd merge --continue-on-error`` reads such a file message by message and
+    writes a complete one, footer included; the result must verify before it replaces the
+    original. Rolling the recording over into closed segments instead would leave a viewer
+    with many files to open for one run, and rerun 0.41 has no reader that opens them as one.
+    """
+    import os
+    import subprocess
+
+    path = Path(path)
+    ok, said = verify_recording(path)
+    if ok:
+        return None
+    tmp = path.with_name(path.name + ".repair.rrd")
+    merge = subprocess.run([*_rerun_command(), "rrd", "merge", "--continue-on-error", str(path),
+                            "-o", str(tmp)], capture_output=True, text=True, timeout=1200)
+    repaired, after = verify_recording(tmp) if tmp.is_file() else (False, merge.stderr.strip())
+    if merge.returncode != 0 or not repaired:
+        tmp.unlink(missing_ok=True)
+        raise RuntimeError(f"{path} cannot be repaired: {after.splitlines()[-1] if after else ''}")
+    os.replace(tmp, path)
+    first = said.splitlines()[0] if said else "it did not verify"
+    return f"{path} was cut off ({first.split(': ', 1)[-1]}); rewritten with rerun rrd merge, it verifies"

@@ -1,8 +1,13 @@
-"""Run outputs: ``timeseries.csv`` written row by row as the run goes, ``summary.json`` at the end.
+"""Run outputs: ``timeseries.csv`` written row by row as the run goes, and ``summary.json``
+from the first step to the end.
 
 Each row is flushed when it is written, so a run killed at any point leaves every sample taken
-until then; the summary is written to a temporary file and renamed, so it is either complete or
-absent.
+until then. ``summary.json`` exists from the start: status ``running``, with the run's
+parameters and its progress (step, simulated and wall time, the figures so far, the process
+and host), rewritten every ``PROGRESS_INTERVAL_S`` of wall time, and finally with the status
+the run ended with. It is always written to a temporary file and renamed, so a reader never
+sees half of it. A reader that finds ``running`` whose process is gone knows the run was
+killed (SIGKILL, the OOM killer, a power cut) and how far it got: :func:`effective_status`.
 """
 
 from __future__ import annotations
@@ -11,6 +16,7 @@ import csv
 import json
 import math
 import os
+import socket
 import time
 from pathlib import Path
 
@@ -51,6 +57,42 @@ def _jsonable(value):
     raise TypeError(f"cannot write {type(value).__name__} to JSON")
 
 
+RUNNING = "running"  # the status a summary has until the run ends
+KILLED = "killed"  # what effective_status calls a "running" summary whose process is gone
+PROGRESS_INTERVAL_S = 5.0  # wall time between two rewrites of a running run's summary
+# a running summary on another host is taken as killed once its progress is this old
+STALE_AFTER_S = 20 * PROGRESS_INTERVAL_S
+
+
+def _process_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process: alive
+        return True
+    return True
+
+
+def effective_status(summary: dict | None) -> str | None:
+    """A summary's status, with ``running`` turned into ``killed`` when the run cannot be
+    running any more: its process is gone (same host), or its progress stopped coming more
+    than ``STALE_AFTER_S`` ago (another host, where the process cannot be asked)."""
+    if not summary:
+        return None
+    status = summary.get("status")
+    if status != RUNNING:
+        return status
+    progress = summary.get("progress") or {}
+    pid, host = progress.get("pid"), progress.get("host")
+    if isinstance(pid, int) and host == socket.gethostname():
+        return RUNNING if _process_alive(pid) else KILLED
+    written = progress.get("written_unix")
+    if isinstance(written, (int, float)) and time.time() - written > STALE_AFTER_S:
+        return KILLED
+    return RUNNING
+
+
 class RunDirectory:
     """Observer writing a run's outputs into ``out``."""
 
@@ -68,6 +110,8 @@ class RunDirectory:
         self._csv.writeheader()
         self._file.flush()
         self.started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+        self._wall_start = time.perf_counter()
+        self._write_progress(sim)
 
     def on_sample(self, sim: Simulation, row: dict[str, float]) -> None:
         self.rows.append(row)
@@ -75,30 +119,58 @@ class RunDirectory:
         self._csv.writerow({k: f"{row[k]:.9g}" if math.isfinite(row[k]) else ""
                             for k in self.columns})
         self._file.flush()
+        if time.perf_counter() - self._last_progress >= PROGRESS_INTERVAL_S:
+            self._write_progress(sim)
+
+    def _write_progress(self, sim: Simulation) -> None:
+        """summary.json of a run still going: status ``running`` and how far it got."""
+        self._last_progress = time.perf_counter()
+        try:
+            figures = self._figures(sim)
+        except Exception as err:  # figures of a few samples may not exist yet
+            figures = {"error": f"could not compute figures yet: {err}"}
+        summary = self._summary(sim, RUNNING, "", figures)
+        summary["progress"] = {
+            "steps": sim.steps, "sim_time": sim.time,
+            "wall_time_s": time.perf_counter() - self._wall_start,
+            "samples": len(self.rows), "pid": os.getpid(), "host": socket.gethostname(),
+            "written_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            "written_unix": time.time()}
+        write_json_atomic(self.out / "summary.json", summary)
+
+    def _figures(self, sim: Simulation) -> dict:
+        times = np.array([r["t"] for r in self.rows])
+        series = {k: np.array([r[k] for r in self.rows]) for k in self.columns[1:]}
+        return scene_figures(sim.config, times, series, sim.board)
 
     def on_end(self, sim: Simulation, result: RunResult) -> None:
         self._file.close()
-        times = np.array([r["t"] for r in self.rows])
-        series = {k: np.array([r[k] for r in self.rows]) for k in self.columns[1:]}
         try:
-            figures = scene_figures(sim.config, times, series, sim.board)
+            figures = self._figures(sim)
         except Exception as err:  # a diverged run may leave NaN series; keep the summary
             figures = {"error": f"could not compute figures: {err}"}
-        self.summary = {
+        self.summary = self._summary(sim, result.status, result.reason, figures, result)
+        write_json_atomic(self.out / "summary.json", self.summary)
+
+    def _summary(self, sim: Simulation, status: str, reason: str, figures: dict,
+                 result: RunResult | None = None) -> dict:
+        wall = time.perf_counter() - self._wall_start
+        return {
             "scene": sim.config.scene.name,
-            "status": result.status,
-            "reason": result.reason,
-            "failed_at": result.failed_at,
-            "steps": result.steps,
-            "sim_time": result.sim_time,
-            "wall_time_s": result.wall_time_s,
-            "stepping_wall_time_s": result.stepping_wall_time_s,
+            "status": status,
+            "reason": reason,
+            "failed_at": result.failed_at if result else None,
+            "steps": result.steps if result else sim.steps,
+            "sim_time": result.sim_time if result else sim.time,
+            "wall_time_s": result.wall_time_s if result else wall,
+            "stepping_wall_time_s": result.stepping_wall_time_s if result else None,
             "started_utc": self.started,
             "particles": sim.counts,
             "particles_at_end": count_particles(sim.state),
             "removed_out_of_band": sim.removed_out_of_band,
             "relaxation": sim.relaxation,
-            "particle_steps_per_s": result.particle_steps_per_s,
+            "particle_steps_per_s": (result.particle_steps_per_s if result else
+                                     sim.particle_steps / wall if wall > 0 else None),
             "time_step": {"stepping": sim.config.time.stepping, "dt": sim.config.time.dt,
                           **sim.limits.as_dict()},
             "scene_figures": figures,
@@ -107,4 +179,3 @@ class RunDirectory:
                                   for step, t, key, value, source in sim.parameter_log],
             **self.extra,
         }
-        write_json_atomic(self.out / "summary.json", self.summary)

@@ -1,0 +1,87 @@
+"""A run killed outright (SIGKILL: what the OOM killer or a power cut does, which no handler
+sees) leaves outputs every reader accepts: a summary that says how far it got, a recording that
+verifies once repaired, a time series whose last row is whole."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from conftest import REPO, rrd_verify, run_cli
+from surfview.run.outputs import KILLED, RUNNING, effective_status
+
+# three moments after the run's first summary appears, drawn anew each time (printed on
+# failure), bounded so that the test stays short: early, in the middle, late in a 10-s run that is never let end
+MOMENTS = [(0.0, 1.0), (2.0, 5.0), (6.0, 9.0)]
+
+
+@pytest.mark.parametrize("window", MOMENTS, ids=["early", "middle", "late"])
+def test_a_run_killed_at_a_random_moment_leaves_outputs_every_reader_accepts(tmp_path, window):
+    moment = random.uniform(*window)
+    out, rec = tmp_path / "run", tmp_path / "rec"
+    command = [sys.executable, "-m", "surfview", "run", "dambreak", "--duration", "10",
+               "--set", "run.record_fluid_every=20", "--recordings", str(rec), "--out", str(out),
+               "--quiet"]
+    proc = subprocess.Popen(command, cwd=REPO, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not (out / "summary.json").is_file():
+            time.sleep(0.05)
+        assert (out / "summary.json").is_file(), "the run never started"
+        time.sleep(moment)
+        assert proc.poll() is None, f"the run ended before the kill at {moment:.2f} s"
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    what = f"killed {moment:.2f} s after it started"
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == RUNNING, what
+    assert effective_status(summary) == KILLED, what
+    progress = summary["progress"]
+    assert progress["pid"] == proc.pid and progress["steps"] == summary["steps"], what
+    assert summary["parameters"]["run"]["duration"] == 10.0
+    # the time series: every row whole, and at least as far as the summary says
+    with open(out / "timeseries.csv", newline="") as fh:
+        rows = list(csv.reader(fh))
+    header, body = rows[0], rows[1:]
+    assert all(len(r) == len(header) for r in body), what
+    for cell in body[-1] if body else []:
+        if cell:
+            float(cell)
+    if body:
+        assert float(body[-1][0]) >= summary["sim_time"] - 1e-9, what
+    # the recording: repaired by replay --repair (or already whole), then rerun verifies it
+    files = list(rec.glob("*.rrd"))
+    assert len(files) == 1, (what, files)
+    repaired = run_cli("replay", "--repair", str(files[0]))
+    assert repaired.returncode == 0, (what, repaired.stderr)
+    check = rrd_verify(files[0])
+    assert check.returncode == 0, (what, check.stdout + check.stderr)
+
+
+def test_a_running_summary_is_running_while_its_process_lives_and_killed_after(tmp_path):
+    import socket
+
+    alive = {"status": RUNNING, "progress": {"pid": os.getpid(), "host": socket.gethostname(),
+                                             "written_unix": time.time()}}
+    assert effective_status(alive) == RUNNING
+    gone = subprocess.Popen([sys.executable, "-c", "pass"])
+    gone.wait()
+    dead = {"status": RUNNING, "progress": {"pid": gone.pid, "host": socket.gethostname()}}
+    assert effective_status(dead) == KILLED
+    elsewhere = {"status": RUNNING, "progress": {"pid": 1, "host": "another-host",
+                                                 "written_unix": time.time() - 3600}}
+    assert effective_status(elsewhere) == KILLED
+    assert effective_status({"status": "completed"}) == "completed"
