@@ -111,7 +111,7 @@ def test_the_papers_parameters_are_the_defaults(tmp_path):
     assert (p.h, p.rho0, p.sound_speed, p.gamma) == (0.02, 1000.0, 20.0, 7.0)
     assert tuple(p.gravity) == (0.0, -9.81, 0.0)
     assert (t.stepping, t.dt) == ("fixed", 0.0005)
-    for name in ("dambreak", "still-tank", "floating-board", "surf", "surf-free"):
+    for name in ("dambreak", "still-tank", "floating-board", "surf", "surf-free", "surf-paper"):
         config = load_scene(name)
         assert config.physics.gamma == 7.0 and config.physics.rho0 == 1000.0
         assert tuple(config.physics.gravity) == (0.0, -9.81, 0.0)
