@@ -85,3 +85,20 @@ def test_a_running_summary_is_running_while_its_process_lives_and_killed_after(t
                                                  "written_unix": time.time() - 3600}}
     assert effective_status(elsewhere) == KILLED
     assert effective_status({"status": "completed"}) == "completed"
+
+
+def test_a_zombie_is_not_a_running_run():
+    """A killed worker whose parent died with it stays a zombie until init reaps it (a
+    container's init may never do): its summary is still the summary of a killed run."""
+    import socket
+
+    child = subprocess.Popen([sys.executable, "-c", "pass"])
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline:  # exited, not reaped: a zombie
+        with open(f"/proc/{child.pid}/stat") as fh:
+            if fh.read().rsplit(")", 1)[1].split()[0] == "Z":
+                break
+        time.sleep(0.02)
+    summary = {"status": RUNNING, "progress": {"pid": child.pid, "host": socket.gethostname()}}
+    assert effective_status(summary) == KILLED
+    child.wait()

@@ -65,13 +65,20 @@ STALE_AFTER_S = 20 * PROGRESS_INTERVAL_S
 
 
 def _process_alive(pid: int) -> bool:
+    """Whether a process ``pid`` runs here; a zombie (killed, not yet reaped by a parent that
+    died with it, as under a container's init) does not."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
     except PermissionError:  # someone else's process: alive
         return True
-    return True
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii", errors="replace") as fh:
+            state = fh.read().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return True  # no /proc (not Linux): the signal's answer stands
+    return state not in ("Z", "X")
 
 
 def effective_status(summary: dict | None) -> str | None:
