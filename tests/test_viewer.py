@@ -133,9 +133,16 @@ def test_page_connects_and_shows_the_particle_cloud(browser, app):
     page = open_page(browser, app)
     try:
         wait_for(lambda: app.frames_sent > 3, 30, "frames published")
-        frame = app.drawn_frame
+
+        def drawn():
+            # the publisher may draw the next frame (the sheet gains and loses particles)
+            # between two reads: the cloud must hold the last drawn frame's particles whenever
+            # no draw falls between them
+            frame = app.drawn_frame
+            return frame if app.fluid_cloud.points.shape == frame.fluid_positions.shape else None
+
+        frame = wait_for(drawn, 10, "the cloud to hold the particles of the frame drawn")
         assert len(frame.fluid_positions) > 1000
-        assert app.fluid_cloud.points.shape == frame.fluid_positions.shape
         assert app.fluid_cloud.points.dtype == np.float32
         page.get_by_text("surf", exact=True).first.wait_for()
         time.sleep(2.0)  # a few renders of the software rasteriser
