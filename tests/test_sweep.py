@@ -65,8 +65,11 @@ def test_a_killed_sweep_resumes_without_redoing_finished_runs(tmp_path):
                             start_new_session=True)
     try:
         deadline = time.monotonic() + 300
-        while time.monotonic() < deadline and not ended(out):
-            time.sleep(0.1)
+        # kill once the first run has ended and the next one has begun (its summary says
+        # "running"), so that there is a run in flight to be killed
+        while time.monotonic() < deadline and not (
+                ended(out) and len(list(out.glob("runs/*/summary.json"))) > len(ended(out))):
+            time.sleep(0.05)
         first = ended(out)
         assert len(first) == 1, "the first run never finished"
         os.killpg(proc.pid, signal.SIGKILL)  # the sweep and its workers, mid-run

@@ -297,7 +297,9 @@ def test_serve_preset_live_steps_the_preview_resolution(browser, tmp_path):
         wait_until_serving(server)
         page = browser.new_page(viewport={"width": 1280, "height": 800})
         page.goto(f"http://127.0.0.1:{port}")
-        page.get_by_text("0.04 m", exact=True).first.wait_for(timeout=60_000)
+        # the panel is built with the first frame, after the scene is built and compiled: on a
+        # loaded two-core machine that has taken more than a minute
+        page.get_by_text("0.04 m", exact=True).first.wait_for(timeout=150_000)
         page.close()
         server.send_signal(signal.SIGTERM)
         assert server.wait(60) == 0
