@@ -259,7 +259,7 @@ def cmd_replay(args) -> int:
     if path.suffix != ".rrd":
         print(f"error: {path}: not a rerun recording (.rrd)", file=sys.stderr)
         return EXIT_BAD_INPUT
-    from .record.recorder import repair_recording
+    from .record.recorder import _rerun_command, repair_recording
 
     try:
         note = repair_recording(path)  # a recording of a run killed outright has no footer
@@ -272,8 +272,7 @@ def cmd_replay(args) -> int:
         if not note:
             print(f"{path} verifies; nothing to repair", flush=True)
         return EXIT_OK
-    viewer = shutil.which("rerun")
-    command = [viewer] if viewer else [sys.executable, "-m", "rerun"]
+    command = _rerun_command()
     if args.web:
         return subprocess.call([*command, "--web-viewer", str(path)])
     headless = sys.platform.startswith("linux") and not (os.environ.get("DISPLAY")
