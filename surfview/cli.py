@@ -248,7 +248,6 @@ def cmd_report(args) -> int:
 def cmd_replay(args) -> int:
     """Open a recording in the rerun viewer (the binary ships in the rerun-sdk wheel)."""
     import os
-    import shutil
     import subprocess
 
     path = Path(args.file)
