@@ -111,9 +111,10 @@ def cmd_run(args) -> int:
 
         recording = recording_path(Path(config.run.recordings), config.scene.name)
     writer = RunDirectory(out, {"recording": str(recording) if recording else None})
-    observers = [writer]
-    if recording is not None:
-        observers.append(RerunRecorder(recording, args.overrides))
+    # the recorder opens its file before the first summary.json names it: a run killed at
+    # any moment leaves no summary pointing at a recording that does not exist
+    observers = [writer] if recording is None else [RerunRecorder(recording, args.overrides),
+                                                    writer]
     if not args.quiet:
         observers.append(ProgressBar(config.run.duration))
     result = run(sim, config.run.duration, observers)

@@ -57,8 +57,11 @@ def rrd_verify(path: Path) -> subprocess.CompletedProcess:
 
     rerun = shutil.which("rerun")
     command = [rerun] if rerun else [sys.executable, "-m", "rerun"]
-    return subprocess.run([*command, "rrd", "verify", str(path)], capture_output=True, text=True,
-                          timeout=120)
+    check = subprocess.run([*command, "rrd", "verify", str(path)], capture_output=True,
+                           text=True, timeout=120)
+    if check.returncode == 0 and "0 files verified" in check.stdout + check.stderr:
+        check.returncode = 1  # rerun 0.41 passes an empty file; nothing in it is not a recording
+    return check
 
 
 def running_under_ci() -> bool:

@@ -65,6 +65,7 @@ def test_a_run_killed_at_a_random_moment_leaves_outputs_every_reader_accepts(tmp
     # the recording: repaired by replay --repair (or already whole), then rerun verifies it
     files = list(rec.glob("*.rrd"))
     assert len(files) == 1, (what, files)
+    assert Path(summary["recording"]) == files[0], what  # the summary names the file there
     repaired = run_cli("replay", "--repair", str(files[0]))
     assert repaired.returncode == 0, (what, repaired.stderr)
     check = rrd_verify(files[0])

@@ -198,6 +198,21 @@ def test_replay_without_a_display_says_how_to_use_the_web_viewer(tmp_path, surf_
     assert missing.returncode == 2 and "no such recording" in missing.stderr
 
 
+@pytest.mark.parametrize("content, said", [(b"", "it is empty"),
+                                           (b"RRF2", "no messages"),
+                                           (b"\x93l\x9aw garbage", "RRF2 header")])
+def test_replay_refuses_a_file_that_holds_no_recording(tmp_path, content, said):
+    """rerun 0.41's own verify passes an empty .rrd ("0 files verified"); replay does not."""
+    path = tmp_path / "broken.rrd"
+    path.write_bytes(content)
+    out = subprocess.run([sys.executable, "-m", "surfview", "replay", "--repair", str(path)],
+                         cwd=REPO, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2, out.stderr
+    assert said in out.stderr and "Traceback" not in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1
+    assert path.read_bytes() == content  # nothing rewritten
+
+
 def index_rows(path: Path, entity: str) -> list[tuple[int, float]]:
     """(step, sim_time in s) of every row of ``entity``."""
     out = []

@@ -169,7 +169,8 @@ def run_one(scene: str, overrides: list[str], run_dir: str, point: dict, record:
             observers.append(RerunRecorder(recording, overrides))
         extra["recording"] = str(recording) if recording else None
         writer = RunDirectory(out, extra)
-        run(sim, config.run.duration, [writer, *observers])
+        # the recorder first: its file exists before the first summary.json names it
+        run(sim, config.run.duration, [*observers, writer])
         return writer.summary
     except Exception as err:  # a result, not a crash of the sweep
         out.mkdir(parents=True, exist_ok=True)

@@ -264,13 +264,28 @@ def _rerun_command() -> list[str]:
     return [binary] if binary else [sys.executable, "-m", "rerun"]
 
 
+RRD_MAGIC = b"RRF2"  # the FourCC every rerun 0.41 recording starts with
+
+
 def verify_recording(path: Path) -> tuple[bool, str]:
-    """``rerun rrd verify``: whether the file loads, and what rerun said."""
+    """``rerun rrd verify``: whether the file loads, and what rerun said.
+
+    rerun 0.41 passes an empty file, or one cut off inside its first header, as "0 files
+    verified without error"; such a file holds nothing to replay, so it does not verify here.
+    """
     import subprocess
 
+    with open(path, "rb") as fh:
+        head = fh.read(len(RRD_MAGIC))
+    if head != RRD_MAGIC:
+        what = "it is empty" if not head else "it does not start with rerun's RRF2 header"
+        return False, f"not a rerun recording: {what}"
     check = subprocess.run([*_rerun_command(), "rrd", "verify", str(path)], capture_output=True,
                            text=True, timeout=600)
-    return check.returncode == 0, (check.stdout + check.stderr).strip()
+    said = (check.stdout + check.stderr).strip()
+    if check.returncode == 0 and said.startswith("0 files verified"):
+        return False, "rerun found no messages in it (0 files verified)"
+    return check.returncode == 0, said
 
 
 def repair_recording(path: Path) -> str | None:
@@ -291,6 +306,8 @@ def repair_recording(path: Path) -> str | None:
     ok, said = verify_recording(path)
     if ok:
         return None
+    if said.startswith("not a rerun recording"):
+        raise RuntimeError(f"{path}: {said}")
     tmp = path.with_name(path.name + ".repair.rrd")
     merge = subprocess.run([*_rerun_command(), "rrd", "merge", "--continue-on-error", str(path),
                             "-o", str(tmp)], capture_output=True, text=True, timeout=1200)

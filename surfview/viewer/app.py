@@ -166,7 +166,8 @@ class ViewerApp:
             # a viewer left running records without end: the scene's own limit, else serve's
             limit = config.run.recording_limit_mb or self.recording_limit_mb
             self.recorder = RerunRecorder(self.recording, overrides, limit_mb=limit)
-            observers.append(self.recorder)
+            # opened before the first summary.json names it
+            observers.insert(0, self.recorder)
         self.live = LiveRun(config, observers, initial_changes).start()
         self.output_dir = out
 
