@@ -7,6 +7,7 @@ what is allowed), 3 the run diverged or left its domain, 130 interrupted.
 from __future__ import annotations
 
 import argparse
+import errno
 import json
 import logging
 import sys
@@ -118,6 +119,10 @@ def cmd_run(args) -> int:
     if not args.quiet:
         observers.append(ProgressBar(config.run.duration))
     result = run(sim, config.run.duration, observers)
+    if result.status == watchdog.OUTPUT_FAILED:
+        print(f"error: at t = {result.sim_time:.4f} s (step {result.steps}), {result.reason}; "
+              f"{out}/ keeps every whole row and summary written before", file=sys.stderr)
+        return EXIT_BAD_INPUT
     summary = writer.summary
     print(f"{result.status}: {result.steps} steps, t = {result.sim_time:.4f} s in "
           f"{result.wall_time_s:.1f} s wall, {result.particle_steps_per_s / 1e6:.2f} M "
@@ -194,7 +199,7 @@ def cmd_serve(args) -> int:
 
 def cmd_sweep(args) -> int:
     from .batch.report import build_report
-    from .batch.sweep import SweepProgress, execute, load_sweep
+    from .batch.sweep import OutputFailed, SweepProgress, execute, load_sweep
 
     overrides = list(args.overrides)
     if args.no_record:
@@ -214,6 +219,10 @@ def cmd_sweep(args) -> int:
               f"again to do the rest", file=sys.stderr)
         build_report(out)
         return EXIT_INTERRUPTED
+    except OutputFailed as err:
+        print(f"\nerror: {err}; the sweep stopped, finished runs are kept in {out}/runs/ "
+              f"and the same command resumes it", file=sys.stderr)
+        return EXIT_BAD_INPUT
     files = build_report(out)
     statuses = {}
     for summary in summaries:
@@ -391,6 +400,18 @@ def main(argv: list[str] | None = None) -> int:
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_OK
+    except OSError as err:  # an output that cannot be written before any step was taken
+        if err.errno not in _OUTPUT_ERRNOS:
+            raise
+        from .run.watchdog import output_failure
+
+        print(f"error: {output_failure(err).reason}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+# a file system that refuses a write: full, over quota, read-only, not ours, past ulimit -f
+_OUTPUT_ERRNOS = {errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM,
+                  errno.EFBIG}
 
 
 if __name__ == "__main__":

@@ -196,3 +196,73 @@ def test_a_file_that_is_not_utf8_text_is_refused(tmp_path, command):
 def test_a_port_out_of_range_or_a_host_that_does_not_resolve_is_refused(tmp_path, flags, words):
     result = run_cli("serve", "surf", *flags, cwd=tmp_path, timeout=120)
     assert_refused(result, words, tmp_path, [])
+
+
+def _limit_file_size(limit_bytes: int):
+    """A child's ``ulimit -f``: a write past ``limit_bytes`` fails with EFBIG, as one past a full
+    disk fails with ENOSPC, without a full disk or any privilege."""
+    def limit() -> None:
+        import resource
+        import signal
+
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # else the kernel kills the writer
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit_bytes, limit_bytes))
+    return limit
+
+
+def test_outputs_that_cannot_grow_mid_run_end_it_with_one_line_and_whole_files(tmp_path):
+    """The time series outgrows the file-size limit while the run goes: the run ends with exit 2
+    and one line naming the file, every row left in the file is whole, the summary parses, and
+    no temporary file is left beside it."""
+    import csv
+    import json
+    import subprocess
+    import sys
+
+    from conftest import REPO
+
+    out = tmp_path / "run"
+    result = subprocess.run(
+        [sys.executable, "-m", "surfview", "run", "dambreak", "--duration", "1", "--no-record",
+         "--set", "observe.sample_interval=0.002", "--out", str(out), "--quiet"],
+        capture_output=True, text=True, timeout=300, cwd=REPO,
+        preexec_fn=_limit_file_size(8000))
+    assert result.returncode == 2, (result.returncode, result.stderr)
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: at t = "), result.stderr
+    assert "timeseries.csv" in lines[0] and "ulimit -f" in lines[0], lines[0]
+    rows = list(csv.reader(open(out / "timeseries.csv", newline="")))
+    assert len(rows) > 10 and all(len(r) == len(rows[0]) for r in rows), rows[-1]
+    assert (out / "timeseries.csv").stat().st_size <= 8000
+    json.loads((out / "summary.json").read_text())
+    assert sorted(p.name for p in out.iterdir()) == ["summary.json", "timeseries.csv"]
+
+
+def test_a_full_disk_mid_run_ends_it_with_one_error_line(tmp_path):
+    """The same on a real file system that fills up (a 256-KiB tmpfs; needs mount rights),
+    with the recording on it: exit 2, one error line from surfview, no traceback."""
+    import subprocess
+    import sys
+
+    from conftest import REPO
+
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(disk)],
+                             capture_output=True, text=True)
+    if mounted.returncode != 0:
+        pytest.skip(f"cannot mount a small tmpfs here: {mounted.stderr.strip()}")
+    try:
+        result = subprocess.run(
+            [sys.executable, "-m", "surfview", "run", "dambreak", "--duration", "2",
+             "--out", str(disk / "run"), "--recordings", str(disk / "rec"), "--quiet"],
+            capture_output=True, text=True, timeout=300, cwd=REPO)
+        assert result.returncode == 2, (result.returncode, result.stderr)
+        assert "Traceback" not in result.stderr, result.stderr
+        ours = [line for line in result.stderr.splitlines() if line.startswith("error: ")]
+        assert len(ours) == 1 and "No space left on device" in ours[0], result.stderr
+        rows = (disk / "run" / "timeseries.csv").read_text().splitlines()
+        assert all(r.count(",") == rows[0].count(",") for r in rows)
+        assert not list((disk / "run").glob("*.tmp"))
+    finally:
+        subprocess.run(["umount", str(disk)], capture_output=True)

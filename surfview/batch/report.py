@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ..run.observables import SETTLING_BAND, step_response
-from ..run.outputs import KILLED, effective_status
+from ..run.outputs import KILLED, effective_status, write_text_atomic, written_whole
 from .sweep import run_id
 
 PAPER_TABLE1 = Path(__file__).resolve().parents[1] / "data" / "paper_table1.csv"
@@ -91,7 +91,7 @@ def write_runs_csv(out: Path, spec: dict, runs: list[dict]) -> None:
         keys += [k for k in r["point"] if k not in keys]
     columns = [*keys, "status", "mean_abs_error", "front_error_vs_martin_moyce", "wall_time_s",
                "steps", "particles", "particle_steps_per_s"]
-    with open(out / "runs.csv", "w", newline="") as fh:
+    with written_whole(out / "runs.csv") as tmp, open(tmp, "w", newline="") as fh:
         writer = csv.writer(fh)
         writer.writerow(columns)
         for r in runs:
@@ -190,7 +190,7 @@ def write_table1(out: Path, runs: list[dict]) -> None:
         lines.append("No sigma completed all its runs; the paper's best: 10 (mean 0.0417 m).")
     else:
         lines.append("No sigma has an error for every target yet (runs not finished).")
-    (out / "table1.md").write_text("\n".join(lines) + "\n")
+    write_text_atomic(out / "table1.md", "\n".join(lines) + "\n")
 
 
 def write_figures(out: Path, runs: list[dict]) -> None:
@@ -206,7 +206,7 @@ def write_figures(out: Path, runs: list[dict]) -> None:
                       (_front_error, "front's max relative error vs Martin & Moyce"))
     points = [(r["summary"].get("wall_time_s", float("nan")), measure(r["summary"]),
                r["summary"].get("status"), r["point"]) for r in runs if r["summary"]]
-    with open(out / "error_vs_runtime.csv", "w", newline="") as fh:
+    with written_whole(out / "error_vs_runtime.csv") as tmp, open(tmp, "w", newline="") as fh:
         writer = csv.writer(fh)
         writer.writerow(["run", "wall_time_s", "error", "error_measure", "status"])
         for wall, err, status, point in points:
@@ -224,7 +224,8 @@ def write_figures(out: Path, runs: list[dict]) -> None:
     ax.set_ylabel(label)
     ax.set_title("error against run time (x: stopped early or board lost)", fontsize=10)
     fig.tight_layout()
-    fig.savefig(out / "error_vs_runtime.png")
+    with written_whole(out / "error_vs_runtime.png") as tmp:
+        fig.savefig(tmp)
     plt.close(fig)
 
     # Z(t) per target, one line per sigma (the paper's Fig. 5)
@@ -255,7 +256,8 @@ def write_figures(out: Path, runs: list[dict]) -> None:
     axes[0][0].set_ylabel("Z [m]")
     axes[0][-1].legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(out / "fig5.png")
+    with written_whole(out / "fig5.png") as tmp:
+        fig.savefig(tmp)
     plt.close(fig)
 
 
@@ -418,7 +420,7 @@ def write_comparison(out: Path, runs: list[dict], baseline: Path | None = None) 
                              + ("" if status in (None, "completed") else f" ({status})"))
             lines.append(f"| {t:g} | {paper.get(t, {}).get(paper_best, float('nan')):.3g} | "
                          + " | ".join(cells) + " |")
-    (out / "comparison.md").write_text("\n".join(lines) + "\n")
+    write_text_atomic(out / "comparison.md", "\n".join(lines) + "\n")
 
 
 def write_stability_map(out: Path, runs: list[dict]) -> None:
@@ -448,7 +450,7 @@ def write_stability_map(out: Path, runs: list[dict]) -> None:
                          steps=s.get("steps"), h=h, cfl=cfl, u_max=u_max,
                          courant_number=dt * (c + u_max) / h,
                          predicted_limit_s=cfl * h / (c + u_max)))
-    with open(out / "stability_map.csv", "w", newline="") as fh:
+    with written_whole(out / "stability_map.csv") as tmp, open(tmp, "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
@@ -484,7 +486,8 @@ def write_stability_map(out: Path, runs: list[dict]) -> None:
     ax.set_title(f"{scene}: stability of the fixed step (h = {h:g} m)", fontsize=10)
     fig.legend(fontsize=7, loc="lower center", ncol=3, frameon=False)
     fig.tight_layout(rect=(0, 0.12, 1, 1))
-    fig.savefig(out / "stability_map.png")
+    with written_whole(out / "stability_map.png") as tmp:
+        fig.savefig(tmp)
     plt.close(fig)
 
 

@@ -39,7 +39,8 @@ from typing import Any
 
 import yaml
 
-from ..run.outputs import RUNNING
+from ..run.outputs import RUNNING, write_json_atomic
+from ..run.watchdog import OUTPUT_FAILED, output_failure
 from ..scene.loader import (ConfigError, check_file_path, load_scene, read_text, safe_load,
                             yaml_error_message)
 
@@ -151,7 +152,7 @@ def run_one(scene: str, overrides: list[str], run_dir: str, point: dict, record:
 
     from ..record.recorder import RerunRecorder, recording_path
     from ..run.loop import Simulation, run
-    from ..run.outputs import RunDirectory, write_json_atomic
+    from ..run.outputs import RunDirectory
 
     numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
     out = Path(run_dir)
@@ -173,24 +174,33 @@ def run_one(scene: str, overrides: list[str], run_dir: str, point: dict, record:
         run(sim, config.run.duration, [*observers, writer])
         return writer.summary
     except Exception as err:  # a result, not a crash of the sweep
-        out.mkdir(parents=True, exist_ok=True)
-        summary = {"status": "error", "reason": f"{type(err).__name__}: {err}",
+        status, reason = "error", f"{type(err).__name__}: {err}"
+        if isinstance(err, OSError):  # an output that could not be written at the start
+            failure = output_failure(err)
+            status, reason = failure.status, failure.reason
+        summary = {"status": status, "reason": reason,
                    "wall_time_s": time.perf_counter() - started, **extra}
-        write_json_atomic(out / "summary.json", summary)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            write_json_atomic(out / "summary.json", summary)
+        except OSError:  # the disk that refused the run refuses its summary too
+            pass
         return summary
 
 
 def finished(out: Path, point: dict) -> dict | None:
     """The run's summary if it finished; None if it never ran, was interrupted (Ctrl-C
     reaches the workers too, and a run cut short that way is run again) or was killed (its
-    summary still says ``running``: an earlier sweep was killed outright mid-run)."""
+    summary still says ``running``: an earlier sweep was killed outright mid-run) or could not
+    write its outputs (a full disk)."""
     path = out / "runs" / run_id(point) / "summary.json"
     if path.is_file():
         try:
             summary = json.loads(path.read_text())
         except json.JSONDecodeError:
             return None
-        return None if summary.get("status") in ("interrupted", RUNNING) else summary
+        rerun = ("interrupted", RUNNING, OUTPUT_FAILED)  # cut short, not finished
+        return None if summary.get("status") in rerun else summary
     return None
 
 
@@ -199,9 +209,9 @@ def execute(sweep: Sweep, out: Path, workers: int = 1, scheduler: str | None = N
     """Run what is not finished yet; returns every run's summary in the sweep's order."""
     out = Path(out)
     (out / "runs").mkdir(parents=True, exist_ok=True)
-    (out / "sweep.json").write_text(json.dumps(
-        {"scene": sweep.scene, "fixed": sweep.fixed, "points": sweep.points,
-         "name": sweep.name, "baseline": sweep.baseline}, indent=2))
+    write_json_atomic(out / "sweep.json", {"scene": sweep.scene, "fixed": sweep.fixed,
+                                           "points": sweep.points, "name": sweep.name,
+                                           "baseline": sweep.baseline})
     results = {run_id(p): finished(out, p) for p in sweep.points}
     todo = [p for p in sweep.points if results[run_id(p)] is None]
     if progress is not None:
@@ -219,6 +229,9 @@ def execute(sweep: Sweep, out: Path, workers: int = 1, scheduler: str | None = N
                 results[run_id(futures[future][3])] = summary
                 if progress is not None:
                     progress.done(summary)
+                if summary.get("status") == OUTPUT_FAILED:
+                    client.cancel(list(futures))
+                    raise OutputFailed(summary.get("reason", ""))
     elif jobs:
         import multiprocessing
 
@@ -230,7 +243,15 @@ def execute(sweep: Sweep, out: Path, workers: int = 1, scheduler: str | None = N
                 results[run_id(futures[future][3])] = summary
                 if progress is not None:
                     progress.done(summary)
+                if summary.get("status") == OUTPUT_FAILED:  # the next runs would fail alike
+                    pool.shutdown(wait=True, cancel_futures=True)
+                    raise OutputFailed(summary.get("reason", ""))
     return [results[run_id(p)] for p in sweep.points]
+
+
+class OutputFailed(Exception):
+    """A run could not write its outputs (a full disk): the sweep stops, as every run after it
+    would fail the same way; the runs finished are kept and a rerun resumes."""
 
 
 class SweepProgress:

@@ -29,6 +29,8 @@ body lost, interrupted, stopped from the viewer), so what it holds is valid up t
 
 from __future__ import annotations
 
+import errno
+
 import logging
 import time
 import uuid
@@ -157,8 +159,13 @@ class RerunRecorder:
                 f"{result.status}: {result.steps} steps, t = {result.sim_time:.4f} s"
                 + (f" ({result.reason})" if result.reason else ""), level=level))
         finally:
-            self.rec.flush()
-            self.rec.disconnect()
+            try:
+                self.rec.flush()
+            except RuntimeError as err:  # rerun's file writer stopped: a write it could not do
+                raise OSError(errno.EIO, f"rerun could not finish the recording ({err}); "
+                              f"{_free_space(self.path.parent)}", str(self.path)) from err
+            finally:
+                self.rec.disconnect()
 
     # -- the size budget ----------------------------------------------------------------------
 
@@ -262,6 +269,17 @@ def _rerun_command() -> list[str]:
 
     binary = shutil.which("rerun")
     return [binary] if binary else [sys.executable, "-m", "rerun"]
+
+
+def _free_space(folder: Path) -> str:
+    """What is left on the disk that holds ``folder``, for an error message."""
+    import shutil
+
+    try:
+        free = shutil.disk_usage(folder).free
+    except OSError:
+        return "its disk could not be read"
+    return "its disk is full" if free < 1_000_000 else f"{free / 1e6:.0f} MB free on its disk"
 
 
 RRD_MAGIC = b"RRF2"  # the FourCC every rerun 0.41 recording starts with

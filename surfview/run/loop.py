@@ -9,6 +9,7 @@ to then is complete.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import time
@@ -365,18 +366,37 @@ def run(sim: Simulation, duration: float, observers: list[Observer] = (),
     except KeyboardInterrupt:
         status, reason = watchdog.INTERRUPTED, "interrupted (Ctrl-C)"
         failed_at = {"step": sim.steps, "time": sim.time}
+    except OSError as err:  # an observer could not write (disk full): end as a run, not a crash
+        failure = watchdog.output_failure(err)
+        status, reason = failure.status, failure.reason
+        failed_at = {"step": sim.steps, "time": sim.time}  # each front end says it, once
     end = time.perf_counter()
     try:
-        if sim.time > last_emitted[0] and sim.time >= 0 and _finite_state(sim):
+        if (status != watchdog.OUTPUT_FAILED and sim.time > last_emitted[0] and sim.time >= 0
+                and _finite_state(sim)):
             emit()  # the state where the run ended, even between samples (unless it is NaN)
+    except OSError as err:
+        failure = watchdog.output_failure(err)
+        status, reason = failure.status, failure.reason
+        failed_at = {"step": sim.steps, "time": sim.time}
     except Exception:  # a diverged state may not even be sampleable; keep what we have
         log.exception("could not sample the final state")
     stepping = end - after_first if after_first is not None else 0.0
     timed = sim.particle_steps - first_particle_steps
     rate = timed / stepping if stepping > 0 and timed > 0 else 0.0
     result = RunResult(status, reason, sim.steps, sim.time, end - start, stepping, rate, failed_at)
-    for obs in observers:
-        obs.on_end(sim, result)
+    unwritten = None
+    for obs in observers:  # every observer closes its files, even when one of them cannot
+        try:
+            obs.on_end(sim, result)
+        except OSError as err:
+            failure = watchdog.output_failure(err)
+            unwritten = unwritten or failure
+            if failure.reason != reason:
+                log.warning("%s", failure.reason)
+    if unwritten is not None and status != watchdog.OUTPUT_FAILED:
+        result = dataclasses.replace(result, status=unwritten.status, reason=unwritten.reason,
+                                     failed_at=failed_at or {"step": sim.steps, "time": sim.time})
     return result
 
 

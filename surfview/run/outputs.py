@@ -12,7 +12,9 @@ killed (SIGKILL, the OOM killer, a power cut) and how far it got: :func:`effecti
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import io
 import json
 import math
 import os
@@ -28,13 +30,34 @@ from .loop import RunResult, Simulation
 from .observables import scene_figures
 
 
+@contextlib.contextmanager
+def written_whole(path: Path):
+    """Yield a temporary path beside ``path`` to write to; on success it replaces ``path`` in
+    one rename, so a reader (or a run killed half-way) never sees half a file. On failure (a
+    full disk) the temporary file is removed, ``path`` is left as it was, and the error names
+    ``path``. The temporary name keeps the suffix, so matplotlib still knows a ``.png``."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.stem}.partial{path.suffix}")
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    except OSError as err:
+        tmp.unlink(missing_ok=True)
+        raise OSError(err.errno, err.strerror, str(path)) from err
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    with written_whole(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+
+
 def write_json_atomic(path: Path, data: dict) -> None:
-    """Write ``data`` as strict JSON (NaN and infinities become null) through a temporary file,
-    so that a reader never sees half a file."""
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(_finite(data), indent=2, default=_jsonable, allow_nan=False) + "\n",
-                   encoding="utf-8")
-    os.replace(tmp, path)
+    """Write ``data`` as strict JSON (NaN and infinities become null), whole or not at all."""
+    write_text_atomic(path, json.dumps(_finite(data), indent=2, default=_jsonable,
+                                       allow_nan=False) + "\n")
 
 
 def _finite(value):
@@ -112,22 +135,40 @@ class RunDirectory:
     def on_start(self, sim: Simulation) -> None:
         self.out.mkdir(parents=True, exist_ok=True)
         self.columns = ["t", *sim.observables.columns]
-        self._file = open(self.out / "timeseries.csv", "w", newline="", encoding="utf-8")
-        self._csv = csv.DictWriter(self._file, fieldnames=self.columns)
-        self._csv.writeheader()
-        self._file.flush()
+        # unbuffered, so that a row either reaches the file whole or is cut back off it
+        self._file = open(str(self.out / "timeseries.csv"), "wb", buffering=0)
+        self._whole_bytes = 0
+        self._append_row(None)
         self.started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
         self._wall_start = time.perf_counter()
         self._write_progress(sim)
 
     def on_sample(self, sim: Simulation, row: dict[str, float]) -> None:
         self.rows.append(row)
-        # an undefined value (a probe with no fluid near it) is an empty cell, never "nan"
-        self._csv.writerow({k: f"{row[k]:.9g}" if math.isfinite(row[k]) else ""
-                            for k in self.columns})
-        self._file.flush()
+        self._append_row(row)
         if time.perf_counter() - self._last_progress >= PROGRESS_INTERVAL_S:
             self._write_progress(sim)
+
+    def _append_row(self, row: dict[str, float] | None) -> None:
+        """One line of ``timeseries.csv`` (the header for None), written whole or not at all: a
+        write cut short by a full disk is truncated back to the last whole row."""
+        text = io.StringIO()
+        writer = csv.DictWriter(text, fieldnames=self.columns, lineterminator="\r\n")
+        if row is None:
+            writer.writeheader()
+        else:
+            # an undefined value (a probe with no fluid near it) is an empty cell, never "nan"
+            writer.writerow({k: f"{row[k]:.9g}" if math.isfinite(row[k]) else ""
+                             for k in self.columns})
+        data = memoryview(text.getvalue().encode("utf-8"))
+        try:
+            while data:
+                data = data[self._file.write(data):]
+        except OSError as err:
+            os.ftruncate(self._file.fileno(), self._whole_bytes)
+            self._file.seek(self._whole_bytes)
+            raise OSError(err.errno, err.strerror, self._file.name) from err
+        self._whole_bytes = self._file.tell()
 
     def _write_progress(self, sim: Simulation) -> None:
         """summary.json of a run still going: status ``running`` and how far it got."""

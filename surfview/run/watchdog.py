@@ -18,12 +18,30 @@ LEFT_DOMAIN = "left_domain"
 BODY_LEFT_DOMAIN = "body_left_domain"
 INTERRUPTED = "interrupted"
 STOPPED = "stopped"  # ended from outside: the viewer reset or shut down
+OUTPUT_FAILED = "output_failed"  # an output could not be written: disk full, read-only, gone
 
 
 @dataclass
 class Failure:
     status: str
     reason: str
+
+
+def output_failure(err: OSError) -> Failure:
+    """The run's end when writing an output failed (``OSError`` from an observer): what could
+    not be written, why, and what to do about it, in one line."""
+    import errno
+
+    where = f"{err.filename}: " if err.filename else ""
+    fix = {errno.ENOSPC: "free space on that disk or write elsewhere (--out, --recordings)",
+           errno.EDQUOT: "free space within your quota or write elsewhere (--out, --recordings)",
+           errno.EROFS: "that file system is read-only; write elsewhere (--out, --recordings)",
+           errno.EACCES: "write to a folder you may write to (--out, --recordings)",
+           errno.EPERM: "write to a folder you may write to (--out, --recordings)",
+           errno.EFBIG: "a file outgrew this process's size limit (ulimit -f); raise it",
+           }.get(err.errno, "check the output folder (--out, --recordings)")
+    what = err.strerror or str(err)
+    return Failure(OUTPUT_FAILED, f"writing an output failed: {where}{what}; {fix}")
 
 
 def density_limits(config: SceneConfig) -> tuple[float, float]:
