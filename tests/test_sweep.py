@@ -235,3 +235,29 @@ def test_a_lost_board_is_also_averaged_over_the_whole_run_as_the_paper_does(tmp_
     assert "0.1 (body_left_domain) {0.34}" in md
     assert "| mean {over 10 s} | {0.18}" in md  # (0.34 + 0.02) / 2
     assert "Best sigma among those whose runs all completed: 10" in md
+
+
+def test_a_sweep_whose_outputs_cannot_be_written_stops_with_one_line(tmp_path):
+    """The first run's time series outgrows a file-size limit mid-run, as on a full disk: the
+    sweep stops there instead of failing every run after it, says so in one line, exit 2, and
+    a second call resumes with that run."""
+    from test_bad_input import _limit_file_size
+
+    sweep = write(tmp_path, TINY.format(duration=0.5))
+    out = tmp_path / "out"
+    command = [sys.executable, "-m", "surfview", "sweep", str(sweep), "--out", str(out),
+               "--no-record", "--workers", "1", "--set", "observe.sample_interval=0.001"]
+    result = subprocess.run(command, capture_output=True, text=True, timeout=300, cwd=REPO,
+                            preexec_fn=_limit_file_size(8000))
+    assert result.returncode == 2, result.stderr
+    errors = [line for line in result.stderr.splitlines() if line.startswith("error: ")]
+    assert len(errors) == 1 and "the sweep stopped" in errors[0], result.stderr
+    assert "timeseries.csv" in errors[0] and "Traceback" not in result.stderr
+    assert len(list((out / "runs").iterdir())) == 1  # the other three never started
+    failed = [json.loads(p.read_text()) for p in (out / "runs").glob("*/summary.json")]
+    assert "output_failed" in {s["status"] for s in failed}
+    sweep_obj = load_sweep(sweep, ["observe.sample_interval=0.001", "run.record=false"])
+    from surfview.batch.sweep import finished
+
+    assert all(finished(out, p) is None or finished(out, p)["status"] != "output_failed"
+               for p in sweep_obj.points)  # an output_failed run is run again on resume

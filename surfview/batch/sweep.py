@@ -32,7 +32,7 @@ import math
 import os
 import shutil
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -237,15 +237,32 @@ def execute(sweep: Sweep, out: Path, workers: int = 1, scheduler: str | None = N
 
         context = multiprocessing.get_context("spawn")  # no forked OpenMP or viser state
         with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=context) as pool:
-            futures = {pool.submit(run_one, *job): job for job in jobs}
-            for future in as_completed(futures):
-                summary = future.result()
-                results[run_id(futures[future][3])] = summary
-                if progress is not None:
-                    progress.done(summary)
-                if summary.get("status") == OUTPUT_FAILED:  # the next runs would fail alike
-                    pool.shutdown(wait=True, cancel_futures=True)
-                    raise OutputFailed(summary.get("reason", ""))
+            # at most one job per worker handed to the pool at a time: the pool's own queue
+            # would start queued jobs even after a stop, and a stop must start nothing new
+            waiting = iter(jobs)
+            running = {}
+
+            def submit_next() -> None:
+                job = next(waiting, None)
+                if job is not None:
+                    running[pool.submit(run_one, *job)] = job
+
+            for _ in range(max(1, workers)):
+                submit_next()
+            failure = None
+            while running:
+                done, _ = wait(running, return_when=FIRST_COMPLETED)
+                for future in done:
+                    summary = future.result()
+                    results[run_id(running.pop(future)[3])] = summary
+                    if progress is not None:
+                        progress.done(summary)
+                    if summary.get("status") == OUTPUT_FAILED:  # the next would fail alike
+                        failure = failure or summary.get("reason", "")
+                    if failure is None:
+                        submit_next()
+            if failure is not None:
+                raise OutputFailed(failure)
     return [results[run_id(p)] for p in sweep.points]
 
 
