@@ -199,7 +199,7 @@ def cmd_serve(args) -> int:
 
 def cmd_sweep(args) -> int:
     from .batch.report import build_report
-    from .batch.sweep import OutputFailed, SweepProgress, execute, load_sweep
+    from .batch.sweep import OutputFailed, RunInProgress, SweepProgress, execute, load_sweep
 
     overrides = list(args.overrides)
     if args.no_record:
@@ -219,6 +219,9 @@ def cmd_sweep(args) -> int:
               f"again to do the rest", file=sys.stderr)
         build_report(out)
         return EXIT_INTERRUPTED
+    except RunInProgress as err:
+        print(f"error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     except OutputFailed as err:
         print(f"\nerror: {err}; the sweep stopped, finished runs are kept in {out}/runs/ "
               f"and the same command resumes it", file=sys.stderr)
@@ -272,8 +275,11 @@ def cmd_replay(args) -> int:
 
     try:
         note = repair_recording(path)  # a recording of a run killed outright has no footer
-    except RuntimeError as err:
+    except RuntimeError as err:  # RecordingInUse too: a live run's file is left alone
         print(f"error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except OSError as err:
+        print(f"error: {path}: {err.strerror or err}", file=sys.stderr)
         return EXIT_BAD_INPUT
     if note:
         print(note, flush=True)

@@ -112,3 +112,25 @@ def test_ctrl_c_ends_the_run_as_interrupted_with_outputs_kept(tmp_path):
     assert 0 < summary["sim_time"] < 60
     rows = series.read_text().strip().splitlines()
     assert float(rows[-1].split(",")[0]) == pytest.approx(summary["sim_time"])
+
+
+def test_a_run_whose_terminal_went_away_still_completes(tmp_path):
+    """stderr closed under the run (an ssh session gone, `2>&1 | head -1`): the progress bar
+    cannot be drawn, and that is no reason to end the run or to blame its output folder."""
+    import os
+    import subprocess
+    import sys
+
+    from conftest import REPO
+
+    read_end, write_end = os.pipe()
+    os.close(read_end)  # every write to stderr now fails with EPIPE
+    try:
+        proc = subprocess.run([sys.executable, "-m", "surfview", "run", "dambreak", "--duration",
+                               "0.02", "--no-record", "--out", str(tmp_path / "run")], cwd=REPO,
+                              stdout=subprocess.PIPE, stderr=write_end, text=True, timeout=300)
+    finally:
+        os.close(write_end)
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["status"] == "completed", summary.get("reason")
+    assert proc.returncode == 0

@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 from conftest import REPO, rrd_verify, run_cli
-from surfview.run.outputs import KILLED, RUNNING, effective_status
+from surfview.run.outputs import KILLED, RUNNING, _process_start, effective_status
 
 # three moments after the run's first summary appears, drawn anew each time (printed on
 # failure), bounded so that the test stays short: early, in the middle, late in a 10-s run that is never let end
@@ -86,6 +86,11 @@ def test_a_running_summary_is_running_while_its_process_lives_and_killed_after(t
                                                  "written_unix": time.time() - 3600}}
     assert effective_status(elsewhere) == KILLED
     assert effective_status({"status": "completed"}) == "completed"
+    # a pid the kernel has given to another process since (a restarted container, whose
+    # hostname is the same): not the run, whose process started at another moment
+    reused = {"status": RUNNING, "progress": {"pid": os.getpid(), "host": socket.gethostname(),
+                                              "pid_started": _process_start(os.getpid()) + 1}}
+    assert effective_status(reused) == KILLED
 
 
 def test_a_zombie_is_not_a_running_run():
@@ -103,3 +108,27 @@ def test_a_zombie_is_not_a_running_run():
     summary = {"status": RUNNING, "progress": {"pid": child.pid, "host": socket.gethostname()}}
     assert effective_status(summary) == KILLED
     child.wait()
+
+
+def test_a_long_relaxation_still_writes_its_progress(tmp_path, monkeypatch):
+    """The relaxation samples nothing, yet its summary is rewritten as often as the run's, so
+    a reader on another host does not take a long relaxation for a killed run."""
+    import surfview.run.outputs as outputs
+    from surfview.run.loop import Simulation, run
+    from surfview.scene.loader import load_scene
+
+    monkeypatch.setattr(outputs, "PROGRESS_INTERVAL_S", 0.0)  # every step
+    config = load_scene("dambreak", ["run.duration=0.0005", "relaxation.duration=0.01"])
+    sim = Simulation(config)
+    seen = []
+
+    class Reader:
+        def on_start(self, sim): pass
+        def on_sample(self, sim, row): pass
+        def on_end(self, sim, result): pass
+
+        def on_step(self, sim):
+            seen.append(json.loads((tmp_path / "summary.json").read_text())["progress"]["steps"])
+
+    run(sim, config.run.duration, [outputs.RunDirectory(tmp_path), Reader()])
+    assert sim.steps >= 20 and seen == list(range(1, sim.steps + 1))

@@ -213,6 +213,62 @@ def test_replay_refuses_a_file_that_holds_no_recording(tmp_path, content, said):
     assert path.read_bytes() == content  # nothing rewritten
 
 
+def test_replay_leaves_a_recording_that_a_run_is_writing_alone(tmp_path):
+    """A live run's file has no footer yet; replay must not rewrite it under the writer (the
+    run would go on writing to the replaced file and lose the rest)."""
+    config = load_scene("dambreak", ["run.duration=0.01"])
+    sim = Simulation(config)
+    path = tmp_path / "live.rrd"
+    said = []
+
+    class ReplayMidRun:
+        def on_start(self, sim): pass
+        def on_sample(self, sim, row): pass
+        def on_end(self, sim, result): pass
+
+        def on_step(self, sim):
+            if sim.steps == 5:
+                before = path.stat().st_ino
+                for flags in (["--repair"], []):
+                    said.append(subprocess.run(
+                        [sys.executable, "-m", "surfview", "replay", *flags, str(path)],
+                        cwd=REPO, capture_output=True, text=True, timeout=120))
+                assert path.stat().st_ino == before  # the same file, not a rewritten copy
+
+    result = run(sim, config.run.duration, [RerunRecorder(path), ReplayMidRun()])
+    assert result.status == "completed"
+    assert len(said) == 2
+    for out in said:
+        assert out.returncode == 2, out.stdout + out.stderr
+        assert "still being written" in out.stderr and "Traceback" not in out.stderr
+    check = rrd_verify(path)  # the writer kept its file and closed it with its footer
+    assert check.returncode == 0, check.stdout + check.stderr
+    assert not list(tmp_path.glob(".*repair*"))
+
+
+def test_an_observer_that_cannot_start_leaves_the_recording_closed_and_whole(tmp_path):
+    """The recorder starts first; when the next observer cannot start (its disk is full), the
+    recording it opened is closed with its footer and its lock let go, not left open."""
+    import errno
+
+    from surfview.record.recorder import being_written
+
+    config = load_scene("dambreak", ["run.duration=0.01"])
+    sim = Simulation(config)
+    path = tmp_path / "start.rrd"
+
+    class FullDisk:
+        def on_start(self, sim):
+            raise OSError(errno.ENOSPC, "No space left on device", str(tmp_path / "x.csv"))
+
+    with pytest.raises(OSError):
+        run(sim, config.run.duration, [RerunRecorder(path), FullDisk()])
+    assert not being_written(path)
+    check = rrd_verify(path)
+    assert check.returncode == 0, check.stdout + check.stderr
+    assert read_entities(path)["/status"][-1]["TextLog:text"][0].startswith("output_failed")
+
+
 def index_rows(path: Path, entity: str) -> list[tuple[int, float]]:
     """(step, sim_time in s) of every row of ``entity``."""
     out = []

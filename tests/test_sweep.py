@@ -261,3 +261,33 @@ def test_a_sweep_whose_outputs_cannot_be_written_stops_with_one_line(tmp_path):
 
     assert all(finished(out, p) is None or finished(out, p)["status"] != "output_failed"
                for p in sweep_obj.points)  # an output_failed run is run again on resume
+
+
+def test_a_run_another_process_is_running_is_left_alone_and_a_torn_summary_is_redone(tmp_path):
+    """Two sweeps into one folder: the second must not delete the folder of a run the first
+    is writing. A summary.json left empty (a power cut before the disk flushed it) is a run to
+    do again, not a crash of the report."""
+    import socket
+
+    from surfview.batch.sweep import run_id
+    from surfview.run.outputs import RUNNING, _process_start
+
+    sweep = write(tmp_path, TINY.format(duration=0.05))
+    out = tmp_path / "out"
+    assert run_cli("sweep", str(sweep), "--out", str(out), "--no-record").returncode == 0
+    points = load_sweep(sweep, ["run.record=false"]).points
+    torn = out / "runs" / run_id(points[0]) / "summary.json"
+    torn.write_text("")
+    report = run_cli("report", str(out))
+    assert report.returncode == 0, report.stderr
+    assert "runs: 1 not run, 3 completed" in report.stdout
+    live = out / "runs" / run_id(points[1]) / "summary.json"
+    live.write_text(json.dumps({"status": RUNNING, "progress": {
+        "pid": os.getpid(), "pid_started": _process_start(os.getpid()),
+        "host": socket.gethostname(), "written_unix": time.time()}}))
+    again = run_cli("sweep", str(sweep), "--out", str(out), "--no-record")
+    assert again.returncode == 2
+    assert again.stderr.strip().splitlines() == [
+        f"error: {out}/runs/{run_id(points[1])} is being run now by process {os.getpid()} "
+        f"(another sweep into {out}?); let it finish or stop it first"]
+    assert json.loads(live.read_text())["status"] == RUNNING and torn.read_text() == ""

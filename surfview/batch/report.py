@@ -23,7 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from ..run.observables import SETTLING_BAND, step_response
-from ..run.outputs import KILLED, effective_status, write_text_atomic, written_whole
+from ..run.outputs import (KILLED, effective_status, read_summary, write_text_atomic,
+                           written_whole)
 from .sweep import run_id
 
 PAPER_TABLE1 = Path(__file__).resolve().parents[1] / "data" / "paper_table1.csv"
@@ -40,7 +41,7 @@ def load_runs(out: Path) -> tuple[dict, list[dict]]:
     runs = []
     for point in spec["points"]:
         path = out / "runs" / run_id(point) / "summary.json"
-        summary = json.loads(path.read_text()) if path.is_file() else None
+        summary = read_summary(path)
         if summary is not None and effective_status(summary) == KILLED:
             # killed outright mid-run: its summary says how far it got, not how it ended
             summary = {**summary, "status": KILLED,

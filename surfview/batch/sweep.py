@@ -39,8 +39,8 @@ from typing import Any
 
 import yaml
 
-from ..run.outputs import RUNNING, write_json_atomic
-from ..run.watchdog import OUTPUT_FAILED, output_failure
+from ..run.outputs import RUNNING, effective_status, read_summary, write_json_atomic
+from ..run.watchdog import ERROR, OUTPUT_FAILED, output_failure
 from ..scene.loader import (ConfigError, check_file_path, load_scene, read_text, safe_load,
                             yaml_error_message)
 
@@ -171,10 +171,14 @@ def run_one(scene: str, overrides: list[str], run_dir: str, point: dict, record:
         extra["recording"] = str(recording) if recording else None
         writer = RunDirectory(out, extra)
         # the recorder first: its file exists before the first summary.json names it
-        run(sim, config.run.duration, [*observers, writer])
-        return writer.summary
+        result = run(sim, config.run.duration, [*observers, writer])
+        summary = dict(writer.summary or extra)
+        if summary.get("status") != result.status:  # its last summary.json could not be written
+            summary.update(status=result.status, reason=result.reason,
+                           wall_time_s=result.wall_time_s)
+        return summary
     except Exception as err:  # a result, not a crash of the sweep
-        status, reason = "error", f"{type(err).__name__}: {err}"
+        status, reason = ERROR, f"{type(err).__name__}: {err}"
         if isinstance(err, OSError):  # an output that could not be written at the start
             failure = output_failure(err)
             status, reason = failure.status, failure.reason
@@ -192,16 +196,16 @@ def finished(out: Path, point: dict) -> dict | None:
     """The run's summary if it finished; None if it never ran, was interrupted (Ctrl-C
     reaches the workers too, and a run cut short that way is run again) or was killed (its
     summary still says ``running``: an earlier sweep was killed outright mid-run) or could not
-    write its outputs (a full disk)."""
-    path = out / "runs" / run_id(point) / "summary.json"
-    if path.is_file():
-        try:
-            summary = json.loads(path.read_text())
-        except json.JSONDecodeError:
-            return None
-        rerun = ("interrupted", RUNNING, OUTPUT_FAILED)  # cut short, not finished
-        return None if summary.get("status") in rerun else summary
-    return None
+    write its outputs (a full disk). ``RunInProgress`` when a live process is running it."""
+    summary = read_summary(out / "runs" / run_id(point) / "summary.json")
+    if summary is None:
+        return None
+    if effective_status(summary) == RUNNING:  # its process lives: another sweep runs it now
+        pid = (summary.get("progress") or {}).get("pid")
+        raise RunInProgress(f"{out}/runs/{run_id(point)} is being run now by process {pid} "
+                            f"(another sweep into {out}?); let it finish or stop it first")
+    rerun = ("interrupted", RUNNING, OUTPUT_FAILED)  # cut short, not finished
+    return None if summary.get("status") in rerun else summary
 
 
 def execute(sweep: Sweep, out: Path, workers: int = 1, scheduler: str | None = None,
@@ -219,56 +223,67 @@ def execute(sweep: Sweep, out: Path, workers: int = 1, scheduler: str | None = N
     threads = max(1, (os.cpu_count() or 1) // max(1, workers))
     jobs = [(sweep.scene, sweep.overrides(p), str(out / "runs" / run_id(p)), p, record, threads)
             for p in todo]
+
+    def finish(summary: dict, job: tuple) -> None:
+        results[run_id(job[3])] = summary
+        if progress is not None:
+            progress.done(summary)
+
     if scheduler:
-        from dask.distributed import Client, as_completed as dask_completed
+        from dask.distributed import Client, wait as dask_wait
 
         with Client(scheduler) as client:
-            futures = {client.submit(run_one, *job, pure=False): job for job in jobs}
-            for future in dask_completed(futures):
-                summary = future.result()
-                results[run_id(futures[future][3])] = summary
-                if progress is not None:
-                    progress.done(summary)
-                if summary.get("status") == OUTPUT_FAILED:
-                    client.cancel(list(futures))
-                    raise OutputFailed(summary.get("reason", ""))
+            slots = max(1, sum(client.nthreads().values()))
+            _run_in_turn(jobs, slots, lambda job: client.submit(run_one, *job, pure=False),
+                         lambda futures: dask_wait(futures, return_when="FIRST_COMPLETED").done,
+                         finish)
     elif jobs:
         import multiprocessing
 
         context = multiprocessing.get_context("spawn")  # no forked OpenMP or viser state
         with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=context) as pool:
-            # at most one job per worker handed to the pool at a time: the pool's own queue
-            # would start queued jobs even after a stop, and a stop must start nothing new
-            waiting = iter(jobs)
-            running = {}
-
-            def submit_next() -> None:
-                job = next(waiting, None)
-                if job is not None:
-                    running[pool.submit(run_one, *job)] = job
-
-            for _ in range(max(1, workers)):
-                submit_next()
-            failure = None
-            while running:
-                done, _ = wait(running, return_when=FIRST_COMPLETED)
-                for future in done:
-                    summary = future.result()
-                    results[run_id(running.pop(future)[3])] = summary
-                    if progress is not None:
-                        progress.done(summary)
-                    if summary.get("status") == OUTPUT_FAILED:  # the next would fail alike
-                        failure = failure or summary.get("reason", "")
-                    if failure is None:
-                        submit_next()
-            if failure is not None:
-                raise OutputFailed(failure)
+            _run_in_turn(jobs, max(1, workers), lambda job: pool.submit(run_one, *job),
+                         lambda futures: wait(futures, return_when=FIRST_COMPLETED)[0], finish)
     return [results[run_id(p)] for p in sweep.points]
+
+
+def _run_in_turn(jobs: list[tuple], slots: int, submit, wait_first, finish) -> None:
+    """Hand the jobs to an executor (a process pool, a Dask client) no more than ``slots`` at a
+    time, and ``finish(summary, job)`` each as it ends. An executor's own queue would start
+    queued jobs after a stop, and cancelling cannot stop a job already running, so jobs go in
+    one as another ends: after a run that could not write its outputs nothing new starts,
+    the runs still going finish, and then ``OutputFailed`` is raised."""
+    waiting = iter(jobs)
+    running: dict = {}
+
+    def submit_next() -> None:
+        job = next(waiting, None)
+        if job is not None:
+            running[submit(job)] = job
+
+    for _ in range(slots):
+        submit_next()
+    failure = None
+    while running:
+        for future in wait_first(list(running)):
+            summary = future.result()
+            finish(summary, running.pop(future))
+            if summary.get("status") == OUTPUT_FAILED:  # the next would fail alike
+                failure = failure or summary.get("reason", "")
+            if failure is None:
+                submit_next()
+    if failure is not None:
+        raise OutputFailed(failure)
 
 
 class OutputFailed(Exception):
     """A run could not write its outputs (a full disk): the sweep stops, as every run after it
     would fail the same way; the runs finished are kept and a rerun resumes."""
+
+
+class RunInProgress(Exception):
+    """A run of the sweep is being run now by a live process: starting it again here would
+    delete the folder that process writes to."""
 
 
 class SweepProgress:

@@ -30,7 +30,7 @@ body lost, interrupted, stopped from the viewer), so what it holds is valid up t
 from __future__ import annotations
 
 import errno
-
+import fcntl
 import logging
 import time
 import uuid
@@ -78,6 +78,7 @@ class RerunRecorder:
         self.limit_mb = limit_mb  # None: run.recording_limit_mb; 0: no limit
         self.limit_reached: str | None = None  # what was said when the budget ran out
         self.rec = None
+        self._writing = None  # the file held open with a shared lock while the run writes it
         self._logged_changes = 0
         self._last_rate = (None, None)
 
@@ -89,6 +90,11 @@ class RerunRecorder:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.rec = rr.RecordingStream("surfview", recording_id=self.path.stem)
         self.rec.save(str(self.path), default_blueprint=self._blueprint(sim))
+        # A shared lock for as long as the run writes the file: `surfview replay` must not
+        # rewrite a recording under a live writer (it would go on writing to the replaced
+        # file). The kernel drops the lock with the process, however the process ends.
+        self._writing = open(self.path, "rb")
+        fcntl.flock(self._writing, fcntl.LOCK_SH)
         if self.fluid_every is None:
             self.fluid_every = sim.config.run.record_fluid_every
         if self.limit_mb is None:
@@ -166,6 +172,9 @@ class RerunRecorder:
                               f"{_free_space(self.path.parent)}", str(self.path)) from err
             finally:
                 self.rec.disconnect()
+                if self._writing is not None:
+                    self._writing.close()
+                    self._writing = None
 
     # -- the size budget ----------------------------------------------------------------------
 
@@ -283,6 +292,8 @@ def _free_space(folder: Path) -> str:
 
 
 RRD_MAGIC = b"RRF2"  # the FourCC every rerun 0.41 recording starts with
+VERIFY_TIMEOUT_S = 600  # rerun rrd verify reads the whole file
+REPAIR_TIMEOUT_S = 1200  # rrd merge reads it and writes it again
 
 
 def verify_recording(path: Path) -> tuple[bool, str]:
@@ -298,12 +309,30 @@ def verify_recording(path: Path) -> tuple[bool, str]:
     if head != RRD_MAGIC:
         what = "it is empty" if not head else "it does not start with rerun's RRF2 header"
         return False, f"not a rerun recording: {what}"
-    check = subprocess.run([*_rerun_command(), "rrd", "verify", str(path)], capture_output=True,
-                           text=True, timeout=600)
+    try:
+        check = subprocess.run([*_rerun_command(), "rrd", "verify", str(path)],
+                               capture_output=True, text=True, timeout=VERIFY_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        raise RuntimeError(f"{path}: rerun rrd verify took longer than {VERIFY_TIMEOUT_S} s"
+                           ) from None
     said = (check.stdout + check.stderr).strip()
     if check.returncode == 0 and said.startswith("0 files verified"):
         return False, "rerun found no messages in it (0 files verified)"
     return check.returncode == 0, said
+
+
+def being_written(path: Path) -> bool:
+    """Whether a run is writing ``path`` now (its recorder holds a shared lock on it)."""
+    try:
+        with open(path, "rb") as fh:
+            try:
+                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                return True
+            fcntl.flock(fh, fcntl.LOCK_UN)
+    except OSError:
+        return False
+    return False
 
 
 def repair_recording(path: Path) -> str | None:
@@ -316,23 +345,48 @@ def repair_recording(path: Path) -> str | None:
     writes a complete one, footer included; the result must verify before it replaces the
     original. Rolling the recording over into closed segments instead would leave a viewer
     with many files to open for one run, and rerun 0.41 has no reader that opens them as one.
+
+    A recording that a live run is still writing has no footer either; it is not touched
+    (``RecordingInUse``). Every failure is a ``RuntimeError`` with a one-line message.
     """
     import os
     import subprocess
 
     path = Path(path)
+    if being_written(path):
+        raise RecordingInUse(f"{path} is still being written by a running surfview process; "
+                             f"it gets its footer when that run ends; replay it then")
     ok, said = verify_recording(path)
     if ok:
         return None
     if said.startswith("not a rerun recording"):
         raise RuntimeError(f"{path}: {said}")
-    tmp = path.with_name(path.name + ".repair.rrd")
-    merge = subprocess.run([*_rerun_command(), "rrd", "merge", "--continue-on-error", str(path),
-                            "-o", str(tmp)], capture_output=True, text=True, timeout=1200)
-    repaired, after = verify_recording(tmp) if tmp.is_file() else (False, merge.stderr.strip())
-    if merge.returncode != 0 or not repaired:
-        tmp.unlink(missing_ok=True)
-        raise RuntimeError(f"{path} cannot be repaired: {after.splitlines()[-1] if after else ''}")
-    os.replace(tmp, path)
+    tmp = path.with_name(f".{path.stem}.repair.rrd")
+    try:
+        try:
+            merge = subprocess.run([*_rerun_command(), "rrd", "merge", "--continue-on-error",
+                                    str(path), "-o", str(tmp)], capture_output=True, text=True,
+                                   timeout=REPAIR_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            raise RuntimeError(f"{path} cannot be repaired: rerun rrd merge took longer than "
+                               f"{REPAIR_TIMEOUT_S} s") from None
+        except OSError as err:
+            raise RuntimeError(f"{path} cannot be repaired: {err}") from None
+        repaired, after = (verify_recording(tmp) if tmp.is_file()
+                           else (False, merge.stderr.strip()))
+        if merge.returncode != 0 or not repaired:
+            last = after.strip().splitlines()[-1] if after.strip() else "rerun rrd merge failed"
+            raise RuntimeError(f"{path} cannot be repaired: {last}")
+        try:
+            os.replace(tmp, path)
+        except OSError as err:
+            raise RuntimeError(f"{path} cannot be repaired: {err.strerror} writing beside it"
+                               ) from None
+    finally:
+        tmp.unlink(missing_ok=True)  # a merge cut short (Ctrl-C, a timeout) leaves nothing
     first = said.splitlines()[0] if said else "it did not verify"
     return f"{path} was cut off ({first.split(': ', 1)[-1]}); rewritten with rerun rrd merge, it verifies"
+
+
+class RecordingInUse(RuntimeError):
+    """The recording is open in a run that is still writing it."""

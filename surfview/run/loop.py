@@ -320,8 +320,21 @@ def run(sim: Simulation, duration: float, observers: list[Observer] = (),
     start = time.perf_counter()
     after_first = None
     first_particle_steps = 0
-    for obs in observers:
-        obs.on_start(sim)
+    for k, obs in enumerate(observers):
+        try:
+            obs.on_start(sim)
+        except BaseException as err:
+            # the observers already started close what they opened (a recording stream, a
+            # file), then the failure goes on to the caller
+            failed = RunResult(watchdog.OUTPUT_FAILED if isinstance(err, OSError) else watchdog.ERROR,
+                               str(err), sim.steps, sim.time, 0.0, 0.0, 0.0,
+                               {"step": sim.steps, "time": sim.time})
+            for started in observers[:k]:
+                try:
+                    started.on_end(sim, failed)
+                except Exception:
+                    log.exception("could not close an observer after a failed start")
+            raise
     step_observers = [obs for obs in observers if hasattr(obs, "on_step")]
 
     last_emitted = [-math.inf]
@@ -385,18 +398,18 @@ def run(sim: Simulation, duration: float, observers: list[Observer] = (),
     timed = sim.particle_steps - first_particle_steps
     rate = timed / stepping if stepping > 0 and timed > 0 else 0.0
     result = RunResult(status, reason, sim.steps, sim.time, end - start, stepping, rate, failed_at)
-    unwritten = None
     for obs in observers:  # every observer closes its files, even when one of them cannot
         try:
             obs.on_end(sim, result)
         except OSError as err:
             failure = watchdog.output_failure(err)
-            unwritten = unwritten or failure
-            if failure.reason != reason:
+            if result.status != watchdog.OUTPUT_FAILED:
+                # the observers after this one (the summary last) record the failure
+                result = dataclasses.replace(
+                    result, status=failure.status, reason=failure.reason,
+                    failed_at=failed_at or {"step": sim.steps, "time": sim.time})
+            elif failure.reason != result.reason:
                 log.warning("%s", failure.reason)
-    if unwritten is not None and status != watchdog.OUTPUT_FAILED:
-        result = dataclasses.replace(result, status=unwritten.status, reason=unwritten.reason,
-                                     failed_at=failed_at or {"step": sim.steps, "time": sim.time})
     return result
 
 

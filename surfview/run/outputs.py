@@ -104,6 +104,26 @@ def _process_alive(pid: int) -> bool:
     return state not in ("Z", "X")
 
 
+def read_summary(path: Path) -> dict | None:
+    """A run's summary.json; None when there is none or it is not whole JSON (a power cut
+    between the write and the disk's own flush can leave it empty): a run to do again."""
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, ValueError):  # JSONDecodeError and UnicodeDecodeError are ValueErrors
+        return None
+
+
+def _process_start(pid: int) -> int | None:
+    """When process ``pid`` started (clock ticks after boot, /proc/PID/stat's 22nd field), so
+    that a pid the kernel gave to another process since is not taken for the run; None
+    without /proc."""
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii", errors="replace") as fh:
+            return int(fh.read().rsplit(")", 1)[1].split()[19])
+    except (OSError, IndexError, ValueError):
+        return None
+
+
 def effective_status(summary: dict | None) -> str | None:
     """A summary's status, with ``running`` turned into ``killed`` when the run cannot be
     running any more: its process is gone (same host), or its progress stopped coming more
@@ -116,7 +136,9 @@ def effective_status(summary: dict | None) -> str | None:
     progress = summary.get("progress") or {}
     pid, host = progress.get("pid"), progress.get("host")
     if isinstance(pid, int) and host == socket.gethostname():
-        return RUNNING if _process_alive(pid) else KILLED
+        started = progress.get("pid_started")
+        same = not isinstance(started, int) or _process_start(pid) in (None, started)
+        return RUNNING if _process_alive(pid) and same else KILLED
     written = progress.get("written_unix")
     if isinstance(written, (int, float)) and time.time() - written > STALE_AFTER_S:
         return KILLED
@@ -143,11 +165,14 @@ class RunDirectory:
         self._wall_start = time.perf_counter()
         self._write_progress(sim)
 
-    def on_sample(self, sim: Simulation, row: dict[str, float]) -> None:
-        self.rows.append(row)
-        self._append_row(row)
+    def on_step(self, sim: Simulation) -> None:
+        # every step, the relaxation's too: a long relaxation samples nothing
         if time.perf_counter() - self._last_progress >= PROGRESS_INTERVAL_S:
             self._write_progress(sim)
+
+    def on_sample(self, sim: Simulation, row: dict[str, float]) -> None:
+        self._append_row(row)
+        self.rows.append(row)  # only once it is in the file, so the figures are of the file
 
     def _append_row(self, row: dict[str, float] | None) -> None:
         """One line of ``timeseries.csv`` (the header for None), written whole or not at all: a
@@ -181,7 +206,8 @@ class RunDirectory:
         summary["progress"] = {
             "steps": sim.steps, "sim_time": sim.time,
             "wall_time_s": time.perf_counter() - self._wall_start,
-            "samples": len(self.rows), "pid": os.getpid(), "host": socket.gethostname(),
+            "samples": len(self.rows), "pid": os.getpid(),
+            "pid_started": _process_start(os.getpid()), "host": socket.gethostname(),
             "written_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             "written_unix": time.time()}
         write_json_atomic(self.out / "summary.json", summary)

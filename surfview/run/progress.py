@@ -39,11 +39,14 @@ class ProgressBar:
         bar = "#" * int(done * width) + "-" * (width - int(done * width))
         line = (f"[{bar}] t = {sim.time:7.3f} / {self.t0 + self.duration:.3f} s  "
                 f"{rate:7.1f} steps/s  ETA {_fmt(eta)}")
-        if self.tty:
-            self.stream.write("\r" + line + end)
-        else:
-            self.stream.write(line + "\n")
-        self.stream.flush()
+        try:
+            if self.tty:
+                self.stream.write("\r" + line + end)
+            else:
+                self.stream.write(line + "\n")
+            self.stream.flush()
+        except OSError:  # a closed terminal or pipe (ssh gone, `| head`): the run goes on
+            self.stream = _Discard()
 
     def on_end(self, sim: Simulation, result: RunResult) -> None:
         self._draw(sim, time.perf_counter(), end="\n")
@@ -54,3 +57,13 @@ def _fmt(seconds: float) -> str:
         return "--:--"
     m, s = divmod(int(seconds + 0.5), 60)
     return f"{m:02d}:{s:02d}" if m < 60 else f"{m // 60}h{m % 60:02d}m"
+
+
+class _Discard:
+    """Where the bar goes once its stream is gone."""
+
+    def write(self, text: str) -> None:
+        pass
+
+    def flush(self) -> None:
+        pass

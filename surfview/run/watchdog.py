@@ -19,6 +19,7 @@ BODY_LEFT_DOMAIN = "body_left_domain"
 INTERRUPTED = "interrupted"
 STOPPED = "stopped"  # ended from outside: the viewer reset or shut down
 OUTPUT_FAILED = "output_failed"  # an output could not be written: disk full, read-only, gone
+ERROR = "error"  # anything else that stopped a run from starting (a sweep keeps it as a result)
 
 
 @dataclass
