@@ -7,9 +7,11 @@
 three tabs on the page: every few seconds it opens a tab or closes the oldest, and moves the
 sigma slider of one of them between 8 and 12 (the run stays on the wave). Measured: the run's
 steps per second over the first and the last minute, this process's resident memory after the
-first minute and at the end, its threads and open sockets after the first minute and at the
-end (once the tabs are closed), and whether the run kept stepping. Not a test (it takes
-minutes); README quotes its figures.
+first minute and at the end, its threads and open sockets before the first tab, after the
+first minute and at the end (once the tabs are closed), whether the run kept stepping, how many tabs were open on
+average in the first and the last minute (each tab renders on the same cores as the stepper),
+and how many slider moves the page did not take. Not a test (it takes minutes); README quotes
+its figures.
 """
 
 from __future__ import annotations
@@ -47,20 +49,23 @@ def main() -> None:
     app = ViewerApp(args.scene, args.overrides, port=free_port(), record=False,
                     out_root=pathlib.Path("/tmp/surfview-soak-runs"))
     rng = random.Random(1)
-    marks: list[tuple[float, int]] = []  # (wall, steps)
+    marks: list[tuple[float, int, int]] = []  # (wall, steps, tabs open)
     figures: dict = {}
     try:
         while app.live.sim is None or app.live.steps < 20:
             time.sleep(0.1)
+        figures["threads_before_any_tab"] = me.num_threads()
+        figures["sockets_before_any_tab"] = len(me.net_connections())
         start = time.monotonic()
         end = start + 60.0 * args.minutes
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=args.chromium)
             pages: list = []
-            opened = closed = moved = 0
+            opened = closed = moved = refused = 0
+            figures["particles_at_start"] = app.live.sim.state.n
             while time.monotonic() < end:
                 now = time.monotonic()
-                marks.append((now, app.live.steps))
+                marks.append((now, app.live.steps, len(pages)))
                 if "rss_after_1_min_mb" not in figures and now - start >= 60:
                     figures["rss_after_1_min_mb"] = me.memory_info().rss / 1e6
                     figures["threads_after_1_min"] = me.num_threads()
@@ -85,23 +90,30 @@ def main() -> None:
                         box.press("Enter")
                         moved += 1
                     except Exception as err:  # a slider that did not answer is a finding
+                        refused += 1
                         print(f"slider: {err}", file=sys.stderr)
                 pages[-1].wait_for_timeout(rng.uniform(2000, 5000)) if pages else time.sleep(3)
             for page in pages:
                 page.close()
             browser.close()
         time.sleep(5)  # the server lets the closed connections go
-        marks.append((time.monotonic(), app.live.steps))
+        marks.append((time.monotonic(), app.live.steps, 0))
         first = [m for m in marks if m[0] - start <= 60]
         last = [m for m in marks if m[0] >= marks[-1][0] - 60]
 
         def rate(window):
-            (w0, s0), (w1, s1) = window[0], window[-1]
+            (w0, s0, _), (w1, s1, _) = window[0], window[-1]
             return (s1 - s0) / (w1 - w0) if w1 > w0 else float("nan")
+
+        def tabs(window):  # the stepper shares the cores with every tab that renders
+            return sum(m[2] for m in window) / len(window)
 
         figures.update(
             minutes=args.minutes, tabs_opened=opened, tabs_closed=closed, slider_moves=moved,
+            slider_moves_not_taken=refused,
             steps_per_s_first_minute=rate(first), steps_per_s_last_minute=rate(last),
+            tabs_open_first_minute=tabs(first), tabs_open_last_minute=tabs(last[:-1] or last),
+            particles_at_end=app.live.sim.state.n if app.live.sim is not None else None,
             rss_end_mb=me.memory_info().rss / 1e6, threads_end=me.num_threads(),
             sockets_end=len(me.net_connections()), status=app.live.status,
             still_stepping=app.live.running and app.live.status in ("running", "relaxing"))

@@ -210,6 +210,41 @@ def _limit_file_size(limit_bytes: int):
     return limit
 
 
+def warm_numba_cache(command: list[str]) -> None:
+    """Run ``command`` once with no limit, so that every kernel it needs is in numba's cache
+    before a limited run: with a cold cache, the limit stops numba writing its cache before
+    the run writes a row (``test_a_cold_numba_cache_that_cannot_be_written_...``)."""
+    import subprocess
+
+    from conftest import REPO
+
+    warm = subprocess.run(command, capture_output=True, text=True, timeout=600, cwd=REPO)
+    assert warm.returncode == 0, warm.stderr
+
+
+def test_a_cold_numba_cache_that_cannot_be_written_is_named_in_one_line(tmp_path):
+    """numba writes its compiled-code cache beside the package (or in NUMBA_CACHE_DIR) on the
+    first run; on a full disk that write fails before any output, with an OSError that names
+    no file. The one line names numba's cache file and the way around it."""
+    import os
+    import subprocess
+    import sys
+
+    from conftest import REPO
+
+    result = subprocess.run(
+        [sys.executable, "-m", "surfview", "run", "dambreak", "--duration", "0.01", "--no-record",
+         "--out", str(tmp_path / "run"), "--quiet"], capture_output=True, text=True, timeout=300,
+        cwd=REPO, env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cold-cache")},
+        preexec_fn=_limit_file_size(4096))
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in result.stderr, result.stderr
+    assert lines[0].startswith("error: numba could not write its compiled-code cache: "
+                               + str(tmp_path / "cold-cache")), lines[0]
+    assert "NUMBA_CACHE_DIR" in lines[0]
+
+
 def test_outputs_that_cannot_grow_mid_run_end_it_with_one_line_and_whole_files(tmp_path):
     """The time series outgrows the file-size limit while the run goes: the run ends with exit 2
     and one line naming the file, every row left in the file is whole, the summary parses, and
@@ -222,11 +257,11 @@ def test_outputs_that_cannot_grow_mid_run_end_it_with_one_line_and_whole_files(t
     from conftest import REPO
 
     out = tmp_path / "run"
-    result = subprocess.run(
-        [sys.executable, "-m", "surfview", "run", "dambreak", "--duration", "1", "--no-record",
-         "--set", "observe.sample_interval=0.002", "--out", str(out), "--quiet"],
-        capture_output=True, text=True, timeout=300, cwd=REPO,
-        preexec_fn=_limit_file_size(8000))
+    command = [sys.executable, "-m", "surfview", "run", "dambreak", "--duration", "1",
+               "--no-record", "--set", "observe.sample_interval=0.002", "--quiet"]
+    warm_numba_cache([*command, "--out", str(tmp_path / "warm")])
+    result = subprocess.run([*command, "--out", str(out)], capture_output=True, text=True,
+                            timeout=300, cwd=REPO, preexec_fn=_limit_file_size(8000))
     assert result.returncode == 2, (result.returncode, result.stderr)
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: at t = "), result.stderr

@@ -241,10 +241,13 @@ def test_a_sweep_whose_outputs_cannot_be_written_stops_with_one_line(tmp_path):
     """The first run's time series outgrows a file-size limit mid-run, as on a full disk: the
     sweep stops there instead of failing every run after it, says so in one line, exit 2, and
     a second call resumes with that run."""
-    from test_bad_input import _limit_file_size
+    from test_bad_input import _limit_file_size, warm_numba_cache
 
     sweep = write(tmp_path, TINY.format(duration=0.5))
     out = tmp_path / "out"
+    warm_numba_cache([sys.executable, "-m", "surfview", "run", "surf", "--duration", "0.05",
+                      "--set", "relaxation.duration=0.02", "--no-record", "--quiet",
+                      "--out", str(tmp_path / "warm")])
     command = [sys.executable, "-m", "surfview", "sweep", str(sweep), "--out", str(out),
                "--no-record", "--workers", "1", "--set", "observe.sample_interval=0.001"]
     result = subprocess.run(command, capture_output=True, text=True, timeout=300, cwd=REPO,

@@ -33,6 +33,11 @@ def output_failure(err: OSError) -> Failure:
     not be written, why, and what to do about it, in one line."""
     import errno
 
+    cache_file = _numba_cache_file(err)
+    if cache_file is not None:  # a cold cache on a full disk: the kernels cannot be compiled
+        return Failure(OUTPUT_FAILED, f"numba could not write its compiled-code cache: "
+                                      f"{cache_file}: {err.strerror or err}; free space there "
+                                      f"or set NUMBA_CACHE_DIR to a folder on another disk")
     where = f"{err.filename}: " if err.filename else ""
     fix = {errno.ENOSPC: "free space on that disk or write elsewhere (--out, --recordings)",
            errno.EDQUOT: "free space within your quota or write elsewhere (--out, --recordings)",
@@ -43,6 +48,21 @@ def output_failure(err: OSError) -> Failure:
            }.get(err.errno, "check the output folder (--out, --recordings)")
     what = err.strerror or str(err)
     return Failure(OUTPUT_FAILED, f"writing an output failed: {where}{what}; {fix}")
+
+
+def _numba_cache_file(err: OSError) -> str | None:
+    """The cache file numba was writing when ``err`` was raised, if it was numba's cache (its
+    OSError names no file, so the file is read from the writer's frame); else None."""
+    tb = err.__traceback__
+    found = None
+    while tb is not None:
+        code = tb.tb_frame.f_code
+        if code.co_filename.replace("\\", "/").endswith("numba/core/caching.py"):
+            local = tb.tb_frame.f_locals
+            path = local.get("path", local.get("_index_path"))
+            found = path if isinstance(path, str) else (found or "numba's cache folder")
+        tb = tb.tb_next
+    return found
 
 
 def density_limits(config: SceneConfig) -> tuple[float, float]:
