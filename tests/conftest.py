@@ -51,6 +51,14 @@ def run_cli(*args: str, timeout: float = 600, cwd: Path | None = None) -> subpro
                           text=True, timeout=timeout, cwd=cwd or REPO)
 
 
+class StepObserver:
+    """An observer of the run loop that only looks at each step (override ``on_step``)."""
+
+    def on_start(self, sim) -> None: ...
+    def on_sample(self, sim, row) -> None: ...
+    def on_end(self, sim, result) -> None: ...
+
+
 def rrd_verify(path: Path) -> subprocess.CompletedProcess:
     """``rerun rrd verify PATH`` with the viewer binary that ships in the rerun-sdk wheel."""
     import shutil

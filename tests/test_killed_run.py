@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import REPO, rrd_verify, run_cli
+from conftest import REPO, StepObserver, rrd_verify, run_cli
 from surfview.run.outputs import KILLED, RUNNING, _process_start, effective_status
 
 # three moments after the run's first summary appears, drawn anew each time (printed on
@@ -122,11 +122,7 @@ def test_a_long_relaxation_still_writes_its_progress(tmp_path, monkeypatch):
     sim = Simulation(config)
     seen = []
 
-    class Reader:
-        def on_start(self, sim): pass
-        def on_sample(self, sim, row): pass
-        def on_end(self, sim, result): pass
-
+    class Reader(StepObserver):
         def on_step(self, sim):
             seen.append(json.loads((tmp_path / "summary.json").read_text())["progress"]["steps"])
 

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from rerun.chunk import RrdReader
 
-from conftest import REPO, restore_sigint, rrd_verify, run_cli
+from conftest import REPO, StepObserver, restore_sigint, rrd_verify, run_cli
 from surfview.record.recorder import RerunRecorder
 from surfview.run.loop import Simulation, run
 from surfview.scene.loader import load_scene
@@ -221,11 +221,7 @@ def test_replay_leaves_a_recording_that_a_run_is_writing_alone(tmp_path):
     path = tmp_path / "live.rrd"
     said = []
 
-    class ReplayMidRun:
-        def on_start(self, sim): pass
-        def on_sample(self, sim, row): pass
-        def on_end(self, sim, result): pass
-
+    class ReplayMidRun(StepObserver):
         def on_step(self, sim):
             if sim.steps == 5:
                 before = path.stat().st_ino
