@@ -8,10 +8,10 @@ three tabs on the page: every few seconds it opens a tab or closes the oldest, a
 sigma slider of one of them between 8 and 12 (the run stays on the wave). Measured: the run's
 steps per second over the first and the last minute, this process's resident memory after the
 first minute and at the end, its threads and open sockets before the first tab, after the
-first minute and at the end (once the tabs are closed), whether the run kept stepping, how many tabs were open on
-average in the first and the last minute (each tab renders on the same cores as the stepper),
-and how many slider moves the page did not take. Not a test (it takes minutes); README quotes
-its figures.
+first minute and at the end (once the tabs are closed), whether the run kept stepping, how
+many tabs were open on average in the first and the last minute (each tab renders on the same
+cores as the stepper), and how many slider moves the page did not take. Not a test (it takes
+minutes); README quotes its figures.
 """
 
 from __future__ import annotations

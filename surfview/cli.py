@@ -275,7 +275,7 @@ def cmd_replay(args) -> int:
 
     try:
         note = repair_recording(path)  # a recording of a run killed outright has no footer
-    except RuntimeError as err:  # RecordingInUse too: a live run's file is left alone
+    except RuntimeError as err:  # a live run's file, too: it is left alone
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except OSError as err:

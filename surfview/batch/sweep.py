@@ -200,9 +200,10 @@ def finished(out: Path, point: dict) -> dict | None:
     summary = read_summary(out / "runs" / run_id(point) / "summary.json")
     if summary is None:
         return None
-    if summary.get("progress") and effective_status(summary) == RUNNING:
+    progress = summary.get("progress")
+    if progress and effective_status(summary) == RUNNING:
         # its process lives (or, on another host, its progress is recent): a sweep runs it now
-        pid = (summary.get("progress") or {}).get("pid")
+        pid = progress.get("pid")
         raise RunInProgress(f"{out}/runs/{run_id(point)} is being run now by process {pid} "
                             f"(another sweep into {out}?); let it finish or stop it first")
     rerun = ("interrupted", RUNNING, OUTPUT_FAILED)  # cut short, not finished

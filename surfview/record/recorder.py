@@ -324,14 +324,12 @@ def verify_recording(path: Path) -> tuple[bool, str]:
 def being_written(path: Path) -> bool:
     """Whether a run is writing ``path`` now (its recorder holds a shared lock on it)."""
     try:
-        with open(path, "rb") as fh:
-            try:
-                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                return True
-            fcntl.flock(fh, fcntl.LOCK_UN)
-    except OSError:
-        return False
+        with open(path, "rb") as fh:  # closing it lets go of the lock taken here
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    except OSError:  # unreadable: the verify that follows says so
+        pass
     return False
 
 
@@ -346,15 +344,15 @@ def repair_recording(path: Path) -> str | None:
     original. Rolling the recording over into closed segments instead would leave a viewer
     with many files to open for one run, and rerun 0.41 has no reader that opens them as one.
 
-    A recording that a live run is still writing has no footer either; it is not touched
-    (``RecordingInUse``). Every failure is a ``RuntimeError`` with a one-line message.
+    A recording that a live run is still writing has no footer either; it is not touched.
+    Every failure is a ``RuntimeError`` with a one-line message.
     """
     import os
     import subprocess
 
     path = Path(path)
     if being_written(path):
-        raise RecordingInUse(f"{path} is still being written by a running surfview process; "
+        raise RuntimeError(f"{path} is still being written by a running surfview process; "
                              f"it gets its footer when that run ends; replay it then")
     ok, said = verify_recording(path)
     if ok:
@@ -386,7 +384,3 @@ def repair_recording(path: Path) -> str | None:
         tmp.unlink(missing_ok=True)  # a merge cut short (Ctrl-C, a timeout) leaves nothing
     first = said.splitlines()[0] if said else "it did not verify"
     return f"{path} was cut off ({first.split(': ', 1)[-1]}); rewritten with rerun rrd merge, it verifies"
-
-
-class RecordingInUse(RuntimeError):
-    """The recording is open in a run that is still writing it."""

@@ -326,8 +326,8 @@ def run(sim: Simulation, duration: float, observers: list[Observer] = (),
         except BaseException as err:
             # the observers already started close what they opened (a recording stream, a
             # file), then the failure goes on to the caller
-            failed = RunResult(watchdog.OUTPUT_FAILED if isinstance(err, OSError) else watchdog.ERROR,
-                               str(err), sim.steps, sim.time, 0.0, 0.0, 0.0,
+            ended = watchdog.OUTPUT_FAILED if isinstance(err, OSError) else watchdog.ERROR
+            failed = RunResult(ended, str(err), sim.steps, sim.time, 0.0, 0.0, 0.0,
                                {"step": sim.steps, "time": sim.time})
             for started in observers[:k]:
                 try:

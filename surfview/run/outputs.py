@@ -87,6 +87,16 @@ PROGRESS_INTERVAL_S = 5.0  # wall time between two rewrites of a running run's s
 STALE_AFTER_S = 20 * PROGRESS_INTERVAL_S
 
 
+def _proc_stat(pid: int) -> list[str] | None:
+    """/proc/PID/stat's fields from the third on (after the command name, which may hold
+    spaces); None without /proc (not Linux) or once the process is gone."""
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii", errors="replace") as fh:
+            return fh.read().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return None
+
+
 def _process_alive(pid: int) -> bool:
     """Whether a process ``pid`` runs here; a zombie (killed, not yet reaped by a parent that
     died with it, as under a container's init) does not."""
@@ -96,12 +106,8 @@ def _process_alive(pid: int) -> bool:
         return False
     except PermissionError:  # someone else's process: alive
         return True
-    try:
-        with open(f"/proc/{pid}/stat", encoding="ascii", errors="replace") as fh:
-            state = fh.read().rsplit(")", 1)[1].split()[0]
-    except (OSError, IndexError):
-        return True  # no /proc (not Linux): the signal's answer stands
-    return state not in ("Z", "X")
+    fields = _proc_stat(pid)
+    return fields is None or fields[0] not in ("Z", "X")  # no /proc: the signal's answer
 
 
 def read_summary(path: Path) -> dict | None:
@@ -117,10 +123,10 @@ def _process_start(pid: int) -> int | None:
     """When process ``pid`` started (clock ticks after boot, /proc/PID/stat's 22nd field), so
     that a pid the kernel gave to another process since is not taken for the run; None
     without /proc."""
+    fields = _proc_stat(pid)
     try:
-        with open(f"/proc/{pid}/stat", encoding="ascii", errors="replace") as fh:
-            return int(fh.read().rsplit(")", 1)[1].split()[19])
-    except (OSError, IndexError, ValueError):
+        return int(fields[19]) if fields else None
+    except (IndexError, ValueError):
         return None
 
 
@@ -163,6 +169,8 @@ class RunDirectory:
         self._append_row(None)
         self.started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
         self._wall_start = time.perf_counter()
+        self._process = {"pid": os.getpid(), "pid_started": _process_start(os.getpid()),
+                         "host": socket.gethostname()}
         self._write_progress(sim)
 
     def on_step(self, sim: Simulation) -> None:
@@ -206,8 +214,7 @@ class RunDirectory:
         summary["progress"] = {
             "steps": sim.steps, "sim_time": sim.time,
             "wall_time_s": time.perf_counter() - self._wall_start,
-            "samples": len(self.rows), "pid": os.getpid(),
-            "pid_started": _process_start(os.getpid()), "host": socket.gethostname(),
+            "samples": len(self.rows), **self._process,
             "written_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             "written_unix": time.time()}
         write_json_atomic(self.out / "summary.json", summary)

@@ -58,8 +58,7 @@ def _numba_cache_file(err: OSError) -> str | None:
     while tb is not None:
         code = tb.tb_frame.f_code
         if code.co_filename.replace("\\", "/").endswith("numba/core/caching.py"):
-            local = tb.tb_frame.f_locals
-            path = local.get("path", local.get("_index_path"))
+            path = tb.tb_frame.f_locals.get("path")  # _save_data's file (the index's has none)
             found = path if isinstance(path, str) else (found or "numba's cache folder")
         tb = tb.tb_next
     return found
