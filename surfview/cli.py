@@ -25,6 +25,12 @@ def _add_scene_args(p: argparse.ArgumentParser) -> None:
                    help="override a dotted key, e.g. --set physics.sound_speed=30 (repeatable)")
 
 
+def _add_backend_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--backend", choices=("cpu", "cuda"),
+                   help="where the fluid step runs (physics.backend): cpu, or cuda on an NVIDIA "
+                   "GPU (pip install -e '.[cuda]')")
+
+
 def _load(args):
     """The scene named on the command line with its overrides, validated."""
     from .scene.loader import load_scene
@@ -338,6 +344,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--allow-unstable", action="store_true",
                    help="run a fixed time step even above its stability limit")
     p.add_argument("--threads", type=int, metavar="N", help="numba threads (default: all cores)")
+    _add_backend_arg(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_run)
 
@@ -365,6 +372,7 @@ def build_parser() -> argparse.ArgumentParser:
                    metavar="URL", help="another web origin (scheme://host[:port]) whose pages "
                    "may connect, for a page that embeds the viewer (repeatable; by default "
                    "only the viewer's own page may)")
+    _add_backend_arg(p)
     p.set_defaults(func=cmd_serve)
 
     p = sub.add_parser("sweep", help="many headless runs over a grid of keys (resumable)")
@@ -377,6 +385,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="a Dask scheduler, tcp://HOST:PORT, to run on instead of locally")
     p.add_argument("--no-record", action="store_true", help="no rerun recordings")
+    _add_backend_arg(p)
     p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("report", help="rebuild a sweep's report from its finished runs, or "
@@ -400,6 +409,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if getattr(args, "backend", None):  # the same key a scene or --set would name
+        args.overrides.append(f"physics.backend={args.backend}")
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
     from .scene.loader import ConfigError

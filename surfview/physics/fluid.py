@@ -112,6 +112,59 @@ def _is_solid(k) -> bool:
     return k == WALL or k == BODY
 
 
+# -- pair formulas ---------------------------------------------------------------------------
+# Scalars in, scalars out: the CPU kernels below (pairwise scatter over the neighbour list) and
+# the GPU kernels of :mod:`surfview.physics.cuda_stepper` (per-particle gather over cells) both
+# call these, so each equation is written once.
+
+
+@nb.njit(inline="always", fastmath=True)
+def momentum_pair(r2, vr, rho_i, rho_j, p_i, p_j, solid, h, c, alpha, beta, wall_viscosity,
+                  eta2):
+    """S_ij (dW/dr)/r of one pair, so that i receives -m_j S_ij (dW/dr)/r r_ij (paper Eq. 11
+    with Monaghan's Pi_ij). ``vr`` = u_ij . r_ij, ``p_i`` = p_i/rho_i^2, ``solid``: one end is
+    a wall or the board."""
+    f = cubic_dwdr_over_r(math.sqrt(r2), h)
+    # Viscosity acts only on approaching pairs: min(vr, 0), not a branch that would mispredict
+    # half the time.
+    mu = h * min(vr, 0.0) / (r2 + eta2)
+    visc = (-alpha * c * mu + beta * mu * mu) * 2.0 / (rho_i + rho_j)
+    press = p_i + p_j
+    if solid:
+        # (a ghost is water beyond the open boundary, not a solid)
+        visc *= wall_viscosity
+        # a wall or the board never pulls fluid: against a solid, the fluid's own tension
+        # (p < 0) is dropped, else a particle sticks to it
+        press = max(p_i, 0.0) + max(p_j, 0.0)
+    return (press + visc) * f
+
+
+@nb.njit(inline="always", fastmath=True)
+def hydrostatic_diffusion_factor(diffusion, rho0, c):
+    """rho0/c^2 for Fourtakas' diffusion (rho^H_ji = rho0 g . r_ji / c^2), else 0."""
+    hydro = rho0 / (c * c) if diffusion == DIFFUSION_FOURTAKAS else 0.0
+    return hydro
+
+
+@nb.njit(inline="always", fastmath=True)
+def diffusion_pair(rho_i, rho_j, g_dot_r, f, r2, eta2):
+    """(rho_j - rho_i - rho^H_ji) psi_ij of the delta-SPH term, psi_ij = (r_ji . grad_i W_ij)
+    /(|r_ij|^2 + eta^2) = -f r2/(r2 + eta2); ``g_dot_r`` = (rho0/c^2) g . r_ij (0 for
+    Molteni), so that -rho^H_ji = +g_dot_r."""
+    psi = -f * r2 / (r2 + eta2)
+    return (rho_j - rho_i + g_dot_r) * psi
+
+
+@nb.njit(inline="always", fastmath=True)
+def boundary_density(weight, p_sum, g_sum, rho0, b, inv_gamma):
+    """The density a wall or board particle takes from its extrapolated pressure (clamped at
+    0: walls push, never pull); rho0 with no fluid within 2h."""
+    if weight > 0.0:
+        p = max((p_sum + g_sum) / weight, 0.0)
+        return rho0 * (p / b + 1.0) ** inv_gamma
+    return rho0
+
+
 @nb.njit(cache=True, nogil=True, parallel=True, fastmath=True)
 def momentum(pos, vel, rho, mass, kind, p_over_rho2, order, pairs, count, chunk_len, k, acc):
     """Acceleration of every fluid particle (paper Eq. 11 plus artificial viscosity).
@@ -141,6 +194,7 @@ def momentum(pos, vel, rho, mass, kind, p_over_rho2, order, pairs, count, chunk_
                 rho_i = rho[i]
                 pi = p_over_rho2[i]
                 m_i = mass[i]
+                solid_i = _is_solid(kind[i])
                 ax = 0.0
                 ay = 0.0
                 az = 0.0
@@ -150,20 +204,10 @@ def momentum(pos, vel, rho, mass, kind, p_over_rho2, order, pairs, count, chunk_
                     dy = yi - pos[j, 1]
                     dz = zi - pos[j, 2]
                     r2 = dx * dx + dy * dy + dz * dz
-                    f = cubic_dwdr_over_r(math.sqrt(r2), h)
                     vr = (ui - vel[j, 0]) * dx + (vi - vel[j, 1]) * dy + (wi - vel[j, 2]) * dz
-                    # Viscosity acts only on approaching pairs: min(vr, 0), not a branch that
-                    # would mispredict half the time.
-                    mu = h * min(vr, 0.0) / (r2 + eta2)
-                    visc = (-alpha * c * mu + beta * mu * mu) * 2.0 / (rho_i + rho[j])
-                    press = pi + p_over_rho2[j]
-                    if _is_solid(kind[i]) or _is_solid(kind[j]):
-                        # (a ghost is water beyond the open boundary, not a solid)
-                        visc *= wall_viscosity
-                        # a wall or the board never pulls fluid: against a solid, the fluid's
-                        # own tension (p < 0) is dropped, else a particle sticks to it
-                        press = max(pi, 0.0) + max(p_over_rho2[j], 0.0)
-                    sij = (press + visc) * f
+                    sij = momentum_pair(r2, vr, rho_i, rho[j], pi, p_over_rho2[j],
+                                        solid_i or _is_solid(kind[j]), h, c, alpha, beta,
+                                        wall_viscosity, eta2)
                     sj = mass[j] * sij
                     ax -= sj * dx
                     ay -= sj * dy
@@ -235,7 +279,7 @@ def continuity(pos, vel, rho, volume, kind, order, pairs, count, chunk_len, k, d
         drho[i] = 0.0
     eta2 = 0.01 * h * h
     diff_coef = 2.0 * delta * h * c
-    hydro = rho0 / (c * c) if diffusion == DIFFUSION_FOURTAKAS else 0.0
+    hydro = hydrostatic_diffusion_factor(diffusion, rho0, c)
     gx, gy, gz = gravity[0] * hydro, gravity[1] * hydro, gravity[2] * hydro
     for colour in range(2):
         for q in nb.prange(coloured_chunks(n, chunk_len, colour)):
@@ -261,10 +305,8 @@ def continuity(pos, vel, rho, volume, kind, order, pairs, count, chunk_len, k, d
                     div_i += volume[j] * vrf
                     rate_j = rho[j] * vol_i * vrf
                     if diffuse and kind[j] == FLUID:
-                        # rho_j - rho_i (- rho0 g . r_ji / c^2 for Fourtakas, r_ji = -(dx, dy, dz))
-                        # times psi_ij = -f r2/(r2 + eta2)
-                        psi = -f * r2 / (r2 + eta2)
-                        d_ji = (rho[j] - rho_i + gx * dx + gy * dy + gz * dz) * psi
+                        d_ji = diffusion_pair(rho_i, rho[j], gx * dx + gy * dy + gz * dz, f, r2,
+                                              eta2)
                         diff_i += d_ji * volume[j]
                         rate_j -= diff_coef * d_ji * vol_i
                     if kind[j] == FLUID:
@@ -274,9 +316,9 @@ def continuity(pos, vel, rho, volume, kind, order, pairs, count, chunk_len, k, d
 
 
 @nb.njit(inline="always")
-def _rigid_acceleration(motion, x, y, z):
+def rigid_acceleration(motion, x, y, z):
     """A + alpha x r + omega x (omega x r) at the point (x, y, z), r from the centre X_c;
-    ``motion`` = (A, alpha, omega, X_c)."""
+    ``motion`` = (A, alpha, omega, X_c), 12 numbers (an array or a tuple)."""
     rx, ry, rz = x - motion[9], y - motion[10], z - motion[11]
     al0, al1, al2 = motion[3], motion[4], motion[5]
     om0, om1, om2 = motion[6], motion[7], motion[8]
@@ -338,7 +380,7 @@ def boundary_pressure(pos, rho, kind, order, pairs, count, chunk_len, k, body_mo
                     wk = cubic_w(math.sqrt(dx * dx + dy * dy + dz * dz), h)
                     ax, ay, az = 0.0, 0.0, 0.0
                     if kind[w] == BODY:
-                        ax, ay, az = _rigid_acceleration(body_motion, pos[w, 0], pos[w, 1],
+                        ax, ay, az = rigid_acceleration(body_motion, pos[w, 0], pos[w, 1],
                                                          pos[w, 2])
                     rf = rho[f]
                     weight[w] += wk
@@ -348,10 +390,7 @@ def boundary_pressure(pos, rho, kind, order, pairs, count, chunk_len, k, body_mo
     inv_gamma = 1.0 / gamma
     for i in nb.prange(n):
         if kind[i] == WALL or kind[i] == BODY:
-            r = rho0
-            if weight[i] > 0.0:
-                p = max((p_sum[i] + g_sum[i]) / weight[i], 0.0)
-                r = rho0 * (p / b + 1.0) ** inv_gamma
+            r = boundary_density(weight[i], p_sum[i], g_sum[i], rho0, b, inv_gamma)
             rho[i] = r
             p_over_rho2[i] = tait_pressure(r, rho0, b, gamma) / (r * r)
             volume[i] = mass[i] / r

@@ -23,51 +23,63 @@ import numpy as np
 from .particles import FLUID, GHOST, ParticleState, lattice_axis
 
 
-@nb.njit(cache=True, nogil=True)
-def apply_free_boundary(pos, kind, rho, lower, upper, h, rho0, buffer_z_min, keep):
-    """The paper's ghost rules, one pass over the particles, in place:
+@nb.njit(inline="always")
+def free_boundary_rule(x, y, z, k, region, h, buffer_z_min):
+    """The paper's ghost rules for one particle at (x, y, z) of kind k, ``region`` = (lower
+    xyz, upper xyz) of the fluid region. Returns (its new kind, whether its density is reset to
+    rho0, whether it stays):
 
     * fluid outside the region (by any distance): a ghost, at rho0 with its velocity;
     * a ghost back inside: fluid again;
-    * a ghost farther than h outside: ``keep[i] = False`` (removed by the caller), except in
-      the inflow buffer (z in [buffer_z_min, lower z), inside the region across the flow and
-      below its top), which lies upstream of the inlet and is not outflow. No buffer: -inf.
+    * a ghost farther than h outside: removed, except in the inflow buffer (z in
+      [buffer_z_min, lower z), inside the region across the flow and below its top), which
+      lies upstream of the inlet and is not outflow. No buffer: -inf.
+
+    The CPU's :func:`apply_free_boundary` and the GPU's kernel both apply it.
+    """
+    kind = int(k)
+    reset = False
+    stays = True
+    if kind == FLUID or kind == GHOST:
+        below_x, below_y, below_z = region[0] - x, region[1] - y, region[2] - z
+        above_x, above_y, above_z = x - region[3], y - region[4], z - region[5]
+        above_top = max(0.0, above_x, above_y, above_z)
+        across = max(0.0, below_x, below_y)
+        outside = max(above_top, across, below_z)
+        if kind == FLUID and outside > 0.0:
+            kind = GHOST
+            reset = True
+        elif kind == GHOST and outside <= 0.0:
+            kind = FLUID
+            outside = 0.0  # (back inside: it stays)
+        if kind == GHOST and outside > h:
+            stays = (z >= buffer_z_min and z < region[2] and above_top <= 0.0
+                     and across <= 0.0)
+    return kind, reset, stays
+
+
+@nb.njit(cache=True, nogil=True)
+def apply_free_boundary(pos, kind, rho, lower, upper, h, rho0, buffer_z_min, keep):
+    """:func:`free_boundary_rule` over every particle, in place: kinds converted, densities
+    reset, ``keep[i] = False`` for the particles to remove (the caller removes them).
 
     Returns (particles converted either way, particles to remove).
     """
+    region = (lower[0], lower[1], lower[2], upper[0], upper[1], upper[2])
     converted = 0
     removed = 0
     for i in range(pos.shape[0]):
-        keep[i] = True
         k = kind[i]
-        if k != FLUID and k != GHOST:
-            continue
-        outside = 0.0
-        above_top = 0.0
-        across = 0.0
-        for d in range(3):
-            below = lower[d] - pos[i, d]
-            above = pos[i, d] - upper[d]
-            outside = max(outside, below, above)
-            above_top = max(above_top, above)
-            if d < 2:
-                across = max(across, below)
-        if k == FLUID and outside > 0.0:
-            kind[i] = GHOST
+        new_kind, reset, stays = free_boundary_rule(pos[i, 0], pos[i, 1], pos[i, 2], k, region,
+                                                    h, buffer_z_min)
+        if new_kind != k:
+            kind[i] = new_kind
+            converted += 1
+        if reset:
             rho[i] = rho0
-            k = GHOST
-            converted += 1
-        elif k == GHOST and outside <= 0.0:
-            kind[i] = FLUID
-            converted += 1
-            continue
-        if k == GHOST and outside > h:
-            z = pos[i, 2]
-            in_buffer = (z >= buffer_z_min and z < lower[2] and above_top <= 0.0
-                         and across <= 0.0)
-            if not in_buffer:
-                keep[i] = False
-                removed += 1
+        keep[i] = stays
+        if not stays:
+            removed += 1
     return converted, removed
 
 
@@ -124,6 +136,12 @@ class OpenBoundary:
         return dict(pos=pos, vel=vel, rho=np.asarray(self.inflow.density(pos[:, 1])),
                     mass=np.full(n, self.particle_mass), kind=np.full(n, GHOST, dtype=np.int8))
 
+    def buffer_z_min(self) -> float:
+        """Upstream end of the inflow buffer, where ghosts are kept (-inf: no inflow)."""
+        if self.inflow is None:
+            return -np.inf
+        return self.inflow.z - (self.inflow.layers + 1) * self.dx
+
     def update(self, state: ParticleState, dt: float) -> bool:
         """Convert, remove and feed particles; True when the particle set changed in a way
         that needs the stepper's work arrays refreshed (any conversion, removal or addition).
@@ -134,11 +152,9 @@ class OpenBoundary:
         if len(self._keep) < n:
             self._keep = np.ones(max(n, int(1.5 * len(self._keep))), dtype=np.bool_)
         keep = self._keep[:n]
-        buffer_z_min = (self.inflow.z - (self.inflow.layers + 1) * self.dx
-                        if self.inflow is not None else -np.inf)
         converted, removed = apply_free_boundary(state.pos, state.kind, state.rho, self.lower,
-                                                 self.upper, self.h, self.rho0, buffer_z_min,
-                                                 keep)
+                                                 self.upper, self.h, self.rho0,
+                                                 self.buffer_z_min(), keep)
         changed = converted > 0
         if removed:
             self.removed += removed

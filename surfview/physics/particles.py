@@ -119,19 +119,29 @@ class ParticleState:
             self._buffers[name] = grown
         self.reallocations += 1
 
+    def new_ids(self, k: int) -> np.ndarray:
+        """Ids for k particles about to enter (counted as appended)."""
+        ids = np.arange(self._next_id, self._next_id + k, dtype=np.int64)
+        self._next_id += k
+        self.appended += k
+        return ids
+
     def append(self, pos, vel, rho, mass, kind) -> None:
         """Add particles (fluid or ghosts) with fresh ids."""
         k = len(pos)
         n = self._n
         self._reserve(n + k)
-        extra = dict(pos=pos, vel=vel, rho=rho, mass=mass, kind=kind,
-                     ids=np.arange(self._next_id, self._next_id + k, dtype=np.int64),
+        extra = dict(pos=pos, vel=vel, rho=rho, mass=mass, kind=kind, ids=self.new_ids(k),
                      local=np.zeros((k, 3)))
         for name, buf in self._buffers.items():
             buf[n:n + k] = np.asarray(extra[name]).astype(buf.dtype)
-        self._next_id += k
         self._n = n + k
-        self.appended += k
+
+    def resize(self, n: int) -> None:
+        """Make room for n live particles and hold n, for a copy that overwrites every field
+        (the GPU stepper's host copy); rows past the old count are not set here."""
+        self._reserve(n)
+        self._n = n
 
 
 def _field(name: str) -> property:

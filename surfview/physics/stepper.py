@@ -26,7 +26,8 @@ import numpy as np
 
 from . import fluid
 from .neighbours import NeighbourGrid, mark_needed
-from .particles import BODY, WALL, ParticleState
+from .particles import BODY, FLUID, WALL, ParticleState
+from .rigid_body import place_points, resultant
 
 
 @dataclass
@@ -122,6 +123,7 @@ class FluidStepper:
         # the board's motion for its boundary pressure: centre-of-mass acceleration, angular
         # acceleration, angular velocity, centre of mass (fluid.boundary_pressure)
         self.body_motion = np.zeros(12)
+        self._loads = np.zeros(6)  # the board's force and torque, filled by the resultant
         self.steps = 0
         self.profile: dict[str, float] | None = None  # set to {} to time each phase
         self.particles_changed()
@@ -249,3 +251,56 @@ class FluidStepper:
     def step(self, dt: float) -> StepStats:
         self.compute_forces()
         return self.advance(dt)
+
+    @property
+    def n(self) -> int:
+        """Particles in the run."""
+        return self.state.n
+
+    # -- the board (the GPU stepper has the same methods, on its device arrays) -------------
+
+    def place_body(self, body) -> None:
+        """Board particles where the body's pose says, with its rigid-body velocity."""
+        s = self.state
+        place_points(s.local, self.body_index, body.rotation, body.position,
+                     body.center_of_mass, body.com_velocity, body.omega, s.pos, s.vel)
+
+    def body_resultant(self, paper: bool, scale: float, center) -> np.ndarray:
+        """Force and torque about ``center`` on the board: sum of scale m_k a_k (the reaction
+        of what the fluid receives), or with ``paper`` of scale times Eq. 20's pressure sum."""
+        s = self.state
+        values, weights = (self.body_pressure, _NO_WEIGHTS) if paper else (self.acc, s.mass)
+        resultant(values, weights, scale, self.body_index, s.pos, center, self._loads)
+        return self._loads.copy()
+
+    def body_points(self, body) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The board particles' positions and velocities, and their indices into them."""
+        return self.state.pos, self.state.vel, self.body_index
+
+    # -- removals and the open boundary ------------------------------------------------------
+
+    def remove_fluid_outside_band(self, lo: float, hi: float) -> int:
+        """Remove the fluid particles whose density is outside [lo, hi]; how many."""
+        s = self.state
+        out = (s.kind == FLUID) & ((s.rho < lo) | (s.rho > hi))
+        count = int(out.sum())
+        if count:
+            s.keep(~out)
+        return count
+
+    def remove_fluid_outside_domain(self, lower, upper) -> int:
+        """Remove the fluid particles outside lower..upper; how many."""
+        s = self.state
+        outside = ~np.all((s.pos >= np.asarray(lower)) & (s.pos <= np.asarray(upper)), axis=1)
+        out = outside & (s.kind == FLUID)
+        count = int(out.sum())
+        if count:
+            s.keep(~out)
+        return count
+
+    def update_open_boundary(self, boundary, dt: float) -> bool:
+        """The open boundary's rules and inflow (OpenBoundary.update) on the particles."""
+        return boundary.update(self.state, dt)
+
+
+_NO_WEIGHTS = np.zeros(0)

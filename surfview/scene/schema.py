@@ -30,6 +30,13 @@ class Stepping(StrEnum):
     ADAPTIVE = "adaptive"
 
 
+class Backend(StrEnum):
+    """``physics.backend``: where the fluid step runs."""
+
+    CPU = "cpu"
+    CUDA = "cuda"
+
+
 class HoldMode(StrEnum):
     """``relaxation.hold``: how the board is held while the water settles (the names of
     :class:`surfview.physics.rigid_body.Hold` that a scene may choose)."""
@@ -161,6 +168,11 @@ class PhysicsConfig:
         "(2009), or Fourtakas et al. (2019), which leaves a hydrostatic column untouched",
     )
     delta: float = param(0.1, ge=0.0, le=1.0, doc="delta-SPH coefficient")
+    backend: str = param(
+        Backend.CPU.value, choices=tuple(m.value for m in Backend),
+        doc="where the fluid step runs: cpu (numba, every core) or cuda (an NVIDIA GPU through "
+        "numba-cuda: pip install -e '.[cuda]'); the same equations and outputs",
+    )
 
     @property
     def weight_gravity(self) -> float:

@@ -30,7 +30,7 @@ from ..control.ode_controller import OdeController
 from ..control.weight_shift import make_weight_shift
 from ..physics.contact import WallContact
 from ..physics.particles import WALL
-from ..physics.rigid_body import Hold, RigidBody, cross3, place_points, resultant
+from ..physics.rigid_body import Hold, RigidBody, cross3
 from ..physics.stepper import FluidStepper
 from ..scene.schema import HoldMode, SceneConfig
 
@@ -82,8 +82,6 @@ class BoardSystem:
         self.force = np.zeros(3)
         self.torque = np.zeros(3)
         self.loads: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # the last step's terms
-        self._loads = np.zeros(6)  # force and torque, filled by the resultant kernel
-        self._no_weights = np.zeros(0)
         self.error_sum = 0.0
         self.error_steps = 0
         self.board_mass = body.particle_total  # the board's own, without the surfer
@@ -104,28 +102,19 @@ class BoardSystem:
 
     # -- placement ---------------------------------------------------------------------------
 
-    def indices(self) -> np.ndarray:
-        """Board particles' indices, kept by the stepper as particles are reordered or change."""
-        return self.stepper.body_index
-
     def place_particles(self) -> None:
         """Put the board particles where the pose says, with the rigid-body velocity."""
-        s, b = self.stepper.state, self.body
-        place_points(s.local, self.indices(), b.rotation, b.position, b.center_of_mass,
-                     b.com_velocity, b.omega, s.pos, s.vel)
+        self.stepper.place_body(self.body)
 
     # -- one step ----------------------------------------------------------------------------
 
     def fluid_force(self) -> tuple[np.ndarray, np.ndarray]:
         """Total fluid force and torque (about the centre of mass) on the board."""
-        s = self.stepper.state
-        if self.paper:  # m_k c_V times the pressure sum of Eq. 20
-            values, weights, scale = self.stepper.body_pressure, self._no_weights, self.paper_mass
-        else:  # the reaction m_k a_k of what the fluid receives
-            values, weights, scale = self.stepper.acc, s.mass, 1.0
-        resultant(values, weights, scale, self.indices(), s.pos, self.body.center_of_mass,
-                  self._loads)
-        return self._loads[:3].copy(), self._loads[3:].copy()
+        # paper: m_k c_V times the pressure sum of Eq. 20; else the reaction m_k a_k of what
+        # the fluid receives
+        scale = self.paper_mass if self.paper else 1.0
+        loads = self.stepper.body_resultant(self.paper, scale, self.body.center_of_mass)
+        return loads[:3].copy(), loads[3:].copy()
 
     def advance(self, dt: float, released: bool) -> None:
         """Controller, weight shift and rigid-body step, from the forces of this step.
@@ -139,8 +128,8 @@ class BoardSystem:
         loads = {"fluid": self.fluid_force()}
         weight = self.board_mass * self.gravity
         loads["weight"] = (weight, cross3(b.position - com, weight))
-        s = self.stepper.state
-        push, self.touching = self.contact.resultant(s.pos, s.vel, self.indices(), com)
+        pos, vel, index = self.stepper.body_points(b)
+        push, self.touching = self.contact.resultant(pos, vel, index, com)
         if self.touching:
             loads["contact"] = (push[:3], push[3:])
         if self.config.surfer is not None:

@@ -20,7 +20,7 @@ from typing import Protocol
 import numpy as np
 
 from ..physics.open_boundary import InflowSpec, OpenBoundary
-from ..physics.particles import FLUID
+from ..physics.particles import FLUID, ParticleState
 from ..physics.rigid_body import RigidBody
 from ..physics.stepper import FluidStepper, StepStats
 from ..scene import validate
@@ -33,12 +33,45 @@ from ..scene.build import (
     hydrostatic_density,
 )
 from ..scene.live import check_live_value
-from ..scene.schema import SceneConfig, Stepping
+from ..scene.loader import ConfigError
+from ..scene.schema import Backend, SceneConfig, Stepping
 from . import stability, timestep, watchdog
 from .board import BoardSystem, contact_points
 from .observables import Observables
 
 log = logging.getLogger(__name__)
+
+
+def make_stepper(config: SceneConfig, state: ParticleState):
+    """The fluid stepper that ``physics.backend`` names, over ``state``: the CPU's
+    :class:`FluidStepper`, or the GPU's :class:`surfview.physics.cuda_stepper.CudaFluidStepper`
+    (ConfigError naming the key and the fix when numba-cuda or a GPU is missing)."""
+    params = fluid_parameters(config)
+    if config.physics.backend == Backend.CPU:
+        return FluidStepper(state, params, config.domain.min, config.domain.max)
+    check_cuda_backend()
+    from ..physics.cuda_stepper import CudaFluidStepper
+
+    return CudaFluidStepper(state, params, config.domain.min, config.domain.max)
+
+
+def check_cuda_backend() -> None:
+    """ConfigError unless numba-cuda is installed and a GPU (or its simulator) is at hand."""
+    try:
+        from numba import cuda
+    except ImportError as err:  # pragma: no cover - numba always has a cuda module
+        raise ConfigError(f"physics.backend = cuda: {err}") from err
+    try:
+        import numba_cuda  # noqa: F401
+    except ImportError as err:
+        raise ConfigError(
+            "physics.backend = cuda needs numba-cuda, which is not installed: "
+            "pip install -e '.[cuda]' (or use physics.backend = cpu)") from err
+    if not cuda.is_available():
+        raise ConfigError(
+            "physics.backend = cuda: no CUDA GPU is available here (numba.cuda.is_available() "
+            "is False); use physics.backend = cpu, or set NUMBA_ENABLE_CUDASIM=1 to run the "
+            "kernels in numba-cuda's simulator (on the CPU, slowly)")
 
 
 class Simulation:
@@ -52,19 +85,18 @@ class Simulation:
         self.config = config
         validate.refuse(validate.scene_problems(config))
         stability.refuse_if_too_large(config)  # before a single array of the scene exists
-        self.state = build_particles(config)
-        validate.refuse(validate.particle_problems(config, self.state))
+        self._state = state = build_particles(config)
+        validate.refuse(validate.particle_problems(config, state))
         self.open_boundary = self._open_boundary()
         if self.open_boundary is not None and self.open_boundary.inflow is not None:
-            self.state.append(**self.open_boundary.initial_buffer())
-        fluid = self.state.kind == FLUID
-        self.limits = timestep.estimate_limits(config, self.state.pos, self.state.vel, fluid)
+            state.append(**self.open_boundary.initial_buffer())
+        fluid = state.kind == FLUID
+        self.limits = timestep.estimate_limits(config, state.pos, state.vel, fluid)
         timestep.check_fixed_step(config, self.limits)
-        stability.refuse_if_short_of_memory(config, self.state.n)
-        self.stepper = FluidStepper(self.state, fluid_parameters(config), config.domain.min,
-                                    config.domain.max)
+        stability.refuse_if_short_of_memory(config, state.n)
+        self.stepper = make_stepper(config, self._state)
         self.board = self._board()
-        self.counts = count_particles(self.state)
+        self.counts = count_particles(state)
         self.observables = Observables(config, self.board)
         self.start_time = -config.relaxation.duration if config.relaxation else 0.0
         self.time = self.start_time
@@ -76,6 +108,12 @@ class Simulation:
         self.parameter_log: list[tuple[int, float, str, float, str]] = []
         self.removed_out_of_band = 0  # fluid particles removed for leaving the density band
         self.removed_out_of_domain = 0  # ... and for leaving the domain
+
+    @property
+    def state(self) -> ParticleState:
+        """The particles as the host sees them (on the cuda backend, copied from the device
+        when a step changed them since the last look)."""
+        return self.stepper.state
 
     def set_parameter(self, key: str, value, source: str) -> float:
         """Change a live parameter (:mod:`surfview.scene.live`) between steps; ConfigError if
@@ -149,13 +187,14 @@ class Simulation:
         if stats.outside and self.config.watchdog.out_of_domain == "remove":
             stats = self._remove_out_of_domain(stats)
             changed = True
-        if self.open_boundary is not None and self.open_boundary.update(self.state, dt):
+        if (self.open_boundary is not None
+                and self.stepper.update_open_boundary(self.open_boundary, dt)):
             changed = True
         if changed:
             self.stepper.particles_changed()
         if self.open_boundary is not None or self.config.watchdog.out_of_band == "remove":
             _lap(profile, "open_boundary", lap)
-        self.particle_steps += self.state.n
+        self.particle_steps += self.stepper.n
         self.steps += 1
         if self.config.time.stepping == Stepping.FIXED:
             # no round-off accumulates over long runs
@@ -170,25 +209,16 @@ class Simulation:
         lo, hi = watchdog.density_limits(self.config)
         if lo <= stats.min_density and stats.max_density <= hi:
             return False
-        s = self.state
-        out = (s.kind == FLUID) & ((s.rho < lo) | (s.rho > hi))
-        count = int(out.sum())
-        if count == 0:
-            return False
-        s.keep(~out)
+        count = self.stepper.remove_fluid_outside_band(lo, hi)
         self.removed_out_of_band += count
-        return True
+        return count > 0
 
     def _remove_out_of_domain(self, stats: StepStats) -> StepStats:
         """Remove the fluid particles outside domain.min..max (``out_of_domain: remove``); the
         step's stats, which count fluid coordinates outside, then count none (the board has its
         own check, :meth:`board_outside`)."""
-        s = self.state
-        lower, upper = np.asarray(self.config.domain.min), np.asarray(self.config.domain.max)
-        outside = ~np.all((s.pos >= lower) & (s.pos <= upper), axis=1)
-        fluid_out = outside & (s.kind == FLUID)
-        s.keep(~fluid_out)
-        self.removed_out_of_domain += int(fluid_out.sum())
+        self.removed_out_of_domain += self.stepper.remove_fluid_outside_domain(
+            self.config.domain.min, self.config.domain.max)
         return dataclasses.replace(stats, outside=0)
 
     @property

@@ -1,0 +1,168 @@
+"""The cuda backend against the cpu backend on small scenes, for tests/test_cuda_backend.py.
+
+    NUMBA_ENABLE_CUDASIM=1 python tests/cuda_agreement.py OUT.json [--signatures FILE]
+
+Runs under numba-cuda's simulator (which must be enabled before numba.cuda is first imported,
+hence a process of its own). For every case it steps the same scene on both backends and writes
+the largest differences of the fluid's positions, velocities and densities (particles matched
+by id), of the board's pose and of the step statistics, with the scale of each. With
+``--signatures`` it also pickles the argument types of every kernel launched, so that a process
+without the simulator can compile each kernel for a real GPU (compile_kernels below).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pickle
+import sys
+import time
+
+import numpy as np
+
+DAMBREAK = ("dambreak", [
+    "scene.name=dambreak-485",
+    "fluid=[{min: [0, 0, 0], max: [0.1, 0.1, 0.1]}]",
+    "walls=[{kind: slab, min: [-0.04, -0.04, -0.04], max: [0.24, 0, 0.14]},"
+    " {kind: slab, min: [-0.04, 0, -0.04], max: [0, 0.12, 0.14]}]",
+    "domain.min=[-0.1, -0.1, -0.1]", "domain.max=[0.3, 0.3, 0.2]",
+    "observe.surge_front=false", "physics.density_diffusion=molteni",
+    # a band the bottom layer leaves within the 20 steps: removal and compaction on the device
+    "watchdog.out_of_band=remove", "watchdog.density_band=0.002",
+], 20)
+
+STILL_TANK = ("still-tank", ["physics.h=0.06"], 20)
+
+# surf cut down to 260 particles: the ramp, the inflow and its buffer of ghosts, the free
+# boundary, the board with its surfer and controller, released after 5 steps
+TINY_SURF = ("surf", [
+    "scene.name=surf-260", "physics.h=0.04", "time.dt=0.001", "relaxation.duration=0.005",
+    "domain.min=[-0.1, -0.3, -0.7]", "domain.max=[0.3, 0.6, 0.4]",
+    "fluid=[{min: [0.0, 0.0, -0.5], max: [0.16, 0.08, 0.1], velocity: [0.0, 0.0, 2.5]}]",
+    "walls=[{kind: ramp, min: [0.0, 0.0, -0.6], max: [0.16, 0.0, 0.2], rise_start: -0.4,"
+    " rise_end: 0.05, slope: 0.155}]",
+    "inflow.z=-0.5", "inflow.x=[0.0, 0.16]", "inflow.y=[0.0, 0.08]",
+    # the region ends short of the fluid's end (z = -0.08 over the ramp): its last layers turn
+    # to ghosts and are removed beyond h, so the device compacts its arrays
+    "free_boundary.min=[0.0, -0.1, -0.5]", "free_boundary.max=[0.16, 0.5, -0.14]",
+    "board.size=[0.08, 0.04, 0.24]", "board.center=[0.08, 0.14, -0.2]",
+    "surfer.weight=1.0", "controller.z_target=-0.2",
+], 30)
+
+CASES = {"dambreak": DAMBREAK, "still_tank": STILL_TANK, "surf": TINY_SURF}
+
+
+def _build(case, backend):
+    from surfview.scene.loader import load_scene
+    from surfview.simulation.loop import Simulation
+
+    scene, overrides, _ = case
+    return Simulation(load_scene(scene, [*overrides, f"physics.backend={backend}"]))
+
+
+def _record_launches(signatures: dict):
+    """Wrap CudaFluidStepper's launches to note each kernel's argument types."""
+    from numba import typeof
+
+    from surfview.physics import cuda_stepper
+
+    def types_of(args):
+        out = []
+        for a in args:
+            ary = getattr(a, "_ary", None)  # the simulator's device array wraps a numpy array
+            out.append(typeof(ary if ary is not None else a))
+        return tuple(out)
+
+    original = cuda_stepper.CudaFluidStepper._run
+
+    def run(self, kernel, shape, *args):
+        name = kernel.fn.__name__ if hasattr(kernel, "fn") else kernel.py_func.__name__
+        signatures.setdefault(name, set()).add(types_of(args))
+        return original(self, kernel, shape, *args)
+
+    cuda_stepper.CudaFluidStepper._run = run
+
+
+def compare(name: str) -> dict:
+    case = CASES[name]
+    sims = {b: _build(case, b) for b in ("cpu", "cuda")}
+    stats = {}
+    seconds = {}
+    for backend, sim in sims.items():
+        start = time.perf_counter()
+        for _ in range(case[2]):
+            stats[backend] = sim.step()
+        seconds[backend] = time.perf_counter() - start
+    cpu, gpu = sims["cpu"].state, sims["cuda"].state
+    out = {"particles": [cpu.n, gpu.n], "steps": case[2], "seconds": seconds,
+           "ids_match": bool(np.array_equal(np.sort(cpu.ids), np.sort(gpu.ids)))}
+    if out["ids_match"]:
+        a, b = np.argsort(cpu.ids), np.argsort(gpu.ids)
+        kinds_match = bool(np.array_equal(cpu.kind[a], gpu.kind[b]))
+        out["kinds_match"] = kinds_match
+        fluid = cpu.kind[a] == 0
+        for field in ("pos", "vel", "rho"):
+            x, y = getattr(cpu, field)[a][fluid], getattr(gpu, field)[b][fluid]
+            out[field] = [float(np.abs(x - y).max()), float(np.abs(x).max())]
+    for field in ("max_speed", "max_acceleration", "min_density", "max_density"):
+        out[f"stats.{field}"] = [getattr(stats["cpu"], field), getattr(stats["cuda"], field)]
+    if sims["cpu"].board is not None:
+        bc, bg = sims["cpu"].board, sims["cuda"].board
+        out["board.position"] = [float(np.abs(bc.body.position - bg.body.position).max()),
+                                 float(np.abs(bc.body.position).max())]
+        out["board.force"] = [float(np.abs(bc.force - bg.force).max()),
+                              float(np.abs(bc.force).max())]
+        out["board.theta"] = [float(bc.controller.theta), float(bg.controller.theta)]
+        out["removed"] = [sims["cpu"].open_boundary.removed, sims["cuda"].open_boundary.removed]
+        out["added"] = [sims["cpu"].open_boundary.added, sims["cuda"].open_boundary.added]
+    out["removed_out_of_band"] = [sims["cpu"].removed_out_of_band,
+                                  sims["cuda"].removed_out_of_band]
+    out["launches_per_step"] = sims["cuda"].stepper.launches / max(sims["cuda"].steps, 1)
+    return out
+
+
+def compile_kernels(signatures: dict, cc=(9, 0)) -> dict:
+    """Compile every kernel for a GPU of compute capability ``cc`` (PTX, through NVVM; no GPU
+    needed): the check the simulator cannot make, that each kernel types on the CUDA target."""
+    from numba import cuda
+
+    from surfview.physics import cuda_stepper
+
+    compiled = {}
+    for name, variants in sorted(signatures.items()):
+        kernel = getattr(cuda_stepper, name)
+        for types in variants:
+            ptx, _ = cuda.compile_ptx(kernel.py_func, types, cc=cc)
+            compiled[name] = compiled.get(name, 0) + 1
+    return compiled
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("out")
+    parser.add_argument("--cases", default=",".join(CASES))
+    parser.add_argument("--signatures", help="pickle the kernels' argument types here")
+    parser.add_argument("--compile", metavar="FILE",
+                        help="compile the kernels whose types FILE holds, for a GPU (no "
+                        "simulator)")
+    args = parser.parse_args(argv)
+    if args.compile:
+        with open(args.compile, "rb") as f:
+            compiled = compile_kernels(pickle.load(f))
+        with open(args.out, "w") as f:
+            json.dump(compiled, f, indent=1)
+        return 0
+    signatures: dict = {}
+    if args.signatures:
+        _record_launches(signatures)
+    results = {name: compare(name) for name in args.cases.split(",")}
+    with open(args.out, "w") as f:
+        json.dump(results, f, indent=1)
+    if args.signatures:
+        with open(args.signatures, "wb") as f:
+            pickle.dump(signatures, f)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
