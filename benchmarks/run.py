@@ -1,7 +1,7 @@
 """Stepping speed of the WCSPH engine: particle-steps per second and real-time factor.
 
     python benchmarks/run.py [--cases dambreak,block24k,block50k] [--threads 1,2] [--steps 20]
-                             [--repeats 8] [--json FILE]
+                             [--repeats 8] [--backend cpu|cuda] [--json FILE]
 
 Each case is built from a bundled scene with overrides, stepped a few times to compile (JIT time
 is excluded), then timed over ``--repeats`` blocks of ``--steps`` steps at the paper's fixed
@@ -17,6 +17,12 @@ the controller, the watchdog's checks and the observers' samples at the scene's 
 time is split into every phase of the step, Python included (``ms_per_phase``): neighbours,
 reorder, boundary pressure, momentum, continuity, update, open boundary, board, observers
 (watchdog and sampling), and the remainder.
+
+``--backend cuda`` steps the same cases on an NVIDIA GPU (``physics.backend: cuda``; the
+``--threads`` then do not apply); ``block1m`` is the block with 100^3 = 1,000,000 particles, the
+size at which a GPU is busy rather than waiting on launches:
+
+    python benchmarks/run.py --backend cuda --cases block1m,surf,block50k
 """
 
 from __future__ import annotations
@@ -49,6 +55,7 @@ CASES = {
     "dambreak": ("dambreak", []),
     "block24k": ("dambreak", _block(29 * 0.02)),
     "block50k": ("dambreak", _block(37 * 0.02)),
+    "block1m": ("dambreak", _block(100 * 0.02)),
     "surf": ("surf", []),
 }
 SCENE_CASES = {"surf"}  # run through their relaxation first, timed with observers
@@ -66,12 +73,13 @@ def _scene_step(sim: Simulation, profile: dict, next_sample: list) -> None:
     profile["observers"] = profile.get("observers", 0.0) + time.perf_counter() - start
 
 
-def measure(case: str, threads: int, steps: int, repeats: int = 8, warmup: int = 5) -> dict:
+def measure(case: str, threads: int, steps: int, repeats: int = 8, warmup: int = 5,
+            backend: str = "cpu") -> dict:
     """Time ``repeats`` blocks of ``steps`` steps and keep the fastest block: on a shared machine
     the other blocks measure the neighbours' load, not the code."""
     scene, overrides = CASES[case]
     numba.set_num_threads(threads)
-    sim = Simulation(load_scene(scene, overrides))
+    sim = Simulation(load_scene(scene, [*overrides, f"physics.backend={backend}"]))
     if case in SCENE_CASES:
         run(sim, 0.05)  # the relaxation, the release and 0.05 s: compiled and established
     for _ in range(warmup):
@@ -87,6 +95,10 @@ def measure(case: str, threads: int, steps: int, repeats: int = 8, warmup: int =
                 _scene_step(sim, sim.stepper.profile, next_sample)
             else:
                 sim.step()
+        if backend == "cuda":
+            from numba import cuda
+
+            cuda.synchronize()
         block = time.perf_counter() - start
         if block < elapsed:
             elapsed = block
@@ -96,7 +108,8 @@ def measure(case: str, threads: int, steps: int, repeats: int = 8, warmup: int =
     if case not in SCENE_CASES:
         fluid = sim.counts["fluid"]
     return dict(
-        case=case, threads=threads, particles=int(fluid), wall_particles=sim.counts["wall"],
+        case=case, backend=backend, device=_device(backend), threads=threads,
+        particles=int(fluid), wall_particles=sim.counts["wall"],
         steps=steps, ms_per_step=1e3 * elapsed / steps,
         particle_steps_per_s=fluid * steps / elapsed,
         all_particle_steps_per_s=sim.state.n * steps / elapsed,
@@ -106,14 +119,29 @@ def measure(case: str, threads: int, steps: int, repeats: int = 8, warmup: int =
     )
 
 
+def _device(backend: str) -> str:
+    if backend == "cpu":
+        return "cpu"
+    from numba import cuda
+
+    device = cuda.get_current_device()
+    name = device.name
+    return name.decode() if isinstance(name, bytes) else str(name)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cases", default="dambreak,block24k,block50k")
     parser.add_argument("--threads", default="1,2")
     parser.add_argument("--steps", type=int, default=20, help="steps per timed block")
     parser.add_argument("--repeats", type=int, default=8, help="timed blocks; the fastest counts")
+    parser.add_argument("--backend", choices=("cpu", "cuda"), default="cpu",
+                        help="physics.backend of every case (cuda: an NVIDIA GPU)")
     parser.add_argument("--json", metavar="FILE", help="write the records as a JSON list")
     args = parser.parse_args()
+    if args.backend == "cuda":
+        args.threads = "1"  # the host thread only launches
+        print(f"device: {_device('cuda')}")
     records = []
     header = (f"{'case':10s} {'threads':>7s} {'fluid':>7s} {'walls':>7s} {'ms/step':>8s} "
               f"{'M p-steps/s':>11s} {'(all)':>7s} {'RT factor':>9s}")
@@ -121,7 +149,7 @@ def main() -> None:
     print("-" * len(header))
     for case in args.cases.split(","):
         for threads in (int(t) for t in args.threads.split(",")):
-            r = measure(case, threads, args.steps, args.repeats)
+            r = measure(case, threads, args.steps, args.repeats, backend=args.backend)
             records.append(r)
             print(f"{r['case']:10s} {r['threads']:7d} {r['particles']:7d} {r['wall_particles']:7d} "
                   f"{r['ms_per_step']:8.2f} {r['particle_steps_per_s'] / 1e6:11.2f} "

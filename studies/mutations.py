@@ -109,8 +109,8 @@ MUTATIONS = [
              "surfview/physics/stepper.py", "if self._moved >= 0.9 * self.skin:",
              "if self._moved >= 1e9 * self.skin:"),
     Mutation("open boundary: ghosts beyond h kept instead of removed",
-             "surfview/physics/open_boundary.py", "if k == GHOST and outside > h:",
-             "if k == GHOST and outside > 1e9 * h:"),
+             "surfview/physics/open_boundary.py", "if kind == GHOST and outside > h:",
+             "if kind == GHOST and outside > 1e9 * h:"),
 ]
 
 

@@ -45,11 +45,12 @@ def pytest_sessionfinish(session, exitstatus):
         session.exitstatus = pytest.ExitCode.TESTS_FAILED
 
 
-def run_cli(*args: str, timeout: float = 600,
-            cwd: Path | None = None) -> subprocess.CompletedProcess:
-    """Run ``surfview ARGS`` as a user would, in a subprocess."""
+def run_cli(*args: str, timeout: float = 600, cwd: Path | None = None,
+            env: dict | None = None) -> subprocess.CompletedProcess:
+    """Run ``surfview ARGS`` as a user would, in a subprocess (``env``: variables to add)."""
     return subprocess.run([sys.executable, "-m", "surfview", *args], capture_output=True,
-                          text=True, timeout=timeout, cwd=cwd or REPO)
+                          text=True, timeout=timeout, cwd=cwd or REPO,
+                          env={**os.environ, **env} if env else None)
 
 
 class StepObserver:

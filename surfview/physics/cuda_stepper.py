@@ -27,9 +27,12 @@ found and summed, as a GPU wants it:
   reduction are kernels too. Only a new inflow layer (a few hundred particles, every dx/V_f
   seconds) is built on the host and copied up.
 
-Launches per step, measured by :attr:`CudaFluidStepper.launches`: 13 for the fluid (binning 7,
-boundary, momentum, kick, continuity, update, statistics), 1 more for a scene with a board
-(placement; the reduction adds 1), 1 for an open boundary, plus 5 when particles are removed.
+Launches per step, counted by :attr:`CudaFluidStepper.launches`: 13 for the fluid (binning 8:
+clear, count, a scan of 3, scatter, in-cell sort, slot copy; then boundary pressure, momentum,
+kick, continuity, update), 2 for a board (placement, force and torque), 1 for an open boundary,
+and 6 in a step that removes particles (a scan of 3, the copy, the board's indices, the pressure
+terms). Three small copies come back per step: the statistics, the board's loads, the open
+boundary's counts.
 
 Every kernel loops over its items with a grid stride, so any launch shape is correct: on a GPU
 blocks of :data:`THREADS` threads, under numba-cuda's simulator (``NUMBA_ENABLE_CUDASIM=1``,
@@ -107,7 +110,7 @@ class Launch:
 # simulator, where every line of a kernel itself runs as Python.
 
 
-@nb.njit(inline="always")
+@nb.njit(inline="always", cache=True)
 def _cell_coordinate(x, origin, inv, cells):
     return min(max(int(math.floor((x - origin) * inv)), 0), cells - 1)
 
@@ -221,7 +224,7 @@ def _to_slots(order, n, pos, vel, rho, p_over_rho2, volume, mass, kind, spos, sv
         skind[s] = kind[i]
 
 
-@nb.njit(inline="always")
+@nb.njit(inline="always", cache=True)
 def _row_cells(grid, x, y, z, drow):
     """First and last cell of the row (ix-1..ix+1, iy + dy, iz + dz) around (x, y, z),
     ``drow`` in 0..8 numbering (dy, dz); (0, -1) when the row is outside the grid."""
@@ -605,12 +608,20 @@ def _flag_fluid(n, pos, rho, kind, band, domain, keep, counts):
 
 
 @cuda.jit
-def _compact_rows(n, keep, index, src, dst):
-    """dst[index[i]] = src[i] where keep[i], for a field of one or more columns."""
+def _compact(n, keep, index, pos, vel, rho, mass, kind, ids, local, pos2, vel2, rho2, mass2,
+             kind2, ids2, local2):
+    """Every field's row i to row index[i] of the second set where keep[i]."""
     for i in range(cuda.grid(1), n, cuda.gridsize(1)):
         if keep[i]:
-            for d in range(src.shape[1]):
-                dst[index[i], d] = src[i, d]
+            j = index[i]
+            for d in range(3):
+                pos2[j, d] = pos[i, d]
+                vel2[j, d] = vel[i, d]
+                local2[j, d] = local[i, d]
+            rho2[j] = rho[i]
+            mass2[j] = mass[i]
+            kind2[j] = kind[i]
+            ids2[j] = ids[i]
 
 
 @cuda.jit
@@ -888,11 +899,8 @@ class CudaFluidStepper:
                            "kind": cuda.device_array(cap, dtype=np.int8),
                            "ids": cuda.device_array(cap, dtype=np.int64),
                            "local": cuda.device_array((cap, 3))}
-        for name in _FIELDS:
-            src, dst = self._d[name], self._spare[name]
-            if src.ndim == 1:
-                src, dst = src.reshape(len(src), 1), dst.reshape(len(dst), 1)
-            self._launch(_compact_rows, n, n, w["keep"], w["index"], src, dst)
+        self._launch(_compact, n, n, w["keep"], w["index"],
+                     *(self._d[name] for name in _FIELDS), *(self._spare[name] for name in _FIELDS))
         self._d, self._spare = self._spare, self._d
         count = len(self.body_index_host)
         if count:

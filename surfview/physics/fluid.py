@@ -118,7 +118,7 @@ def _is_solid(k) -> bool:
 # call these, so each equation is written once.
 
 
-@nb.njit(inline="always", fastmath=True)
+@nb.njit(inline="always", cache=True, fastmath=True)
 def momentum_pair(r2, vr, rho_i, rho_j, p_i, p_j, solid, h, c, alpha, beta, wall_viscosity,
                   eta2):
     """S_ij (dW/dr)/r of one pair, so that i receives -m_j S_ij (dW/dr)/r r_ij (paper Eq. 11
@@ -139,14 +139,14 @@ def momentum_pair(r2, vr, rho_i, rho_j, p_i, p_j, solid, h, c, alpha, beta, wall
     return (press + visc) * f
 
 
-@nb.njit(inline="always", fastmath=True)
+@nb.njit(inline="always", cache=True, fastmath=True)
 def hydrostatic_diffusion_factor(diffusion, rho0, c):
     """rho0/c^2 for Fourtakas' diffusion (rho^H_ji = rho0 g . r_ji / c^2), else 0."""
     hydro = rho0 / (c * c) if diffusion == DIFFUSION_FOURTAKAS else 0.0
     return hydro
 
 
-@nb.njit(inline="always", fastmath=True)
+@nb.njit(inline="always", cache=True, fastmath=True)
 def diffusion_pair(rho_i, rho_j, g_dot_r, f, r2, eta2):
     """(rho_j - rho_i - rho^H_ji) psi_ij of the delta-SPH term, psi_ij = (r_ji . grad_i W_ij)
     /(|r_ij|^2 + eta^2) = -f r2/(r2 + eta2); ``g_dot_r`` = (rho0/c^2) g . r_ij (0 for
@@ -155,7 +155,7 @@ def diffusion_pair(rho_i, rho_j, g_dot_r, f, r2, eta2):
     return (rho_j - rho_i + g_dot_r) * psi
 
 
-@nb.njit(inline="always", fastmath=True)
+@nb.njit(inline="always", cache=True, fastmath=True)
 def boundary_density(weight, p_sum, g_sum, rho0, b, inv_gamma):
     """The density a wall or board particle takes from its extrapolated pressure (clamped at
     0: walls push, never pull); rho0 with no fluid within 2h."""
@@ -315,7 +315,7 @@ def continuity(pos, vel, rho, volume, kind, order, pairs, count, chunk_len, k, d
                     drho[i] += rho_i * div_i + diff_coef * diff_i
 
 
-@nb.njit(inline="always")
+@nb.njit(inline="always", cache=True)
 def rigid_acceleration(motion, x, y, z):
     """A + alpha x r + omega x (omega x r) at the point (x, y, z), r from the centre X_c;
     ``motion`` = (A, alpha, omega, X_c), 12 numbers (an array or a tuple)."""

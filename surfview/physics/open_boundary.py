@@ -23,7 +23,7 @@ import numpy as np
 from .particles import FLUID, GHOST, ParticleState, lattice_axis
 
 
-@nb.njit(inline="always")
+@nb.njit(inline="always", cache=True)
 def free_boundary_rule(x, y, z, k, region, h, buffer_z_min):
     """The paper's ghost rules for one particle at (x, y, z) of kind k, ``region`` = (lower
     xyz, upper xyz) of the fluid region. Returns (its new kind, whether its density is reset to

@@ -1,0 +1,192 @@
+"""physics.backend: cuda against the cpu backend.
+
+Without a GPU the kernels run in numba-cuda's simulator (NUMBA_ENABLE_CUDASIM=1, in processes of
+their own: it must be chosen before numba.cuda is first imported), on scenes small enough for
+its speed: a 485-particle dam break with density-band removals, the still tank at h = 0.06 and
+surf cut down to 260 particles with its inflow, free boundary, board, surfer and controller. The
+simulator runs the very kernels a GPU would, so the agreement to round-off checks the gather
+sums, the cell list, the device's open boundary and compaction, and the board's placement and
+reduction. What it cannot check, that each kernel types and compiles on the CUDA target, is
+checked by compiling every kernel with the argument types the simulator saw to PTX for an H100
+(sm_90) through NVVM, which needs no GPU. A test that needs a real GPU skips without one.
+"""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import REPO, run_cli
+
+HERE = Path(__file__).resolve().parent
+IN_CI = os.environ.get("CI") == "true"
+SIMULATOR = {"NUMBA_ENABLE_CUDASIM": "1"}
+ROUND_OFF = 1e-12  # relative to the largest value of the field
+
+
+def _need_numba_cuda() -> None:
+    if importlib.util.find_spec("numba_cuda") is None:
+        reason = "numba-cuda is not installed (pip install -e '.[cuda]')"
+        if IN_CI:
+            pytest.fail(f"{reason}: CI installs the cuda extra")
+        pytest.skip(reason)
+
+
+def _gpu_present() -> bool:
+    check = subprocess.run([sys.executable, "-c",
+                            "from numba import cuda; print(cuda.is_available())"],
+                           capture_output=True, text=True, timeout=120,
+                           env={k: v for k, v in os.environ.items()
+                                if k != "NUMBA_ENABLE_CUDASIM"})
+    return check.stdout.strip() == "True"
+
+
+def _agreement(out: Path, simulator: bool, signatures: Path | None = None) -> dict:
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_ENABLE_CUDASIM"}
+    if simulator:
+        env.update(SIMULATOR)
+    command = [sys.executable, str(HERE / "cuda_agreement.py"), str(out)]
+    if signatures is not None:
+        command += ["--signatures", str(signatures)]
+    done = subprocess.run(command, capture_output=True, text=True, timeout=900, env=env,
+                          cwd=REPO)
+    assert done.returncode == 0, done.stderr[-3000:]
+    return json.loads(out.read_text())
+
+
+@pytest.fixture(scope="module")
+def simulated(tmp_path_factory):
+    """Every case on both backends, the cuda one in the simulator; the kernels' types."""
+    _need_numba_cuda()
+    folder = tmp_path_factory.mktemp("cuda-sim")
+    results = _agreement(folder / "agreement.json", True, folder / "signatures.pkl")
+    return results, folder / "signatures.pkl"
+
+
+def _assert_round_off(result: dict) -> None:
+    assert result["ids_match"] and result["kinds_match"], result
+    assert result["particles"][0] == result["particles"][1]
+    for field in ("pos", "vel", "rho"):
+        difference, scale = result[field]
+        assert difference <= ROUND_OFF * scale, (field, difference, scale)
+    for name in result:
+        if name.startswith("stats."):
+            cpu, gpu = result[name]
+            assert gpu == pytest.approx(cpu, rel=ROUND_OFF), name
+
+
+@pytest.mark.parametrize("case", ["dambreak", "still_tank", "surf"])
+def test_the_cuda_backend_steps_as_the_cpu_backend_to_round_off(simulated, case):
+    result = simulated[0][case]
+    _assert_round_off(result)
+    assert result["steps"] >= 20
+
+
+def test_removals_on_the_device_remove_the_same_particles(simulated):
+    """The density band removes the dam break's bottom layer; the free boundary turns surf's
+    outflow to ghosts and removes them; the inflow lays a new layer: the same particles, by
+    id, on both backends."""
+    dambreak, surf = simulated[0]["dambreak"], simulated[0]["surf"]
+    assert dambreak["removed_out_of_band"][0] > 0
+    assert dambreak["removed_out_of_band"][1] == dambreak["removed_out_of_band"][0]
+    assert surf["removed"][0] > 0 and surf["removed"][1] == surf["removed"][0]
+    assert surf["added"][0] > 0 and surf["added"][1] == surf["added"][0]
+
+
+def test_the_board_moves_as_on_the_cpu(simulated):
+    surf = simulated[0]["surf"]
+    difference, scale = surf["board.position"]
+    assert difference <= ROUND_OFF * scale
+    difference, scale = surf["board.force"]
+    assert difference <= 1e-10 * scale
+    cpu_theta, gpu_theta = surf["board.theta"]
+    assert gpu_theta == pytest.approx(cpu_theta, rel=ROUND_OFF)
+
+
+def test_few_launches_per_step(simulated):
+    """The fluid step is 13 launches (binning 8, boundary, momentum, kick, continuity, update);
+    the board adds 2, the open boundary 1, a step that removes particles 6 (cuda_stepper's
+    docstring)."""
+    assert simulated[0]["still_tank"]["launches_per_step"] == pytest.approx(13, abs=0.1)
+    assert simulated[0]["surf"]["launches_per_step"] < 20
+
+
+def test_every_kernel_compiles_for_a_gpu(simulated, tmp_path):
+    """Each kernel, with the argument types the simulator saw, compiles to PTX for sm_90."""
+    _, signatures = simulated
+    out = tmp_path / "compiled.json"
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_ENABLE_CUDASIM"}
+    done = subprocess.run([sys.executable, str(HERE / "cuda_agreement.py"), str(out),
+                           "--compile", str(signatures)], capture_output=True, text=True,
+                          timeout=600, env=env, cwd=REPO)
+    if done.returncode != 0 and "nvvm" in done.stderr.lower() and not IN_CI:
+        pytest.skip("NVVM (libnvvm) is not installed: pip install -e '.[cuda]' brings it")
+    assert done.returncode == 0, done.stderr[-3000:]
+    compiled = json.loads(out.read_text())
+    for name in ("_count_cells", "_boundary_pressure", "_momentum", "_continuity", "_update",
+                 "_place_body", "_body_resultant", "_free_boundary", "_compact"):
+        assert compiled.get(name, 0) >= 1, name
+
+
+def test_the_cli_runs_the_still_tank_on_the_cuda_backend(tmp_path):
+    """``surfview run --backend cuda`` as a user runs it (here in the simulator): the same
+    samples as the cpu backend's, probes included, and the backend in summary.json."""
+    _need_numba_cuda()
+    rows = {}
+    for backend in ("cpu", "cuda"):
+        out = tmp_path / backend
+        done = run_cli("run", "still-tank", "--backend", backend, "--set", "physics.h=0.06",
+                       "--duration", "0.005", "--no-record", "--quiet", "--out", str(out),
+                       env=SIMULATOR if backend == "cuda" else None)
+        assert done.returncode == 0, done.stderr
+        summary = json.loads((out / "summary.json").read_text())
+        assert summary["status"] == "completed"
+        assert summary["parameters"]["physics"]["backend"] == backend
+        with open(out / "timeseries.csv") as f:
+            rows[backend] = list(csv.DictReader(f))
+    assert len(rows["cpu"]) == len(rows["cuda"]) >= 2
+    for cpu, gpu in zip(rows["cpu"], rows["cuda"], strict=True):
+        assert cpu.keys() == gpu.keys()
+        for key in cpu:
+            a, b = float(cpu[key]), float(gpu[key])
+            assert b == pytest.approx(a, rel=1e-9, abs=1e-9) or (np.isnan(a) and np.isnan(b)), \
+                key
+
+
+def test_the_cuda_backend_without_a_gpu_says_so(tmp_path):
+    """No GPU and no simulator: exit 2, naming the key and the two ways on."""
+    _need_numba_cuda()
+    if _gpu_present():
+        pytest.skip("a GPU is present")
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_ENABLE_CUDASIM"}
+    done = subprocess.run([sys.executable, "-m", "surfview", "run", "dambreak", "--backend",
+                           "cuda", "--duration", "0.001", "--no-record", "--quiet", "--out",
+                           str(tmp_path / "run")], capture_output=True, text=True, timeout=300,
+                          env=env, cwd=REPO)
+    assert done.returncode == 2, done.stderr
+    assert "physics.backend = cuda" in done.stderr
+    assert "physics.backend = cpu" in done.stderr and "NUMBA_ENABLE_CUDASIM=1" in done.stderr
+
+
+def test_an_unknown_backend_is_refused():
+    from surfview.scene.loader import ConfigError, load_scene
+
+    with pytest.raises(ConfigError, match="physics.backend.*gpu.*cpu.*cuda"):
+        load_scene("dambreak", ["physics.backend=gpu"])
+
+
+def test_on_a_real_gpu_the_backends_agree(tmp_path):
+    """The same cases on the GPU itself, when one is present."""
+    _need_numba_cuda()
+    if not _gpu_present():
+        pytest.skip("no CUDA GPU here (numba.cuda.is_available() is False)")
+    results = _agreement(tmp_path / "agreement.json", False)
+    for result in results.values():
+        _assert_round_off(result)
