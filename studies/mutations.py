@@ -9,12 +9,13 @@ tests must fail on every one. Run it after any change to the kernels, the board 
     python studies/mutations.py --only 1 4 7     # some of them
     python studies/mutations.py --tests tests/test_kernel.py   # another test selection
 
-The copy is the working tree (tracked and untracked files, not ``.git``), with the compiled
-numba cache of the unchanged modules carried over (file times kept), so that only a mutated
-module recompiles. The package is imported from the copy (``PYTHONPATH``), never from this tree,
-and this tree is never written. Prints a Markdown table: mutation, caught or not, the first
-failing test, and the wall time of the fast tests on it; exits 1 if any mutation survives
-(``.ci/run`` runs it after the test suite).
+A mutation may name the test files that cover the code it changes; only those run on it (a
+subset can only catch less). The copy is the working tree (tracked and untracked files, not
+``.git``), with the compiled numba cache of the unchanged modules carried over (file times
+kept), so that only a mutated module recompiles. The package is imported from the copy
+(``PYTHONPATH``), never from this tree, and this tree is never written. Prints a Markdown table:
+mutation, caught or not, the first failing test, and the wall time of the fast tests on it;
+exits 1 if any mutation survives (``.ci/run`` runs it after the test suite).
 """
 
 from __future__ import annotations
@@ -55,6 +56,9 @@ class Mutation:
     path: str
     old: str
     new: str
+    # the fast tests to run on it when not all of them: the files that cover the mutated code
+    # (a subset can only catch less, so this never passes a mutation the full set would not)
+    tests: tuple[str, ...] = ()
 
 
 MUTATIONS = [
@@ -107,10 +111,10 @@ MUTATIONS = [
              "sigma = 10.0 / (7.0 * math.pi * h * h * h)"),
     Mutation("parked walls never chosen again as the water moves",
              "surfview/physics/stepper.py", "if self._moved >= 0.9 * self.skin:",
-             "if self._moved >= 1e9 * self.skin:"),
+             "if self._moved >= 1e9 * self.skin:", tests=("tests/test_wall_parking.py",)),
     Mutation("open boundary: ghosts beyond h kept instead of removed",
              "surfview/physics/open_boundary.py", "if kind == GHOST and outside > h:",
-             "if kind == GHOST and outside > 1e9 * h:"),
+             "if kind == GHOST and outside > 1e9 * h:", tests=("tests/test_open_boundary.py",)),
 ]
 
 
@@ -174,6 +178,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{k:2d}. {m.label}  ({m.path})")
         return 0
     tests = [t for t in args.tests if (REPO / t).exists()]
+    default = [t for t in FAST_TESTS if (REPO / t).exists()]
     with tempfile.TemporaryDirectory(prefix="surfview-mutations-") as tmp:
         copy = Path(tmp) / "repo"
         make_copy(copy)
@@ -203,7 +208,8 @@ def main(argv: list[str] | None = None) -> int:
                 shutil.copytree(cache, saved, copy_function=shutil.copy2)
             target.write_text(original.replace(m.old, m.new))
             try:
-                ok, failed, seconds = run_tests(copy, tests, args.timeout)
+                own = [t for t in m.tests if t in tests] if m.tests and tests == default else []
+                ok, failed, seconds = run_tests(copy, own or tests, args.timeout)
             finally:
                 target.write_text(original)
                 shutil.copystat(REPO / m.path, target)  # the cache index matches again

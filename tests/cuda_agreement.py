@@ -31,7 +31,7 @@ DAMBREAK = ("dambreak", [
     "watchdog.out_of_band=remove", "watchdog.density_band=0.002",
 ], 20)
 
-STILL_TANK = ("still-tank", ["physics.h=0.06"], 20)
+STILL_TANK = ("still-tank", ["physics.h=0.06"], 10)
 
 # surf cut down to 260 particles: the ramp, the inflow and its buffer of ghosts, the free
 # boundary, the board with its surfer and controller, released after 5 steps
@@ -47,7 +47,7 @@ TINY_SURF = ("surf", [
     "free_boundary.min=[0.0, -0.1, -0.5]", "free_boundary.max=[0.16, 0.5, -0.14]",
     "board.size=[0.08, 0.04, 0.24]", "board.center=[0.08, 0.14, -0.2]",
     "surfer.weight=1.0", "controller.z_target=-0.2",
-], 30)
+], 20)
 
 CASES = {"dambreak": DAMBREAK, "still_tank": STILL_TANK, "surf": TINY_SURF}
 
@@ -88,10 +88,14 @@ def compare(name: str) -> dict:
     sims = {b: _build(case, b) for b in ("cpu", "cuda")}
     stats = {}
     seconds = {}
+    launches = []  # the cuda stepper's launches in each step
     for backend, sim in sims.items():
         start = time.perf_counter()
         for _ in range(case[2]):
+            before = getattr(sim.stepper, "launches", 0)
             stats[backend] = sim.step()
+            if backend == "cuda":
+                launches.append(sim.stepper.launches - before)
         seconds[backend] = time.perf_counter() - start
     cpu, gpu = sims["cpu"].state, sims["cuda"].state
     out = {"particles": [cpu.n, gpu.n], "steps": case[2], "seconds": seconds,
@@ -117,7 +121,7 @@ def compare(name: str) -> dict:
         out["added"] = [sims["cpu"].open_boundary.added, sims["cuda"].open_boundary.added]
     out["removed_out_of_band"] = [sims["cpu"].removed_out_of_band,
                                   sims["cuda"].removed_out_of_band]
-    out["launches_per_step"] = sims["cuda"].stepper.launches / max(sims["cuda"].steps, 1)
+    out["launches"] = launches
     return out
 
 

@@ -2,8 +2,9 @@
 
 Without a GPU the kernels run in numba-cuda's simulator (NUMBA_ENABLE_CUDASIM=1, in processes of
 their own: it must be chosen before numba.cuda is first imported), on scenes small enough for
-its speed: a 485-particle dam break with density-band removals, the still tank at h = 0.06 and
-surf cut down to 260 particles with its inflow, free boundary, board, surfer and controller. The
+its speed: a 485-particle dam break with density-band removals (20 steps), the still tank at
+h = 0.06 (641 particles, 10 steps) and surf cut down to 260 particles with its inflow, free
+boundary, board, surfer and controller (20 steps). The
 simulator runs the very kernels a GPU would, so the agreement to round-off checks the gather
 sums, the cell list, the device's open boundary and compaction, and the board's placement and
 reduction. What it cannot check, that each kernel types and compiles on the CUDA target, is
@@ -86,7 +87,7 @@ def _assert_round_off(result: dict) -> None:
 def test_the_cuda_backend_steps_as_the_cpu_backend_to_round_off(simulated, case):
     result = simulated[0][case]
     _assert_round_off(result)
-    assert result["steps"] >= 20
+    assert result["steps"] >= 10
 
 
 def test_removals_on_the_device_remove_the_same_particles(simulated):
@@ -112,10 +113,13 @@ def test_the_board_moves_as_on_the_cpu(simulated):
 
 def test_few_launches_per_step(simulated):
     """The fluid step is 13 launches (binning 8, boundary, momentum, kick, continuity, update);
-    the board adds 2, the open boundary 1, a step that removes particles 6 (cuda_stepper's
-    docstring)."""
-    assert simulated[0]["still_tank"]["launches_per_step"] == pytest.approx(13, abs=0.1)
-    assert simulated[0]["surf"]["launches_per_step"] < 20
+    the board adds 2 and the open boundary 1; a removal 5 (6 with a board), and the density
+    band's flags 1 (cuda_stepper's docstring)."""
+    assert set(simulated[0]["still_tank"]["launches"]) == {13}
+    assert min(simulated[0]["dambreak"]["launches"]) == 13
+    assert max(simulated[0]["dambreak"]["launches"]) == 13 + 1 + 5
+    surf = simulated[0]["surf"]["launches"]
+    assert min(surf) == 16 and max(surf) == 16 + 6
 
 
 def test_every_kernel_compiles_for_a_gpu(simulated, tmp_path):

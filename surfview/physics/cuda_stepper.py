@@ -30,9 +30,10 @@ found and summed, as a GPU wants it:
 Launches per step, counted by :attr:`CudaFluidStepper.launches`: 13 for the fluid (binning 8:
 clear, count, a scan of 3, scatter, in-cell sort, slot copy; then boundary pressure, momentum,
 kick, continuity, update), 2 for a board (placement, force and torque), 1 for an open boundary,
-and 6 in a step that removes particles (a scan of 3, the copy, the board's indices, the pressure
-terms). Three small copies come back per step: the statistics, the board's loads, the open
-boundary's counts.
+and 5 in a step that removes particles (a scan of 3, the copy, the pressure terms; 6 with a
+board, whose indices shift), after 1 that flags them for the density band or the domain.
+Three small copies come back per step: the statistics, the board's loads, the open boundary's
+counts.
 
 Every kernel loops over its items with a grid stride, so any launch shape is correct: on a GPU
 blocks of :data:`THREADS` threads, under numba-cuda's simulator (``NUMBA_ENABLE_CUDASIM=1``,
