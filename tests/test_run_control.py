@@ -289,3 +289,35 @@ def test_a_change_from_another_thread_is_applied_between_two_steps_and_logged(tm
     summary = json.loads((tmp_path / "live" / "summary.json").read_text())
     assert summary["parameter_changes"] == [
         {"step": step, "t": t, "key": "controller.sigma", "value": 30.0, "source": "slider"}]
+
+
+def test_a_paused_live_run_serves_frames_for_as_long_as_it_is_paused():
+    """Paused, the live run draws every frame the viewer asks for; 1,500 of them (more than
+    Python's recursion limit, about a minute of a paused viewer) and it goes on when resumed."""
+    import threading
+    import time
+
+    from surfview.simulation.loop import Simulation
+    from surfview.viewer.live import LiveRun
+
+    config = load_scene("dambreak", ["physics.h=0.04"])
+    live = LiveRun(config)
+    sim = Simulation(config)
+    live.pause()
+    asked = []
+
+    def viewer():
+        while len(asked) < 1500:
+            if not live._frame_wanted.is_set():
+                asked.append(1)
+                live.request_frame()
+            time.sleep(0)  # let the stepping thread have the interpreter
+        while live._frame_wanted.is_set():
+            time.sleep(0)
+        live.resume()
+
+    helper = threading.Thread(target=viewer)
+    helper.start()
+    assert live.between_steps(sim) is True
+    helper.join(30)
+    assert live.latest_frame().serial >= 1500

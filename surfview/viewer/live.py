@@ -191,6 +191,19 @@ class LiveRun:
             self.status, self.error = "error", f"{type(err).__name__}: {err}"
 
     def between_steps(self, sim: Simulation) -> bool:
+        self._serve(sim)
+        # Paused, the run still applies changes and draws the frames asked for, in this loop:
+        # the publisher asks for frames all along, and a paused run must last any time.
+        while self._paused.is_set() and not self._stop.is_set():
+            if self._pending or self._frame_wanted.is_set():
+                self._serve(sim)
+                continue
+            time.sleep(0.02)
+            self._rates.reset()
+        return not self._stop.is_set()
+
+    def _serve(self, sim: Simulation) -> None:
+        """Apply the pending changes and draw a frame if one is wanted, between two steps."""
         if self._pending:
             with self._lock:
                 changes, self._pending = self._pending, []
@@ -204,12 +217,6 @@ class LiveRun:
             self._make_frame(sim)
         if self.status in ("relaxing", "running"):
             self.status = "relaxing" if sim.time < 0 else "running"
-        while self._paused.is_set() and not self._stop.is_set():
-            if self._pending or self._frame_wanted.is_set():
-                return self.between_steps(sim)
-            time.sleep(0.02)
-            self._rates.reset()
-        return not self._stop.is_set()
 
     def _make_frame(self, sim: Simulation) -> None:
         s = sim.state
