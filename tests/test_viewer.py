@@ -160,6 +160,10 @@ def test_sliders_set_the_values_the_running_controller_uses(browser, app):
         controller = lambda: live.sim.board.controller  # noqa: E731
         type_value(page, "σ (weight shift gain)", 25)
         wait_for(lambda: live.sim.config.controller.sigma == 25.0, 20, "sigma = 25 in the run")
+        # The rest is typed with the run paused: a paused run applies a change between steps
+        # through the same call, and headless Chromium draws the page in software, so with the
+        # stepper on the other core a value takes 40 s to type instead of 12 (measured).
+        live.pause()
         type_value(page, "Z̃ (target position) [m]", -0.5)
         wait_for(lambda: controller().z_target == -0.5, 20, "Z~ = -0.5 in the controller")
         mu_before = controller().mu
@@ -178,10 +182,9 @@ def test_sliders_set_the_values_the_running_controller_uses(browser, app):
             live.set_parameter("controller.sigma", 5000.0)
         with pytest.raises(ConfigError, match="not 0"):
             live.set_parameter("controller.mu", 0.0)
-        # W, theta~ and theta_m reach the run the same way, paused here so that the board is
-        # not disturbed for the next tests (a paused run still applies changes between steps);
-        # a heavier surfer is heavier on the board too (the carried mass follows W)
-        live.pause()
+        # W, theta~ and theta_m reach the run the same way (the board is not disturbed for the
+        # next tests while paused); a heavier surfer is heavier on the board too (the carried
+        # mass follows W)
         config = live.sim.config
         mass_before = live.sim.board.body.mass
         weight_before = config.surfer.weight
@@ -207,19 +210,21 @@ def test_sliders_set_the_values_the_running_controller_uses(browser, app):
         wait_for(lambda: controller().mu == mu_before, 20, "mu again")
         wait_for(lambda: config.controller.theta_max == cap_before, 20, "theta_m again")
         wait_for(lambda: config.surfer.weight == weight_before, 20, "W again")
-        live.resume()
     finally:
+        app.live.resume()
         page.close()
 
 
 def test_two_pages_see_the_same_slider_value(browser, app):
     first, second = open_page(browser, app), open_page(browser, app)
     try:
+        app.live.pause()  # typed while paused, as in the test above
         type_value(first, "Z̃ (target position) [m]", -0.3)
         wait_for(lambda: app.live.sim.board.controller.z_target == -0.3, 20, "Z~ = -0.3")
         box = number_input(second, "Z̃ (target position) [m]")
         wait_for(lambda: box.input_value() == "-0.3", 20, "the second page to show -0.3")
     finally:
+        app.live.resume()
         first.close()
     # a tab that closes harms nothing: the run goes on
     steps = app.live.steps
