@@ -137,14 +137,16 @@ def make_copy(dest: Path) -> None:
         shutil.copytree(cache, target, copy_function=shutil.copy2, dirs_exist_ok=True)
 
 
-def run_tests(copy: Path, tests: list[str], timeout: float) -> tuple[bool, str, float]:
+def run_tests(copy: Path, tests: list[str], timeout: float,
+              collect_only: bool = False) -> tuple[bool, str, float]:
     """(passed, first failing test or '', seconds)."""
     env = dict(os.environ, PYTHONPATH=str(copy), PYTHONDONTWRITEBYTECODE="1")
     started = time.perf_counter()
+    extra = ["--collect-only"] if collect_only else []
     try:
         proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider",
-                               "-m", "not slow", *tests], cwd=copy, env=env, capture_output=True,
-                              text=True, timeout=timeout)
+                               "-m", "not slow", *extra, *tests], cwd=copy, env=env,
+                              capture_output=True, text=True, timeout=timeout)
     except subprocess.TimeoutExpired:
         return False, f"(timed out after {timeout:.0f} s)", time.perf_counter() - started
     seconds = time.perf_counter() - started
@@ -171,6 +173,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--only", type=int, nargs="+", help="numbers of the mutations to run")
     parser.add_argument("--tests", nargs="+", default=FAST_TESTS, help="test files to run")
     parser.add_argument("--timeout", type=float, default=600.0, help="seconds per test run")
+    parser.add_argument("--after-suite", action="store_true",
+                        help="the whole suite has just passed on this tree (.ci/run): the "
+                        "unmutated copy is checked by collecting every fast test and running "
+                        "the first file, not by running them all again")
     args = parser.parse_args(argv)
     chosen = [(k, m) for k, m in enumerate(MUTATIONS, 1) if not args.only or k in args.only]
     if args.list:
@@ -186,9 +192,17 @@ def main(argv: list[str] | None = None) -> int:
         if not where.startswith(str(copy)):
             print(f"the package is imported from {where}, not from the copy", file=sys.stderr)
             return 2
-        ok, failed, seconds = run_tests(copy, tests, args.timeout)
-        print(f"unmutated: {'pass' if ok else 'FAIL ' + failed} in {seconds:.0f} s "
-              f"({len(tests)} test files)", flush=True)
+        if args.after_suite:
+            ok, failed, seconds = run_tests(copy, tests, args.timeout, collect_only=True)
+            if ok:
+                ok, failed, more = run_tests(copy, tests[:1], args.timeout)
+                seconds += more
+            what = f"{len(tests)} test files collected, {tests[0]} run"
+        else:
+            ok, failed, seconds = run_tests(copy, tests, args.timeout)
+            what = f"{len(tests)} test files"
+        print(f"unmutated: {'pass' if ok else 'FAIL ' + failed} in {seconds:.0f} s ({what})",
+              flush=True)
         if not ok:
             print("the fast tests must pass on the unmutated package first", file=sys.stderr)
             return 2

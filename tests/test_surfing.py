@@ -45,18 +45,20 @@ def test_with_the_controller_the_board_holds_its_target_and_the_sheet_its_water(
 
 def test_the_papers_printed_controller_set_holds_the_board(tmp_path):
     """The paper's Fig. 7 set as printed, on the nose-upstream convention: Z~ = -0.2, mu = 5,
-    theta~ = -0.07, sigma = 10, 10 s. The board stays on the wave and settles near its target
-    (it was lost at 1.85 s when the nose was the downstream end). The paper's controller has no
-    integral term: it settles where a (Z - Z~) = 12 (theta - theta~), so a trim theta~ 0.04 rad
-    more nose-up than the pitch at which this sheet holds the board (about -0.03) leaves the
-    board about 0.05 m downstream of Z~ (measured: mean |Z - Z~| = 0.053 m, z = -0.149 m over
-    the last 6 s). The bound is that offset, not the paper's 0.05 m, which its own trim met."""
-    out = run_cli("run", "surf", "--no-record", "--quiet", "--out", str(tmp_path),
+    theta~ = -0.07, sigma = 10, 7 s (settled from 3 s on). The board stays on the wave and
+    settles near its target (it was lost at 1.85 s when the nose was the downstream end). The
+    paper's controller has no integral term: it settles where a (Z - Z~) = 12 (theta - theta~),
+    so a trim theta~ 0.04 rad more nose-up than the pitch at which this sheet holds the board
+    (about -0.03) leaves the board about 0.05 m downstream of Z~ (measured over 7 s: mean
+    |Z - Z~| = 0.054 m, z = -0.148 m from 4 s on; over 10 s, 0.053 m and -0.149 m). The bound
+    is that offset, not the paper's 0.05 m, which its own trim met."""
+    out = run_cli("run", "surf", "--duration", "7", "--no-record", "--quiet", "--out",
+                  str(tmp_path),
                   "--set", "controller.z_target=-0.2", "--set", "controller.mu=5",
                   "--set", "controller.theta_target=-0.07", "--set", "controller.sigma=10")
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["status"] == "completed", out.stderr
-    assert summary["sim_time"] == pytest.approx(10.0)
+    assert summary["sim_time"] == pytest.approx(7.0)
     figures = summary["scene_figures"]
     assert figures["mean_abs_error"] <= 0.06
     with open(tmp_path / "timeseries.csv") as fh:
