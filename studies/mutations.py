@@ -56,8 +56,9 @@ class Mutation:
     path: str
     old: str
     new: str
-    # the fast tests to run on it when not all of them: the files that cover the mutated code
-    # (a subset can only catch less, so this never passes a mutation the full set would not)
+    # the fast tests to run on it when not all of them: the files (or tests) that cover the
+    # mutated code (a subset can only catch less: it never passes a mutation the full set would
+    # not)
     tests: tuple[str, ...] = ()
 
 
@@ -111,7 +112,8 @@ MUTATIONS = [
              "sigma = 10.0 / (7.0 * math.pi * h * h * h)"),
     Mutation("parked walls never chosen again as the water moves",
              "surfview/physics/stepper.py", "if self._moved >= 0.9 * self.skin:",
-             "if self._moved >= 1e9 * self.skin:", tests=("tests/test_wall_parking.py",)),
+             "if self._moved >= 1e9 * self.skin:",
+             tests=("tests/test_wall_parking.py::test_a_parked_wall_comes_back_when_water_reaches_it",)),
     Mutation("open boundary: ghosts beyond h kept instead of removed",
              "surfview/physics/open_boundary.py", "if kind == GHOST and outside > h:",
              "if kind == GHOST and outside > 1e9 * h:", tests=("tests/test_open_boundary.py",)),
@@ -222,7 +224,8 @@ def main(argv: list[str] | None = None) -> int:
                 shutil.copytree(cache, saved, copy_function=shutil.copy2)
             target.write_text(original.replace(m.old, m.new))
             try:
-                own = [t for t in m.tests if t in tests] if m.tests and tests == default else []
+                own = ([t for t in m.tests if t.split("::")[0] in tests]
+                       if m.tests and tests == default else [])
                 ok, failed, seconds = run_tests(copy, own or tests, args.timeout)
             finally:
                 target.write_text(original)
