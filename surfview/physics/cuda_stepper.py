@@ -69,6 +69,7 @@ from .fluid import (
 from .kernel import cubic_dwdr_over_r, cubic_w
 from .open_boundary import free_boundary_rule
 from .particles import BODY, FLUID, GHOST, WALL, ParticleState
+from .rigid_body import place_points
 from .stepper import StepStats
 
 THREADS = 128  # threads per block on a GPU
@@ -637,6 +638,15 @@ def _remap(body_index, count, index):
 _FIELDS = ParticleState.FIELDS
 
 
+def _field_buffers(capacity: int) -> dict:
+    """Device arrays for the ParticleState fields of ``capacity`` particles."""
+    return {"pos": cuda.device_array((capacity, 3)), "vel": cuda.device_array((capacity, 3)),
+            "rho": cuda.device_array(capacity), "mass": cuda.device_array(capacity),
+            "kind": cuda.device_array(capacity, dtype=np.int8),
+            "ids": cuda.device_array(capacity, dtype=np.int64),
+            "local": cuda.device_array((capacity, 3))}
+
+
 class CudaFluidStepper:
     """:class:`surfview.physics.stepper.FluidStepper`'s interface on the device (see the module
     docstring). ``state`` is the host's copy, brought up to date when read."""
@@ -681,11 +691,7 @@ class CudaFluidStepper:
         work arrays), keeping the live rows of the fields."""
         old = getattr(self, "_d", None)
         n_old = getattr(self, "n", 0)
-        d = {"pos": cuda.device_array((capacity, 3)), "vel": cuda.device_array((capacity, 3)),
-             "rho": cuda.device_array(capacity), "mass": cuda.device_array(capacity),
-             "kind": cuda.device_array(capacity, dtype=np.int8),
-             "ids": cuda.device_array(capacity, dtype=np.int64),
-             "local": cuda.device_array((capacity, 3))}
+        d = _field_buffers(capacity)
         if old is not None and n_old:
             for name in _FIELDS:
                 d[name][:n_old] = old[name][:n_old]
@@ -878,8 +884,6 @@ class CudaFluidStepper:
     def body_points(self, body) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The board particles' positions and velocities, computed on the host from the pose
         (the same formula as the device's placement) as compact arrays, with their indices."""
-        from .rigid_body import place_points
-
         count = len(self._body_local)
         pos = np.empty((count, 3))
         vel = np.empty((count, 3))
@@ -894,12 +898,7 @@ class CudaFluidStepper:
         n, w = self.n, self._w
         self._scan(w["keep"], n, w["index"])
         if self._spare is None:
-            cap = self._capacity
-            self._spare = {"pos": cuda.device_array((cap, 3)), "vel": cuda.device_array((cap, 3)),
-                           "rho": cuda.device_array(cap), "mass": cuda.device_array(cap),
-                           "kind": cuda.device_array(cap, dtype=np.int8),
-                           "ids": cuda.device_array(cap, dtype=np.int64),
-                           "local": cuda.device_array((cap, 3))}
+            self._spare = _field_buffers(self._capacity)
         self._launch(_compact, n, n, w["keep"], w["index"],
                      *(self._d[name] for name in _FIELDS), *(self._spare[name] for name in _FIELDS))
         self._d, self._spare = self._spare, self._d
@@ -911,32 +910,25 @@ class CudaFluidStepper:
                      self.fluid_k, w["p_over_rho2"], w["volume"])
         self._fresh = False
 
-    def _removed_flagged(self) -> int:
-        return int(self._counts.copy_to_host()[1])
+    def _remove_fluid(self, band, domain) -> int:
+        """Remove the fluid outside the density band = (lo, hi) or, when domain[6] > 0, outside
+        domain[0:3]..domain[3:6] (:func:`_flag_fluid`); how many."""
+        self._counts[:] = np.zeros(2, dtype=np.int32)
+        self._launch(_flag_fluid, self.n, self.n, self._d["pos"], self._d["rho"],
+                     self._d["kind"], band, domain, self._w["keep"], self._counts)
+        removed = int(self._counts.copy_to_host()[1])
+        if removed:
+            self._compact(removed)
+        return removed
 
     def remove_fluid_outside_band(self, lo: float, hi: float) -> int:
         """Remove the fluid particles whose density is outside [lo, hi]; how many."""
-        self._counts[:] = np.zeros(2, dtype=np.int32)
-        domain = (*self.domain[:6], 0.0)
-        self._launch(_flag_fluid, self.n, self.n, self._d["pos"], self._d["rho"],
-                     self._d["kind"], (float(lo), float(hi)), domain, self._w["keep"],
-                     self._counts)
-        removed = self._removed_flagged()
-        if removed:
-            self._compact(removed)
-        return removed
+        return self._remove_fluid((float(lo), float(hi)), (*self.domain[:6], 0.0))
 
     def remove_fluid_outside_domain(self, lower, upper) -> int:
         """Remove the fluid particles outside lower..upper; how many."""
-        self._counts[:] = np.zeros(2, dtype=np.int32)
-        domain = (*(float(v) for v in lower), *(float(v) for v in upper), 1.0)
-        self._launch(_flag_fluid, self.n, self.n, self._d["pos"], self._d["rho"],
-                     self._d["kind"], (-math.inf, math.inf), domain, self._w["keep"],
-                     self._counts)
-        removed = self._removed_flagged()
-        if removed:
-            self._compact(removed)
-        return removed
+        return self._remove_fluid((-math.inf, math.inf),
+                                  (*(float(v) for v in lower), *(float(v) for v in upper), 1.0))
 
     def update_open_boundary(self, boundary, dt: float) -> bool:
         """OpenBoundary.update on the device: the free-boundary rules, the removal of the
