@@ -61,7 +61,7 @@ def _build(case, backend):
 
 
 def _record_launches(signatures: dict):
-    """Wrap CudaFluidStepper's launches to note each kernel's argument types."""
+    """Wrap CudaBatch's launches to note each kernel's argument types."""
     from numba import typeof
 
     from surfview.physics import cuda_stepper
@@ -73,14 +73,14 @@ def _record_launches(signatures: dict):
             out.append(typeof(ary if ary is not None else a))
         return tuple(out)
 
-    original = cuda_stepper.CudaFluidStepper._run
+    original = cuda_stepper.CudaBatch._run
 
     def run(self, kernel, shape, *args):
         name = kernel.fn.__name__ if hasattr(kernel, "fn") else kernel.py_func.__name__
         signatures.setdefault(name, set()).add(types_of(args))
         return original(self, kernel, shape, *args)
 
-    cuda_stepper.CudaFluidStepper._run = run
+    cuda_stepper.CudaBatch._run = run
 
 
 def compare(name: str) -> dict:
@@ -97,8 +97,15 @@ def compare(name: str) -> dict:
             if backend == "cuda":
                 launches.append(sim.stepper.launches - before)
         seconds[backend] = time.perf_counter() - start
+    out = {"steps": case[2], "seconds": seconds, **_differences(sims, stats)}
+    out["launches"] = launches
+    return out
+
+
+def _differences(sims: dict, stats: dict) -> dict:
+    """The largest differences between the "cpu" and "cuda" runs, with each field's scale."""
     cpu, gpu = sims["cpu"].state, sims["cuda"].state
-    out = {"particles": [cpu.n, gpu.n], "steps": case[2], "seconds": seconds,
+    out = {"particles": [cpu.n, gpu.n],
            "ids_match": bool(np.array_equal(np.sort(cpu.ids), np.sort(gpu.ids)))}
     if out["ids_match"]:
         a, b = np.argsort(cpu.ids), np.argsort(gpu.ids)
@@ -121,7 +128,59 @@ def compare(name: str) -> dict:
         out["added"] = [sims["cpu"].open_boundary.added, sims["cuda"].open_boundary.added]
     out["removed_out_of_band"] = [sims["cpu"].removed_out_of_band,
                                   sims["cuda"].removed_out_of_band]
-    out["launches"] = launches
+    return out
+
+
+# Two runs of the small surf stepped as one batch (physics.backend: cuda), each against the
+# same run alone on the cpu backend: a different controller setting and a shorter run (it
+# leaves the batch after 12 steps and the other goes on), and a watchdog that removes the fluid
+# outside a narrow density band in the second run only.
+BATCH = [
+    ([*TINY_SURF[1], "controller.z_target=-0.1", "controller.sigma=20"], 12),
+    ([*TINY_SURF[1], "watchdog.out_of_band=remove", "watchdog.density_band=0.005"], 20),
+]
+
+
+def compare_batch() -> dict:
+    """The BATCH runs in one batch, each run's thread stepping it (lockstep at every phase)."""
+    import threading
+
+    from surfview.physics.cuda_stepper import CudaBatch
+    from surfview.scene.loader import load_scene
+    from surfview.simulation.loop import Simulation
+
+    batch = CudaBatch()
+    gpu = [Simulation(load_scene("surf", [*overrides, "physics.backend=cuda"]), batch=batch)
+           for overrides, _ in BATCH]
+    batch.seal()
+    gpu_stats: list = [None] * len(BATCH)
+    failures: list = []
+
+    def run(k: int) -> None:
+        try:
+            for _ in range(BATCH[k][1]):
+                gpu_stats[k] = gpu[k].step()
+        except BaseException as err:  # reported, and the test fails on it
+            failures.append(repr(err))
+        finally:
+            gpu[k].leave_batch()
+
+    start = time.perf_counter()
+    launches = batch.launches
+    threads = [threading.Thread(target=run, args=(k,)) for k in range(len(BATCH))]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    out = {"seconds": time.perf_counter() - start, "launches": batch.launches - launches,
+           "phases": dict(batch.phases), "failures": failures, "runs": []}
+    for k, (overrides, steps) in enumerate(BATCH):
+        cpu = Simulation(load_scene("surf", [*overrides, "physics.backend=cpu"]))
+        for _ in range(steps):
+            cpu_stats = cpu.step()
+        out["runs"].append({"steps": [cpu.steps, gpu[k].steps],
+                            **_differences({"cpu": cpu, "cuda": gpu[k]},
+                                           {"cpu": cpu_stats, "cuda": gpu_stats[k]})})
     return out
 
 
@@ -144,7 +203,7 @@ def compile_kernels(signatures: dict, cc=(9, 0)) -> dict:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser()
     parser.add_argument("out")
-    parser.add_argument("--cases", default=",".join(CASES))
+    parser.add_argument("--cases", default=",".join([*CASES, "batch"]))
     parser.add_argument("--signatures", help="pickle the kernels' argument types here")
     parser.add_argument("--compile", metavar="FILE",
                         help="compile the kernels whose types FILE holds, for a GPU (no "
@@ -159,7 +218,8 @@ def main(argv=None) -> int:
     signatures: dict = {}
     if args.signatures:
         _record_launches(signatures)
-    results = {name: compare(name) for name in args.cases.split(",")}
+    results = {name: compare_batch() if name == "batch" else compare(name)
+               for name in args.cases.split(",")}
     with open(args.out, "w") as f:
         json.dump(results, f, indent=1)
     if args.signatures:

@@ -122,6 +122,33 @@ def test_few_launches_per_step(simulated):
     assert min(surf) == 16 and max(surf) == 16 + 6
 
 
+def test_a_batch_steps_each_run_as_the_cpu_steps_it_alone(simulated):
+    """Two runs of the small surf in one batch (cuda_agreement.BATCH): a different controller
+    setting, a run that ends after 12 steps while the other goes on to 20, and density-band
+    removals in one run only. Each agrees to round-off with the same run alone on the cpu."""
+    batch = simulated[0]["batch"]
+    assert batch["failures"] == []
+    first, second = batch["runs"]
+    for run in (first, second):
+        _assert_round_off(run)
+        difference, scale = run["board.position"]
+        assert difference <= ROUND_OFF * scale
+        cpu_theta, gpu_theta = run["board.theta"]
+        assert gpu_theta == pytest.approx(cpu_theta, rel=ROUND_OFF)
+    assert first["steps"] == [12, 12] and second["steps"] == [20, 20]
+    assert first["board.theta"][0] != second["board.theta"][0]  # the settings differ
+    assert first["removed_out_of_band"][0] == 0 and second["removed_out_of_band"][0] > 0
+    assert second["removed_out_of_band"][1] == second["removed_out_of_band"][0]
+    assert first["removed"][0] > 0 and first["removed"][1] == first["removed"][0]
+
+
+def test_a_batch_steps_all_its_runs_with_one_set_of_launches(simulated):
+    """20 steps of the longer run, 12 of them with the shorter one beside it: each phase was
+    done 20 times for both runs, not 32 times, one run after the other."""
+    phases = simulated[0]["batch"]["phases"]
+    assert phases == {"forces": 20, "advance": 20, "boundary": 20}
+
+
 def test_every_kernel_compiles_for_a_gpu(simulated, tmp_path):
     """Each kernel, with the argument types the simulator saw, compiles to PTX for sm_90."""
     _, signatures = simulated

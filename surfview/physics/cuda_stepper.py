@@ -43,7 +43,9 @@ machine.
 
 from __future__ import annotations
 
+import logging
 import math
+import threading
 import time
 
 import numba as nb
@@ -76,6 +78,10 @@ THREADS = 128  # threads per block on a GPU
 REDUCE_THREADS = 256  # threads of the one-block reductions (a power of two)
 SCAN_WIDTH = 1024  # chunks of a scan: one block scans their totals in shared memory
 FLUID_LAST = 1 << 40  # sort key offset that puts a cell's other particles after its fluid
+MOTION_AT = 21  # a run's frame: the board's pose (21 numbers), then its motion (12)
+FRAME = MOTION_AT + 12
+
+log = logging.getLogger(__name__)
 
 
 def simulated() -> bool:
@@ -107,6 +113,11 @@ class Launch:
 
 # -- binning ---------------------------------------------------------------------------------
 
+# Every kernel serves a batch of K runs of one scene (K = 1 for a single run). Run r owns the
+# particle rows r cap .. r cap + n_of[r] and the cells r ncell .. (r + 1) ncell, so a neighbour
+# walk never leaves its run. Kernels over particle rows are launched on a grid of (blocks, K):
+# blockIdx.y is the run, the x dimension strides over its rows. Kernels over slots (the cell
+# list's order, all runs' live particles packed) find a slot's run from its row.
 
 # Index arithmetic is plain @njit too: a device function on a GPU, compiled CPU code under the
 # simulator, where every line of a kernel itself runs as Python.
@@ -125,17 +136,20 @@ def _clear_cells(n, cell_count, fluid_count):
 
 
 @cuda.jit
-def _count_cells(pos, kind, n, grid, cell_of, rank, cell_count, fluid_count):
-    """Cell of every particle (clamped into the grid, x fastest), its rank among the particles
-    counted into that cell so far, and each cell's fluid particles (walls and the board skip
-    the cells without: most walls are dry). ``grid`` = (origin xyz, 1/cell size, nx, ny, nz)."""
+def _count_cells(pos, kind, cap, n_of, grid, ncell, cell_of, rank, cell_count, fluid_count):
+    """Cell of every particle (clamped into its run's grid, x fastest), its rank among the
+    particles counted into that cell so far, and each cell's fluid particles (walls and the
+    board skip the cells without: most walls are dry). ``grid`` = (origin xyz, 1/cell size,
+    nx, ny, nz)."""
     ox, oy, oz, inv = grid[0], grid[1], grid[2], grid[3]
     nx, ny, nz = int(grid[4]), int(grid[5]), int(grid[6])
-    for i in range(cuda.grid(1), n, cuda.gridsize(1)):
+    first, r = cuda.grid(2)
+    for j in range(first, n_of[r], cuda.gridsize(2)[0]):
+        i = r * cap + j
         ix = _cell_coordinate(pos[i, 0], ox, inv, nx)
         iy = _cell_coordinate(pos[i, 1], oy, inv, ny)
         iz = _cell_coordinate(pos[i, 2], oz, inv, nz)
-        c = (iz * ny + iy) * nx + ix
+        c = r * ncell + (iz * ny + iy) * nx + ix
         cell_of[i] = c
         rank[i] = cuda.atomic.add(cell_count, c, 1)
         if kind[i] == FLUID:
@@ -189,8 +203,10 @@ def _scan_chunks(values, n, chunk, width, offsets, out):
 
 
 @cuda.jit
-def _scatter(cell_of, rank, start, n, order):
-    for i in range(cuda.grid(1), n, cuda.gridsize(1)):
+def _scatter(cell_of, rank, start, cap, n_of, order):
+    first, r = cuda.grid(2)
+    for j in range(first, n_of[r], cuda.gridsize(2)[0]):
+        i = r * cap + j
         order[start[cell_of[i]] + rank[i]] = i
 
 
@@ -227,9 +243,10 @@ def _to_slots(order, n, pos, vel, rho, p_over_rho2, volume, mass, kind, spos, sv
 
 
 @nb.njit(inline="always", cache=True)
-def _row_cells(grid, x, y, z, drow):
-    """First and last cell of the row (ix-1..ix+1, iy + dy, iz + dz) around (x, y, z),
-    ``drow`` in 0..8 numbering (dy, dz); (0, -1) when the row is outside the grid."""
+def _row_cells(grid, x, y, z, drow, first_cell):
+    """First and last cell of the row (ix-1..ix+1, iy + dy, iz + dz) around (x, y, z) in the
+    run whose cells start at ``first_cell``, ``drow`` in 0..8 numbering (dy, dz); (0, -1) when
+    the row is outside the grid."""
     inv = grid[3]
     nx, ny, nz = int(grid[4]), int(grid[5]), int(grid[6])
     ix = _cell_coordinate(x, grid[0], inv, nx)
@@ -237,14 +254,14 @@ def _row_cells(grid, x, y, z, drow):
     jz = _cell_coordinate(z, grid[2], inv, nz) + drow // 3 - 1
     if jy < 0 or jy >= ny or jz < 0 or jz >= nz:
         return 0, -1
-    first = (jz * ny + jy) * nx
+    first = first_cell + (jz * ny + jy) * nx
     return first + max(ix - 1, 0), first + min(ix + 1, nx - 1)
 
 
 @cuda.jit(device=True, inline=True)
-def _row(start, grid, x, y, z, drow):
+def _row(start, grid, x, y, z, drow, first_cell):
     """First and past-the-last slot of that row of cells (one contiguous run of slots)."""
-    c0, c1 = _row_cells(grid, x, y, z, drow)
+    c0, c1 = _row_cells(grid, x, y, z, drow, first_cell)
     if c1 < c0:
         return 0, 0
     return start[c0], start[c1 + 1]
@@ -254,10 +271,11 @@ def _row(start, grid, x, y, z, drow):
 
 
 @cuda.jit
-def _boundary_pressure(order, n, start, fluid_count, grid, spos, srho, sp, svol, skind, smass,
-                       fluid_k, motion, rho, p_over_rho2, volume):
+def _boundary_pressure(order, n, cap, ncell, start, fluid_count, grid, spos, srho, sp, svol,
+                       skind, smass, fluid_k, frames, rho, p_over_rho2, volume):
     """Adami's extrapolated pressure on every wall and board particle (fluid.boundary_pressure),
-    written to the particle and to its slot (the fluid slots the loop reads are not written)."""
+    written to the particle and to its slot (the fluid slots the loop reads are not written).
+    A board particle's own acceleration comes from its run's body motion, frames[r, 21:33]."""
     h, rho0, b, gamma = fluid_k[0], fluid_k[1], fluid_k[3], fluid_k[4]
     gx, gy, gz = fluid_k[5], fluid_k[6], fluid_k[7]
     reach2 = 4.0 * h * h
@@ -266,15 +284,22 @@ def _boundary_pressure(order, n, start, fluid_count, grid, spos, srho, sp, svol,
         kw = skind[s]
         if kw != WALL and kw != BODY:
             continue
+        i = order[s]
+        r = i // cap
         xw, yw, zw = spos[s, 0], spos[s, 1], spos[s, 2]
         ax, ay, az = 0.0, 0.0, 0.0
         if kw == BODY:
-            ax, ay, az = rigid_acceleration(motion, xw, yw, zw)
+            m = MOTION_AT
+            ax, ay, az = rigid_acceleration(
+                (frames[r, m], frames[r, m + 1], frames[r, m + 2], frames[r, m + 3],
+                 frames[r, m + 4], frames[r, m + 5], frames[r, m + 6], frames[r, m + 7],
+                 frames[r, m + 8], frames[r, m + 9], frames[r, m + 10], frames[r, m + 11]),
+                xw, yw, zw)
         weight = 0.0
         p_sum = 0.0
         g_sum = 0.0
         for drow in range(9):
-            c0, c1 = _row_cells(grid, xw, yw, zw, drow)
+            c0, c1 = _row_cells(grid, xw, yw, zw, drow, r * ncell)
             for c in range(c0, c1 + 1):
                 for t in range(start[c], start[c] + fluid_count[c]):  # its fluid
                     dx = xw - spos[t, 0]
@@ -288,21 +313,20 @@ def _boundary_pressure(order, n, start, fluid_count, grid, spos, srho, sp, svol,
                     weight += wk
                     p_sum += tait_pressure(rf, rho0, b, gamma) * wk
                     g_sum += rf * wk * ((gx - ax) * dx + (gy - ay) * dy + (gz - az) * dz)
-        r = boundary_density(weight, p_sum, g_sum, rho0, b, inv_gamma)
-        p = tait_pressure(r, rho0, b, gamma) / (r * r)
-        v = smass[s] / r
-        i = order[s]
-        rho[i] = r
+        rw = boundary_density(weight, p_sum, g_sum, rho0, b, inv_gamma)
+        p = tait_pressure(rw, rho0, b, gamma) / (rw * rw)
+        v = smass[s] / rw
+        rho[i] = rw
         p_over_rho2[i] = p
         volume[i] = v
-        srho[s] = r
+        srho[s] = rw
         sp[s] = p
         svol[s] = v
 
 
 @cuda.jit
-def _momentum(order, n, start, grid, spos, svel, srho, sp, smass, skind, fluid_k, paper, acc,
-              body_pressure):
+def _momentum(order, n, cap, ncell, start, grid, spos, svel, srho, sp, smass, skind, fluid_k,
+              paper, acc, body_pressure):
     """Acceleration of every fluid and board particle (fluid.momentum, gathered): gravity plus
     -sum_j m_j S_ij grad_i W_ij over the pairs with a fluid end; walls and ghosts get 0. With
     ``paper``, board particles also get paper Eq. 20's pressure sum (fluid.paper_body_pressure)."""
@@ -318,6 +342,7 @@ def _momentum(order, n, start, grid, spos, svel, srho, sp, smass, skind, fluid_k
             for d in range(3):
                 acc[i, d] = 0.0
             continue
+        first_cell = (i // cap) * ncell
         fluid_i = ki == FLUID
         solid_i = ki == BODY
         xi, yi, zi = spos[s, 0], spos[s, 1], spos[s, 2]
@@ -327,7 +352,7 @@ def _momentum(order, n, start, grid, spos, svel, srho, sp, smass, skind, fluid_k
         ax, ay, az = 0.0, 0.0, 0.0
         bx, by, bz = 0.0, 0.0, 0.0
         for drow in range(9):
-            lo, hi = _row(start, grid, xi, yi, zi, drow)
+            lo, hi = _row(start, grid, xi, yi, zi, drow, first_cell)
             for t in range(lo, hi):
                 kj = skind[t]
                 if t == s or (not fluid_i and kj != FLUID):
@@ -365,19 +390,20 @@ def _momentum(order, n, start, grid, spos, svel, srho, sp, smass, skind, fluid_k
 
 
 @cuda.jit
-def _kick(order, n, vel, acc, skind, svel, dt, stats):
-    """u <- u + dt a for fluid particles, and the kicked velocities into slot order; resets
-    the step's statistics for :func:`_update`."""
-    if cuda.grid(1) == 0:
-        stats[STAT_MAX_SPEED2] = 0.0
-        stats[STAT_MAX_ACC2] = 0.0
-        stats[STAT_MIN_RHO] = math.inf
-        stats[STAT_MAX_RHO] = -math.inf
-        stats[STAT_NOT_FINITE] = 0.0
-        stats[STAT_OUTSIDE] = 0.0
+def _kick(order, n, cap, vel, acc, skind, svel, dts, runs, stats):
+    """u <- u + dt_r a for fluid particles, and the kicked velocities into slot order; resets
+    every run's statistics for :func:`_update`."""
+    for r in range(cuda.grid(1), runs, cuda.gridsize(1)):
+        stats[r, STAT_MAX_SPEED2] = 0.0
+        stats[r, STAT_MAX_ACC2] = 0.0
+        stats[r, STAT_MIN_RHO] = math.inf
+        stats[r, STAT_MAX_RHO] = -math.inf
+        stats[r, STAT_NOT_FINITE] = 0.0
+        stats[r, STAT_OUTSIDE] = 0.0
     for s in range(cuda.grid(1), n, cuda.gridsize(1)):
         i = order[s]
         if skind[s] == FLUID:
+            dt = dts[i // cap]
             for d in range(3):
                 vel[i, d] += dt * acc[i, d]
         for d in range(3):
@@ -385,7 +411,8 @@ def _kick(order, n, vel, acc, skind, svel, dt, stats):
 
 
 @cuda.jit
-def _continuity(order, n, start, grid, spos, svel, srho, svol, skind, fluid_k, drho):
+def _continuity(order, n, cap, ncell, start, grid, spos, svel, srho, svol, skind, fluid_k,
+                drho):
     """Density rate of every fluid particle (fluid.continuity, gathered); 0 for the others."""
     h, rho0, c, diffusion, delta = fluid_k[0], fluid_k[1], fluid_k[2], int(fluid_k[11]), \
         fluid_k[12]
@@ -399,13 +426,14 @@ def _continuity(order, n, start, grid, spos, svel, srho, svol, skind, fluid_k, d
         if skind[s] != FLUID:
             drho[i] = 0.0
             continue
+        first_cell = (i // cap) * ncell
         xi, yi, zi = spos[s, 0], spos[s, 1], spos[s, 2]
         ui, vi, wi = svel[s, 0], svel[s, 1], svel[s, 2]
         rho_i = srho[s]
         div_i = 0.0
         diff_i = 0.0
         for drow in range(9):
-            lo, hi = _row(start, grid, xi, yi, zi, drow)
+            lo, hi = _row(start, grid, xi, yi, zi, drow, first_cell)
             for t in range(lo, hi):
                 if t == s:
                     continue
@@ -426,11 +454,12 @@ def _continuity(order, n, start, grid, spos, svel, srho, svol, skind, fluid_k, d
 
 
 @cuda.jit
-def _update(n, pos, vel, acc, rho, drho, mass, kind, p_over_rho2, volume, dt, fluid_k, domain,
-            stats):
-    """fluid.drift_and_update: the density and position of fluid particles, ghosts drift; the
-    statistics over the fluid reduced in shared memory, then once per block into ``stats``
-    (max and min are exact whatever the order, the counts are whole numbers)."""
+def _update(cap, n_of, pos, vel, acc, rho, drho, mass, kind, p_over_rho2, volume, dts, fluid_k,
+            domain, stats):
+    """fluid.drift_and_update: the density and position of fluid particles, ghosts drift; each
+    run's statistics over its fluid reduced in shared memory, then once per block into
+    ``stats[r]`` (every block serves one run; max and min are exact whatever the order, the
+    counts are whole numbers)."""
     rho0, b, gamma = fluid_k[1], fluid_k[3], fluid_k[4]
     red = cuda.shared.array((N_STATS, THREADS), dtype=np.float64)
     vmax2 = 0.0
@@ -439,7 +468,10 @@ def _update(n, pos, vel, acc, rho, drho, mass, kind, p_over_rho2, volume, dt, fl
     rmax = -math.inf
     bad = 0.0
     outside = 0.0
-    for i in range(cuda.grid(1), n, cuda.gridsize(1)):
+    first, run = cuda.grid(2)
+    dt = dts[run]
+    for j in range(first, n_of[run], cuda.gridsize(2)[0]):
+        i = run * cap + j
         kd = kind[i]
         if kd == GHOST:
             r = rho[i]
@@ -489,60 +521,78 @@ def _update(n, pos, vel, acc, rho, drho, mass, kind, p_over_rho2, volume, dt, fl
         cuda.syncthreads()
         half //= 2
     if t == 0:
-        cuda.atomic.max(stats, STAT_MAX_SPEED2, red[STAT_MAX_SPEED2, 0])
-        cuda.atomic.max(stats, STAT_MAX_ACC2, red[STAT_MAX_ACC2, 0])
-        cuda.atomic.min(stats, STAT_MIN_RHO, red[STAT_MIN_RHO, 0])
-        cuda.atomic.max(stats, STAT_MAX_RHO, red[STAT_MAX_RHO, 0])
-        cuda.atomic.add(stats, STAT_NOT_FINITE, red[STAT_NOT_FINITE, 0])
-        cuda.atomic.add(stats, STAT_OUTSIDE, red[STAT_OUTSIDE, 0])
+        cuda.atomic.max(stats, (run, STAT_MAX_SPEED2), red[STAT_MAX_SPEED2, 0])
+        cuda.atomic.max(stats, (run, STAT_MAX_ACC2), red[STAT_MAX_ACC2, 0])
+        cuda.atomic.min(stats, (run, STAT_MIN_RHO), red[STAT_MIN_RHO, 0])
+        cuda.atomic.max(stats, (run, STAT_MAX_RHO), red[STAT_MAX_RHO, 0])
+        cuda.atomic.add(stats, (run, STAT_NOT_FINITE), red[STAT_NOT_FINITE, 0])
+        cuda.atomic.add(stats, (run, STAT_OUTSIDE), red[STAT_OUTSIDE, 0])
 
 
 @cuda.jit
-def _pressure_terms(n, rho, mass, fluid_k, p_over_rho2, volume):
+def _pressure_terms(cap, n_of, rho, mass, fluid_k, p_over_rho2, volume):
+    """p/rho^2 and the volume of every live particle of every run."""
     rho0, b, gamma = fluid_k[1], fluid_k[3], fluid_k[4]
-    for i in range(cuda.grid(1), n, cuda.gridsize(1)):
-        r = rho[i]
-        p_over_rho2[i] = tait_pressure(r, rho0, b, gamma) / (r * r)
-        volume[i] = mass[i] / r
+    first, r = cuda.grid(2)
+    for j in range(first, n_of[r], cuda.gridsize(2)[0]):
+        i = r * cap + j
+        rr = rho[i]
+        p_over_rho2[i] = tait_pressure(rr, rho0, b, gamma) / (rr * rr)
+        volume[i] = mass[i] / rr
+
+
+@cuda.jit
+def _pressure_terms_of(first, count, rho, mass, fluid_k, p_over_rho2, volume):
+    """The same for the rows first .. first + count (a new inflow layer)."""
+    rho0, b, gamma = fluid_k[1], fluid_k[3], fluid_k[4]
+    for k in range(cuda.grid(1), count, cuda.gridsize(1)):
+        i = first + k
+        rr = rho[i]
+        p_over_rho2[i] = tait_pressure(rr, rho0, b, gamma) / (rr * rr)
+        volume[i] = mass[i] / rr
 
 
 # -- the board -------------------------------------------------------------------------------
 
 
 @cuda.jit
-def _place_body(body_index, count, local, pose, pos, vel):
-    """rigid_body.place_points on the device; ``pose`` = (R row-major 9, X 3, X_c 3, U 3,
-    omega 3)."""
+def _place_body(body_index, count, cap, local, frames, pos, vel):
+    """rigid_body.place_points on the device; run r's pose is frames[r, :21] = (R row-major 9,
+    X 3, X_c 3, U 3, omega 3)."""
     for k in range(cuda.grid(1), count, cuda.gridsize(1)):
         i = body_index[k]
+        r = i // cap
         lx, ly, lz = local[i, 0], local[i, 1], local[i, 2]
-        x = pose[9] + pose[0] * lx + pose[1] * ly + pose[2] * lz
-        y = pose[10] + pose[3] * lx + pose[4] * ly + pose[5] * lz
-        z = pose[11] + pose[6] * lx + pose[7] * ly + pose[8] * lz
+        x = frames[r, 9] + frames[r, 0] * lx + frames[r, 1] * ly + frames[r, 2] * lz
+        y = frames[r, 10] + frames[r, 3] * lx + frames[r, 4] * ly + frames[r, 5] * lz
+        z = frames[r, 11] + frames[r, 6] * lx + frames[r, 7] * ly + frames[r, 8] * lz
         pos[i, 0] = x
         pos[i, 1] = y
         pos[i, 2] = z
-        rx, ry, rz = x - pose[12], y - pose[13], z - pose[14]
-        om0, om1, om2 = pose[18], pose[19], pose[20]
-        vel[i, 0] = pose[15] + om1 * rz - om2 * ry
-        vel[i, 1] = pose[16] + om2 * rx - om0 * rz
-        vel[i, 2] = pose[17] + om0 * ry - om1 * rx
+        rx, ry, rz = x - frames[r, 12], y - frames[r, 13], z - frames[r, 14]
+        om0, om1, om2 = frames[r, 18], frames[r, 19], frames[r, 20]
+        vel[i, 0] = frames[r, 15] + om1 * rz - om2 * ry
+        vel[i, 1] = frames[r, 16] + om2 * rx - om0 * rz
+        vel[i, 2] = frames[r, 17] + om0 * ry - om1 * rx
 
 
 @cuda.jit
-def _body_resultant(body_index, count, values, mass, weighted, scale, pos, center, out):
-    """rigid_body.resultant on the device, by one block in a fixed order (the same sums every
-    run): out[:3] = sum f_k, out[3:] = sum (x_k - center) x f_k, f_k = scale (m_k) v_k."""
+def _body_resultant(body_index, body_start, values, mass, weighted, pos, frames, out):
+    """rigid_body.resultant on the device, one block per run in a fixed order (the same sums
+    every run): out[r, :3] = sum f_k, out[r, 3:] = sum (x_k - X_c) x f_k over run r's board,
+    f_k = (m_k) v_k, X_c = frames[r, 12:15] its centre of mass."""
     red = cuda.shared.array((6, REDUCE_THREADS), dtype=np.float64)
+    r = cuda.blockIdx.x
     t = cuda.threadIdx.x
     sums = cuda.local.array(6, dtype=np.float64)
     for d in range(6):
         sums[d] = 0.0
-    for k in range(t, count, cuda.blockDim.x):
+    cx, cy, cz = frames[r, 12], frames[r, 13], frames[r, 14]
+    for k in range(body_start[r] + t, body_start[r + 1], cuda.blockDim.x):
         i = body_index[k]
-        w = scale * mass[i] if weighted else scale
+        w = mass[i] if weighted else 1.0
         fx, fy, fz = w * values[i, 0], w * values[i, 1], w * values[i, 2]
-        rx, ry, rz = pos[i, 0] - center[0], pos[i, 1] - center[1], pos[i, 2] - center[2]
+        rx, ry, rz = pos[i, 0] - cx, pos[i, 1] - cy, pos[i, 2] - cz
         sums[0] += fx
         sums[1] += fy
         sums[2] += fz
@@ -561,44 +611,63 @@ def _body_resultant(body_index, count, values, mass, weighted, scale, pos, cente
         half //= 2
     if t == 0:
         for d in range(6):
-            out[d] = red[d, 0]
+            out[r, d] = red[d, 0]
 
 
 # -- open boundary and removals --------------------------------------------------------------
 
 
 @cuda.jit
-def _free_boundary(n, pos, kind, rho, mass, region, h, fluid_k, buffer_z_min, keep, counts,
-                   p_over_rho2, volume):
-    """open_boundary.apply_free_boundary on the device: counts = (converted, removed). A new
-    ghost's p/rho^2 and volume follow its reset density at once (the next step reads them)."""
+def _free_boundary(cap, n_of, pos, kind, rho, mass, regions, fluid_k, keep, counts, p_over_rho2,
+                   volume):
+    """open_boundary.apply_free_boundary on the device, run r's region, h and inflow buffer in
+    regions[r] = (lower xyz, upper xyz, h, buffer_z_min): counts[r] = (converted, removed). A
+    new ghost's p/rho^2 and volume follow its reset density at once (the next step reads them).
+    Every row of a run's share past its live particles is marked not kept, for the compaction's
+    scan."""
     rho0, b, gamma = fluid_k[1], fluid_k[3], fluid_k[4]
-    for i in range(cuda.grid(1), n, cuda.gridsize(1)):
+    first, r = cuda.grid(2)
+    n = n_of[r]
+    region = (regions[r, 0], regions[r, 1], regions[r, 2], regions[r, 3], regions[r, 4],
+              regions[r, 5])
+    h, buffer_z_min = regions[r, 6], regions[r, 7]
+    for j in range(first, cap, cuda.gridsize(2)[0]):
+        i = r * cap + j
+        if j >= n:
+            keep[i] = 0
+            continue
         k = kind[i]
         new_kind, reset, stays = free_boundary_rule(pos[i, 0], pos[i, 1], pos[i, 2], k, region,
                                                     h, buffer_z_min)
         keep[i] = 1 if stays else 0
         if new_kind != k:
             kind[i] = new_kind
-            cuda.atomic.add(counts, 0, 1)
+            cuda.atomic.add(counts, (r, 0), 1)
         if reset:
             rho[i] = rho0
             p_over_rho2[i] = tait_pressure(rho0, rho0, b, gamma) / (rho0 * rho0)
             volume[i] = mass[i] / rho0
         if not stays:
-            cuda.atomic.add(counts, 1, 1)
+            cuda.atomic.add(counts, (r, 1), 1)
 
 
 @cuda.jit
-def _flag_fluid(n, pos, rho, kind, band, domain, keep, counts):
-    """keep[i] = 0 for fluid whose density is outside band = (lo, hi) or (when domain[6] > 0)
-    whose position is outside domain[0:3]..domain[3:6]; counts[1] counts them."""
+def _flag_fluid(cap, n_of, pos, rho, kind, which, band, domain, keep, counts):
+    """keep[i] = 0 for run ``which``'s fluid whose density is outside band = (lo, hi) or (when
+    domain[6] > 0) whose position is outside domain[0:3]..domain[3:6]; counts[which, 1] counts
+    them. The other runs keep their live particles; rows past a run's live ones are not kept."""
     check_domain = domain[6] > 0.0
-    for i in range(cuda.grid(1), n, cuda.gridsize(1)):
+    first, r = cuda.grid(2)
+    n = n_of[r]
+    for j in range(first, cap, cuda.gridsize(2)[0]):
+        i = r * cap + j
+        if j >= n:
+            keep[i] = 0
+            continue
         stays = True
-        if kind[i] == FLUID:
-            r = rho[i]
-            if r < band[0] or r > band[1]:
+        if r == which and kind[i] == FLUID:
+            rr = rho[i]
+            if rr < band[0] or rr > band[1]:
                 stays = False
             if check_domain:
                 for d in range(3):
@@ -606,33 +675,42 @@ def _flag_fluid(n, pos, rho, kind, band, domain, keep, counts):
                         stays = False
         keep[i] = 1 if stays else 0
         if not stays:
-            cuda.atomic.add(counts, 1, 1)
+            cuda.atomic.add(counts, (r, 1), 1)
 
 
 @cuda.jit
-def _compact(n, keep, index, pos, vel, rho, mass, kind, ids, local, pos2, vel2, rho2, mass2,
-             kind2, ids2, local2):
-    """Every field's row i to row index[i] of the second set where keep[i]."""
-    for i in range(cuda.grid(1), n, cuda.gridsize(1)):
+def _compact(cap, n_of, keep, index, n_after, pos, vel, rho, mass, kind, ids, local, pos2, vel2,
+             rho2, mass2, kind2, ids2, local2):
+    """Every field's kept row i of run r to row r cap + index[i] - index[r cap] of the second
+    set (``index`` the exclusive scan of ``keep`` over all rows): each run keeps its share and
+    its order. n_after[r] = the run's particles kept."""
+    first, r = cuda.grid(2)
+    base = r * cap
+    if first == 0:
+        n_after[r] = index[base + cap] - index[base]
+    for j in range(first, n_of[r], cuda.gridsize(2)[0]):
+        i = base + j
         if keep[i]:
-            j = index[i]
+            k = base + index[i] - index[base]
             for d in range(3):
-                pos2[j, d] = pos[i, d]
-                vel2[j, d] = vel[i, d]
-                local2[j, d] = local[i, d]
-            rho2[j] = rho[i]
-            mass2[j] = mass[i]
-            kind2[j] = kind[i]
-            ids2[j] = ids[i]
+                pos2[k, d] = pos[i, d]
+                vel2[k, d] = vel[i, d]
+                local2[k, d] = local[i, d]
+            rho2[k] = rho[i]
+            mass2[k] = mass[i]
+            kind2[k] = kind[i]
+            ids2[k] = ids[i]
 
 
 @cuda.jit
-def _remap(body_index, count, index):
+def _remap(body_index, count, cap, index):
     for k in range(cuda.grid(1), count, cuda.gridsize(1)):
-        body_index[k] = index[body_index[k]]
+        i = body_index[k]
+        base = (i // cap) * cap
+        body_index[k] = base + index[i] - index[base]
 
 
-# -- the stepper -----------------------------------------------------------------------------
+# -- the batch -------------------------------------------------------------------------------
 
 # the host state's fields and the device arrays that hold them, as 2-D rows
 _FIELDS = ParticleState.FIELDS
@@ -647,136 +725,187 @@ def _field_buffers(capacity: int) -> dict:
             "local": cuda.device_array((capacity, 3))}
 
 
-class CudaFluidStepper:
-    """:class:`surfview.physics.stepper.FluidStepper`'s interface on the device (see the module
-    docstring). ``state`` is the host's copy, brought up to date when read."""
+def _work_buffers(capacity: int) -> dict:
+    """The step's work arrays for ``capacity`` particle rows: rates, pressure terms, the cell
+    list's bookkeeping and the slot-order copies the pair loops read."""
+    return {"acc": cuda.device_array((capacity, 3)),
+            "body_pressure": cuda.device_array((capacity, 3)),
+            "drho": cuda.device_array(capacity), "p_over_rho2": cuda.device_array(capacity),
+            "volume": cuda.device_array(capacity),
+            "cell_of": cuda.device_array(capacity, dtype=np.int64),
+            "rank": cuda.device_array(capacity, dtype=np.int32),
+            "order": cuda.device_array(capacity, dtype=np.int64),
+            "keep": cuda.device_array(capacity, dtype=np.int32),
+            "index": cuda.device_array(capacity + 1, dtype=np.int64),
+            "spos": cuda.device_array((capacity, 3)), "svel": cuda.device_array((capacity, 3)),
+            "srho": cuda.device_array(capacity), "sp": cuda.device_array(capacity),
+            "svol": cuda.device_array(capacity), "smass": cuda.device_array(capacity),
+            "skind": cuda.device_array(capacity, dtype=np.int8)}
 
-    def __init__(self, state: ParticleState, params, lower, upper):
-        self._host = state
-        self.params = params
-        self.lower = np.asarray(lower, dtype=np.float64)
-        self.upper = np.asarray(upper, dtype=np.float64)
+
+def fluid_constants(p) -> tuple:
+    """The fluid parameters every kernel reads, as one tuple (``fluid_k``)."""
+    return (float(p.h), float(p.rho0), float(p.sound_speed), float(p.tait_b), float(p.gamma),
+            *(float(g) for g in p.gravity), float(p.viscosity_alpha), float(p.viscosity_beta),
+            float(p.wall_viscosity), float(p.diffusion), float(p.delta))
+
+
+class BatchError(RuntimeError):
+    """A batch of runs cannot go on: its runs differ where they must not, or fell out of step,
+    or a batched launch failed (every run of the batch ends with it)."""
+
+
+class CudaBatch:
+    """The device's particles of K runs of one scene, stepped by one set of launches.
+
+    Each run is a :class:`CudaFluidStepper` (its ``Simulation`` sees only that), registered
+    before :meth:`seal` allocates the device arrays: run r owns rows r cap .. r cap + n_r of
+    every particle array and the cells r ncell .. (r + 1) ncell of the cell list. The runs may
+    differ in anything the fluid kernels do not read (the controller, the surfer, the time
+    step, the duration, the watchdog), not in the fluid's parameters or the domain.
+
+    The runs step in lockstep, each in a thread of its own: a step's three device phases
+    (``forces``: the board's placement, binning, boundary pressure, momentum and the board's
+    loads; ``advance``: kick, continuity, update; ``boundary``: the free-boundary rules and the
+    compaction) are each done once for all runs, by the last run to arrive at it
+    (:meth:`meet`), while the others wait. What only one run does now and then (a watchdog's
+    removal, a new inflow layer, a copy of its particles to the host) it does at once, under
+    the device lock. A run that ends leaves the batch (:meth:`leave`) and the others go on.
+    """
+
+    def __init__(self):
         self.launch = Launch(simulated())
-        p = params
-        self.fluid_k = (float(p.h), float(p.rho0), float(p.sound_speed), float(p.tait_b),
-                        float(p.gamma), *(float(g) for g in p.gravity),
-                        float(p.viscosity_alpha), float(p.viscosity_beta),
-                        float(p.wall_viscosity), float(p.diffusion), float(p.delta))
-        self.cell_size = 2.0 * p.h
-        dims = np.maximum(np.ceil((self.upper - self.lower) / self.cell_size).astype(np.int64), 1)
-        self.dims = dims
-        self.ncell = int(np.prod(dims))
-        self.grid = (*(float(v) for v in self.lower), 1.0 / self.cell_size,
-                     *(float(v) for v in dims))
-        self.domain = (*(float(v) for v in self.lower), *(float(v) for v in self.upper), 1.0)
-        self.paper_coupling = False
-        self.body_motion = np.zeros(12)
-        self.steps = 0
+        self.views: list[CudaFluidStepper] = []
+        self.sealed = False
         self.launches = 0  # kernel launches since construction
         self.profile: dict[str, float] | None = None
-        self._cell_count = cuda.device_array(self.ncell, dtype=np.int32)
-        self._fluid_count = cuda.device_array(self.ncell, dtype=np.int32)
-        self._cell_start = cuda.device_array(self.ncell + 1, dtype=np.int64)
-        self._stats = cuda.device_array(N_STATS, dtype=np.float64)
-        self._counts = cuda.device_array(2, dtype=np.int32)
-        self._loads = cuda.device_array(6, dtype=np.float64)
+        self.version = 0  # counts the device operations that change the particles
+        self.phases: dict[str, int] = {}  # how many times each phase was done (for all runs)
+        self.device_lock = threading.RLock()
+        self._meeting = threading.Condition()
+        self._active: set[int] = set()
+        self._requests: dict[int, object] = {}
+        self._phase: str | None = None
+        self._generation = 0
+        self._results: dict[int, object] = {}
+        self._error: BaseException | None = None
+        self._last_lap = 0.0
+
+    # -- joining -----------------------------------------------------------------------------
+
+    def register(self, view: CudaFluidStepper) -> int:
+        """Add a run (before :meth:`seal`); its index in the batch."""
+        if self.sealed:
+            raise BatchError("this batch is sealed: its device arrays exist, no run can join")
+        self.views.append(view)
+        return len(self.views) - 1
+
+    def withdraw(self, view: CudaFluidStepper) -> None:
+        """Remove a run registered by a Simulation that then failed to build (before seal)."""
+        if not self.sealed and view in self.views:
+            self.views.remove(view)
+            for r, v in enumerate(self.views):
+                v.run = r
+
+    def seal(self) -> None:
+        """Allocate the device arrays for the registered runs and copy their particles up."""
+        if self.sealed:
+            return
+        if not self.views:
+            raise BatchError("a batch needs at least one run")
+        first = self.views[0]
+        for v in self.views[1:]:
+            if v.fluid_k != first.fluid_k:
+                raise BatchError(f"runs {first.run} and {v.run} of a batch differ in the fluid's "
+                                 f"parameters (physics.*); batch only runs that share them")
+            if not (np.array_equal(v.lower, first.lower) and np.array_equal(v.upper, first.upper)):
+                raise BatchError(f"runs {first.run} and {v.run} of a batch differ in "
+                                 f"domain.min/max; batch only runs that share the domain")
+        self.runs = len(self.views)
+        self.fluid_k = first.fluid_k
+        p = first.params
+        self.cell_size = 2.0 * p.h
+        dims = np.maximum(np.ceil((first.upper - first.lower) / self.cell_size).astype(np.int64),
+                          1)
+        self.dims = dims
+        self.ncell = int(np.prod(dims))
+        self.grid = (*(float(v) for v in first.lower), 1.0 / self.cell_size,
+                     *(float(v) for v in dims))
+        self.domain = (*(float(v) for v in first.lower), *(float(v) for v in first.upper), 1.0)
+        k = self.runs
+        cells = k * self.ncell
+        self._cell_count = cuda.device_array(cells, dtype=np.int32)
+        self._fluid_count = cuda.device_array(cells, dtype=np.int32)
+        self._cell_start = cuda.device_array(cells + 1, dtype=np.int64)
+        self._stats = cuda.device_array((k, N_STATS), dtype=np.float64)
+        self._counts = cuda.device_array((k, 2), dtype=np.int32)
+        self._no_counts = np.zeros((k, 2), dtype=np.int32)
+        self._loads = cuda.device_array((k, 6), dtype=np.float64)
+        self._frames_host = np.zeros((k, FRAME))
+        self._frames = cuda.to_device(self._frames_host)
+        self._dts_host = np.zeros(k)
+        self._dts = cuda.to_device(self._dts_host)
+        self._regions_host = np.zeros((k, 8))
+        self._regions = cuda.to_device(self._regions_host)
         self._totals = cuda.device_array(SCAN_WIDTH, dtype=np.int64)
-        self._capacity = 0
-        self._upload_all()
+        self.counts = [v._host.n for v in self.views]
+        largest = max(max(v._host.capacity, v._host.n) for v in self.views)
+        cap = largest if k == 1 else max(largest, int(1.25 * max(self.counts)) + 64)
+        self._layout(max(cap, 1), [v._host for v in self.views])
+        self._active = set(range(k))
+        self.sealed = True
 
-    # -- device buffers ----------------------------------------------------------------------
-
-    def _allocate(self, capacity: int) -> None:
-        """Device buffers with room for ``capacity`` particles (fields, their slot-order copies,
-        work arrays), keeping the live rows of the fields."""
-        old = getattr(self, "_d", None)
-        n_old = getattr(self, "n", 0)
-        d = _field_buffers(capacity)
-        if old is not None and n_old:
-            for name in _FIELDS:
-                d[name][:n_old] = old[name][:n_old]
-        self._d = d
+    def _layout(self, cap: int, states: list[ParticleState]) -> None:
+        """Device buffers with ``cap`` rows per run, filled from the host's ``states``."""
+        self.cap = cap
+        k = self.runs
+        self._d = _field_buffers(k * cap)
         self._spare = None  # second set for compaction, made when first needed
-        w = {"acc": cuda.device_array((capacity, 3)),
-             "body_pressure": cuda.device_array((capacity, 3)),
-             "drho": cuda.device_array(capacity), "p_over_rho2": cuda.device_array(capacity),
-             "volume": cuda.device_array(capacity),
-             "cell_of": cuda.device_array(capacity, dtype=np.int64),
-             "rank": cuda.device_array(capacity, dtype=np.int32),
-             "order": cuda.device_array(capacity, dtype=np.int64),
-             "keep": cuda.device_array(capacity, dtype=np.int32),
-             "index": cuda.device_array(capacity + 1, dtype=np.int64),
-             "spos": cuda.device_array((capacity, 3)), "svel": cuda.device_array((capacity, 3)),
-             "srho": cuda.device_array(capacity), "sp": cuda.device_array(capacity),
-             "svol": cuda.device_array(capacity), "smass": cuda.device_array(capacity),
-             "skind": cuda.device_array(capacity, dtype=np.int8)}
-        if old is not None and n_old:
-            for name in ("p_over_rho2", "volume", "acc"):
-                w[name][:n_old] = self._w[name][:n_old]
-        self._w = w
-        self._capacity = capacity
+        self._w = _work_buffers(k * cap)
+        body_rows = []
+        starts = [0]
+        for r, s in enumerate(states):
+            n = self.counts[r]
+            for name in _FIELDS:
+                if n:
+                    self._d[name][r * cap:r * cap + n] = np.ascontiguousarray(
+                        getattr(s, name)[:n])
+            rows = np.flatnonzero(s.kind[:n] == BODY)
+            body_rows.append(r * cap + rows)
+            starts.append(starts[-1] + len(rows))
+        index = np.concatenate(body_rows).astype(np.int64)
+        self.body_count = len(index)
+        self._body_index = cuda.to_device(index) if len(index) else \
+            cuda.device_array(1, dtype=np.int64)
+        self.body_start_host = np.asarray(starts, dtype=np.int64)
+        self._body_start = cuda.to_device(self.body_start_host)
+        self._n_of = cuda.to_device(np.asarray(self.counts, dtype=np.int64))
+        self._n_after = cuda.device_array(k, dtype=np.int64)
+        self._rows(_pressure_terms, max(self.counts), self.cap, self._n_of, self._d["rho"],
+                   self._d["mass"], self.fluid_k, self._w["p_over_rho2"], self._w["volume"])
+        self.version += 1
 
-    def _reserve(self, total: int) -> None:
-        if total > self._capacity:
-            self._allocate(max(total, int(ParticleState.GROWTH * self._capacity) + 64))
+    def _grow(self, cap: int) -> None:
+        """Room for ``cap`` particles per run: every run's particles through the host into
+        new buffers (rare: a run's inflow outgrew its share)."""
+        states = [v.state for v in self.views]
+        self._layout(cap, states)
 
-    def _upload_all(self) -> None:
-        """Copy the host's particles to the device (at construction)."""
-        s = self._host
-        self.n = s.n
-        self._reserve(max(s.capacity, s.n, 1))
-        for name in _FIELDS:
-            if s.n:
-                self._d[name][:s.n] = np.ascontiguousarray(getattr(s, name))
-        self.body_index_host = np.flatnonzero(s.kind == BODY)
-        self._body_local = np.ascontiguousarray(s.local[self.body_index_host])
-        self._body_index = cuda.to_device(self.body_index_host.astype(np.int64)) \
-            if len(self.body_index_host) else cuda.device_array(1, dtype=np.int64)
-        self._launch(_pressure_terms, self.n, self.n, self._d["rho"], self._d["mass"],
-                     self.fluid_k, self._w["p_over_rho2"], self._w["volume"])
-        self._fresh = True
+    # -- launches ----------------------------------------------------------------------------
 
     def _launch(self, kernel, n, *args) -> None:
         """Launch over n items (the kernel strides over what the grid does not cover)."""
         self._run(kernel, self.launch.over(n), *args)
 
+    def _rows(self, kernel, n, *args) -> None:
+        """Launch over the particle rows of every run: a grid of (blocks, runs), n rows at most
+        per run."""
+        blocks, threads = self.launch.over(n)
+        self._run(kernel, ((blocks, self.runs), (threads, 1)), *args)
+
     def _run(self, kernel, shape, *args) -> None:
         kernel[shape](*args)
         self.launches += 1
-
-    # -- the host's copy ---------------------------------------------------------------------
-
-    @property
-    def state(self) -> ParticleState:
-        """The host's ParticleState, copied from the device if a step changed it since."""
-        if not self._fresh:
-            s = self._host
-            s.resize(self.n)
-            for name in _FIELDS:
-                if self.n:
-                    getattr(s, name)[:] = self._d[name][:self.n].copy_to_host()
-            self._fresh = True
-        return self._host
-
-    def pressure(self) -> np.ndarray:
-        p = self.params
-        return p.tait_b * ((self.state.rho / p.rho0) ** p.gamma - 1.0)
-
-    @property
-    def body_index(self) -> np.ndarray:
-        """Board particles' indices in the host's copy (board particles are never removed, and
-        removal keeps the order, so their indices only shift)."""
-        if len(self.body_index_host):
-            self.body_index_host = self._body_index.copy_to_host()
-        return self.body_index_host
-
-    @property
-    def acc(self) -> np.ndarray:
-        """The last step's accelerations, copied to the host (for tests and studies)."""
-        return self._w["acc"][:self.n].copy_to_host()
-
-    def particles_changed(self) -> None:
-        """Nothing to refit: the device's work arrays have the buffers' capacity."""
 
     def _lap(self, phase: str) -> None:
         if self.profile is not None:
@@ -785,18 +914,132 @@ class CudaFluidStepper:
             self.profile[phase] = self.profile.get(phase, 0.0) + now - self._last_lap
             self._last_lap = now
 
-    # -- the step ----------------------------------------------------------------------------
+    def _changed(self) -> None:
+        self.version += 1
+
+    def _upload_counts(self) -> None:
+        self._n_of.copy_to_device(np.asarray(self.counts, dtype=np.int64))
+
+    # -- lockstep ----------------------------------------------------------------------------
+
+    def meet(self, run: int, phase: str, request):
+        """Wait for every active run to ask for ``phase``, do it for all of them at once (the
+        last to arrive does the launches), and return this run's share of the result."""
+        with self._meeting:
+            self._check()
+            generation = self._generation
+            if self._phase is None:
+                self._phase = phase
+            elif phase != self._phase:
+                self._fail(BatchError(
+                    f"the runs of a batch fell out of step: run {run} asks for '{phase}' while "
+                    f"others wait in '{self._phase}' (batch only runs of the same scene)"))
+            self._requests[run] = request
+            if self._active <= set(self._requests):
+                self._execute()
+            else:
+                while self._generation == generation and self._error is None:
+                    self._meeting.wait()
+                self._check()
+            return self._results.get(run)
+
+    def leave(self, run: int) -> None:
+        """A run ended: the batch goes on without it (its rows are no longer stepped)."""
+        with self._meeting:
+            if run not in self._active:
+                return
+            self._active.discard(run)
+            self._requests.pop(run, None)
+            with self.device_lock:
+                self.counts[run] = 0
+                self._upload_counts()
+                self._changed()
+            if self._active and self._requests and self._active <= set(self._requests):
+                try:
+                    self._execute()
+                except BaseException:  # noqa: BLE001 - recorded: the waiting runs raise it
+                    log.exception("a batched phase failed as run %d left", run)
+
+    def _execute(self) -> None:
+        """Do the pending phase for every run waiting (with the meeting's lock held)."""
+        phase, requests = self._phase, self._requests
+        try:
+            with self.device_lock:
+                self._results = getattr(self, f"_{phase}")(requests)
+                self.phases[phase] = self.phases.get(phase, 0) + 1
+        except BaseException as err:
+            self._fail(err)
+        self._phase, self._requests = None, {}
+        self._generation += 1
+        self._meeting.notify_all()
+
+    def _fail(self, err: BaseException) -> None:
+        self._error = err
+        self._meeting.notify_all()
+        raise err
+
+    def _check(self) -> None:
+        if self._error is not None:
+            raise BatchError(f"the batch stopped: {type(self._error).__name__}: "
+                             f"{self._error}") from self._error
+
+    # -- the phases (every run's request at once) --------------------------------------------
+
+    def _forces(self, frames: dict) -> dict:
+        """The board's placement, binning, boundary pressure, accelerations; with boards, each
+        run's fluid force and torque (unscaled) about its centre of mass."""
+        self._last_lap = time.perf_counter()
+        for r, frame in frames.items():
+            self._frames_host[r] = frame
+        self._frames.copy_to_device(self._frames_host)
+        d, w = self._d, self._w
+        if self.body_count:
+            self._launch(_place_body, self.body_count, self._body_index, self.body_count,
+                         self.cap, d["local"], self._frames, d["pos"], d["vel"])
+            self._lap("board")
+        self._bin()
+        self._lap("neighbours")
+        n = sum(self.counts)
+        self._launch(_boundary_pressure, n, w["order"], n, self.cap, self.ncell,
+                     self._cell_start, self._fluid_count, self.grid, w["spos"], w["srho"],
+                     w["sp"], w["svol"], w["skind"], w["smass"], self.fluid_k, self._frames,
+                     d["rho"], w["p_over_rho2"], w["volume"])
+        self._lap("boundary")
+        paper = self._paper(frames)
+        self._launch(_momentum, n, w["order"], n, self.cap, self.ncell, self._cell_start,
+                     self.grid, w["spos"], w["svel"], w["srho"], w["sp"], w["smass"], w["skind"],
+                     self.fluid_k, paper, w["acc"], w["body_pressure"])
+        self._lap("momentum")
+        self._changed()
+        if not self.body_count:
+            return {}
+        values = w["body_pressure"] if paper else w["acc"]
+        self._run(_body_resultant, (self.runs, self.launch.reduce_threads), self._body_index,
+                  self._body_start, values, d["mass"], not paper, d["pos"], self._frames,
+                  self._loads)
+        loads = self._loads.copy_to_host()
+        self._lap("board")
+        return {r: (paper, loads[r]) for r in frames}
+
+    def _paper(self, runs) -> bool:
+        choices = {self.views[r].paper_coupling for r in runs}
+        if len(choices) > 1:
+            raise BatchError("the runs of a batch differ in board.coupling; batch only runs "
+                             "that share it")
+        return bool(choices.pop()) if choices else False
 
     def _bin(self) -> None:
-        n, w = self.n, self._w
-        self._launch(_clear_cells, self.ncell, self.ncell, self._cell_count, self._fluid_count)
-        self._launch(_count_cells, n, self._d["pos"], self._d["kind"], n, self.grid, w["cell_of"],
-                     w["rank"], self._cell_count, self._fluid_count)
-        self._scan(self._cell_count, self.ncell, self._cell_start)
-        self._launch(_scatter, n, w["cell_of"], w["rank"], self._cell_start, n, w["order"])
-        self._launch(_sort_cells, self.ncell, self._cell_start, self.ncell, self._d["kind"],
-                     w["order"])
-        d = self._d
+        w, d = self._w, self._d
+        cells = self.runs * self.ncell
+        self._launch(_clear_cells, cells, cells, self._cell_count, self._fluid_count)
+        self._rows(_count_cells, max(self.counts), d["pos"], d["kind"], self.cap, self._n_of,
+                   self.grid, self.ncell, w["cell_of"], w["rank"], self._cell_count,
+                   self._fluid_count)
+        self._scan(self._cell_count, cells, self._cell_start)
+        self._rows(_scatter, max(self.counts), w["cell_of"], w["rank"], self._cell_start,
+                   self.cap, self._n_of, w["order"])
+        self._launch(_sort_cells, cells, self._cell_start, cells, d["kind"], w["order"])
+        n = sum(self.counts)
         self._launch(_to_slots, n, w["order"], n, d["pos"], d["vel"], d["rho"], w["p_over_rho2"],
                      w["volume"], d["mass"], d["kind"], w["spos"], w["svel"], w["srho"], w["sp"],
                      w["svol"], w["smass"], w["skind"])
@@ -811,75 +1054,271 @@ class CudaFluidStepper:
         self._run(_scan_offsets, (1, width), totals, width)
         self._launch(_scan_chunks, width, values, n, chunk, width, totals, out)
 
-    def compute_forces(self) -> None:
-        """Binning, boundary pressure and accelerations at the current state."""
+    def _advance(self, dts: dict) -> dict:
+        """Kick, continuity with the kicked velocities, drift, each run with its time step;
+        each run's statistics."""
         self._last_lap = time.perf_counter()
-        self._bin()
-        self._lap("neighbours")
-        n, d, w = self.n, self._d, self._w
-        self._launch(_boundary_pressure, n, w["order"], n, self._cell_start, self._fluid_count,
-                     self.grid, w["spos"],
-                     w["srho"], w["sp"], w["svol"], w["skind"], w["smass"], self.fluid_k,
-                     tuple(float(v) for v in self.body_motion), d["rho"], w["p_over_rho2"],
-                     w["volume"])
-        self._lap("boundary")
-        self._launch(_momentum, n, w["order"], n, self._cell_start, self.grid, w["spos"],
-                     w["svel"], w["srho"], w["sp"], w["smass"], w["skind"], self.fluid_k,
-                     self.paper_coupling, w["acc"], w["body_pressure"])
-        self._lap("momentum")
-        self._fresh = False
+        for r, dt in dts.items():
+            self._dts_host[r] = dt
+        self._dts.copy_to_device(self._dts_host)
+        d, w = self._d, self._w
+        n = sum(self.counts)
+        self._launch(_kick, max(n, self.runs), w["order"], n, self.cap, d["vel"], w["acc"],
+                     w["skind"], w["svel"], self._dts, self.runs, self._stats)
+        self._launch(_continuity, n, w["order"], n, self.cap, self.ncell, self._cell_start,
+                     self.grid, w["spos"], w["svel"], w["srho"], w["svol"], w["skind"],
+                     self.fluid_k, w["drho"])
+        self._lap("continuity")
+        self._rows(_update, max(self.counts), self.cap, self._n_of, d["pos"], d["vel"], w["acc"],
+                   d["rho"], w["drho"], d["mass"], d["kind"], w["p_over_rho2"], w["volume"],
+                   self._dts, self.fluid_k, self.domain, self._stats)
+        raw = self._stats.copy_to_host()
+        self._lap("update")
+        self._changed()
+        return {r: StepStats(
+            max_speed=float(np.sqrt(raw[r, STAT_MAX_SPEED2])),
+            max_acceleration=float(np.sqrt(raw[r, STAT_MAX_ACC2])),
+            min_density=float(raw[r, STAT_MIN_RHO]), max_density=float(raw[r, STAT_MAX_RHO]),
+            not_finite=int(raw[r, STAT_NOT_FINITE]), outside=int(raw[r, STAT_OUTSIDE]))
+            for r in dts}
+
+    def _boundary(self, regions: dict) -> dict:
+        """The free-boundary rules of every run and one compaction for all; each run's
+        (converted, removed)."""
+        for r, region in regions.items():
+            self._regions_host[r] = region
+        self._regions.copy_to_device(self._regions_host)
+        self._counts.copy_to_device(self._no_counts)
+        d, w = self._d, self._w
+        self._rows(_free_boundary, self.cap, self.cap, self._n_of, d["pos"], d["kind"], d["rho"],
+                   d["mass"], self._regions, self.fluid_k, w["keep"], self._counts,
+                   w["p_over_rho2"], w["volume"])
+        counts = self._counts.copy_to_host()
+        self._changed()
+        if counts[:, 1].any():
+            self._compact()
+        return {r: (int(counts[r, 0]), int(counts[r, 1])) for r in regions}
+
+    # -- what one run does at once -----------------------------------------------------------
+
+    def _compact(self) -> None:
+        """Drop the particles whose keep flag is 0 (every row of every run flagged), each run
+        keeping its share of the rows and its particles' order."""
+        w = self._w
+        rows = self.runs * self.cap
+        self._scan(w["keep"], rows, w["index"])
+        if self._spare is None:
+            self._spare = _field_buffers(rows)
+        self._rows(_compact, max(self.counts), self.cap, self._n_of, w["keep"], w["index"],
+                   self._n_after, *(self._d[name] for name in _FIELDS),
+                   *(self._spare[name] for name in _FIELDS))
+        self._d, self._spare = self._spare, self._d
+        if self.body_count:
+            self._launch(_remap, self.body_count, self._body_index, self.body_count, self.cap,
+                         w["index"])
+        self._n_of, self._n_after = self._n_after, self._n_of
+        self.counts = [int(v) for v in self._n_of.copy_to_host()]
+        self._rows(_pressure_terms, max(self.counts), self.cap, self._n_of, self._d["rho"],
+                   self._d["mass"], self.fluid_k, w["p_over_rho2"], w["volume"])
+        self._changed()
+
+    def remove_fluid(self, run: int, band, domain) -> int:
+        """Remove run ``run``'s fluid outside the density band = (lo, hi) or, when
+        domain[6] > 0, outside domain[0:3]..domain[3:6] (:func:`_flag_fluid`); how many."""
+        with self.device_lock:
+            self._counts.copy_to_device(self._no_counts)
+            d = self._d
+            self._rows(_flag_fluid, self.cap, self.cap, self._n_of, d["pos"], d["rho"],
+                       d["kind"], run, band, domain, self._w["keep"], self._counts)
+            removed = int(self._counts.copy_to_host()[run, 1])
+            if removed:
+                self._compact()
+            return removed
+
+    def append(self, run: int, fields: dict) -> None:
+        """Add particles (an inflow layer) after run ``run``'s live ones."""
+        with self.device_lock:
+            k = len(fields["pos"])
+            n = self.counts[run]
+            if n + k > self.cap:
+                self._grow(max(n + k, int(ParticleState.GROWTH * self.cap) + 64))
+            first = run * self.cap + n
+            for name in _FIELDS:
+                host = np.ascontiguousarray(np.asarray(fields[name]).astype(
+                    self._d[name].dtype))
+                self._d[name][first:first + k] = host
+            self.counts[run] = n + k
+            self._upload_counts()
+            self._launch(_pressure_terms_of, k, first, k, self._d["rho"], self._d["mass"],
+                         self.fluid_k, self._w["p_over_rho2"], self._w["volume"])
+            self._changed()
+
+    def copy_to_host(self, run: int, state: ParticleState) -> None:
+        """Run ``run``'s particles into its host ``state``."""
+        with self.device_lock:
+            n = self.counts[run]
+            first = run * self.cap
+            state.resize(n)
+            for name in _FIELDS:
+                if n:
+                    getattr(state, name)[:] = self._d[name][first:first + n].copy_to_host()
+
+    def rows_of(self, run: int, name: str) -> np.ndarray:
+        """A work array's rows of run ``run`` (``acc``), on the host."""
+        with self.device_lock:
+            first = run * self.cap
+            return self._w[name][first:first + self.counts[run]].copy_to_host()
+
+    def body_rows(self, run: int) -> np.ndarray:
+        """Run ``run``'s board particles' rows in its own share (its host copy's indices)."""
+        with self.device_lock:
+            lo, hi = self.body_start_host[run], self.body_start_host[run + 1]
+            if hi == lo:
+                return np.zeros(0, dtype=np.int64)
+            return self._body_index[lo:hi].copy_to_host() - run * self.cap
+
+    def resultant_now(self, run: int, paper: bool) -> np.ndarray:
+        """Run ``run``'s unscaled board loads at the present state, out of step (the frames
+        hold its centre of mass)."""
+        with self.device_lock:
+            self._frames.copy_to_device(self._frames_host)
+            values = self._w["body_pressure"] if paper else self._w["acc"]
+            self._run(_body_resultant, (self.runs, self.launch.reduce_threads),
+                      self._body_index, self._body_start, values, self._d["mass"], not paper,
+                      self._d["pos"], self._frames, self._loads)
+            return self._loads.copy_to_host()[run]
+
+
+# -- one run ---------------------------------------------------------------------------------
+
+
+class CudaFluidStepper:
+    """:class:`surfview.physics.stepper.FluidStepper`'s interface on the device (see the module
+    docstring): one run of a :class:`CudaBatch`, of its own (``batch=None``) or shared with
+    other runs of the scene. ``state`` is the host's copy, brought up to date when read."""
+
+    def __init__(self, state: ParticleState, params, lower, upper,
+                 batch: CudaBatch | None = None):
+        self._host = state
+        self.params = params
+        self.lower = np.asarray(lower, dtype=np.float64)
+        self.upper = np.asarray(upper, dtype=np.float64)
+        self.fluid_k = fluid_constants(params)
+        self.paper_coupling = False
+        self.body_motion = np.zeros(12)
+        self.steps = 0
+        self._frame = np.zeros(FRAME)  # the board's pose, then its motion (frames[r])
+        self._loads = None  # (paper, unscaled loads) of the last forces phase
+        self._seen = -1  # the batch's version the host copy reflects
+        self._left = False  # the run ended and left the batch: its host copy is final
+        self.batch = CudaBatch() if batch is None else batch
+        self.run = self.batch.register(self)
+        body = state.kind[:state.n] == BODY
+        self._body_local = np.ascontiguousarray(state.local[:state.n][body])
+        if batch is None:
+            self.batch.seal()
+
+    # -- what the run loop and the observers read ---------------------------------------------
+
+    @property
+    def n(self) -> int:
+        if self.batch.sealed and not self._left:
+            return self.batch.counts[self.run]
+        return self._host.n
+
+    @property
+    def launches(self) -> int:
+        """Kernel launches of the batch since construction (one set serves all its runs)."""
+        return self.batch.launches
+
+    @property
+    def profile(self) -> dict | None:
+        return self.batch.profile
+
+    @profile.setter
+    def profile(self, value: dict | None) -> None:
+        self.batch.profile = value
+
+    @property
+    def state(self) -> ParticleState:
+        """The host's ParticleState, copied from the device if a step changed it since."""
+        batch = self.batch
+        if batch.sealed and not self._left and self._seen != batch.version:
+            self._seen = batch.version
+            batch.copy_to_host(self.run, self._host)
+        return self._host
+
+    def pressure(self) -> np.ndarray:
+        p = self.params
+        return p.tait_b * ((self.state.rho / p.rho0) ** p.gamma - 1.0)
+
+    @property
+    def body_index(self) -> np.ndarray:
+        """Board particles' indices in the host's copy (board particles are never removed, and
+        removal keeps the order, so their indices only shift)."""
+        return self.batch.body_rows(self.run)
+
+    @property
+    def acc(self) -> np.ndarray:
+        """The last step's accelerations, copied to the host (for tests and studies)."""
+        return self.batch.rows_of(self.run, "acc")
+
+    def particles_changed(self) -> None:
+        """Nothing to refit: the device's work arrays have the buffers' capacity."""
+
+    # -- the step ----------------------------------------------------------------------------
+
+    def compute_forces(self) -> None:
+        """The board's placement, binning, boundary pressure and accelerations at the current
+        state (with the batch's other runs)."""
+        self._frame[MOTION_AT:] = self.body_motion
+        self._loads = self.batch.meet(self.run, "forces", self._frame.copy())
 
     def advance(self, dt: float):
         """Kick, continuity with the kicked velocities, drift; the step's statistics."""
-        self._last_lap = time.perf_counter()
-        n, d, w = self.n, self._d, self._w
-        self._launch(_kick, n, w["order"], n, d["vel"], w["acc"], w["skind"], w["svel"],
-                     float(dt), self._stats)
-        self._launch(_continuity, n, w["order"], n, self._cell_start, self.grid, w["spos"],
-                     w["svel"], w["srho"], w["svol"], w["skind"], self.fluid_k, w["drho"])
-        self._lap("continuity")
-        self._launch(_update, n, n, d["pos"], d["vel"], w["acc"], d["rho"], w["drho"], d["mass"],
-                     d["kind"], w["p_over_rho2"], w["volume"], float(dt), self.fluid_k,
-                     self.domain, self._stats)
-        raw = self._stats.copy_to_host()
-        self._lap("update")
+        stats = self.batch.meet(self.run, "advance", float(dt))
         self.steps += 1
-        self._fresh = False
-        return StepStats(
-            max_speed=float(np.sqrt(raw[STAT_MAX_SPEED2])),
-            max_acceleration=float(np.sqrt(raw[STAT_MAX_ACC2])),
-            min_density=float(raw[STAT_MIN_RHO]), max_density=float(raw[STAT_MAX_RHO]),
-            not_finite=int(raw[STAT_NOT_FINITE]), outside=int(raw[STAT_OUTSIDE]))
+        return stats
 
     def step(self, dt: float):
         self.compute_forces()
         return self.advance(dt)
 
+    def leave(self) -> None:
+        """This run has ended: the batch goes on without it."""
+        if self._left:
+            return
+        if self.batch.sealed:
+            self.state  # noqa: B018 - the final copy, before the batch frees the rows
+            self._left = True
+            self.batch.leave(self.run)
+        else:
+            self.batch.withdraw(self)
+
     # -- the board ---------------------------------------------------------------------------
 
     def place_body(self, body) -> None:
-        """Board particles where the body's pose says, with its rigid-body velocity."""
-        count = len(self.body_index_host)
-        if not count:
-            return
-        pose = (*(float(v) for v in np.asarray(body.rotation).ravel()),
-                *(float(v) for v in body.position), *(float(v) for v in body.center_of_mass),
-                *(float(v) for v in body.com_velocity), *(float(v) for v in body.omega))
-        self._launch(_place_body, count, self._body_index, count, self._d["local"], pose,
-                     self._d["pos"], self._d["vel"])
-        self._fresh = False
+        """Board particles where the body's pose says, with its rigid-body velocity (on the
+        device at the next forces phase)."""
+        f = self._frame
+        f[0:9] = np.asarray(body.rotation).ravel()
+        f[9:12] = body.position
+        f[12:15] = body.center_of_mass
+        f[15:18] = body.com_velocity
+        f[18:21] = body.omega
 
     def body_resultant(self, paper: bool, scale: float, center) -> np.ndarray:
         """Force and torque about ``center`` on the board: sum of scale m_k a_k (the reaction),
-        or with ``paper`` of scale times Eq. 20's pressure sum."""
-        count = len(self.body_index_host)
-        if not count:
+        or with ``paper`` of scale times Eq. 20's pressure sum. Computed in the forces phase
+        about the centre of mass it placed the board with; about another point (or with the
+        other coupling) at once, for this run alone."""
+        if not len(self._body_local):
             return np.zeros(6)
-        values = self._w["body_pressure"] if paper else self._w["acc"]
-        self._run(_body_resultant, (1, self.launch.reduce_threads), self._body_index, count,
-                  values, self._d["mass"], not paper, float(scale), self._d["pos"],
-                  tuple(float(v) for v in center), self._loads)
-        return self._loads.copy_to_host()
+        if (self._loads is not None and self._loads[0] == paper
+                and np.array_equal(np.asarray(center, dtype=np.float64), self._frame[12:15])):
+            return scale * self._loads[1]
+        self.batch._frames_host[self.run, 12:15] = center
+        return scale * self.batch.resultant_now(self.run, paper)
 
     def body_points(self, body) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The board particles' positions and velocities, computed on the host from the pose
@@ -893,75 +1332,33 @@ class CudaFluidStepper:
 
     # -- removals and the open boundary -----------------------------------------------------
 
-    def _compact(self, removed: int) -> None:
-        """Drop the particles whose keep flag is 0, keeping the others' order."""
-        n, w = self.n, self._w
-        self._scan(w["keep"], n, w["index"])
-        if self._spare is None:
-            self._spare = _field_buffers(self._capacity)
-        self._launch(_compact, n, n, w["keep"], w["index"],
-                     *(self._d[name] for name in _FIELDS), *(self._spare[name] for name in _FIELDS))
-        self._d, self._spare = self._spare, self._d
-        count = len(self.body_index_host)
-        if count:
-            self._launch(_remap, count, self._body_index, count, w["index"])
-        self.n = n - removed
-        self._launch(_pressure_terms, self.n, self.n, self._d["rho"], self._d["mass"],
-                     self.fluid_k, w["p_over_rho2"], w["volume"])
-        self._fresh = False
-
-    def _remove_fluid(self, band, domain) -> int:
-        """Remove the fluid outside the density band = (lo, hi) or, when domain[6] > 0, outside
-        domain[0:3]..domain[3:6] (:func:`_flag_fluid`); how many."""
-        self._counts[:] = np.zeros(2, dtype=np.int32)
-        self._launch(_flag_fluid, self.n, self.n, self._d["pos"], self._d["rho"],
-                     self._d["kind"], band, domain, self._w["keep"], self._counts)
-        removed = int(self._counts.copy_to_host()[1])
-        if removed:
-            self._compact(removed)
-        return removed
-
     def remove_fluid_outside_band(self, lo: float, hi: float) -> int:
         """Remove the fluid particles whose density is outside [lo, hi]; how many."""
-        return self._remove_fluid((float(lo), float(hi)), (*self.domain[:6], 0.0))
+        return self.batch.remove_fluid(self.run, (float(lo), float(hi)),
+                                       (*self.batch.domain[:6], 0.0))
 
     def remove_fluid_outside_domain(self, lower, upper) -> int:
         """Remove the fluid particles outside lower..upper; how many."""
-        return self._remove_fluid((-math.inf, math.inf),
-                                  (*(float(v) for v in lower), *(float(v) for v in upper), 1.0))
+        return self.batch.remove_fluid(
+            self.run, (-math.inf, math.inf),
+            (*(float(v) for v in lower), *(float(v) for v in upper), 1.0))
 
     def update_open_boundary(self, boundary, dt: float) -> bool:
         """OpenBoundary.update on the device: the free-boundary rules, the removal of the
-        ghosts beyond h, and a new inflow layer from the host when one is due."""
-        self._counts[:] = np.zeros(2, dtype=np.int32)
-        region = (*(float(v) for v in boundary.lower), *(float(v) for v in boundary.upper))
-        self._launch(_free_boundary, self.n, self.n, self._d["pos"], self._d["kind"],
-                     self._d["rho"], self._d["mass"], region, float(boundary.h), self.fluid_k,
-                     float(boundary.buffer_z_min()), self._w["keep"], self._counts,
-                     self._w["p_over_rho2"], self._w["volume"])
-        converted, removed = (int(v) for v in self._counts.copy_to_host())
-        self._fresh = False
-        if removed:
-            boundary.removed += removed
-            self._compact(removed)
+        ghosts beyond h (with the batch's other runs), and a new inflow layer from the host
+        when one is due."""
+        region = (*(float(v) for v in boundary.lower), *(float(v) for v in boundary.upper),
+                  float(boundary.h), float(boundary.buffer_z_min()))
+        converted, removed = self.batch.meet(self.run, "boundary", region)
+        boundary.removed += removed
         fed = boundary.feed(_DeviceAppender(self), dt)
         return fed or removed > 0 or converted > 0
 
     def append(self, pos, vel, rho, mass, kind) -> None:
         """Add particles (an inflow layer) after the live ones, with fresh ids."""
         k = len(pos)
-        n = self.n
-        self._reserve(n + k)
-        extra = dict(pos=pos, vel=vel, rho=rho, mass=mass, kind=kind,
-                     ids=self._host.new_ids(k), local=np.zeros((k, 3)))
-        for name in _FIELDS:
-            host = np.ascontiguousarray(np.asarray(extra[name]).astype(
-                self._d[name].dtype))
-            self._d[name][n:n + k] = host
-        self.n = n + k
-        self._launch(_pressure_terms, k, self.n, self._d["rho"], self._d["mass"], self.fluid_k,
-                     self._w["p_over_rho2"], self._w["volume"])
-        self._fresh = False
+        self.batch.append(self.run, dict(pos=pos, vel=vel, rho=rho, mass=mass, kind=kind,
+                                         ids=self._host.new_ids(k), local=np.zeros((k, 3))))
 
 
 class _DeviceAppender:

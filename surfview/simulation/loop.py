@@ -42,17 +42,21 @@ from .observables import Observables
 log = logging.getLogger(__name__)
 
 
-def make_stepper(config: SceneConfig, state: ParticleState):
+def make_stepper(config: SceneConfig, state: ParticleState, batch=None):
     """The fluid stepper that ``physics.backend`` names, over ``state``: the CPU's
     :class:`FluidStepper`, or the GPU's :class:`surfview.physics.cuda_stepper.CudaFluidStepper`
-    (ConfigError naming the key and the fix when numba-cuda or a GPU is missing)."""
+    (ConfigError naming the key and the fix when numba-cuda or a GPU is missing), as one run of
+    ``batch`` (a :class:`surfview.physics.cuda_stepper.CudaBatch`) when one is given."""
     params = fluid_parameters(config)
     if config.physics.backend == Backend.CPU:
+        if batch is not None:
+            raise ConfigError("a batch of runs needs physics.backend = cuda (it is cpu); "
+                              "run the runs one by one, or set physics.backend = cuda")
         return FluidStepper(state, params, config.domain.min, config.domain.max)
     check_cuda_backend()
     from ..physics.cuda_stepper import CudaFluidStepper
 
-    return CudaFluidStepper(state, params, config.domain.min, config.domain.max)
+    return CudaFluidStepper(state, params, config.domain.min, config.domain.max, batch=batch)
 
 
 def check_cuda_backend() -> None:
@@ -78,10 +82,13 @@ class Simulation:
     """A scene's particles, stepper, board and open boundaries, with simulated time.
 
     Time is negative during the scene's relaxation (the board held, the controller idle) and the
-    board is released at t = 0.
+    board is released at t = 0. With ``batch`` (cuda backend) the run is one of a
+    :class:`surfview.physics.cuda_stepper.CudaBatch`: it steps with the batch's other runs once
+    the batch is sealed, each run in a thread of its own, and leaves it when it ends
+    (:meth:`leave_batch`).
     """
 
-    def __init__(self, config: SceneConfig):
+    def __init__(self, config: SceneConfig, batch=None):
         self.config = config
         validate.refuse(validate.scene_problems(config))
         stability.refuse_if_too_large(config)  # before a single array of the scene exists
@@ -94,10 +101,14 @@ class Simulation:
         self.limits = timestep.estimate_limits(config, state.pos, state.vel, fluid)
         timestep.check_fixed_step(config, self.limits)
         stability.refuse_if_short_of_memory(config, state.n)
-        self.stepper = make_stepper(config, self._state)
-        self.board = self._board()
-        self.counts = count_particles(state)
-        self.observables = Observables(config, self.board)
+        self.stepper = make_stepper(config, self._state, batch)
+        try:
+            self.board = self._board()
+            self.counts = count_particles(state)
+            self.observables = Observables(config, self.board)
+        except BaseException:
+            self.leave_batch()  # a batch must not wait for a run that never steps
+            raise
         self.start_time = -config.relaxation.duration if config.relaxation else 0.0
         self.time = self.start_time
         self.steps = 0
@@ -114,6 +125,13 @@ class Simulation:
         """The particles as the host sees them (on the cuda backend, copied from the device
         when a step changed them since the last look)."""
         return self.stepper.state
+
+    def leave_batch(self) -> None:
+        """End this run's part in its batch (nothing without one): the batch's other runs go
+        on without it, and its particles stay readable on the host."""
+        leave = getattr(self.stepper, "leave", None)
+        if leave is not None:
+            leave()
 
     def set_parameter(self, key: str, value, source: str) -> float:
         """Change a live parameter (:mod:`surfview.scene.live`) between steps; ConfigError if
