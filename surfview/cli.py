@@ -206,7 +206,8 @@ def cmd_sweep(args) -> int:
           flush=True)
     try:
         summaries = execute(sweep, out, workers=args.workers, scheduler=args.scheduler,
-                            record=not args.no_record, progress=SweepProgress())
+                            record=not args.no_record, progress=SweepProgress(),
+                            batch=args.batch)
     except KeyboardInterrupt:
         print(f"\ninterrupted: finished runs are kept in {out}/runs/; run the same command "
               f"again to do the rest", file=sys.stderr)
@@ -385,6 +386,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="a Dask scheduler, tcp://HOST:PORT, to run on instead of locally")
     p.add_argument("--no-record", action="store_true", help="no rerun recordings")
+    p.add_argument("--batch", type=int, metavar="N",
+                   help="on the cuda backend, runs stepped together on the GPU, N at most per "
+                   "batch (default: every run that shares the scene's physics and domain, up "
+                   "to 64; 1: one run after another)")
     _add_backend_arg(p)
     p.set_defaults(func=cmd_sweep)
 

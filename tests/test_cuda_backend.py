@@ -191,6 +191,68 @@ def test_the_cli_runs_the_still_tank_on_the_cuda_backend(tmp_path):
                 key
 
 
+def _tiny_surf_sweep(tmp_path: Path) -> Path:
+    """Two runs of the small surf (cuda_agreement.TINY_SURF) for 15 steps: a different target,
+    and a density band so narrow that the second run stops as diverged at its second step."""
+    import yaml
+
+    from cuda_agreement import TINY_SURF
+
+    fixed = dict(item.split("=", 1) for item in TINY_SURF[1])
+    fixed = {key: yaml.safe_load(value) for key, value in fixed.items()
+             if key != "controller.z_target"}
+    fixed.update({"run.duration": 0.01, "observe.sample_interval": 0.002})
+    sweep = {"scene": "surf", "name": "tiny-batch", "set": fixed,
+             "runs": [{"controller.z_target": -0.2},
+                      {"controller.z_target": -0.1, "watchdog.density_band": 0.01}]}
+    path = tmp_path / "tiny.yaml"
+    path.write_text(yaml.safe_dump(sweep))
+    return path
+
+
+def test_a_sweep_on_the_cuda_backend_runs_as_one_batch_with_the_cpu_results(tmp_path):
+    """``surfview sweep --backend cuda`` steps its two runs as one batch (the default), and
+    every run ends as on the cpu backend, with the same samples: the one that diverges leaves
+    the batch and the other goes on to its end."""
+    _need_numba_cuda()
+    path = _tiny_surf_sweep(tmp_path)
+    found = {}
+    for backend in ("cpu", "cuda"):
+        out = tmp_path / backend
+        done = run_cli("sweep", str(path), "--backend", backend, "--out", str(out),
+                       "--no-record", env=SIMULATOR if backend == "cuda" else None)
+        assert done.returncode == 0, done.stderr
+        for run in sorted((out / "runs").iterdir()):
+            summary = json.loads((run / "summary.json").read_text())
+            with open(run / "timeseries.csv") as f:
+                found[backend, run.name] = (summary, list(csv.DictReader(f)))
+    names = sorted({name for _, name in found})
+    assert len(names) == 2
+    statuses = set()
+    for name in names:
+        (cpu, cpu_rows), (gpu, gpu_rows) = found["cpu", name], found["cuda", name]
+        assert gpu["status"] == cpu["status"] and gpu["failed_at"] == cpu["failed_at"], name
+        assert gpu["batch_runs"] == 2 and "batch_runs" not in cpu
+        statuses.add(cpu["status"])
+        assert len(cpu_rows) == len(gpu_rows)
+        if cpu["status"] == "completed":
+            assert len(cpu_rows) >= 5 and gpu["steps"] == cpu["steps"] == 15
+        for a_row, b_row in zip(cpu_rows, gpu_rows, strict=True):
+            for key in a_row:
+                a, b = float(a_row[key]), float(b_row[key])
+                assert b == pytest.approx(a, rel=1e-9, abs=1e-9) or (np.isnan(a) and np.isnan(b))
+    assert statuses == {"completed", "diverged"}
+
+
+def test_a_batch_on_the_cpu_backend_is_refused_naming_the_fix(tmp_path):
+    done = run_cli("sweep", str(_tiny_surf_sweep(tmp_path)), "--batch", "2", "--out",
+                   str(tmp_path / "out"))
+    assert done.returncode == 2
+    assert "--batch 2" in done.stderr and "physics.backend = cpu" in done.stderr
+    assert "--backend cuda" in done.stderr
+    assert not (tmp_path / "out").exists()
+
+
 def test_the_cuda_backend_without_a_gpu_says_so(tmp_path):
     """No GPU and no simulator: exit 2, naming the key and the two ways on."""
     _need_numba_cuda()

@@ -25,6 +25,7 @@ With ``--scheduler tcp://HOST:PORT`` the same runs go to a Dask distributed clus
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import itertools
 import json
@@ -47,6 +48,7 @@ from ..scene.loader import (
     safe_load,
     yaml_error_message,
 )
+from ..scene.schema import Backend
 from ..simulation.outputs import RUNNING, effective_status, read_summary, write_json_atomic
 from ..simulation.watchdog import ERROR, OUTPUT_FAILED, output_failure
 
@@ -157,46 +159,116 @@ def run_one(scene: str, overrides: list[str], run_dir: str, point: dict, record:
     ``run_dir``, its summary returned. Any failure is a summary with a status."""
     import numba
 
-    from ..record.recorder import RerunRecorder, recording_path
-    from ..simulation.loop import Simulation, run
-    from ..simulation.outputs import RunDirectory
-
     numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
-    out = Path(run_dir)
-    if out.exists():
-        shutil.rmtree(out)  # a run cut off earlier: start it again
-    started = time.perf_counter()
-    extra = {"sweep_point": point, "sweep_overrides": overrides}
-    try:
-        config = load_scene(scene, overrides)
-        sim = Simulation(config)
-        observers = []
-        recording = None
-        if record and config.run.record:
-            recording = recording_path(out / "recording", config.scene.name)
-            observers.append(RerunRecorder(recording, overrides))
-        extra["recording"] = str(recording) if recording else None
-        writer = RunDirectory(out, extra)
-        # the recorder first: its file exists before the first summary.json names it
-        result = run(sim, config.run.duration, [*observers, writer])
-        summary = dict(writer.summary or extra)
-        if summary.get("status") != result.status:  # its last summary.json could not be written
-            summary.update(status=result.status, reason=result.reason,
-                           wall_time_s=result.wall_time_s)
-        return summary
-    except Exception as err:  # a result, not a crash of the sweep
+    run = SweepRun(scene, overrides, run_dir, point, record)
+    run.prepare()
+    run.execute()
+    return run.summary
+
+
+def run_batch(jobs: list[tuple]) -> list[dict]:
+    """Runs of one scene stepped together on the GPU, in a worker process: one
+    :class:`surfview.physics.cuda_stepper.CudaBatch` for all, each run in a thread of its own
+    (its observers, its watchdog, its outputs as when it runs alone), every step's device work
+    done once for all of them. A run that fails or ends leaves the batch and the others go on.
+    Their summaries, in the jobs' order."""
+    import threading
+
+    from ..physics.cuda_stepper import CudaBatch
+
+    if len(jobs) == 1:
+        return [run_one(*jobs[0])]
+    batch = CudaBatch()
+    runs = [SweepRun(*job[:5]) for job in jobs]
+    for run in runs:  # one after the other: building a scene uses every core
+        run.prepare(batch)
+    ready = [run for run in runs if run.sim is not None]
+    if ready:
+        try:
+            batch.seal()
+        except Exception as err:
+            for run in ready:
+                run.fail(err)
+            ready = []
+    for run in ready:  # in every summary: its wall time is the batch's, shared
+        run.extra["batch_runs"] = len(ready)
+    threads = [threading.Thread(target=run.execute, name=f"run {run.point}") for run in ready]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    return [run.summary for run in runs]
+
+
+class SweepRun:
+    """One run of a sweep: :meth:`prepare` builds its scene and outputs (as one run of a
+    ``batch``, when given), :meth:`execute` runs it; ``summary`` is its result, a failure
+    included."""
+
+    def __init__(self, scene: str, overrides: list[str], run_dir: str, point: dict,
+                 record: bool):
+        self.scene, self.overrides, self.point, self.record = scene, overrides, point, record
+        self.out = Path(run_dir)
+        self.extra = {"sweep_point": point, "sweep_overrides": overrides}
+        self.sim = None
+        self.summary: dict | None = None
+
+    def prepare(self, batch=None) -> None:
+        from ..record.recorder import RerunRecorder, recording_path
+        from ..simulation.loop import Simulation
+        from ..simulation.outputs import RunDirectory
+
+        self.started = time.perf_counter()
+        if self.out.exists():
+            shutil.rmtree(self.out)  # a run cut off earlier: start it again
+        try:
+            self.config = config = load_scene(self.scene, self.overrides)
+            self.sim = Simulation(config, batch=batch)
+            self.observers = []
+            recording = None
+            if self.record and config.run.record:
+                recording = recording_path(self.out / "recording", config.scene.name)
+                self.observers.append(RerunRecorder(recording, self.overrides))
+            self.extra["recording"] = str(recording) if recording else None
+            # the recorder first: its file exists before the first summary.json names it
+            self.observers.append(RunDirectory(self.out, self.extra))
+        except Exception as err:
+            if self.sim is not None:
+                self.sim.leave_batch()
+                self.sim = None
+            self.fail(err)
+
+    def execute(self) -> None:
+        if self.sim is None:
+            return
+        from ..simulation.loop import run
+
+        try:
+            result = run(self.sim, self.config.run.duration, self.observers)
+            writer = self.observers[-1]
+            summary = dict(writer.summary or self.extra)
+            if summary.get("status") != result.status:  # its last summary.json failed
+                summary.update(status=result.status, reason=result.reason,
+                               wall_time_s=result.wall_time_s)
+            self.summary = summary
+        except Exception as err:  # a result, not a crash of the sweep
+            self.fail(err)
+        finally:
+            self.sim.leave_batch()
+
+    def fail(self, err: BaseException) -> None:
+        """The run's summary says why it failed (and is written, when the disk allows)."""
         status, reason = ERROR, f"{type(err).__name__}: {err}"
         if isinstance(err, OSError):  # an output that could not be written at the start
             failure = output_failure(err)
             status, reason = failure.status, failure.reason
-        summary = {"status": status, "reason": reason,
-                   "wall_time_s": time.perf_counter() - started, **extra}
+        self.summary = {"status": status, "reason": reason,
+                        "wall_time_s": time.perf_counter() - self.started, **self.extra}
         try:
-            out.mkdir(parents=True, exist_ok=True)
-            write_json_atomic(out / "summary.json", summary)
+            self.out.mkdir(parents=True, exist_ok=True)
+            write_json_atomic(self.out / "summary.json", self.summary)
         except OSError:  # the disk that refused the run refuses its summary too
             pass
-        return summary
 
 
 def finished(out: Path, point: dict) -> dict | None:
@@ -217,26 +289,68 @@ def finished(out: Path, point: dict) -> dict | None:
     return None if summary.get("status") in rerun else summary
 
 
+AUTO_BATCH = 64  # runs per batch on the cuda backend unless --batch says otherwise
+
+
+def batch_key(config) -> str:
+    """What the runs of one batch must share: everything the fluid kernels read (the physics
+    section, the domain) and the shape of a step (a board and its coupling, an open
+    boundary)."""
+    board = None if config.board is None else config.board.coupling
+    return json.dumps([dataclasses.asdict(config.physics), dataclasses.asdict(config.domain),
+                       board, config.free_boundary is not None], sort_keys=True, default=str)
+
+
+def batches(sweep: Sweep, points: list[dict], size: int | None) -> list[list[dict]]:
+    """The points in groups that run together: on the cuda backend runs that share a
+    :func:`batch_key`, ``size`` at most (None: up to AUTO_BATCH); one run per group on the cpu
+    backend (``size`` above 1 is then refused) or with ``size`` 1."""
+    if size is not None and size < 1:
+        raise ConfigError(f"--batch {size}: must be 1 or more (1: the runs one by one)")
+    groups: dict[str, list[dict]] = {}
+    singles: list[list[dict]] = []
+    for point in points:
+        config = load_scene(sweep.scene, sweep.overrides(point))
+        if config.physics.backend != Backend.CUDA:
+            if size is not None and size > 1:
+                raise ConfigError(f"--batch {size}: batches run on the GPU, but run {point} has "
+                                  f"physics.backend = {config.physics.backend}; add --backend "
+                                  f"cuda, or leave --batch out")
+            singles.append([point])
+            continue
+        groups.setdefault(batch_key(config), []).append(point)
+    limit = AUTO_BATCH if size is None else size
+    out = list(singles)
+    for members in groups.values():
+        out += [members[k:k + limit] for k in range(0, len(members), limit)]
+    order = {run_id(p): k for k, p in enumerate(points)}
+    return sorted(out, key=lambda group: order[run_id(group[0])])
+
+
 def execute(sweep: Sweep, out: Path, workers: int = 1, scheduler: str | None = None,
-            record: bool = True, progress=None) -> list[dict]:
-    """Run what is not finished yet; returns every run's summary in the sweep's order."""
+            record: bool = True, progress=None, batch: int | None = None) -> list[dict]:
+    """Run what is not finished yet; returns every run's summary in the sweep's order. On the
+    cuda backend runs of one scene step together in batches of ``batch`` (None: as many as
+    share the scene, up to AUTO_BATCH; each batch is one worker's)."""
     out = Path(out)
+    results = {run_id(p): finished(out, p) for p in sweep.points}
+    todo = [p for p in sweep.points if results[run_id(p)] is None]
+    groups = batches(sweep, todo, batch)  # (a --batch the runs cannot take fails here)
     (out / "runs").mkdir(parents=True, exist_ok=True)
     write_json_atomic(out / "sweep.json", {"scene": sweep.scene, "fixed": sweep.fixed,
                                            "points": sweep.points, "name": sweep.name,
                                            "baseline": sweep.baseline})
-    results = {run_id(p): finished(out, p) for p in sweep.points}
-    todo = [p for p in sweep.points if results[run_id(p)] is None]
     if progress is not None:
         progress.start(len(sweep.points), len(sweep.points) - len(todo))
     threads = max(1, (os.cpu_count() or 1) // max(1, workers))
-    jobs = [(sweep.scene, sweep.overrides(p), str(out / "runs" / run_id(p)), p, record, threads)
-            for p in todo]
+    jobs = [[(sweep.scene, sweep.overrides(p), str(out / "runs" / run_id(p)), p, record, threads)
+             for p in group] for group in groups]
 
-    def finish(summary: dict, job: tuple) -> None:
-        results[run_id(job[3])] = summary
-        if progress is not None:
-            progress.done(summary)
+    def finish(summaries: list[dict], group: list[tuple]) -> None:
+        for summary, job in zip(summaries, group, strict=True):
+            results[run_id(job[3])] = summary
+            if progress is not None:
+                progress.done(summary)
 
     if scheduler:
         from dask.distributed import Client
@@ -244,7 +358,7 @@ def execute(sweep: Sweep, out: Path, workers: int = 1, scheduler: str | None = N
 
         with Client(scheduler) as client:
             slots = max(1, sum(client.nthreads().values()))
-            _run_in_turn(jobs, slots, lambda job: client.submit(run_one, *job, pure=False),
+            _run_in_turn(jobs, slots, lambda group: client.submit(run_batch, group, pure=False),
                          lambda futures: dask_wait(futures, return_when="FIRST_COMPLETED").done,
                          finish)
     elif jobs:
@@ -252,14 +366,15 @@ def execute(sweep: Sweep, out: Path, workers: int = 1, scheduler: str | None = N
 
         context = multiprocessing.get_context("spawn")  # no forked OpenMP or viser state
         with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=context) as pool:
-            _run_in_turn(jobs, max(1, workers), lambda job: pool.submit(run_one, *job),
+            _run_in_turn(jobs, max(1, workers), lambda group: pool.submit(run_batch, group),
                          lambda futures: wait(futures, return_when=FIRST_COMPLETED)[0], finish)
     return [results[run_id(p)] for p in sweep.points]
 
 
-def _run_in_turn(jobs: list[tuple], slots: int, submit, wait_first, finish) -> None:
-    """Hand the jobs to an executor (a process pool, a Dask client) no more than ``slots`` at a
-    time, and ``finish(summary, job)`` each as it ends. An executor's own queue would start
+def _run_in_turn(jobs: list[list[tuple]], slots: int, submit, wait_first, finish) -> None:
+    """Hand the jobs (each a group of runs: one, or a batch) to an executor (a process pool,
+    a Dask client) no more than ``slots`` at a time, and ``finish(summaries, group)`` each as
+    it ends. An executor's own queue would start
     queued jobs after a stop, and cancelling cannot stop a job already running, so jobs go in
     one as another ends: after a run that could not write its outputs nothing new starts,
     the runs still going finish, and then ``OutputFailed`` is raised."""
@@ -276,10 +391,11 @@ def _run_in_turn(jobs: list[tuple], slots: int, submit, wait_first, finish) -> N
     failure = None
     while running:
         for future in wait_first(list(running)):
-            summary = future.result()
-            finish(summary, running.pop(future))
-            if summary.get("status") == OUTPUT_FAILED:  # the next would fail alike
-                failure = failure or summary.get("reason", "")
+            summaries = future.result()
+            finish(summaries, running.pop(future))
+            for summary in summaries:
+                if summary.get("status") == OUTPUT_FAILED:  # the next would fail alike
+                    failure = failure or summary.get("reason", "")
             if failure is None:
                 submit_next()
     if failure is not None:
