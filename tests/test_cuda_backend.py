@@ -195,7 +195,6 @@ def _tiny_surf_sweep(tmp_path: Path) -> Path:
     """Two runs of the small surf (cuda_agreement.TINY_SURF) for 15 steps: a different target,
     and a density band so narrow that the second run stops as diverged at its second step."""
     import yaml
-
     from cuda_agreement import TINY_SURF
 
     fixed = dict(item.split("=", 1) for item in TINY_SURF[1])
