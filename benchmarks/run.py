@@ -23,6 +23,18 @@ reorder, boundary pressure, momentum, continuity, update, open boundary, board, 
 size at which a GPU is busy rather than waiting on launches:
 
     python benchmarks/run.py --backend cuda --cases block1m,surf,block50k
+
+``table1`` is a step of the paper's Table 1 as one batch on the GPU: the first ``--runs`` (40)
+points of ``sweeps/table1.yaml``, ``surf`` each, stepped together by one
+:class:`surfview.physics.cuda_stepper.CudaBatch`, each run in its thread as ``surfview sweep
+--backend cuda`` runs them (the steps are timed from the start of the relaxation, whose steps
+cost what the later ones do). It prints the batched step's time, the particle-steps per second
+of all runs together and the wall time that Table 1's (1 + 10 s) / dt steps would take:
+
+    python benchmarks/run.py --backend cuda --cases table1
+
+``--set KEY=VALUE`` changes every case (repeatable), e.g. to try a case small under numba-cuda's
+simulator (NUMBA_ENABLE_CUDASIM=1).
 """
 
 from __future__ import annotations
@@ -74,12 +86,12 @@ def _scene_step(sim: Simulation, profile: dict, next_sample: list) -> None:
 
 
 def measure(case: str, threads: int, steps: int, repeats: int = 8, warmup: int = 5,
-            backend: str = "cpu") -> dict:
+            backend: str = "cpu", extra: list[str] = ()) -> dict:
     """Time ``repeats`` blocks of ``steps`` steps and keep the fastest block: on a shared machine
     the other blocks measure the neighbours' load, not the code."""
     scene, overrides = CASES[case]
     numba.set_num_threads(threads)
-    sim = Simulation(load_scene(scene, [*overrides, f"physics.backend={backend}"]))
+    sim = Simulation(load_scene(scene, [*overrides, *extra, f"physics.backend={backend}"]))
     if case in SCENE_CASES:
         run(sim, 0.05)  # the relaxation, the release and 0.05 s: compiled and established
     for _ in range(warmup):
@@ -119,13 +131,74 @@ def measure(case: str, threads: int, steps: int, repeats: int = 8, warmup: int =
     )
 
 
+TABLE1_SWEEP = "sweeps/table1.yaml"
+
+
+def measure_batch(runs: int, steps: int, repeats: int, backend: str, extra: list[str],
+                  warmup: int = 5) -> dict:
+    """Time ``repeats`` blocks of ``steps`` batched steps of Table 1's first ``runs`` points,
+    each run stepping in a thread of its own; the fastest block counts."""
+    import threading
+    from pathlib import Path
+
+    from surfview.batch.sweep import load_sweep
+    from surfview.physics.cuda_stepper import CudaBatch
+
+    if backend != "cuda":
+        raise SystemExit("the table1 case is a batch on the GPU: --backend cuda")
+    sweep = load_sweep(Path(__file__).resolve().parent.parent / TABLE1_SWEEP)
+    points = sweep.points[:runs]
+    batch = CudaBatch()
+    sims = [Simulation(load_scene(sweep.scene, [*sweep.overrides(p), *extra,
+                                                "physics.backend=cuda"]), batch=batch)
+            for p in points]
+    batch.seal()
+    total = warmup + repeats * steps
+    ends: list[float] = []  # when the first run finished each of its steps (lockstep: all did)
+    failures: list[str] = []
+
+    def go(k: int) -> None:
+        try:
+            for _ in range(total):
+                sims[k].step()
+                if k == 0:
+                    ends.append(time.perf_counter())
+        except BaseException as err:
+            failures.append(f"run {points[k]}: {err!r}")
+        finally:
+            sims[k].leave_batch()
+
+    threads = [threading.Thread(target=go, args=(k,)) for k in range(len(sims))]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    if failures:
+        raise SystemExit("\n".join(failures))
+    elapsed = min(ends[warmup + (b + 1) * steps - 1] - ends[warmup + b * steps - 1]
+                  for b in range(repeats))
+    fluid = sum(s.counts["fluid"] for s in sims)
+    c = sims[0].config
+    table1_steps = round(((c.relaxation.duration if c.relaxation else 0.0) + c.run.duration)
+                         / c.time.dt)
+    per_step = elapsed / steps
+    return dict(case="table1", backend=backend, device=_device(backend), threads=1,
+                runs=len(sims), particles=int(fluid),
+                wall_particles=sum(s.counts["wall"] for s in sims), steps=steps,
+                ms_per_step=1e3 * per_step, particle_steps_per_s=fluid / per_step,
+                all_particle_steps_per_s=sum(s.state.n for s in sims) / per_step,
+                real_time_factor=c.time.dt / per_step, precision="float64",
+                table1_steps=table1_steps, table1_minutes=table1_steps * per_step / 60.0,
+                percent_of_step={}, ms_per_phase={})
+
+
 def _device(backend: str) -> str:
     if backend == "cpu":
         return "cpu"
     from numba import cuda
 
     device = cuda.get_current_device()
-    name = device.name
+    name = getattr(device, "name", "numba-cuda's simulator (NUMBA_ENABLE_CUDASIM=1)")
     return name.decode() if isinstance(name, bytes) else str(name)
 
 
@@ -137,6 +210,10 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=8, help="timed blocks; the fastest counts")
     parser.add_argument("--backend", choices=("cpu", "cuda"), default="cpu",
                         help="physics.backend of every case (cuda: an NVIDIA GPU)")
+    parser.add_argument("--runs", type=int, default=40,
+                        help="runs in the table1 case's batch (Table 1 has 40)")
+    parser.add_argument("--set", dest="extra", action="append", default=[], metavar="KEY=VALUE",
+                        help="an override for every case (repeatable)")
     parser.add_argument("--json", metavar="FILE", help="write the records as a JSON list")
     args = parser.parse_args()
     if args.backend == "cuda":
@@ -149,14 +226,25 @@ def main() -> None:
     print("-" * len(header))
     for case in args.cases.split(","):
         for threads in (int(t) for t in args.threads.split(",")):
-            r = measure(case, threads, args.steps, args.repeats, backend=args.backend)
+            if case == "table1":
+                r = measure_batch(args.runs, args.steps, args.repeats, args.backend, args.extra)
+            else:
+                r = measure(case, threads, args.steps, args.repeats, backend=args.backend,
+                            extra=args.extra)
             records.append(r)
             print(f"{r['case']:10s} {r['threads']:7d} {r['particles']:7d} {r['wall_particles']:7d} "
                   f"{r['ms_per_step']:8.2f} {r['particle_steps_per_s'] / 1e6:11.2f} "
                   f"{r['all_particle_steps_per_s'] / 1e6:7.2f} {r['real_time_factor']:9.3f}",
                   flush=True)
+    for r in records:
+        if r["case"] == "table1":
+            print(f"\ntable1: {r['runs']} runs in one batch, {r['ms_per_step']:.2f} ms per "
+                  f"batched step; Table 1's {r['table1_steps']} steps: "
+                  f"{r['table1_minutes']:.1f} min")
     print("\nms per step, by phase (share of the step):")
     for r in records:
+        if not r["percent_of_step"]:
+            continue
         print(f"  {r['case']:10s} {r['threads']} threads: "
               + ", ".join(f"{k} {r['ms_per_phase'][k]:.2f} ({v:.0f} %)"
                           for k, v in r["percent_of_step"].items()))

@@ -21,6 +21,10 @@ with one each and finishes the first runs sooner. The workers' OpenMP threads sp
 parallel loops, the fastest on an otherwise idle machine; beside another busy process they
 lose most of their speed, so give a sweep the machine or set ``OMP_WAIT_POLICY=passive``.
 With ``--scheduler tcp://HOST:PORT`` the same runs go to a Dask distributed cluster instead.
+
+On the cuda backend the runs that share what the fluid kernels read (:func:`batch_key`) step
+together on the GPU, ``--batch`` of them at most (:func:`run_batch`): a batch is one worker's
+job, its runs threads of that worker, each with its own outputs and summary.
 """
 
 from __future__ import annotations

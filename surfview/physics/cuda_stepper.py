@@ -17,8 +17,9 @@ found and summed, as a GPU wants it:
   arithmetic of the CPU's scatter, which a GPU has to spare) and no two threads write the same
   particle. The results agree with the CPU's to round-off (``tests/test_cuda_backend.py``).
 * **Device-resident.** Positions, velocities, densities and the rest stay on the device from
-  step to step. Per step the host sends the board's pose (kernel arguments) and receives six
-  statistics (for the time step and the watchdog) and the board's force and torque (six more).
+  step to step. Per step the host sends the board's pose and motion, the time step and the
+  open boundary's region (three small arrays) and receives six statistics (for the time step
+  and the watchdog), the board's force and torque (six more) and the open boundary's counts.
   The host's :class:`ParticleState` is brought up to date only when something reads
   :attr:`CudaFluidStepper.state` (an observer, the viewer, the recorder).
 * **Open boundary, removals and the board on the device.** The free-boundary rules
@@ -32,8 +33,12 @@ clear, count, a scan of 3, scatter, in-cell sort, slot copy; then boundary press
 kick, continuity, update), 2 for a board (placement, force and torque), 1 for an open boundary,
 and 5 in a step that removes particles (a scan of 3, the copy, the pressure terms; 6 with a
 board, whose indices shift), after 1 that flags them for the density band or the domain.
-Three small copies come back per step: the statistics, the board's loads, the open boundary's
-counts.
+
+**Batches.** Every kernel serves K runs of one scene at once (:class:`CudaBatch`; a run alone
+is a batch of one): run r owns rows r cap .. r cap + n_r of the particle arrays and its own
+block of cells, its inputs and results are rows of the small per-run arrays, and the launches
+above are made once per step for all K runs. Each run keeps its own ``Simulation`` and steps
+in a thread of its own, meeting the others at a step's three device phases.
 
 Every kernel loops over its items with a grid stride, so any launch shape is correct: on a GPU
 blocks of :data:`THREADS` threads, under numba-cuda's simulator (``NUMBA_ENABLE_CUDASIM=1``,
