@@ -20,6 +20,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -191,19 +192,22 @@ def test_the_cli_runs_the_still_tank_on_the_cuda_backend(tmp_path):
                 key
 
 
-def _tiny_surf_sweep(tmp_path: Path) -> Path:
-    """Two runs of the small surf (cuda_agreement.TINY_SURF) for 15 steps: a different target,
-    and a density band so narrow that the second run stops as diverged at its second step."""
+def _tiny_surf_sweep(tmp_path: Path, duration: float = 0.01, diverging: bool = True) -> Path:
+    """Two runs of the small surf (cuda_agreement.TINY_SURF), 15 steps by default: a different
+    target and (``diverging``) a density band so narrow that the second run stops as diverged
+    at its second step."""
     import yaml
     from cuda_agreement import TINY_SURF
 
     fixed = dict(item.split("=", 1) for item in TINY_SURF[1])
     fixed = {key: yaml.safe_load(value) for key, value in fixed.items()
              if key != "controller.z_target"}
-    fixed.update({"run.duration": 0.01, "observe.sample_interval": 0.002})
+    fixed.update({"run.duration": duration, "observe.sample_interval": 0.002})
+    second = {"controller.z_target": -0.1}
+    if diverging:
+        second["watchdog.density_band"] = 0.01
     sweep = {"scene": "surf", "name": "tiny-batch", "set": fixed,
-             "runs": [{"controller.z_target": -0.2},
-                      {"controller.z_target": -0.1, "watchdog.density_band": 0.01}]}
+             "runs": [{"controller.z_target": -0.2}, second]}
     path = tmp_path / "tiny.yaml"
     path.write_text(yaml.safe_dump(sweep))
     return path
@@ -241,6 +245,42 @@ def test_a_sweep_on_the_cuda_backend_runs_as_one_batch_with_the_cpu_results(tmp_
                 a, b = float(a_row[key]), float(b_row[key])
                 assert b == pytest.approx(a, rel=1e-9, abs=1e-9) or (np.isnan(a) and np.isnan(b))
     assert statuses == {"completed", "diverged"}
+
+
+def test_ctrl_c_ends_a_batched_sweep_with_every_run_interrupted(tmp_path):
+    """Ctrl-C (SIGINT to the sweep's process group) while a batch steps: every run of it ends
+    as interrupted, which a resumed sweep runs again, and the sweep exits 130."""
+    import signal
+
+    from conftest import restore_sigint
+
+    _need_numba_cuda()
+    path = _tiny_surf_sweep(tmp_path, duration=1.0, diverging=False)
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "surfview", "sweep", str(path), "--backend",
+                             "cuda", "--out", str(out), "--no-record"], cwd=REPO,
+                            env={**os.environ, **SIMULATOR}, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, preexec_fn=restore_sigint,
+                            start_new_session=True)
+    try:
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline:
+            series = list((out / "runs").glob("*/timeseries.csv")) if out.exists() else []
+            if len(series) == 2 and all(f.read_text().count("\n") >= 3 for f in series):
+                break  # both runs released and sampled
+            time.sleep(0.2)
+        os.killpg(proc.pid, signal.SIGINT)
+        _, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:  # never leave a sweep behind, whatever failed
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130, stderr
+    summaries = [json.loads(f.read_text()) for f in (out / "runs").glob("*/summary.json")]
+    assert len(summaries) == 2
+    for summary in summaries:
+        assert summary["status"] == "interrupted" and summary["batch_runs"] == 2
+        assert 0 < summary["sim_time"] < 1.0
 
 
 def test_a_batch_on_the_cpu_backend_is_refused_naming_the_fix(tmp_path):

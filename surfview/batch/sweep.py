@@ -36,6 +36,7 @@ import json
 import math
 import os
 import shutil
+import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
@@ -176,8 +177,6 @@ def run_batch(jobs: list[tuple]) -> list[dict]:
     (its observers, its watchdog, its outputs as when it runs alone), every step's device work
     done once for all of them. A run that fails or ends leaves the batch and the others go on.
     Their summaries, in the jobs' order."""
-    import threading
-
     from ..physics.cuda_stepper import CudaBatch
 
     if len(jobs) == 1:
@@ -194,14 +193,32 @@ def run_batch(jobs: list[tuple]) -> list[dict]:
             for run in ready:
                 run.fail(err)
             ready = []
+    stop = _BatchInterrupt()
     for run in ready:  # in every summary: its wall time is the batch's, shared
         run.extra["batch_runs"] = len(ready)
-    threads = [threading.Thread(target=run.execute, name=f"run {run.point}") for run in ready]
+        run.control = stop
+    threads = [threading.Thread(target=run.execute, name=f"run {run.point}", daemon=True)
+               for run in ready]
     for thread in threads:
         thread.start()
-    for thread in threads:
-        thread.join()
+    try:
+        for thread in threads:
+            thread.join()
+    except KeyboardInterrupt:  # Ctrl-C reaches this thread only: the runs end as interrupted
+        stop.set()
+        for thread in threads:
+            thread.join()
     return [run.summary for run in runs]
+
+
+class _BatchInterrupt(threading.Event):
+    """The run control of a batch's runs: once set, each run ends at its next step as
+    interrupted (a sweep resumed runs it again), as a run alone ends on Ctrl-C."""
+
+    def between_steps(self, sim) -> bool:
+        if self.is_set():
+            raise KeyboardInterrupt
+        return True
 
 
 class SweepRun:
@@ -215,6 +232,7 @@ class SweepRun:
         self.out = Path(run_dir)
         self.extra = {"sweep_point": point, "sweep_overrides": overrides}
         self.sim = None
+        self.control = None  # a RunControl (run_batch's interrupt)
         self.summary: dict | None = None
 
     def prepare(self, batch=None) -> None:
@@ -248,7 +266,7 @@ class SweepRun:
         from ..simulation.loop import run
 
         try:
-            result = run(self.sim, self.config.run.duration, self.observers)
+            result = run(self.sim, self.config.run.duration, self.observers, self.control)
             writer = self.observers[-1]
             summary = dict(writer.summary or self.extra)
             if summary.get("status") != result.status:  # its last summary.json failed
