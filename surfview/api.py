@@ -81,12 +81,14 @@ def run(scene: str = "surf", *, set: Mapping[str, Any] | None = None,
 
 def sweep(file: str | Path, *, set: Mapping[str, Any] | None = None,
           out: str | Path | None = None, workers: int = 1,
-          record: bool = False) -> SweepOutput:
+          record: bool = False, batch: int | None = None) -> SweepOutput:
     """Run the sweep file's grid (what is not finished in ``out`` yet) and build its report.
 
     ``set`` applies to every run; ``out`` defaults to ``sweeps-out/<sweep name>``; ``workers``
     processes run at once; ``record`` writes a rerun recording of every run (off by default,
-    as a sweep's many runs would fill a disk with them).
+    as a sweep's many runs would fill a disk with them). On the cuda backend
+    (``set={"physics.backend": "cuda"}``) runs of one scene step together on the GPU, ``batch``
+    at most (None: up to 64; 1: one after another), as ``surfview sweep --batch``.
     """
     from .batch.report import build_report
     from .batch.sweep import execute, load_sweep
@@ -96,7 +98,7 @@ def sweep(file: str | Path, *, set: Mapping[str, Any] | None = None,
     spec = load_sweep(file, overrides)
     folder = Path(out) if out is not None else Path("sweeps-out") / spec.name
     check_output_folder(folder, "out")
-    summaries = execute(spec, folder, workers=workers, record=record)
+    summaries = execute(spec, folder, workers=workers, record=record, batch=batch)
     files = build_report(folder)
     with open(folder / "runs.csv", newline="") as fh:
         table = list(csv.DictReader(fh))
