@@ -141,6 +141,9 @@ BATCH = [
 ]
 
 
+GROW_AFTER = 6  # steps after which the batch's rows per run grow (between the steps)
+
+
 def compare_batch() -> dict:
     """The BATCH runs in one batch, each run's thread stepping it (lockstep at every phase)."""
     import threading
@@ -156,24 +159,34 @@ def compare_batch() -> dict:
     gpu_stats: list = [None] * len(BATCH)
     failures: list = []
 
-    def run(k: int) -> None:
+    def run(k: int, steps: range) -> None:
         try:
-            for _ in range(BATCH[k][1]):
+            for _ in steps:
                 gpu_stats[k] = gpu[k].step()
         except BaseException as err:  # reported, and the test fails on it
             failures.append(repr(err))
         finally:
-            gpu[k].leave_batch()
+            if steps.stop == BATCH[k][1]:
+                gpu[k].leave_batch()
+
+    def in_threads(part: int) -> None:
+        threads = [threading.Thread(target=run, args=(k, range(*(
+            (0, GROW_AFTER) if part == 0 else (GROW_AFTER, BATCH[k][1])))))
+            for k in range(len(BATCH))]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
 
     start = time.perf_counter()
     launches = batch.launches
-    threads = [threading.Thread(target=run, args=(k,)) for k in range(len(BATCH))]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
+    in_threads(0)
+    cap = batch.cap
+    batch._grow(cap + 5)  # as when one run's inflow outgrows its share: every share moves
+    in_threads(1)
     out = {"seconds": time.perf_counter() - start, "launches": batch.launches - launches,
-           "phases": dict(batch.phases), "failures": failures, "runs": []}
+           "phases": dict(batch.phases), "failures": failures, "cap": [cap, batch.cap],
+           "runs": []}
     for k, (overrides, steps) in enumerate(BATCH):
         cpu = Simulation(load_scene("surf", [*overrides, "physics.backend=cpu"]))
         for _ in range(steps):

@@ -125,10 +125,12 @@ def test_few_launches_per_step(simulated):
 
 def test_a_batch_steps_each_run_as_the_cpu_steps_it_alone(simulated):
     """Two runs of the small surf in one batch (cuda_agreement.BATCH): a different controller
-    setting, a run that ends after 12 steps while the other goes on to 20, and density-band
-    removals in one run only. Each agrees to round-off with the same run alone on the cpu."""
+    setting, a run that ends after 12 steps while the other goes on to 20, density-band
+    removals in one run only, and every run's share of the rows grown (moved) after 6 steps.
+    Each agrees to round-off with the same run alone on the cpu."""
     batch = simulated[0]["batch"]
     assert batch["failures"] == []
+    assert batch["cap"][1] > batch["cap"][0]
     first, second = batch["runs"]
     for run in (first, second):
         _assert_round_off(run)
