@@ -132,9 +132,10 @@ def _differences(sims: dict, stats: dict) -> dict:
 
 
 # Two runs of the small surf stepped as one batch (physics.backend: cuda), each against the
-# same run alone on the cpu backend: a different controller setting and a shorter run (it
-# leaves the batch after 12 steps and the other goes on), and a watchdog that removes the fluid
-# outside a narrow density band in the second run only.
+# same run alone on the cpu backend: a different controller setting and a shorter run (12
+# steps, the last of which fails after its forces, as when its board's step raises: it leaves
+# the batch in mid-step and the other goes on), and a watchdog that removes the fluid outside
+# a narrow density band in the second run only.
 BATCH = [
     ([*TINY_SURF[1], "controller.z_target=-0.1", "controller.sigma=20"], 12),
     ([*TINY_SURF[1], "watchdog.out_of_band=remove", "watchdog.density_band=0.005"], 20),
@@ -161,7 +162,11 @@ def compare_batch() -> dict:
 
     def run(k: int, steps: range) -> None:
         try:
-            for _ in steps:
+            for step in steps:
+                if k == 0 and step == BATCH[0][1] - 1:  # its forces, then it leaves
+                    gpu[k].board.place_particles()
+                    gpu[k].stepper.compute_forces()
+                    break
                 gpu_stats[k] = gpu[k].step()
         except BaseException as err:  # reported, and the test fails on it
             failures.append(repr(err))
@@ -188,6 +193,7 @@ def compare_batch() -> dict:
            "phases": dict(batch.phases), "failures": failures, "cap": [cap, batch.cap],
            "runs": []}
     for k, (overrides, steps) in enumerate(BATCH):
+        steps = gpu[k].steps  # (the first run's last step did not finish)
         cpu = Simulation(load_scene("surf", [*overrides, "physics.backend=cpu"]))
         for _ in range(steps):
             cpu_stats = cpu.step()

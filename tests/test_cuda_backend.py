@@ -125,9 +125,10 @@ def test_few_launches_per_step(simulated):
 
 def test_a_batch_steps_each_run_as_the_cpu_steps_it_alone(simulated):
     """Two runs of the small surf in one batch (cuda_agreement.BATCH): a different controller
-    setting, a run that ends after 12 steps while the other goes on to 20, density-band
-    removals in one run only, and every run's share of the rows grown (moved) after 6 steps.
-    Each agrees to round-off with the same run alone on the cpu."""
+    setting, a run that fails in its 12th step after the forces and leaves in mid-step while
+    the other goes on to 20, density-band removals in one run only, and every run's share of
+    the rows grown (moved) after 6 steps. Each agrees to round-off with the same run alone on
+    the cpu, over the steps it finished."""
     batch = simulated[0]["batch"]
     assert batch["failures"] == []
     assert batch["cap"][1] > batch["cap"][0]
@@ -138,7 +139,7 @@ def test_a_batch_steps_each_run_as_the_cpu_steps_it_alone(simulated):
         assert difference <= ROUND_OFF * scale
         cpu_theta, gpu_theta = run["board.theta"]
         assert gpu_theta == pytest.approx(cpu_theta, rel=ROUND_OFF)
-    assert first["steps"] == [12, 12] and second["steps"] == [20, 20]
+    assert first["steps"] == [11, 11] and second["steps"] == [20, 20]
     assert first["board.theta"][0] != second["board.theta"][0]  # the settings differ
     assert first["removed_out_of_band"][0] == 0 and second["removed_out_of_band"][0] > 0
     assert second["removed_out_of_band"][1] == second["removed_out_of_band"][0]
@@ -147,7 +148,7 @@ def test_a_batch_steps_each_run_as_the_cpu_steps_it_alone(simulated):
 
 def test_a_batch_steps_all_its_runs_with_one_set_of_launches(simulated):
     """20 steps of the longer run, 12 of them with the shorter one beside it: each phase was
-    done 20 times for both runs, not 32 times, one run after the other."""
+    done 20 times for both runs, not 31 or 32 times, one run after the other."""
     phases = simulated[0]["batch"]["phases"]
     assert phases == {"forces": 20, "advance": 20, "boundary": 20}
 

@@ -55,7 +55,7 @@ from ..scene.loader import (
 )
 from ..scene.schema import Backend
 from ..simulation.outputs import RUNNING, effective_status, read_summary, write_json_atomic
-from ..simulation.watchdog import ERROR, OUTPUT_FAILED, output_failure
+from ..simulation.watchdog import ERROR, INTERRUPTED, OUTPUT_FAILED, output_failure
 
 SWEEP_KEYS = ("scene", "set", "grid", "runs", "name", "baseline")
 
@@ -181,6 +181,9 @@ def run_batch(jobs: list[tuple]) -> list[dict]:
 
     if len(jobs) == 1:
         return [run_one(*jobs[0])]
+    import numba
+
+    numba.set_num_threads(max(1, min(jobs[0][5], numba.config.NUMBA_NUM_THREADS)))
     batch = CudaBatch()
     runs = [SweepRun(*job[:5]) for job in jobs]
     for run in runs:  # one after the other: building a scene uses every core
@@ -208,6 +211,9 @@ def run_batch(jobs: list[tuple]) -> list[dict]:
         stop.set()
         for thread in threads:
             thread.join()
+    for run in runs:
+        if run.summary is None:  # (every path sets one; a run's result is never dropped)
+            run.fail(RuntimeError("the run ended without a summary"))
     return [run.summary for run in runs]
 
 
@@ -273,7 +279,7 @@ class SweepRun:
                 summary.update(status=result.status, reason=result.reason,
                                wall_time_s=result.wall_time_s)
             self.summary = summary
-        except Exception as err:  # a result, not a crash of the sweep
+        except BaseException as err:  # a result, not a crash of the sweep (nor of a batch)
             self.fail(err)
         finally:
             self.sim.leave_batch()
@@ -281,7 +287,9 @@ class SweepRun:
     def fail(self, err: BaseException) -> None:
         """The run's summary says why it failed (and is written, when the disk allows)."""
         status, reason = ERROR, f"{type(err).__name__}: {err}"
-        if isinstance(err, OSError):  # an output that could not be written at the start
+        if isinstance(err, KeyboardInterrupt):  # run again when the sweep resumes
+            status, reason = INTERRUPTED, "interrupted (Ctrl-C)"
+        elif isinstance(err, OSError):  # an output that could not be written at the start
             failure = output_failure(err)
             status, reason = failure.status, failure.reason
         self.summary = {"status": status, "reason": reason,

@@ -891,10 +891,24 @@ class CudaBatch:
         self.version += 1
 
     def _grow(self, cap: int) -> None:
-        """Room for ``cap`` particles per run: every run's particles through the host into
-        new buffers (rare: a run's inflow outgrew its share)."""
-        states = [v.state for v in self.views]
-        self._layout(cap, states)
+        """Room for ``cap`` particles per run (rare: a run's inflow outgrew its share): new
+        buffers, every run's rows copied into its new share on the device."""
+        old, old_cap, k = self._d, self.cap, self.runs
+        self.cap = cap
+        self._d = _field_buffers(k * cap)
+        self._spare = None
+        self._w = _work_buffers(k * cap)
+        for r, n in enumerate(self.counts):
+            if n:
+                for name in _FIELDS:
+                    self._d[name][r * cap:r * cap + n].copy_to_device(
+                        old[name][r * old_cap:r * old_cap + n])
+        if self.body_count:
+            rows = self._body_index.copy_to_host()
+            self._body_index = cuda.to_device((rows // old_cap) * cap + rows % old_cap)
+        self._rows(_pressure_terms, max(self.counts), self.cap, self._n_of, self._d["rho"],
+                   self._d["mass"], self.fluid_k, self._w["p_over_rho2"], self._w["volume"])
+        self._changed()
 
     # -- launches ----------------------------------------------------------------------------
 
@@ -955,15 +969,19 @@ class CudaBatch:
                 return
             self._active.discard(run)
             self._requests.pop(run, None)
-            with self.device_lock:
-                self.counts[run] = 0
-                self._upload_counts()
-                self._changed()
-            if self._active and self._requests and self._active <= set(self._requests):
-                try:
+            if self._error is not None:
+                return
+            try:
+                with self.device_lock:
+                    self.counts[run] = 0
+                    self._upload_counts()
+                    self._changed()
+                if self._active and self._requests and self._active <= set(self._requests):
                     self._execute()
-                except BaseException:  # noqa: BLE001 - recorded: the waiting runs raise it
-                    log.exception("a batched phase failed as run %d left", run)
+            except BaseException as err:  # recorded: the waiting runs raise it
+                self._error = self._error or err
+                self._meeting.notify_all()
+                log.exception("the batch failed as run %d left it", run)
 
     def _execute(self) -> None:
         """Do the pending phase for every run waiting (with the meeting's lock held)."""
@@ -974,9 +992,10 @@ class CudaBatch:
                 self.phases[phase] = self.phases.get(phase, 0) + 1
         except BaseException as err:
             self._fail(err)
-        self._phase, self._requests = None, {}
-        self._generation += 1
-        self._meeting.notify_all()
+        finally:
+            self._phase, self._requests = None, {}
+            self._generation += 1
+            self._meeting.notify_all()
 
     def _fail(self, err: BaseException) -> None:
         self._error = err
@@ -1004,7 +1023,7 @@ class CudaBatch:
             self._lap("board")
         self._bin()
         self._lap("neighbours")
-        n = sum(self.counts)
+        n = self._slots
         self._launch(_boundary_pressure, n, w["order"], n, self.cap, self.ncell,
                      self._cell_start, self._fluid_count, self.grid, w["spos"], w["srho"],
                      w["sp"], w["svol"], w["skind"], w["smass"], self.fluid_k, self._frames,
@@ -1044,7 +1063,9 @@ class CudaBatch:
         self._rows(_scatter, max(self.counts), w["cell_of"], w["rank"], self._cell_start,
                    self.cap, self._n_of, w["order"])
         self._launch(_sort_cells, cells, self._cell_start, cells, d["kind"], w["order"])
-        n = sum(self.counts)
+        # the slots binned now: the advance phase walks the same ones even if a run left the
+        # batch in between (its rows are then dead, and stepping them harms no other run)
+        self._slots = n = sum(self.counts)
         self._launch(_to_slots, n, w["order"], n, d["pos"], d["vel"], d["rho"], w["p_over_rho2"],
                      w["volume"], d["mass"], d["kind"], w["spos"], w["svel"], w["srho"], w["sp"],
                      w["svol"], w["smass"], w["skind"])
@@ -1067,7 +1088,7 @@ class CudaBatch:
             self._dts_host[r] = dt
         self._dts.copy_to_device(self._dts_host)
         d, w = self._d, self._w
-        n = sum(self.counts)
+        n = self._slots
         self._launch(_kick, max(n, self.runs), w["order"], n, self.cap, d["vel"], w["acc"],
                      w["skind"], w["svel"], self._dts, self.runs, self._stats)
         self._launch(_continuity, n, w["order"], n, self.cap, self.ncell, self._cell_start,
@@ -1158,15 +1179,19 @@ class CudaBatch:
                          self.fluid_k, self._w["p_over_rho2"], self._w["volume"])
             self._changed()
 
-    def copy_to_host(self, run: int, state: ParticleState) -> None:
-        """Run ``run``'s particles into its host ``state``."""
+    def copy_to_host(self, run: int, state: ParticleState, seen: int) -> int:
+        """Run ``run``'s particles into its host ``state`` unless ``seen`` is the present
+        version; the version the copy reflects."""
         with self.device_lock:
+            if seen == self.version:
+                return seen
             n = self.counts[run]
             first = run * self.cap
             state.resize(n)
             for name in _FIELDS:
                 if n:
                     getattr(state, name)[:] = self._d[name][first:first + n].copy_to_host()
+            return self.version
 
     def rows_of(self, run: int, name: str) -> np.ndarray:
         """A work array's rows of run ``run`` (``acc``), on the host."""
@@ -1249,8 +1274,7 @@ class CudaFluidStepper:
         """The host's ParticleState, copied from the device if a step changed it since."""
         batch = self.batch
         if batch.sealed and not self._left and self._seen != batch.version:
-            self._seen = batch.version
-            batch.copy_to_host(self.run, self._host)
+            self._seen = batch.copy_to_host(self.run, self._host, self._seen)
         return self._host
 
     def pressure(self) -> np.ndarray:
@@ -1294,9 +1318,11 @@ class CudaFluidStepper:
         if self._left:
             return
         if self.batch.sealed:
-            self.state  # noqa: B018 - the final copy, before the batch frees the rows
-            self._left = True
-            self.batch.leave(self.run)
+            try:
+                self.state  # noqa: B018 - the final copy, before the batch frees the rows
+            finally:
+                self._left = True
+                self.batch.leave(self.run)
         else:
             self.batch.withdraw(self)
 
