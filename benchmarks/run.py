@@ -33,8 +33,15 @@ of all runs together and the wall time that Table 1's (1 + 10 s) / dt steps woul
 
     python benchmarks/run.py --backend cuda --cases table1
 
+``--host-only`` times what the host does per batched step, without the GPU's work: the three
+device phases return at once (no launch, no copy), so what is left is each run's step in
+Python, its board, controller, watchdog and samples, and the meetings of the runs' threads.
+No GPU is needed (under the simulator, NUMBA_ENABLE_CUDASIM=1, the arrays are on the host):
+
+    NUMBA_ENABLE_CUDASIM=1 python benchmarks/run.py --backend cuda --cases table1 --host-only
+
 ``--set KEY=VALUE`` changes every case (repeatable), e.g. to try a case small under numba-cuda's
-simulator (NUMBA_ENABLE_CUDASIM=1).
+simulator.
 """
 
 from __future__ import annotations
@@ -44,6 +51,7 @@ import json
 import time
 
 import numba
+import numpy as np
 
 from surfview.scene.loader import load_scene
 from surfview.simulation.loop import Simulation, check_step, run
@@ -134,8 +142,21 @@ def measure(case: str, threads: int, steps: int, repeats: int = 8, warmup: int =
 TABLE1_SWEEP = "sweeps/table1.yaml"
 
 
+def _without_the_device(batch) -> None:
+    """Make the batch's three device phases return at once: no fluid force on the boards,
+    steady statistics, an open boundary that changes nothing (``--host-only``)."""
+    from surfview.physics.stepper import StepStats
+
+    still = StepStats(max_speed=2.5, max_acceleration=50.0, min_density=1000.0,
+                      max_density=1000.0, not_finite=0, outside=0)
+    batch._forces = lambda frames: {r: (False, np.zeros(6)) for r in frames}
+    batch._advance = lambda dts: dict.fromkeys(dts, still)
+    batch._boundary = lambda regions: dict.fromkeys(regions, (0, 0))
+    batch._run = lambda kernel, shape, *args: None  # (a new inflow layer's one launch)
+
+
 def measure_batch(runs: int, steps: int, repeats: int, backend: str, extra: list[str],
-                  warmup: int = 5) -> dict:
+                  warmup: int = 5, host_only: bool = False) -> dict:
     """Time ``repeats`` blocks of ``steps`` batched steps of Table 1's first ``runs`` points,
     each run stepping in a thread of its own; the fastest block counts."""
     import threading
@@ -153,14 +174,17 @@ def measure_batch(runs: int, steps: int, repeats: int, backend: str, extra: list
                                                 "physics.backend=cuda"]), batch=batch)
             for p in points]
     batch.seal()
+    if host_only:
+        _without_the_device(batch)
     total = warmup + repeats * steps
     ends: list[float] = []  # when the first run finished each of its steps (lockstep: all did)
     failures: list[str] = []
 
     def go(k: int) -> None:
+        next_sample, phases = [sims[k].time], {}
         try:
             for _ in range(total):
-                sims[k].step()
+                _scene_step(sims[k], phases, next_sample)  # the watchdog and samples too
                 if k == 0:
                     ends.append(time.perf_counter())
         except BaseException as err:
@@ -182,7 +206,8 @@ def measure_batch(runs: int, steps: int, repeats: int, backend: str, extra: list
     table1_steps = round(((c.relaxation.duration if c.relaxation else 0.0) + c.run.duration)
                          / c.time.dt)
     per_step = elapsed / steps
-    return dict(case="table1", backend=backend, device=_device(backend), threads=1,
+    return dict(case="table1-host-only" if host_only else "table1", backend=backend,
+                device="none (host only)" if host_only else _device(backend), threads=1,
                 runs=len(sims), particles=int(fluid),
                 wall_particles=sum(s.counts["wall"] for s in sims), steps=steps,
                 ms_per_step=1e3 * per_step, particle_steps_per_s=fluid / per_step,
@@ -212,6 +237,8 @@ def main() -> None:
                         help="physics.backend of every case (cuda: an NVIDIA GPU)")
     parser.add_argument("--runs", type=int, default=40,
                         help="runs in the table1 case's batch (Table 1 has 40)")
+    parser.add_argument("--host-only", action="store_true",
+                        help="table1: the host's share of a batched step alone (no GPU work)")
     parser.add_argument("--set", dest="extra", action="append", default=[], metavar="KEY=VALUE",
                         help="an override for every case (repeatable)")
     parser.add_argument("--json", metavar="FILE", help="write the records as a JSON list")
@@ -227,7 +254,8 @@ def main() -> None:
     for case in args.cases.split(","):
         for threads in (int(t) for t in args.threads.split(",")):
             if case == "table1":
-                r = measure_batch(args.runs, args.steps, args.repeats, args.backend, args.extra)
+                r = measure_batch(args.runs, args.steps, args.repeats, args.backend, args.extra,
+                                  host_only=args.host_only)
             else:
                 r = measure(case, threads, args.steps, args.repeats, backend=args.backend,
                             extra=args.extra)
@@ -237,8 +265,8 @@ def main() -> None:
                   f"{r['all_particle_steps_per_s'] / 1e6:7.2f} {r['real_time_factor']:9.3f}",
                   flush=True)
     for r in records:
-        if r["case"] == "table1":
-            print(f"\ntable1: {r['runs']} runs in one batch, {r['ms_per_step']:.2f} ms per "
+        if r["case"].startswith("table1"):
+            print(f"\n{r['case']}: {r['runs']} runs in one batch, {r['ms_per_step']:.2f} ms per "
                   f"batched step; Table 1's {r['table1_steps']} steps: "
                   f"{r['table1_minutes']:.1f} min")
     print("\nms per step, by phase (share of the step):")
