@@ -27,15 +27,18 @@ size at which a GPU is busy rather than waiting on launches:
 ``table1`` is a step of the paper's Table 1 as one batch on the GPU: the first ``--runs`` (40)
 points of ``sweeps/table1.yaml``, ``surf`` each, stepped together by one
 :class:`surfview.physics.cuda_stepper.CudaBatch`, each run in its thread as ``surfview sweep
---backend cuda`` runs them (the steps are timed from the start of the relaxation, whose steps
-cost what the later ones do). It prints the batched step's time, the particle-steps per second
-of all runs together and the wall time that Table 1's (1 + 10 s) / dt steps would take:
+--backend cuda`` runs them, with its watchdog and samples. The steps are timed after the
+relaxation (untimed), with the boards free and the controllers working. It prints the batched
+step's time, the particle-steps per second of all runs together and the wall time that Table
+1's (1 + 10 s) / dt steps would take at that step's time:
 
     python benchmarks/run.py --backend cuda --cases table1
 
 ``--host-only`` times what the host does per batched step, without the GPU's work: the three
 device phases return at once (no launch, no copy), so what is left is each run's step in
 Python, its board, controller, watchdog and samples, and the meetings of the runs' threads.
+The boards are released after 2 steps (with no open boundary on the device, the inflow would
+otherwise pile up particles over the relaxation).
 No GPU is needed (under the simulator, NUMBA_ENABLE_CUDASIM=1, the arrays are on the host):
 
     NUMBA_ENABLE_CUDASIM=1 python benchmarks/run.py --backend cuda --cases table1 --host-only
@@ -169,6 +172,10 @@ def measure_batch(runs: int, steps: int, repeats: int, backend: str, extra: list
         raise SystemExit("the table1 case is a batch on the GPU: --backend cuda")
     sweep = load_sweep(Path(__file__).resolve().parent.parent / TABLE1_SWEEP)
     points = sweep.points[:runs]
+    if host_only:
+        # released after 2 steps: without the device's open boundary nothing leaves, so over a
+        # whole relaxation the inflow would pile up particles that a real run does not have
+        extra = ["relaxation.duration=0.001", *extra]
     batch = CudaBatch()
     sims = [Simulation(load_scene(sweep.scene, [*sweep.overrides(p), *extra,
                                                 "physics.backend=cuda"]), batch=batch)
@@ -183,6 +190,8 @@ def measure_batch(runs: int, steps: int, repeats: int, backend: str, extra: list
     def go(k: int) -> None:
         next_sample, phases = [sims[k].time], {}
         try:
+            while sims[k].time < -1e-12:  # the relaxation, untimed: the board is then free
+                _scene_step(sims[k], phases, next_sample)
             for _ in range(total):
                 _scene_step(sims[k], phases, next_sample)  # the watchdog and samples too
                 if k == 0:
@@ -202,7 +211,7 @@ def measure_batch(runs: int, steps: int, repeats: int, backend: str, extra: list
     elapsed = min(ends[warmup + (b + 1) * steps - 1] - ends[warmup + b * steps - 1]
                   for b in range(repeats))
     fluid = sum(s.counts["fluid"] for s in sims)
-    c = sims[0].config
+    c = load_scene(sweep.scene, sweep.overrides(points[0]))  # (without --host-only's change)
     table1_steps = round(((c.relaxation.duration if c.relaxation else 0.0) + c.run.duration)
                          / c.time.dt)
     per_step = elapsed / steps
