@@ -99,6 +99,14 @@ def compare(name: str) -> dict:
         seconds[backend] = time.perf_counter() - start
     out = {"steps": case[2], "seconds": seconds, **_differences(sims, stats)}
     out["launches"] = launches
+    if sims["cpu"].board is not None:
+        # the loads about another point than the centre of mass: the cuda stepper's reduction
+        # out of step, for one run at once
+        point = np.array([0.05, 0.5, -0.1])
+        cpu_loads, gpu_loads = (sim.stepper.body_resultant(False, 2.0, point)
+                                for sim in sims.values())
+        out["loads_about_a_point"] = [float(np.abs(cpu_loads - gpu_loads).max()),
+                                      float(np.abs(cpu_loads).max())]
     return out
 
 

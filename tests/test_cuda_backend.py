@@ -110,6 +110,8 @@ def test_the_board_moves_as_on_the_cpu(simulated):
     assert difference <= 1e-10 * scale
     cpu_theta, gpu_theta = surf["board.theta"]
     assert gpu_theta == pytest.approx(cpu_theta, rel=ROUND_OFF)
+    difference, scale = surf["loads_about_a_point"]  # (out of step, about another point)
+    assert scale > 0 and difference <= 1e-10 * scale
 
 
 def test_few_launches_per_step(simulated):

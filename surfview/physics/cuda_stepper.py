@@ -1207,10 +1207,11 @@ class CudaBatch:
                 return np.zeros(0, dtype=np.int64)
             return self._body_index[lo:hi].copy_to_host() - run * self.cap
 
-    def resultant_now(self, run: int, paper: bool) -> np.ndarray:
-        """Run ``run``'s unscaled board loads at the present state, out of step (the frames
-        hold its centre of mass)."""
+    def resultant_now(self, run: int, paper: bool, center) -> np.ndarray:
+        """Run ``run``'s unscaled board loads about ``center`` at the present state, out of
+        step."""
         with self.device_lock:
+            self._frames_host[run, 12:15] = center
             self._frames.copy_to_device(self._frames_host)
             values = self._w["body_pressure"] if paper else self._w["acc"]
             self._run(_body_resultant, (self.runs, self.launch.reduce_threads),
@@ -1285,12 +1286,19 @@ class CudaFluidStepper:
     def body_index(self) -> np.ndarray:
         """Board particles' indices in the host's copy (board particles are never removed, and
         removal keeps the order, so their indices only shift)."""
+        self._still_in_batch()
         return self.batch.body_rows(self.run)
 
     @property
     def acc(self) -> np.ndarray:
         """The last step's accelerations, copied to the host (for tests and studies)."""
+        self._still_in_batch()
         return self.batch.rows_of(self.run, "acc")
+
+    def _still_in_batch(self) -> None:
+        if self._left:
+            raise BatchError("this run has left its batch: its rows on the device are gone "
+                             "(its particles are in .state)")
 
     def particles_changed(self) -> None:
         """Nothing to refit: the device's work arrays have the buffers' capacity."""
@@ -1345,11 +1353,11 @@ class CudaFluidStepper:
         other coupling) at once, for this run alone."""
         if not len(self._body_local):
             return np.zeros(6)
+        self._still_in_batch()
         if (self._loads is not None and self._loads[0] == paper
                 and np.array_equal(np.asarray(center, dtype=np.float64), self._frame[12:15])):
             return scale * self._loads[1]
-        self.batch._frames_host[self.run, 12:15] = center
-        return scale * self.batch.resultant_now(self.run, paper)
+        return scale * self.batch.resultant_now(self.run, paper, center)
 
     def body_points(self, body) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The board particles' positions and velocities, computed on the host from the pose
