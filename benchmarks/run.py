@@ -38,7 +38,8 @@ step's time, the particle-steps per second of all runs together and the wall tim
 device phases return at once (no launch, no copy), so what is left is each run's step in
 Python, its board, controller, watchdog and samples, and the meetings of the runs' threads.
 The boards are released after 2 steps (with no open boundary on the device, the inflow would
-otherwise pile up particles over the relaxation).
+otherwise pile up particles over the relaxation). With ``--runs 1`` it also splits the host's
+step into its phases (board, open boundary, observers).
 No GPU is needed (under the simulator, NUMBA_ENABLE_CUDASIM=1, the arrays are on the host):
 
     NUMBA_ENABLE_CUDASIM=1 python benchmarks/run.py --backend cuda --cases table1 --host-only
@@ -185,10 +186,12 @@ def measure_batch(runs: int, steps: int, repeats: int, backend: str, extra: list
         _without_the_device(batch)
     total = warmup + repeats * steps
     ends: list[float] = []  # when the first run finished each of its steps (lockstep: all did)
+    laps: list[dict] = []  # the phases' times summed over the runs, after each of those steps
     failures: list[str] = []
+    batch.profile = phases = {}  # every run's step phases, and the device's, summed
 
     def go(k: int) -> None:
-        next_sample, phases = [sims[k].time], {}
+        next_sample = [sims[k].time]
         try:
             while sims[k].time < -1e-12:  # the relaxation, untimed: the board is then free
                 _scene_step(sims[k], phases, next_sample)
@@ -196,6 +199,7 @@ def measure_batch(runs: int, steps: int, repeats: int, backend: str, extra: list
                 _scene_step(sims[k], phases, next_sample)  # the watchdog and samples too
                 if k == 0:
                     ends.append(time.perf_counter())
+                    laps.append(dict(phases))
         except BaseException as err:
             failures.append(f"run {points[k]}: {err!r}")
         finally:
@@ -208,8 +212,11 @@ def measure_batch(runs: int, steps: int, repeats: int, backend: str, extra: list
         t.join()
     if failures:
         raise SystemExit("\n".join(failures))
-    elapsed = min(ends[warmup + (b + 1) * steps - 1] - ends[warmup + b * steps - 1]
-                  for b in range(repeats))
+    blocks = [(ends[warmup + (b + 1) * steps - 1] - ends[warmup + b * steps - 1], b)
+              for b in range(repeats)]
+    elapsed, fastest = min(blocks)
+    before, after = laps[warmup + fastest * steps - 1], laps[warmup + (fastest + 1) * steps - 1]
+    spent = {k: v - before.get(k, 0.0) for k, v in after.items()}
     fluid = sum(s.counts["fluid"] for s in sims)
     c = load_scene(sweep.scene, sweep.overrides(points[0]))  # (without --host-only's change)
     table1_steps = round(((c.relaxation.duration if c.relaxation else 0.0) + c.run.duration)
@@ -223,7 +230,12 @@ def measure_batch(runs: int, steps: int, repeats: int, backend: str, extra: list
                 all_particle_steps_per_s=sum(s.state.n for s in sims) / per_step,
                 real_time_factor=c.time.dt / per_step, precision="float64",
                 table1_steps=table1_steps, table1_minutes=table1_steps * per_step / 60.0,
-                percent_of_step={}, ms_per_phase={})
+                # with several runs a thread's phase also holds its waits (for the others, for
+                # the interpreter), so the phases of one run alone are the ones that tell
+                percent_of_step={k: round(100 * v / elapsed, 1) for k, v in spent.items()}
+                if len(sims) == 1 else {},
+                ms_per_phase={k: round(1e3 * v / steps, 3) for k, v in spent.items()}
+                if len(sims) == 1 else {})
 
 
 def _device(backend: str) -> str:
@@ -278,7 +290,7 @@ def main() -> None:
             print(f"\n{r['case']}: {r['runs']} runs in one batch, {r['ms_per_step']:.2f} ms per "
                   f"batched step; Table 1's {r['table1_steps']} steps: "
                   f"{r['table1_minutes']:.1f} min")
-    print("\nms per step, by phase (share of the step):")
+    print("\nms per step, by phase (share of the step; table1: with --runs 1 only):")
     for r in records:
         if not r["percent_of_step"]:
             continue
