@@ -188,7 +188,11 @@ def measure_batch(runs: int, steps: int, repeats: int, backend: str, extra: list
     ends: list[float] = []  # when the first run finished each of its steps (lockstep: all did)
     laps: list[dict] = []  # the phases' times summed over the runs, after each of those steps
     failures: list[str] = []
-    batch.profile = phases = {}  # every run's step phases, and the device's, summed
+    phases: dict[str, float] = {}
+    if len(sims) == 1:
+        # the phases of one run alone (each of several threads' would hold its waits too);
+        # profiling synchronizes the device at every phase, so only then
+        batch.profile = phases
 
     def go(k: int) -> None:
         next_sample = [sims[k].time]
@@ -230,8 +234,6 @@ def measure_batch(runs: int, steps: int, repeats: int, backend: str, extra: list
                 all_particle_steps_per_s=sum(s.state.n for s in sims) / per_step,
                 real_time_factor=c.time.dt / per_step, precision="float64",
                 table1_steps=table1_steps, table1_minutes=table1_steps * per_step / 60.0,
-                # with several runs a thread's phase also holds its waits (for the others, for
-                # the interpreter), so the phases of one run alone are the ones that tell
                 percent_of_step={k: round(100 * v / elapsed, 1) for k, v in spent.items()}
                 if len(sims) == 1 else {},
                 ms_per_phase={k: round(1e3 * v / steps, 3) for k, v in spent.items()}
