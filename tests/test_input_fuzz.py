@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import string
 
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from surfview.batch.sweep import load_sweep
@@ -55,6 +55,8 @@ def test_any_bytes_as_a_scene_file_give_a_configuration_or_one_line_error(tmp_pa
 
 @FUZZ
 @given(text=st.text(alphabet=string.printable, max_size=200))
+@example(text="?")  # a mapping whose one key is None
+@example(text="1: 2\nscene: surf")  # a key that is a number
 def test_any_text_as_a_sweep_file_gives_a_sweep_or_one_line_error(tmp_path, text):
     path = tmp_path / "sweep.yaml"
     path.write_text(text)

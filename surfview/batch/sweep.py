@@ -103,7 +103,8 @@ def load_sweep(path: str | Path, extra: list[str] = ()) -> Sweep:
         raise ConfigError(yaml_error_message(err, f"sweep file {path}")) from None
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: a sweep file is a mapping with keys {', '.join(SWEEP_KEYS)}")
-    unknown = sorted(set(data) - set(SWEEP_KEYS))
+    # keys as YAML gives them: a bare "?" or "1:" is a key of None or 1, not a string
+    unknown = sorted(str(key) for key in data if key not in SWEEP_KEYS)
     if unknown:
         raise ConfigError(f"{path}: unknown key(s) {', '.join(unknown)}; allowed: "
                           f"{', '.join(SWEEP_KEYS)}")
