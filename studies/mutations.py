@@ -1,31 +1,42 @@
 """Mutation check: plant small physics bugs in a copy of the package and run the fast tests on each.
 
 A test suite is only as good as the bugs it catches. Each mutation below is one line of the
-package changed the way a slip would change it (a sign, a dropped factor, a constant); the fast
-tests must fail on every one. Run it after any change to the kernels, the board or the tests:
+package changed the way a slip would change it (a sign, a dropped factor, a constant, a
+swapped argument); the tests that cover that code must fail on every one. Run it after any
+change to the kernels, the board or the tests:
 
-    python studies/mutations.py                  # every mutation, the fast tests on each
-    python studies/mutations.py --list           # the mutations and what each plants
+    python studies/mutations.py                  # every mutation, its tests on each
+    python studies/mutations.py --list           # what each plants and recompiles
     python studies/mutations.py --only 1 4 7     # some of them
-    python studies/mutations.py --tests tests/test_kernel.py   # another test selection
+    python studies/mutations.py --jobs 1         # one at a time (default: two, on two copies)
+    python studies/mutations.py --tests tests/test_kernel.py   # the same tests for every one
 
-A mutation may name the test files that cover the code it changes; only those run on it (a
-subset can only catch less). The copy is the working tree (tracked and untracked files, not
-``.git``), with the compiled numba cache of the unchanged modules carried over (file times
-kept), so that only a mutated module recompiles. The package is imported from the copy
-(``PYTHONPATH``), never from this tree, and this tree is never written. Prints a Markdown table:
-mutation, caught or not, the first failing test, and the wall time of the fast tests on it;
-exits 1 if any mutation survives (``.ci/run`` runs it after the test suite).
+Each mutation names the test files (or tests) that cover the code it changes, and only those
+run on it; ``--tests`` runs one selection on all of them instead. The copy is the working tree
+(tracked and untracked files, not ``.git``), with the compiled numba cache carried over (file
+times kept), so that only what a mutation changes recompiles. What it changes is more than its
+own module: numba compiles a jitted function together with the jitted functions it calls from
+other modules (``inline="always"`` or not), and its cache is keyed on its own file alone, so a
+mutated ``kernel.cubic_w`` would live on in ``interpolation``'s and ``fluid``'s cached code. The
+cache of the mutated module and of every module that imports it, directly or not, is therefore
+set aside while the mutation runs (``--list`` names those with compiled code), and put back
+after. The package is imported from the copy (``PYTHONPATH``), never from this tree, and this
+tree is never written. Prints a Markdown table: mutation, caught or not, the first failing
+test, and the wall time of its tests; exits 1 if any mutation survives (``.ci/run`` runs it
+after the test suite).
 """
 
 from __future__ import annotations
 
 import argparse
+import ast
 import os
+import queue
 import shutil
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,7 +44,8 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 
 # The fast tests: physics unit and reference tests, a few seconds of simulation each, under a
-# minute in all on two cores once numba's cache is warm (about 30 s).
+# minute in all on two cores once numba's cache is warm. Run on the unmutated copy (and by
+# ``--tests``); each mutation runs the files it names.
 FAST_TESTS = [
     "tests/test_kernel.py",
     "tests/test_fluid_equations.py",
@@ -44,10 +56,14 @@ FAST_TESTS = [
     "tests/test_controller.py",
     "tests/test_config.py",
     "tests/test_pid.py",
+    "tests/test_probes.py",
     "tests/test_run_control.py",
     "tests/test_open_boundary.py",
     "tests/test_wall_parking.py",
 ]
+
+FLUID_TESTS = ("tests/test_fluid_equations.py",)
+BOARD_TESTS = ("tests/test_board_forces.py",)
 
 
 @dataclass(frozen=True)
@@ -56,67 +72,120 @@ class Mutation:
     path: str
     old: str
     new: str
-    # the fast tests to run on it when not all of them: the files (or tests) that cover the
-    # mutated code (a subset can only catch less: it never passes a mutation the full set would
-    # not)
-    tests: tuple[str, ...] = ()
+    # the tests that cover the mutated code (files or node ids): only they run on it
+    tests: tuple[str, ...]
 
 
 MUTATIONS = [
     Mutation("wall/board pressure: sign of the gravity term flipped",
-             "surfview/physics/fluid.py", "g_sum[w] += rf * wk", "g_sum[w] -= rf * wk"),
+             "surfview/physics/fluid.py", "g_sum[w] += rf * wk", "g_sum[w] -= rf * wk",
+             FLUID_TESTS),
     Mutation("board pressure: the board's acceleration with the wrong sign",
              "surfview/physics/fluid.py",
              "return (motion[0] + al1 * rz - al2 * ry + om1 * wz - om2 * wy,",
-             "return (-motion[0] + al1 * rz - al2 * ry + om1 * wz - om2 * wy,"),
+             "return (-motion[0] + al1 * rz - al2 * ry + om1 * wz - om2 * wy,", FLUID_TESTS),
     Mutation("surfer's carried mass left out of the board's inertia",
              "surfview/physics/rigid_body.py",
-             "self.inertia += inertia_tensor((point - self.com_local)[None, :], m)", "pass"),
+             "self.inertia += inertia_tensor((point - self.com_local)[None, :], m)", "pass",
+             BOARD_TESTS),
     Mutation("surfer's carried mass left out altogether",
              "surfview/simulation/loop.py",
-             "if c.surfer is None or not c.surfer.carried:", "if True:"),
+             "if c.surfer is None or not c.surfer.carried:", "if True:", BOARD_TESTS),
     Mutation("fluid force on the board flipped",
              "surfview/physics/stepper.py",
              "resultant(values, weights, scale, self.body_index,",
-             "resultant(values, weights, -scale, self.body_index,"),
+             "resultant(values, weights, -scale, self.body_index,", BOARD_TESTS),
     Mutation("wall friction factor (wall_viscosity) ignored",
-             "surfview/physics/fluid.py", "visc *= wall_viscosity", "visc *= 1.0"),
+             "surfview/physics/fluid.py", "visc *= wall_viscosity", "visc *= 1.0", FLUID_TESTS),
     Mutation("planar torque sign flipped",
              "surfview/physics/rigid_body.py",
              "w0[0] + dt * k_body[0] / self.inertia[0, 0]",
-             "w0[0] - dt * k_body[0] / self.inertia[0, 0]"),
+             "w0[0] - dt * k_body[0] / self.inertia[0, 0]", ("tests/test_rigid_body.py",)),
     Mutation("Tait exponent gamma = 7 changed in the schema's default",
-             "surfview/scene/schema.py", "gamma: float = param(7.0,", "gamma: float = param(6.0,"),
+             "surfview/scene/schema.py", "gamma: float = param(7.0,", "gamma: float = param(6.0,",
+             ("tests/test_config.py",)),
     Mutation("Fourtakas hydrostatic correction scaled by 0.6",
              "surfview/physics/fluid.py", "hydro = rho0 / (c * c) if",
-             "hydro = 0.6 * rho0 / (c * c) if"),
+             "hydro = 0.6 * rho0 / (c * c) if", FLUID_TESTS),
     Mutation("Fourtakas hydrostatic correction scaled by 1.4",
              "surfview/physics/fluid.py", "hydro = rho0 / (c * c) if",
-             "hydro = 1.4 * rho0 / (c * c) if"),
+             "hydro = 1.4 * rho0 / (c * c) if", FLUID_TESTS),
     Mutation("Tait EOS without its -1 (pressure rho0 c^2/gamma at rest)",
              "surfview/physics/fluid.py", "return b * ((rho / rho0) ** gamma - 1.0)",
-             "return b * (rho / rho0) ** gamma"),
+             "return b * (rho / rho0) ** gamma", FLUID_TESTS),
     Mutation("artificial viscosity on receding pairs too",
              "surfview/physics/fluid.py", "mu = h * min(vr, 0.0) / (r2 + eta2)",
-             "mu = h * vr / (r2 + eta2)"),
+             "mu = h * vr / (r2 + eta2)", FLUID_TESTS),
     Mutation("continuity: the neighbour's share of a pair dropped",
-             "surfview/physics/fluid.py", "drho[j] += rate_j", "drho[j] += 0.0 * rate_j"),
+             "surfview/physics/fluid.py", "drho[j] += rate_j", "drho[j] += 0.0 * rate_j",
+             FLUID_TESTS),
     Mutation("controller: b = 46/mu changed to 40/mu",
              "surfview/control/ode_controller.py", "return 46.0 / self.mu",
-             "return 40.0 / self.mu"),
+             "return 40.0 / self.mu", ("tests/test_controller.py",)),
     Mutation("weight shift: sign of sigma flipped",
              "surfview/control/weight_shift.py",
-             "t = 0.5 - sigma * (pitch_observed", "t = 0.5 + sigma * (pitch_observed"),
+             "t = 0.5 - sigma * (pitch_observed", "t = 0.5 + sigma * (pitch_observed",
+             ("tests/test_controller.py",)),
     Mutation("kernel: normalisation 1/(pi h^3) off by a factor 10/7",
              "surfview/physics/kernel.py", "sigma = 1.0 / (math.pi * h * h * h)",
-             "sigma = 10.0 / (7.0 * math.pi * h * h * h)"),
+             "sigma = 10.0 / (7.0 * math.pi * h * h * h)",
+             ("tests/test_kernel.py", "tests/test_probes.py")),
     Mutation("parked walls never chosen again as the water moves",
              "surfview/physics/stepper.py", "if self._moved >= 0.9 * self.skin:",
              "if self._moved >= 1e9 * self.skin:",
-             tests=("tests/test_wall_parking.py::test_a_parked_wall_comes_back_when_water_reaches_it",)),
+             ("tests/test_wall_parking.py::test_a_parked_wall_comes_back_when_water_reaches_it",)),
     Mutation("open boundary: ghosts beyond h kept instead of removed",
              "surfview/physics/open_boundary.py", "if kind == GHOST and outside > h:",
-             "if kind == GHOST and outside > 1e9 * h:", tests=("tests/test_open_boundary.py",)),
+             "if kind == GHOST and outside > 1e9 * h:", ("tests/test_open_boundary.py",)),
+    Mutation("inflow buffer densities from the height, not the depth below the inflow's top",
+             "surfview/simulation/loop.py",
+             "density=lambda y: hydrostatic_density(top - y, c))",
+             "density=lambda y: hydrostatic_density(y, c))", ("tests/test_open_boundary.py",)),
+    Mutation("pressure probe: dry threshold 0 instead of the free surface's fraction",
+             "surfview/simulation/observables.py",
+             "wet_fraction=interpolation.SURFACE_FRACTION)", "wet_fraction=0.0)",
+             ("tests/test_probes.py",)),
+    Mutation("pressure probe on a surface: the hydrostatic term carried the wrong way",
+             "surfview/simulation/observables.py",
+             "shifts.append(ph.rho0 * float(np.dot(ph.gravity, point - sample)))",
+             "shifts.append(ph.rho0 * float(np.dot(ph.gravity, sample - point)))",
+             ("tests/test_probes.py",)),
+    Mutation("height probe: not clipped to its line's length",
+             "surfview/simulation/observables.py",
+             'heights = np.minimum(interpolation.surface_heights(phi, lines["dy"]), lines["top"])',
+             'heights = interpolation.surface_heights(phi, lines["dy"])',
+             ("tests/test_probes.py",)),
+    Mutation("time step: free-fall speed sqrt(g H) instead of sqrt(2 g H)",
+             "surfview/simulation/timestep.py", "u_fall = math.sqrt(2.0 * g * max(height, 0.0))",
+             "u_fall = math.sqrt(g * max(height, 0.0))", ("tests/test_run_control.py",)),
+    Mutation("time step: the adaptive step with the speed and the acceleration swapped",
+             "surfview/simulation/timestep.py",
+             "config.time.cfl, u_max, a_max)", "config.time.cfl, a_max, u_max)",
+             ("tests/test_run_control.py",)),
+    Mutation("watchdog: the density band stops a step only when both edges are crossed",
+             "surfview/simulation/watchdog.py",
+             "(stats.min_density < lo or stats.max_density > hi)",
+             "(stats.min_density < lo and stats.max_density > hi)",
+             ("tests/test_run_control.py",)),
+    Mutation("watchdog: removals counted by the larger of band and domain, not their sum",
+             "surfview/simulation/watchdog.py",
+             "if out_of_band + out_of_domain > wd.max_removed_fraction",
+             "if max(out_of_band, out_of_domain) > wd.max_removed_fraction",
+             ("tests/test_run_control.py",)),
+    Mutation("sweep: a run that could not write its outputs is not run again on resume",
+             "surfview/batch/sweep.py", 'rerun = ("interrupted", RUNNING, OUTPUT_FAILED)',
+             'rerun = ("interrupted", RUNNING)',
+             ("tests/test_sweep.py::test_a_resumed_sweep_keeps_every_finished_status_and_"
+              "redoes_the_runs_cut_short",)),
+    Mutation("surfer: nose and tail swapped (T W applied at the tail)",
+             "surfview/simulation/board.py",
+             'for name, local, share in (("nose", self.nose_local, self.weight_ratio),',
+             'for name, local, share in (("nose", self.tail_local, self.weight_ratio),',
+             BOARD_TESTS),
+    Mutation("board's weight: its torque about the centre of mass with the wrong arm",
+             "surfview/simulation/board.py",
+             'loads["weight"] = (weight, cross3(b.position - com, weight))',
+             'loads["weight"] = (weight, cross3(com - b.position, weight))', BOARD_TESTS),
 ]
 
 
@@ -139,10 +208,74 @@ def make_copy(dest: Path) -> None:
         shutil.copytree(cache, target, copy_function=shutil.copy2, dirs_exist_ok=True)
 
 
-def run_tests(copy: Path, tests: list[str], timeout: float,
+# -- what a mutation recompiles ----------------------------------------------------------------
+
+def module_name(path: Path) -> str:
+    """``surfview/physics/kernel.py`` -> ``surfview.physics.kernel`` (a package: its
+    ``__init__``'s name)."""
+    parts = list(path.relative_to(REPO).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def package_imports() -> dict[str, set[str]]:
+    """Each module of the package and the package's modules it imports (relative imports
+    resolved; ``from . import x`` names the module x)."""
+    modules = {module_name(p): p for p in (REPO / "surfview").rglob("*.py")}
+    graph: dict[str, set[str]] = {}
+    for name, path in modules.items():
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        found: set[str] = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                found.update(alias.name for alias in node.names)
+            elif isinstance(node, ast.ImportFrom):
+                base = node.module or ""
+                if node.level:
+                    anchor = package.split(".")[:len(package.split(".")) - node.level + 1]
+                    base = ".".join([*anchor, *([base] if base else [])])
+                found.add(base)
+                found.update(f"{base}.{alias.name}" for alias in node.names)
+        graph[name] = {m for m in found if m in modules and m != name}
+    return graph
+
+
+def recompiled_modules(path: str, graph: dict[str, set[str]]) -> list[str]:
+    """The mutated module and every module that imports it, directly or through others: the
+    modules whose compiled numba code may hold the mutated code."""
+    target = module_name(REPO / path)
+    found, todo = {target}, [target]
+    while todo:
+        done = todo.pop()
+        for name, imports in graph.items():
+            if done in imports and name not in found:
+                found.add(name)
+                todo.append(name)
+    return sorted(found)
+
+
+def compiled(module: str) -> bool:
+    """Whether a module of the package holds numba-compiled code."""
+    source = REPO / (module.replace(".", "/") + ".py")
+    text = source.read_text() if source.is_file() else ""
+    return "njit" in text or "cuda.jit" in text
+
+
+def cache_files(copy: Path, module: str) -> list[Path]:
+    """numba's cache files (index and data) of a module in the copy."""
+    parts = module.split(".")
+    folder = copy.joinpath(*parts[:-1], "__pycache__")
+    return sorted(p for p in folder.glob(f"{parts[-1]}.*") if p.suffix in (".nbi", ".nbc"))
+
+
+# -- running -----------------------------------------------------------------------------------
+
+def run_tests(copy: Path, tests: list[str], timeout: float, threads: int,
               collect_only: bool = False) -> tuple[bool, str, float]:
     """(passed, first failing test or '', seconds)."""
-    env = dict(os.environ, PYTHONPATH=str(copy), PYTHONDONTWRITEBYTECODE="1")
+    env = dict(os.environ, PYTHONPATH=str(copy), PYTHONDONTWRITEBYTECODE="1",
+               NUMBA_NUM_THREADS=str(threads))
     started = time.perf_counter()
     extra = ["--collect-only"] if collect_only else []
     try:
@@ -169,74 +302,130 @@ def imported_from(copy: Path) -> str:
     return out.stdout.strip()
 
 
+def plant(copy: Path, mutation: Mutation, graph: dict[str, set[str]], tests: list[str] | None,
+          timeout: float, threads: int) -> tuple[bool, str, float]:
+    """Run the tests on ``copy`` with ``mutation`` planted, with the cache of every module it
+    recompiles set aside; the copy as it was afterwards. (passed, first failure, seconds)."""
+    target = copy / mutation.path
+    original = target.read_text()
+    if original.count(mutation.old) != 1:
+        return True, f"not applied: the line is not in {mutation.path} once", 0.0
+    aside = Path(tempfile.mkdtemp(prefix="cache-", dir=copy.parent))
+    moved: list[tuple[Path, Path]] = []
+    for module in recompiled_modules(mutation.path, graph):
+        for path in cache_files(copy, module):
+            kept = aside / f"{len(moved)}-{path.name}"
+            shutil.move(path, kept)
+            moved.append((path, kept))
+    target.write_text(original.replace(mutation.old, mutation.new))
+    try:
+        return run_tests(copy, tests or list(mutation.tests), timeout, threads)
+    finally:
+        target.write_text(original)
+        shutil.copystat(REPO / mutation.path, target)  # the cache index matches again
+        for module in recompiled_modules(mutation.path, graph):
+            for path in cache_files(copy, module):  # what the mutated code compiled
+                path.unlink()
+        for path, kept in moved:
+            shutil.move(kept, path)
+        shutil.rmtree(aside, ignore_errors=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--list", action="store_true", help="list the mutations and stop")
     parser.add_argument("--only", type=int, nargs="+", help="numbers of the mutations to run")
-    parser.add_argument("--tests", nargs="+", default=FAST_TESTS, help="test files to run")
+    parser.add_argument("--tests", nargs="+",
+                        help="test files to run on every mutation (default: each its own)")
+    parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
+                        help="mutations tested at once, each on a copy of its own, with the "
+                        "cores shared among them (default: 2, or 1 on one core)")
     parser.add_argument("--timeout", type=float, default=600.0, help="seconds per test run")
     parser.add_argument("--after-suite", action="store_true",
                         help="the whole suite has just passed on this tree (.ci/run): the "
                         "unmutated copy is checked by collecting every fast test and running "
                         "the first file, not by running them all again")
     args = parser.parse_args(argv)
+    graph = package_imports()
     chosen = [(k, m) for k, m in enumerate(MUTATIONS, 1) if not args.only or k in args.only]
     if args.list:
         for k, m in chosen:
-            print(f"{k:2d}. {m.label}  ({m.path})")
+            others = [name.rpartition(".")[2] for name in recompiled_modules(m.path, graph)
+                      if name != module_name(REPO / m.path) and compiled(name)]
+            also = f"; recompiles {', '.join(others)}" if others else ""
+            print(f"{k:2d}. {m.label}  ({m.path}{also})")
         return 0
-    tests = [t for t in args.tests if (REPO / t).exists()]
-    default = [t for t in FAST_TESTS if (REPO / t).exists()]
+    for k, m in chosen:
+        missing = [t for t in m.tests if not (REPO / t.split("::")[0]).exists()]
+        if missing:
+            print(f"mutation {k} names tests that do not exist: {', '.join(missing)}",
+                  file=sys.stderr)
+            return 2
+    fast = [t for t in FAST_TESTS if (REPO / t).exists()]
+    jobs = max(1, min(args.jobs, len(chosen)))
+    threads = max(1, (os.cpu_count() or 1) // jobs)
     with tempfile.TemporaryDirectory(prefix="surfview-mutations-") as tmp:
-        copy = Path(tmp) / "repo"
-        make_copy(copy)
-        where = imported_from(copy)
-        if not where.startswith(str(copy)):
+        copies = [Path(tmp) / f"repo{j}" for j in range(jobs)]
+        for copy in copies:
+            make_copy(copy)
+        where = imported_from(copies[0])
+        if not where.startswith(str(copies[0])):
             print(f"the package is imported from {where}, not from the copy", file=sys.stderr)
             return 2
+        unmutated = args.tests or fast
         if args.after_suite:
-            ok, failed, seconds = run_tests(copy, tests, args.timeout, collect_only=True)
+            ok, failed, seconds = run_tests(copies[0], unmutated, args.timeout,
+                                            os.cpu_count() or 1, collect_only=True)
             if ok:
-                ok, failed, more = run_tests(copy, tests[:1], args.timeout)
+                ok, failed, more = run_tests(copies[0], unmutated[:1], args.timeout,
+                                             os.cpu_count() or 1)
                 seconds += more
-            what = f"{len(tests)} test files collected, {tests[0]} run"
+            what = f"{len(unmutated)} test files collected, {unmutated[0]} run"
         else:
-            ok, failed, seconds = run_tests(copy, tests, args.timeout)
-            what = f"{len(tests)} test files"
+            ok, failed, seconds = run_tests(copies[0], unmutated, args.timeout,
+                                            os.cpu_count() or 1)
+            what = f"{len(unmutated)} test files"
         print(f"unmutated: {'pass' if ok else 'FAIL ' + failed} in {seconds:.0f} s ({what})",
               flush=True)
         if not ok:
-            print("the fast tests must pass on the unmutated package first", file=sys.stderr)
+            print("the tests must pass on the unmutated package first", file=sys.stderr)
             return 2
-        print("\n| # | mutation | caught | first failing test | s |\n|---|---|---|---|---|")
-        survivors = 0
-        for k, m in chosen:
-            target = copy / m.path
-            original = target.read_text()
-            if original.count(m.old) != 1:
-                print(f"| {k} | {m.label} | not applied: the line is not in {m.path} once | | |")
-                survivors += 1
-                continue
-            # the mutated module recompiles into its __pycache__: keep the unmutated cache
-            cache = target.parent / "__pycache__"
-            saved = Path(tmp) / "cache"
-            if cache.exists():
-                shutil.copytree(cache, saved, copy_function=shutil.copy2)
-            target.write_text(original.replace(m.old, m.new))
-            try:
-                own = ([t for t in m.tests if t.split("::")[0] in tests]
-                       if m.tests and tests == default else [])
-                ok, failed, seconds = run_tests(copy, own or tests, args.timeout)
-            finally:
-                target.write_text(original)
-                shutil.copystat(REPO / m.path, target)  # the cache index matches again
-                if saved.exists():
-                    shutil.rmtree(cache, ignore_errors=True)
-                    shutil.move(saved, cache)
-            survivors += ok
-            print(f"| {k} | {m.label} | {'**no**' if ok else 'yes'} | {failed} | {seconds:.0f} |",
-                  flush=True)
-    print(f"\n{len(chosen) - survivors} of {len(chosen)} mutations caught")
+        print(f"\n{len(chosen)} mutations, {jobs} at a time with {threads} numba thread(s) "
+              f"each\n\n| # | mutation | caught | first failing test | s |\n|---|---|---|---|---|",
+              flush=True)
+        started = time.perf_counter()
+        todo: queue.Queue = queue.Queue()
+        for item in chosen:
+            todo.put(item)
+        results: dict[int, tuple[bool, str, float]] = {}
+        printed = [0]
+        lock = threading.Lock()
+
+        def work(copy: Path) -> None:
+            while True:
+                try:
+                    k, m = todo.get_nowait()
+                except queue.Empty:
+                    return
+                result = plant(copy, m, graph, args.tests, args.timeout, threads)
+                with lock:
+                    results[k] = result
+                    # the table in the mutations' order, each row once those before it are in
+                    while printed[0] < len(chosen) and chosen[printed[0]][0] in results:
+                        row, mutation = chosen[printed[0]]
+                        survived, failed, seconds = results[row]
+                        print(f"| {row} | {mutation.label} | {'**no**' if survived else 'yes'} "
+                              f"| {failed} | {seconds:.0f} |", flush=True)
+                        printed[0] += 1
+
+        workers = [threading.Thread(target=work, args=(copy,)) for copy in copies]
+        for worker in workers:
+            worker.start()
+        for worker in workers:
+            worker.join()
+    survivors = sum(results[k][0] for k, _ in chosen)
+    print(f"\n{len(chosen) - survivors} of {len(chosen)} mutations caught in "
+          f"{time.perf_counter() - started:.0f} s")
     # the closing line CI reads: a mutation passes when a test caught it
     print(f"mutations: {len(chosen) - survivors} passed, {survivors} failed")
     return 1 if survivors else 0

@@ -49,7 +49,13 @@ TINY_SURF = ("surf", [
     "surfer.weight=1.0", "controller.z_target=-0.2",
 ], 20)
 
-CASES = {"dambreak": DAMBREAK, "still_tank": STILL_TANK, "surf": TINY_SURF}
+# the same with the paper's Eq. 20 coupling (board.coupling: paper): the board's loads from the
+# fluid's own pressure terms scaled to the board's density, not the reaction
+TINY_SURF_PAPER = (TINY_SURF[0], [*TINY_SURF[1], "scene.name=surf-260-paper",
+                                  "board.coupling=paper"], TINY_SURF[2])
+
+CASES = {"dambreak": DAMBREAK, "still_tank": STILL_TANK, "surf": TINY_SURF,
+         "surf_paper": TINY_SURF_PAPER}
 
 
 def _build(case, backend):
@@ -101,9 +107,9 @@ def compare(name: str) -> dict:
     out["launches"] = launches
     if sims["cpu"].board is not None:
         # the loads about another point than the centre of mass: the cuda stepper's reduction
-        # out of step, for one run at once
+        # out of step, for one run at once, with the scene's coupling
         point = np.array([0.05, 0.5, -0.1])
-        cpu_loads, gpu_loads = (sim.stepper.body_resultant(False, 2.0, point)
+        cpu_loads, gpu_loads = (sim.stepper.body_resultant(sim.board.paper, 2.0, point)
                                 for sim in sims.values())
         out["loads_about_a_point"] = [float(np.abs(cpu_loads - gpu_loads).max()),
                                       float(np.abs(cpu_loads).max())]

@@ -122,3 +122,45 @@ def test_a_live_change_of_w_changes_the_weight_and_the_carried_mass_keeping_the_
     if not board.touching:
         assert weight_only[1] == pytest.approx(-12.0, rel=1e-9)
     assert sim.parameter_log[-1][2:] == ("surfer.weight", 12.0, "slider")
+
+
+@pytest.mark.parametrize("ratio", [1.0, 0.0, 0.3])
+def test_each_load_acts_where_it_should_and_the_weight_on_the_nose_turns_it_down(ratio):
+    """One step of surf with the board held and the surfer's ratio T set: T W acts straight
+    down at the nose contact (the upstream end, -z, on the top surface), (1 - T) W at the tail
+    (+z), the board's weight M g at its particles' centroid, each as a force and its torque
+    about the centre of mass. All the weight on the nose turns the nose down (the pitch grows,
+    paper Eq. 25: T > 0.5 when the board is more nose-up than its target), on the tail up."""
+    sim = Simulation(load_scene("surf", ["physics.h=0.04", "relaxation.duration=0.01"]))
+    board = sim.board
+    board.weight_ratio = ratio  # held: the weight shift does not act before the release
+    sim.step()
+    body, loads, w = board.body, board.loads, sim.config.surfer.weight
+    com = body.center_of_mass
+    particles = sim.state.pos[sim.stepper.body_index]
+    local, half = body.local, 0.5 * sim.config.physics.h  # faces: half a spacing out
+    for name, share, point, end in (("nose", ratio, board.nose_local, local[:, 2].min() - half),
+                                    ("tail", 1 - ratio, board.tail_local,
+                                     local[:, 2].max() + half)):
+        force, torque = loads[name]
+        assert np.allclose(force, [0.0, -share * w, 0.0], atol=1e-12)
+        # in the board's frame: on the top face, at that end (upstream is -z)
+        assert point[2] == pytest.approx(end) and point[1] == pytest.approx(local[:, 1].max()
+                                                                            + half)
+        assert np.allclose(torque, np.cross(body.world(point) - com, force), atol=1e-12)
+    force, torque = loads["weight"]
+    assert np.allclose(force, board.board_mass * np.array([0.0, -G, 0.0]))
+    assert np.allclose(torque, np.cross(particles.mean(axis=0) - com, force), atol=1e-12)
+    # the surfer's two loads alone, on the board at rest: which way does the pitch go?
+    surfer = loads["nose"][1] + loads["tail"][1]
+    pitch = body.pitch()
+    body.held = Hold.FREE
+    body.velocity[:] = 0.0
+    body.omega_body[:] = 0.0
+    body.step(np.zeros(3), surfer, 1e-3)
+    body.step(np.zeros(3), np.zeros(3), 1e-3)
+    turned = body.pitch() - pitch
+    if ratio > 0.5:
+        assert turned > 0  # nose down
+    else:
+        assert turned < 0  # nose up

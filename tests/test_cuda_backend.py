@@ -84,7 +84,7 @@ def _assert_round_off(result: dict) -> None:
             assert gpu == pytest.approx(cpu, rel=ROUND_OFF), name
 
 
-@pytest.mark.parametrize("case", ["dambreak", "still_tank", "surf"])
+@pytest.mark.parametrize("case", ["dambreak", "still_tank", "surf", "surf_paper"])
 def test_the_cuda_backend_steps_as_the_cpu_backend_to_round_off(simulated, case):
     result = simulated[0][case]
     _assert_round_off(result)
@@ -102,8 +102,9 @@ def test_removals_on_the_device_remove_the_same_particles(simulated):
     assert surf["added"][0] > 0 and surf["added"][1] == surf["added"][0]
 
 
-def test_the_board_moves_as_on_the_cpu(simulated):
-    surf = simulated[0]["surf"]
+@pytest.mark.parametrize("case", ["surf", "surf_paper"])  # either coupling
+def test_the_board_moves_as_on_the_cpu(simulated, case):
+    surf = simulated[0][case]
     difference, scale = surf["board.position"]
     assert difference <= ROUND_OFF * scale
     difference, scale = surf["board.force"]

@@ -1,5 +1,6 @@
 """The ghost-point free boundary, the inflow buffer and the board-wall contact."""
 
+import csv
 import json
 
 import numpy as np
@@ -68,6 +69,43 @@ free_boundary: {min: [0.0, -0.1, 0.0], max: [0.1, 0.4, 0.4]}
 """
 
 
+def test_the_inflow_buffer_carries_the_sheet_s_hydrostatic_profile_into_the_channel(tmp_path):
+    """The buffer's ghosts, at the start and in every layer laid later, have the density of
+    the fluid at their height: the Tait EOS inverted for rho0 g (top - y) below the inflow's
+    top, densest at the bed (measured: 1001.22 at y = 0.01, 1000.25 at y = 0.05 kg/m^3)."""
+    scene = tmp_path / "channel.yaml"
+    scene.write_text(CHANNEL)
+    sim = Simulation(load_scene(str(scene)))
+    state = sim.state
+    fluid = state.kind == FLUID
+    heights = np.unique(np.round(state.pos[fluid, 1], 9))
+    assert len(heights) == 3
+    profile = {}
+    for y in heights:
+        rho = state.rho[fluid & np.isclose(state.pos[:, 1], y)]
+        assert np.ptp(rho) < 1e-9  # one density per height in the block
+        profile[y] = rho[0]
+    assert profile[heights[0]] > profile[heights[-1]] + 0.9  # denser at the bed
+
+    def buffer_matches(rows) -> None:
+        for y, rho in profile.items():
+            at = rows & np.isclose(sim.state.pos[:, 1], y)
+            assert at.sum() == 5 * (rows.sum() // 15)  # the cross-section's 5 columns
+            assert np.allclose(sim.state.rho[at], rho, rtol=0, atol=1e-9), y
+
+    start = state.kind == GHOST
+    assert start.sum() == 3 * 5 * 3  # three layers of the 5 x 3 cross-section
+    buffer_matches(start)
+    first = set(state.ids[start].tolist())
+    for _ in range(20):  # 0.01 s at 2.5 m/s: more than a spacing, so a layer is laid upstream
+        sim.step()
+    state = sim.state
+    laid = (state.kind == GHOST) & (state.pos[:, 2] < 0) \
+        & ~np.isin(state.ids, np.array(sorted(first)))
+    assert laid.sum() >= 15
+    buffer_matches(laid)
+
+
 def test_inflow_and_outflow_balance_in_a_flat_channel(tmp_path):
     """Water enters and leaves a flat channel 0.4 m long at 2.5 m/s for 0.6 s (3.75 transits).
     Counting the fluid alone (the walls would hide a loss): once the first water has crossed
@@ -112,16 +150,30 @@ def test_wall_contact_pushes_out_and_never_pulls():
 
 
 def test_surf_run_writes_the_control_series_and_the_paper_error(tmp_path):
+    """0.05 s of relaxation and 0.05 s on the wave: the control columns in timeseries.csv, and
+    the paper's error, mean |Z - Z~| over every step since the release (100), which the
+    sampled abs_error = |z - Z~| integrated over the run approximates (measured: within
+    0.1 %; the samples are 20 steps apart)."""
     proc = run_cli("run", "surf", "--duration", "0.05", "--set", "relaxation.duration=0.05",
                    "--out", str(tmp_path), "--no-record", "--quiet")
-    assert proc.returncode in (0, 3), proc.stderr
-    header = (tmp_path / "timeseries.csv").read_text().splitlines()[0].split(",")
+    assert proc.returncode == 0, proc.stderr
+    with open(tmp_path / "timeseries.csv") as fh:
+        rows = list(csv.DictReader(fh))
     for column in ("t", "z", "v", "theta_target", "theta_observed", "T", "abs_error"):
-        assert column in header
+        assert column in rows[0]
     summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["status"] == "completed"
     figures = summary["scene_figures"]
-    assert figures["z_start"] == -0.4 and figures["error_steps"] == 100
-    assert figures["mean_abs_error"] >= 0.0
+    assert figures["z_start"] == -0.4 and figures["z_target"] == -0.4
+    assert figures["error_steps"] == 100
+    t = np.array([float(r["t"]) for r in rows])
+    z = np.array([float(r["z"]) for r in rows])
+    error = np.array([float(r["abs_error"]) for r in rows])
+    assert t[0] == 0.0 and t[-1] == pytest.approx(0.05)
+    assert np.allclose(error, np.abs(z + 0.4), rtol=0, atol=2e-9)  # z: 9 digits in the CSV
+    assert error[-1] > 0  # the released board moves
+    sampled_mean = (0.5 * (error[1:] + error[:-1]) * np.diff(t)).sum() / (t[-1] - t[0])
+    assert figures["mean_abs_error"] == pytest.approx(sampled_mean, rel=0.02)
     assert summary["relaxation"]["duration"] == 0.05
 
 

@@ -146,3 +146,40 @@ def test_the_experiment_against_itself():
     assert 0.39 < figures["P1_arrival_experiment_s"] < 0.40
     for name in spheric2.HEIGHTS:
         assert figures[f"{name}_mean_abs_error_m"] == 0.0
+
+
+# the still tank at its start: water at rest on the lattice up to H = 0.3 m, each particle's
+# density the Tait EOS inverted for rho0 g (H - y), so every probe's reading is known
+KNOWN_COLUMN_PROBES = (
+    "observe.pressure_probes=["
+    "{name: deep, point: [0.2, 0.05, 0.1]}, {name: middle, point: [0.13, 0.15, 0.07]},"
+    "{name: near_surface, point: [0.2, 0.27, 0.1]},"  # 1.5 spacings below the surface: wet
+    "{name: just_above, point: [0.2, 0.31, 0.1]},"  # within the kernel's reach of the water
+    "{name: far_above, point: [0.2, 0.37, 0.1]},"
+    "{name: floor, point: [0.2, 0.0, 0.1], normal: [0, 1, 0]},"
+    "{name: floor_far, point: [0.2, 0.0, 0.1], normal: [0, 1, 0], standoff: 2},"
+    "{name: left_wall, point: [0.0, 0.1, 0.1], normal: [1, 0, 0]},"
+    "{name: right_wall, point: [0.4, 0.2, 0.13], normal: [-1, 0, 0]}]",
+    "observe.height_probes=[{name: level, x: 0.2, z: 0.1, bottom: 0.0, top: 0.4},"
+    "{name: short, x: 0.11, z: 0.05, bottom: 0.1, top: 0.2}]",
+)
+
+
+def test_every_probe_reads_a_known_column_through_the_observables():
+    """Observables.sample() on water at rest: a probe in the water reads rho0 g (H - y) at its
+    point (a probe on a surface, sampled ``standoff`` h out along its normal and carried back
+    by rho0 g.(x - x_sample), at the surface's point), one above the free surface is dry
+    (NaN), and a height line reads H above its bottom, or its length where the water covers
+    it (measured: 0.0 % in the water, 0.13 % on the floor, H within 0.001 dx)."""
+    from surfview.simulation.loop import Simulation
+
+    sim = Simulation(load_scene("still-tank", list(KNOWN_COLUMN_PROBES)))
+    row = sim.sample()
+    rho0_g, surface = 1000.0 * 9.81, 0.3
+    expected = {"deep": 0.05, "middle": 0.15, "near_surface": 0.27, "floor": 0.0,
+                "floor_far": 0.0, "left_wall": 0.1, "right_wall": 0.2}
+    for name, y in expected.items():
+        assert row[name] == pytest.approx(rho0_g * (surface - y), rel=0.005), name
+    assert np.isnan(row["just_above"]) and np.isnan(row["far_above"])
+    assert row["level"] == pytest.approx(surface, abs=0.01 * 0.02)
+    assert row["short"] == pytest.approx(0.1)  # the water covers the whole line

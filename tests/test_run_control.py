@@ -7,8 +7,9 @@ import math
 import numpy as np
 import pytest
 
+from surfview.physics.stepper import StepStats
 from surfview.scene.loader import ConfigError, load_scene
-from surfview.simulation import timestep
+from surfview.simulation import timestep, watchdog
 from surfview.simulation.loop import Simulation, run
 from surfview.simulation.outputs import RunDirectory
 
@@ -22,7 +23,62 @@ def test_courant_limit_formula():
 
 
 def test_paper_time_step_is_admitted():
-    Simulation(load_scene("dambreak"))  # dt = 0.0005 s passes the check
+    """dt = 0.0005 s passes the check on the dam break: the Courant limit binds, at 0.6 h /
+    (c + u_max) with u_max the free fall sqrt(2 |g| H) from the column's top to the lowest
+    particle (the tank's floor, 0.42 m below: 2.87 m/s), and the step lies below it."""
+    config = load_scene("dambreak")
+    sim = Simulation(config)
+    state = sim.state
+    fluid = state.kind == 0
+    fall = state.pos[fluid, 1].max() - state.pos[:, 1].min()
+    assert sim.limits.u_max == pytest.approx(math.sqrt(2 * 9.81 * fall))
+    assert sim.limits.u_max == pytest.approx(2.87, abs=0.01)
+    assert sim.limits.a_max == pytest.approx(9.81)
+    name, limit = sim.limits.binding
+    assert name == "courant" and limit == pytest.approx(0.6 * 0.02 / (20 + sim.limits.u_max))
+    assert config.time.dt < limit
+    assert sim.next_dt() == config.time.dt
+
+
+def test_a_flow_faster_than_its_free_fall_sets_the_speed_estimate():
+    """surf's sheet enters at 2.5 m/s, faster than a fall over its 0.1 m of height: the
+    estimate takes the initial speed."""
+    sim = Simulation(load_scene("surf", ["physics.h=0.04"]))
+    state = sim.state
+    fluid = state.kind == 0
+    assert math.sqrt(2 * 9.81 * (state.pos[fluid, 1].max() - state.pos[:, 1].min())) < 2.5
+    assert sim.limits.u_max == pytest.approx(2.5)
+
+
+@pytest.mark.parametrize("binding, overrides, u_max, a_max", [
+    ("courant", [], 2.0, 9.81),
+    # a weak sound speed and a strong acceleration: the force limit
+    ("force", ["time.cfl=2", "physics.sound_speed=1"], 0.1, 1000.0),
+    # a large Courant number and the strongest artificial viscosity: the viscous limit
+    ("viscous", ["time.cfl=2", "physics.viscosity_alpha=1"], 0.0, 9.81),
+])
+def test_each_limit_binds_in_turn_refuses_a_step_above_it_and_sets_the_adaptive_step(
+        binding, overrides, u_max, a_max):
+    """The three limits written out (Monaghan 1992, 1989, 2005): each binds where its physics
+    is the fastest, a fixed dt 1 % above it is refused naming it, 1 % below admitted, and the
+    adaptive step takes it from the measured maxima."""
+    config = load_scene("dambreak", overrides)
+    h, c = config.physics.h, config.physics.sound_speed
+    alpha, cfl = config.physics.viscosity_alpha, config.time.cfl
+    by_hand = {"courant": cfl * h / (c + u_max), "force": 0.25 * math.sqrt(h / a_max),
+               "viscous": 0.125 * h * h / (alpha * h * c / 10.0)}
+    assert min(by_hand, key=by_hand.get) == binding
+    assert timestep.adaptive_step(config, u_max, a_max) == pytest.approx(by_hand[binding])
+    lim = timestep.limits(h, c, alpha, cfl, u_max, a_max)
+    assert lim.binding == (binding, pytest.approx(by_hand[binding]))
+    config.time.dt = 1.01 * by_hand[binding]
+    with pytest.raises(timestep.UnstableTimeStep, match=f"exceeds the {binding} limit"):
+        timestep.check_fixed_step(config, lim)
+    config.time.allow_unstable = True
+    timestep.check_fixed_step(config, lim)  # the override admits it
+    config.time.allow_unstable = False
+    config.time.dt = 0.99 * by_hand[binding]
+    timestep.check_fixed_step(config, lim)
 
 
 def test_fixed_step_above_courant_limit_is_refused():
@@ -40,8 +96,13 @@ def test_larger_sound_speed_tightens_the_limit():
 
 
 def test_override_runs_an_unstable_step():
+    """time.allow_unstable: a dt twice the Courant limit (refused without it, above) is built
+    and stepped at that dt."""
     sim = Simulation(load_scene("dambreak", ["time.dt=0.001", "time.allow_unstable=true"]))
-    sim.step()
+    assert sim.limits.binding[1] < 0.001 / 1.5
+    stats = sim.step()
+    assert sim.steps == 1 and sim.time == pytest.approx(0.001)
+    assert stats.not_finite == 0 and stats.max_speed > 0
 
 
 def test_adaptive_step_follows_the_flow():
@@ -49,9 +110,14 @@ def test_adaptive_step_follows_the_flow():
     first = sim.next_dt()
     assert first == pytest.approx(sim.limits.courant)
     for _ in range(50):
-        sim.step()
+        stats = sim.step()
     # at rest-to-slow flow the measured u_max is below the free-fall estimate: a larger step
     assert sim.next_dt() > first
+    # the next step is the binding limit of the last step's measured maxima
+    u, a = stats.max_speed, stats.max_acceleration
+    assert 0 < u < sim.limits.u_max and a > 0
+    assert sim.next_dt() == pytest.approx(min(0.6 * 0.02 / (20 + u), 0.25 * math.sqrt(0.02 / a),
+                                              0.125 * 0.02**2 / (0.05 * 0.02 * 20 / 10)))
 
 
 class InjectNaN:
@@ -88,6 +154,49 @@ def test_injected_nan_ends_the_run_as_diverged_with_outputs_kept(tmp_path):
     # its step and time are in summary.json
     assert len(rows) == 3
     assert "nan" not in (tmp_path / "timeseries.csv").read_text().lower()
+
+
+def _stats(**changes) -> StepStats:
+    sane = dict(max_speed=1.0, max_acceleration=10.0, min_density=1000.0, max_density=1000.0,
+                not_finite=0, outside=0)
+    return StepStats(**{**sane, **changes})
+
+
+# dambreak: rho0 = 1000, watchdog.density_band = 0.2 (800..1200 kg/m^3), c = 20 m/s and
+# watchdog.max_speed_fraction = 0.5 (10 m/s)
+@pytest.mark.parametrize("changes, overrides, status, words", [
+    ({}, [], None, ""),
+    ({"min_density": 799.9}, [], "diverged", "left the band 800..1200"),
+    ({"max_density": 1200.1}, [], "diverged", "left the band 800..1200"),
+    ({"min_density": 800.1, "max_density": 1199.9}, [], None, ""),
+    ({"min_density": 799.9}, ["watchdog.out_of_band=remove"], None, ""),  # removed instead
+    ({"max_density": 1200.1}, ["watchdog.out_of_band=remove"], None, ""),
+    ({"max_density": 1300.0}, ["watchdog.density_band=0.35"], None, ""),
+    ({"not_finite": 1}, [], "diverged", "1 fluid particle(s) with NaN"),
+    ({"max_speed": 10.01}, [], "diverged", "exceeds 10.00 m/s"),
+    ({"max_speed": 9.99}, [], None, ""),
+    ({"max_speed": 15.0}, ["watchdog.max_speed_fraction=0.8"], None, ""),
+    ({"outside": 2}, [], "left_domain", "2 particle coordinate(s) outside"),
+])
+def test_each_watchdog_edge_stops_a_step_alone(changes, overrides, status, words):
+    failure = watchdog.check(_stats(**changes), load_scene("dambreak", overrides))
+    if status is None:
+        assert failure is None
+    else:
+        assert failure.status == status and words in failure.reason
+
+
+def test_removals_stop_the_run_once_band_and_domain_together_pass_the_fraction():
+    """watchdog.max_removed_fraction = 0.01 of 1,000 fluid particles: 10 removed is allowed,
+    11 is not, whether they left the band, the domain or some of each."""
+    config = load_scene("dambreak", ["watchdog.out_of_band=remove"])
+    assert watchdog.removed_too_many(10, 0, 1000, config) is None
+    assert watchdog.removed_too_many(0, 10, 1000, config) is None
+    assert watchdog.removed_too_many(4, 6, 1000, config) is None
+    for band, domain in ((11, 0), (0, 11), (5, 6)):
+        failure = watchdog.removed_too_many(band, domain, 1000, config)
+        assert failure.status == "diverged" and "11 fluid particles were removed" in \
+            failure.reason
 
 
 def test_density_band_stops_a_compressed_run():

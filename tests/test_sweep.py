@@ -7,6 +7,7 @@ import csv
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -16,6 +17,7 @@ import pytest
 from conftest import REPO, run_cli
 
 from surfview.batch.sweep import execute, load_sweep
+from surfview.simulation.watchdog import RunStatus
 
 TINY = """\
 scene: surf
@@ -138,6 +140,33 @@ def test_dask_cluster_gives_the_same_table_as_the_local_pool(tmp_path):
     assert [r["status"] for r in remote] == [r["status"] for r in local]
     assert errors(remote) == pytest.approx(errors(local), rel=1e-9, abs=1e-12)
     assert json.loads((tmp_path / "dask" / "sweep.json").read_text())["points"] == sweep.points
+
+
+RUN_AGAIN = {"interrupted", "output_failed", "running"}  # cut short: a resumed sweep redoes them
+
+
+@pytest.mark.parametrize("status", [*(str(s) for s in RunStatus), "running"])
+def test_a_resumed_sweep_keeps_every_finished_status_and_redoes_the_runs_cut_short(tmp_path,
+                                                                                   status):
+    """Every status a run can end with, as summary.json says it: a result is kept (a run that
+    diverged or lost its board is a result, an error would fail again alike), while a run that
+    was interrupted (Ctrl-C), could not write its outputs (a full disk) or was killed outright
+    mid-run (``running``, its process gone) is run again."""
+    from surfview.batch.sweep import finished, run_id
+
+    point = {"controller.sigma": 5}
+    folder = tmp_path / "runs" / run_id(point)
+    folder.mkdir(parents=True)
+    summary = {"status": status, "reason": "as written"}
+    if status == "running":  # a process that has exited: the run was killed
+        gone = subprocess.Popen([sys.executable, "-c", "pass"])
+        gone.wait()
+        summary["progress"] = {"pid": gone.pid, "host": socket.gethostname()}
+    (folder / "summary.json").write_text(json.dumps(summary))
+    if status in RUN_AGAIN:
+        assert finished(tmp_path, point) is None
+    else:
+        assert finished(tmp_path, point) == summary
 
 
 def test_an_interrupted_run_is_not_counted_as_finished(tmp_path):
