@@ -284,9 +284,12 @@ def test_ctrl_c_ends_a_batched_sweep_with_every_run_interrupted(tmp_path):
     assert proc.returncode == 130, stderr
     summaries = [json.loads(f.read_text()) for f in (out / "runs").glob("*/summary.json")]
     assert len(summaries) == 2
+    from surfview.batch.sweep import finished
+
     for summary in summaries:
         assert summary["status"] == "interrupted" and summary["batch_runs"] == 2
         assert 0 < summary["sim_time"] < 1.0
+        assert finished(out, summary["sweep_point"]) is None  # a resumed sweep runs it again
 
 
 def test_a_batch_on_the_cpu_backend_is_refused_naming_the_fix(tmp_path):

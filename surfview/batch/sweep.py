@@ -204,21 +204,38 @@ def run_batch(jobs: list[tuple]) -> list[dict]:
     for run in ready:  # in every summary: its wall time is the batch's, shared
         run.extra["batch_runs"] = len(ready)
         run.control = stop
-    threads = [threading.Thread(target=run.execute, name=f"run {run.point}", daemon=True)
-               for run in ready]
+    ended = [threading.Event() for _ in ready]
+
+    def execute(run: SweepRun, done: threading.Event) -> None:
+        try:
+            run.execute()
+        finally:
+            done.set()
+
+    threads = [threading.Thread(target=execute, args=(run, done), name=f"run {run.point}",
+                                daemon=True) for run, done in zip(ready, ended, strict=True)]
     for thread in threads:
         thread.start()
-    try:
-        for thread in threads:
-            thread.join()
-    except KeyboardInterrupt:  # Ctrl-C reaches this thread only: the runs end as interrupted
-        stop.set()
-        for thread in threads:
-            thread.join()
+    # Wait on the runs' own events, in short waits, not on Thread.join. Ctrl-C reaches this
+    # thread only, and (1) a join that KeyboardInterrupt cuts short marks a thread that is still
+    # running as stopped (CPython 3.11's fix for bpo-45274 releases the running thread's state
+    # lock), so a second join returns at once and the run is taken for one without a summary;
+    # (2) when the signal's handler runs in another of this process's threads (the simulator
+    # starts one per CUDA thread), a wait with no end is never woken to raise it, and the runs
+    # step on to their end.
+    for done in ended:
+        while not done.is_set():
+            try:
+                done.wait(WAKE_S)
+            except KeyboardInterrupt:  # every run ends at its next step, as interrupted
+                stop.set()
     for run in runs:
         if run.summary is None:  # (every path sets one; a run's result is never dropped)
             run.fail(RuntimeError("the run ended without a summary"))
     return [run.summary for run in runs]
+
+
+WAKE_S = 0.2  # s between two looks at a pending Ctrl-C while waiting for runs
 
 
 class _BatchInterrupt(threading.Event):
@@ -392,16 +409,21 @@ def execute(sweep: Sweep, out: Path, workers: int = 1, scheduler: str | None = N
 
         with Client(scheduler) as client:
             slots = max(1, sum(client.nthreads().values()))
+            def first_done(futures) -> set:
+                try:
+                    return dask_wait(futures, timeout=WAKE_S, return_when="FIRST_COMPLETED").done
+                except TimeoutError:  # (dask's is the builtin one)
+                    return set()
+
             _run_in_turn(jobs, slots, lambda group: client.submit(run_batch, group, pure=False),
-                         lambda futures: dask_wait(futures, return_when="FIRST_COMPLETED").done,
-                         finish)
+                         first_done, finish)
     elif jobs:
         import multiprocessing
 
         context = multiprocessing.get_context("spawn")  # no forked OpenMP or viser state
         with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=context) as pool:
             _run_in_turn(jobs, max(1, workers), lambda group: pool.submit(run_batch, group),
-                         lambda futures: wait(futures, return_when=FIRST_COMPLETED)[0], finish)
+                         lambda futures: wait(futures, WAKE_S, FIRST_COMPLETED)[0], finish)
     return [results[run_id(p)] for p in sweep.points]
 
 
@@ -411,7 +433,9 @@ def _run_in_turn(jobs: list[list[tuple]], slots: int, submit, wait_first, finish
     it ends. An executor's own queue would start
     queued jobs after a stop, and cancelling cannot stop a job already running, so jobs go in
     one as another ends: after a run that could not write its outputs nothing new starts,
-    the runs still going finish, and then ``OutputFailed`` is raised."""
+    the runs still going finish, and then ``OutputFailed`` is raised. ``wait_first`` returns
+    what ended within ``WAKE_S`` (perhaps nothing), so that a Ctrl-C is seen at once (see
+    :func:`run_batch`)."""
     waiting = iter(jobs)
     running: dict = {}
 
