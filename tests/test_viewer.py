@@ -289,8 +289,32 @@ def test_serve_as_a_user_starts_it_port_taken_and_freed(tmp_path):
             server.kill()
 
 
+def cpu_seconds(pid: int) -> float:
+    """User and system CPU time of a process so far (Linux /proc)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def wait_while_working(server: subprocess.Popen, shown, what: str, idle_s: float = 60.0,
+                       most_s: float = 900.0) -> None:
+    """Wait for ``shown()`` for as long as the server is alive and working (its CPU time
+    grows: building the scene, compiling, stepping), however long that takes on a loaded
+    machine; fail once it exits, sits idle for ``idle_s`` or ``most_s`` have passed."""
+    start = last_busy = time.monotonic()
+    cpu = cpu_seconds(server.pid)
+    while not shown():
+        assert server.poll() is None, f"serve exited before {what}"
+        now, used = time.monotonic(), cpu_seconds(server.pid)
+        if used > cpu + 0.5:
+            cpu, last_busy = used, now
+        assert now - last_busy < idle_s, f"serve sat idle for {idle_s:.0f} s before {what}"
+        assert now - start < most_s, f"no {what} after {most_s:.0f} s of work"
+
+
 def test_serve_preset_live_steps_the_preview_resolution(browser, tmp_path):
     """`surfview serve --preset live`: the scene at h = 0.04 m, and the page says so."""
+    from playwright.sync_api import TimeoutError as PlaywrightTimeout
+
     port = free_port()
     server = subprocess.Popen([sys.executable, "-m", "surfview", "serve", "surf", "--preset",
                                "live", "--port", str(port), "--out", str(tmp_path),
@@ -302,8 +326,18 @@ def test_serve_preset_live_steps_the_preview_resolution(browser, tmp_path):
         page = browser.new_page(viewport={"width": 1280, "height": 800})
         page.goto(f"http://127.0.0.1:{port}")
         # the panel is built with the first frame, after the scene is built and compiled: on a
-        # loaded two-core machine that has taken more than a minute
-        page.get_by_text("0.04 m", exact=True).first.wait_for(timeout=150_000)
+        # loaded two-core machine that has taken more than a minute, so it is waited for as
+        # long as the server works toward it
+        h_shown = page.get_by_text("0.04 m", exact=True).first
+
+        def shown() -> bool:
+            try:
+                h_shown.wait_for(timeout=2_000)
+                return True
+            except PlaywrightTimeout:
+                return False
+
+        wait_while_working(server, shown, "the panel showed h = 0.04 m")
         page.close()
         server.send_signal(signal.SIGTERM)
         assert server.wait(60) == 0
