@@ -137,15 +137,11 @@ def cmd_serve(args) -> int:
     import signal
     import threading
 
-    import numba
-
     from .viewer.app import PortInUse, ViewerApp, is_loopback, yield_idle_cores
 
-    yield_idle_cores()  # before numba.set_num_threads starts the thread pool
+    yield_idle_cores()  # before numba starts its thread pool
     done = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: done.set())
-    if args.threads:
-        numba.set_num_threads(args.threads)
     from .scene.loader import check_output_folder
     from .viewer.origin import OriginGuard
 
@@ -171,7 +167,7 @@ def cmd_serve(args) -> int:
         app = ViewerApp(args.scene, overrides, host=args.host, port=args.port,
                         record=not args.no_record, out_root=Path(args.out), preset=args.preset,
                         allowed_origins=args.allowed_origins,
-                        recording_limit_mb=args.recording_limit)
+                        recording_limit_mb=args.recording_limit, threads=args.threads)
     except PortInUse as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT

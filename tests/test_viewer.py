@@ -91,23 +91,48 @@ def browser():
         b.close()
 
 
+# The viewers in this process step on one numba thread (``surfview serve --threads 1``), so
+# that the browser drawing them has the other core.
+THREADS = 1
+
+
 @pytest.fixture(scope="module")
 def app(browser, tmp_path_factory):
     from surfview.viewer.app import ViewerApp
 
     viewer = ViewerApp("surf", [], port=free_port(), out_root=tmp_path_factory.mktemp("runs"),
-                       record=False)
+                       record=False, threads=THREADS)
     wait_for(lambda: viewer.live.sim is not None and viewer.live.steps > 5, 120,
              "the first steps of the run")
+    assert viewer.live.numba_threads == THREADS  # the stepping thread's own count
     yield viewer
     viewer.stop()
 
 
+# Headless Chromium draws the scene in software (SwiftShader) on the cores the stepper uses:
+# with the paper's surf stepping, a frame of a 1280 x 800 page took 1.2 s, 0.74 s at 800 x 500,
+# and 0.13 s and 0.017 s with the run paused (measured). The pages are 800 x 500 (the panel
+# keeps its desktop layout), and what needs no stepping is done with the run paused.
+VIEWPORT = {"width": 800, "height": 500}
+
+
+def new_page(browser):
+    return browser.new_page(viewport=VIEWPORT)
+
+
 def open_page(browser, app):
-    page = browser.new_page(viewport={"width": 1280, "height": 800})
-    page.goto(app.url)
-    page.get_by_text("Connected", exact=False).first.wait_for(timeout=30_000)
-    page.get_by_text("Z̃ (target position) [m]").wait_for(timeout=30_000)
+    """A tab on the viewer, loaded and connected while the run is paused; the run is left
+    paused or stepping as it was."""
+    stepping = not app.live.paused
+    app.live.pause()
+    try:
+        page = new_page(browser)
+        page.goto(app.url)
+        page.get_by_text("Connected", exact=False).first.wait_for(timeout=30_000)
+        page.get_by_text("Z̃ (target position) [m]").wait_for(timeout=30_000)
+    finally:
+        if stepping:
+            app.live.resume()
     return page
 
 
@@ -144,12 +169,14 @@ def test_page_connects_and_shows_the_particle_cloud(browser, app):
         assert len(frame.fluid_positions) > 1000
         assert app.fluid_cloud.points.dtype == np.float32
         page.get_by_text("surf", exact=True).first.wait_for()
-        time.sleep(2.0)  # a few renders of the software rasteriser
+        app.live.pause()  # the last frame stays on screen; the rasteriser gets the cores
+        time.sleep(1.0)  # a few renders of the software rasteriser
         shot = page.locator("canvas").first.screenshot()
         pixels = np.asarray(Image.open(BytesIO(shot)).convert("RGB")).reshape(-1, 3)
         colours = {tuple(c) for c in pixels[:: max(1, len(pixels) // 20000)] // 16}
         assert len(colours) > 20, "the 3-D view is blank"
     finally:
+        app.live.resume()
         page.close()
 
 
@@ -323,7 +350,7 @@ def test_serve_preset_live_steps_the_preview_resolution(browser, tmp_path):
                               env={**os.environ, "PYTHONUNBUFFERED": "1"})
     try:
         wait_until_serving(server)
-        page = browser.new_page(viewport={"width": 1280, "height": 800})
+        page = new_page(browser)
         page.goto(f"http://127.0.0.1:{port}")
         # the panel is built with the first frame, after the scene is built and compiled: on a
         # loaded two-core machine that has taken more than a minute, so it is waited for as
@@ -385,10 +412,10 @@ def test_a_diverged_run_shows_its_status_and_stays_on_screen(browser, tmp_path):
     from surfview.viewer.app import ViewerApp
 
     viewer = ViewerApp("dambreak", ["time.dt=0.002", "time.allow_unstable=true"],
-                       port=free_port(), out_root=tmp_path, record=False)
+                       port=free_port(), out_root=tmp_path, record=False, threads=THREADS)
     try:
         wait_for(lambda: viewer.live.status == "diverged", 120, "the run to diverge")
-        page = browser.new_page()
+        page = new_page(browser)
         page.goto(viewer.url)
         page.get_by_text("diverged").first.wait_for(timeout=30_000)
         assert viewer.drawn_frame is not None and len(viewer.drawn_frame.fluid_positions) > 0
@@ -405,11 +432,11 @@ def test_the_pid_law_brings_its_gains_to_the_sliders(browser, tmp_path):
     from surfview.viewer.app import ViewerApp
 
     viewer = ViewerApp("surf", ["controller.law=pid", "physics.h=0.04"], port=free_port(),
-                       out_root=tmp_path, record=False)
+                       out_root=tmp_path, record=False, threads=THREADS)
     try:
         wait_for(lambda: viewer.live.sim is not None and viewer.live.steps > 5, 120,
                  "the first steps of the run")
-        page = browser.new_page(viewport={"width": 1280, "height": 800})
+        page = new_page(browser)
         page.goto(viewer.url)
         page.get_by_text("K_i (integral gain) [1/(rad s)]").wait_for(timeout=30_000)
         page.get_by_text("K_d (derivative gain) [s/rad]").wait_for(timeout=30_000)
@@ -486,11 +513,12 @@ def test_a_scene_with_probes_plots_them_live(browser, tmp_path):
     line): a Probes panel with a pressure plot and a height plot, fed by the run's samples."""
     from surfview.viewer.app import ViewerApp
 
-    viewer = ViewerApp("still-tank", [], port=free_port(), out_root=tmp_path, record=False)
+    viewer = ViewerApp("still-tank", [], port=free_port(), out_root=tmp_path, record=False,
+                       threads=THREADS)
     try:
         wait_for(lambda: len(viewer.live.history().get("p_floor", ())) > 3, 120,
                  "the first samples of the probes")
-        page = browser.new_page(viewport={"width": 1280, "height": 800})
+        page = new_page(browser)
         page.goto(viewer.url)
         page.get_by_text("pressure at the probes [kPa]").wait_for(timeout=30_000)
         page.get_by_text("water height at the probes [m]").wait_for(timeout=30_000)

@@ -99,7 +99,7 @@ class ViewerApp:
     def __init__(self, scene: str, overrides: list[str] = (), host: str = "127.0.0.1",
                  port: int = 8080, record: bool = True, out_root: Path = Path("runs"),
                  preset: str = "scene", allowed_origins=(),
-                 recording_limit_mb: float = SERVE_RECORDING_LIMIT_MB):
+                 recording_limit_mb: float = SERVE_RECORDING_LIMIT_MB, threads: int | None = None):
         import viser
 
         from .origin import OriginGuard, guarded_serve
@@ -107,6 +107,7 @@ class ViewerApp:
         yield_idle_cores()
         self.cli_scene = scene
         self.cli_overrides = list(overrides)
+        self.threads = threads  # numba threads of every run's stepping thread (None: all)
         self.recording_limit_mb = recording_limit_mb
         self.record = record
         self.out_root = Path(out_root)
@@ -174,7 +175,7 @@ class ViewerApp:
             self.recorder = RerunRecorder(self.recording, overrides, limit_mb=limit)
             # opened before the first summary.json names it
             observers.insert(0, self.recorder)
-        self.live = LiveRun(config, observers, initial_changes).start()
+        self.live = LiveRun(config, observers, initial_changes, self.threads).start()
         self.output_dir = out
 
     def reset(self, scene: str | None = None, resolution: str | None = None) -> None:

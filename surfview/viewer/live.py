@@ -85,12 +85,17 @@ class LiveRun:
     """One scene, stepped continuously in a background thread until stopped.
 
     ``observers`` (output files, a recorder) receive the run's samples and its end like those of
-    a headless run. ``set_parameter`` may be called from any thread; the change is checked at
-    once (a ConfigError names what is allowed) and applied between two steps.
+    a headless run; ``threads`` is how many numba threads step it (None: every core).
+    ``set_parameter`` may be called from any thread; the change is checked at once (a
+    ConfigError names what is allowed) and applied between two steps.
     """
 
-    def __init__(self, config: SceneConfig, observers=(), initial_changes=()):
+    def __init__(self, config: SceneConfig, observers=(), initial_changes=(),
+                 threads: int | None = None):
         self.config = config
+        # numba's thread count is per thread: the stepping thread sets its own (None: all)
+        self.threads = threads
+        self.numba_threads: int | None = None  # as the stepping thread found it
         self.observers = list(observers)
         self.sim: Simulation | None = None
         self.status = "starting"
@@ -178,6 +183,11 @@ class LiveRun:
 
     def _main(self) -> None:
         try:
+            import numba
+
+            if self.threads:
+                numba.set_num_threads(max(1, min(self.threads, numba.config.NUMBA_NUM_THREADS)))
+            self.numba_threads = numba.get_num_threads()
             self.status = "compiling"
             self.sim = Simulation(self.config)
             self.status = "relaxing" if self.sim.time < 0 else "running"
