@@ -1,6 +1,8 @@
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -27,9 +29,122 @@ def pytest_sessionstart(session):
     session.config._repo_files_before = repo_files()
 
 
+# -- runs that start in the background when the tests are collected -----------------------------
+#
+# A few tests read the outputs of a long run (10 s of the paper's surf, the cuda simulator's
+# agreement cases): minutes of one core each, and most of that time the rest of the suite leaves
+# a core idle (a browser drawing, a subprocess starting, a test waiting). A test marked
+#
+#     @pytest.mark.background("name", "surfview", "run", "surf", "--out", "{out}", env={...})
+#
+# has its command started as soon as the session's tests are collected, at the idle CPU
+# priority (SCHED_IDLE: it runs only on a core that nothing else wants, so the other tests keep
+# their speed), with ``{out}`` a fresh folder of its own ("surfview" stands for this Python's
+# ``-m surfview``). The tests marked with it run after all the others, and the ``background``
+# fixture waits for the command and returns it as a CompletedProcess (with ``out``); once a
+# test waits, nothing else runs, so the command has the machine. Tests that name the same
+# command share it; one that is not selected never starts.
+
+
+def _idle_priority() -> None:
+    """``preexec_fn``: the child runs on idle cores only (SCHED_IDLE; nice 19 without it)."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+    except (AttributeError, OSError):
+        os.nice(19)
+
+
+class BackgroundRun:
+    def __init__(self, name: str, args: tuple, env: dict | None, folder: Path):
+        self.name, self.out = name, folder / name
+        self.out.mkdir(parents=True)
+        self.command = [*([sys.executable, "-m", "surfview"] if args[0] == "surfview"
+                          else [sys.executable if args[0] == "python" else args[0]]),
+                        *(str(a).replace("{out}", str(self.out)) for a in args[1:])]
+        self.env = {**os.environ, **(env or {})}
+        self.proc: subprocess.Popen | None = None
+        self.done: subprocess.CompletedProcess | None = None
+
+    def start(self) -> None:
+        self._stdout = open(self.out.parent / f"{self.name}.stdout", "w+")
+        self._stderr = open(self.out.parent / f"{self.name}.stderr", "w+")
+        self.proc = subprocess.Popen(self.command, cwd=REPO, env=self.env, stdout=self._stdout,
+                                     stderr=self._stderr, text=True, preexec_fn=_idle_priority)
+
+    def wait(self, timeout: float) -> subprocess.CompletedProcess:
+        if self.done is None:
+            self.proc.wait(timeout)
+            outputs = []
+            for stream in (self._stdout, self._stderr):
+                stream.seek(0)
+                outputs.append(stream.read())
+                stream.close()
+            self.done = subprocess.CompletedProcess(self.command, self.proc.returncode,
+                                                    *outputs)
+            self.done.out = self.out
+        return self.done
+
+    def stop(self) -> None:
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "background(name, *command, env=None): a run this test "
+                            "reads, started in the background when the tests are collected "
+                            "(tests/conftest.py)")
+
+
+def pytest_collection_modifyitems(session, config, items):
+    """The tests that read a background run go last, so that it has the longest to run."""
+    items.sort(key=lambda item: item.get_closest_marker("background") is not None)
+
+
+def pytest_collection_finish(session):
+    if session.config.option.collectonly:
+        return
+    runs: dict[str, BackgroundRun] = {}
+    folder = None
+    for item in session.items:
+        for mark in item.iter_markers("background"):
+            name, *args = mark.args
+            if name not in runs:
+                folder = folder or Path(tempfile.mkdtemp(prefix="surfview-background-"))
+                runs[name] = BackgroundRun(name, tuple(args), mark.kwargs.get("env"), folder)
+    session.config._background_runs = runs
+    session.config._background_folder = folder
+    for run in runs.values():
+        run.start()
+
+
+def _stop_background_runs(config) -> None:
+    for run in getattr(config, "_background_runs", {}).values():
+        run.stop()
+    folder = getattr(config, "_background_folder", None)
+    if folder is not None:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+@pytest.fixture
+def background(request):
+    """``background(name, timeout=1800)``: the finished background run ``name`` of this test's
+    ``background`` marks (see above), a CompletedProcess with ``out``, its folder."""
+    runs = request.config._background_runs
+
+    def finished(name: str, timeout: float = 1800.0) -> subprocess.CompletedProcess:
+        names = [m.args[0] for m in request.node.iter_markers("background")]
+        assert name in names, f"{request.node.name} has no background mark for {name!r}"
+        return runs[name].wait(timeout)
+
+    return finished
+
+
 def pytest_sessionfinish(session, exitstatus):
     """Tests write into their tmp_path, never into the repository (recordings/, runs/,
-    sweeps-out/ included): a file that appeared during the session fails it."""
+    sweeps-out/ included): a file that appeared during the session fails it. Background runs
+    still going (a session cut short) are stopped."""
+    _stop_background_runs(session.config)
     before = getattr(session.config, "_repo_files_before", None)
     if before is None:
         return

@@ -63,13 +63,41 @@ def _agreement(out: Path, simulator: bool, signatures: Path | None = None) -> di
     return json.loads(out.read_text())
 
 
-@pytest.fixture(scope="module")
-def simulated(tmp_path_factory):
-    """Every case on both backends, the cuda one in the simulator; the kernels' types."""
+# Every agreement case on both backends, the cuda one in the simulator (single-threaded Python:
+# a minute of one core), split in two processes that start in the background when the tests are
+# collected (conftest.py); with the kernels' argument types.
+AGREEMENT = {"cuda-agreement-1": "dambreak,still_tank,surf_paper", "cuda-agreement-2": "surf,batch"}
+
+
+def agreement(test):
+    """The test reads the simulator's agreement cases (the ``simulated`` fixture)."""
+    for name, cases in AGREEMENT.items():
+        test = pytest.mark.background(
+            name, "python", str(HERE / "cuda_agreement.py"), "{out}/agreement.json",
+            "--signatures", "{out}/signatures.pkl", "--cases", cases,
+            env={**SIMULATOR, "NUMBA_NUM_THREADS": "1"})(test)
+    return test
+
+
+@pytest.fixture
+def simulated(background):
+    """Every case's differences between the backends, and the kernels' argument types (a
+    pickle of both processes' types)."""
+    import pickle
+
     _need_numba_cuda()
-    folder = tmp_path_factory.mktemp("cuda-sim")
-    results = _agreement(folder / "agreement.json", True, folder / "signatures.pkl")
-    return results, folder / "signatures.pkl"
+    results, signatures = {}, {}
+    for name in AGREEMENT:
+        done = background(name)
+        assert done.returncode == 0, done.stderr[-3000:]
+        results.update(json.loads((done.out / "agreement.json").read_text()))
+        with open(done.out / "signatures.pkl", "rb") as f:
+            for kernel, types in pickle.load(f).items():
+                signatures.setdefault(kernel, set()).update(types)
+    merged = done.out.parent / "signatures.pkl"
+    with open(merged, "wb") as f:
+        pickle.dump(signatures, f)
+    return results, merged
 
 
 def _assert_round_off(result: dict) -> None:
@@ -84,6 +112,7 @@ def _assert_round_off(result: dict) -> None:
             assert gpu == pytest.approx(cpu, rel=ROUND_OFF), name
 
 
+@agreement
 @pytest.mark.parametrize("case", ["dambreak", "still_tank", "surf", "surf_paper"])
 def test_the_cuda_backend_steps_as_the_cpu_backend_to_round_off(simulated, case):
     result = simulated[0][case]
@@ -91,6 +120,7 @@ def test_the_cuda_backend_steps_as_the_cpu_backend_to_round_off(simulated, case)
     assert result["steps"] >= 10
 
 
+@agreement
 def test_removals_on_the_device_remove_the_same_particles(simulated):
     """The density band removes the dam break's bottom layer; the free boundary turns surf's
     outflow to ghosts and removes them; the inflow lays a new layer: the same particles, by
@@ -102,6 +132,7 @@ def test_removals_on_the_device_remove_the_same_particles(simulated):
     assert surf["added"][0] > 0 and surf["added"][1] == surf["added"][0]
 
 
+@agreement
 @pytest.mark.parametrize("case", ["surf", "surf_paper"])  # either coupling
 def test_the_board_moves_as_on_the_cpu(simulated, case):
     surf = simulated[0][case]
@@ -115,6 +146,7 @@ def test_the_board_moves_as_on_the_cpu(simulated, case):
     assert scale > 0 and difference <= 1e-10 * scale
 
 
+@agreement
 def test_few_launches_per_step(simulated):
     """The fluid step is 13 launches (binning 8, boundary, momentum, kick, continuity, update);
     the board adds 2 and the open boundary 1; a removal 5 (6 with a board), and the density
@@ -126,6 +158,7 @@ def test_few_launches_per_step(simulated):
     assert min(surf) == 16 and max(surf) == 16 + 6
 
 
+@agreement
 def test_a_batch_steps_each_run_as_the_cpu_steps_it_alone(simulated):
     """Two runs of the small surf in one batch (cuda_agreement.BATCH): a different controller
     setting, a run that fails in its 12th step after the forces and leaves in mid-step while
@@ -149,6 +182,7 @@ def test_a_batch_steps_each_run_as_the_cpu_steps_it_alone(simulated):
     assert first["removed"][0] > 0 and first["removed"][1] == first["removed"][0]
 
 
+@agreement
 def test_a_batch_steps_all_its_runs_with_one_set_of_launches(simulated):
     """20 steps of the longer run, 12 of them with the shorter one beside it: each phase was
     done 20 times for both runs, not 31 or 32 times, one run after the other."""
@@ -156,6 +190,7 @@ def test_a_batch_steps_all_its_runs_with_one_set_of_launches(simulated):
     assert phases == {"forces": 20, "advance": 20, "boundary": 20}
 
 
+@agreement
 def test_every_kernel_compiles_for_a_gpu(simulated, tmp_path):
     """Each kernel, with the argument types the simulator saw, compiles to PTX for sm_90."""
     _, signatures = simulated

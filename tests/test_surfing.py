@@ -1,5 +1,10 @@
 """The surfing scenes as the paper describes them: without the controller the board drifts away
-(the paper's Fig. 6); with it and sigma = 10 it holds its target (Fig. 7)."""
+(the paper's Fig. 6); with it and sigma = 10 it holds its target (Fig. 7).
+
+Each is a ``surfview run`` at the paper's resolution, minutes of one core: the three start in
+the background when the tests are collected, on one numba thread each, and run on the cores the
+rest of the suite leaves idle (``background`` in conftest.py).
+"""
 
 from __future__ import annotations
 
@@ -8,32 +13,42 @@ import json
 
 import numpy as np
 import pytest
-from conftest import run_cli
+
+QUIET = ("--no-record", "--quiet", "--threads", "1", "--out", "{out}")
+FREE = ("surf-free", "surfview", "run", "surf-free", "--duration", "4", *QUIET)
+HELD = ("surf", "surfview", "run", "surf", *QUIET)
+PRINTED = ("surf-printed", "surfview", "run", "surf", "--duration", "7", *QUIET,
+           "--set", "controller.z_target=-0.2", "--set", "controller.mu=5",
+           "--set", "controller.theta_target=-0.07", "--set", "controller.sigma=10")
 
 
-def test_without_the_controller_the_board_drifts_away(tmp_path):
-    out = run_cli("run", "surf-free", "--duration", "4", "--no-record", "--quiet",
-                  "--out", str(tmp_path))
-    summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["status"] in ("completed", "body_left_domain"), out.stderr
+def finished(background, name: str) -> tuple[dict, list[dict]]:
+    """The run's summary.json and timeseries.csv rows."""
+    done = background(name)
+    summary = json.loads((done.out / "summary.json").read_text())
+    assert summary["status"] in ("completed", "body_left_domain"), done.stderr
+    with open(done.out / "timeseries.csv") as fh:
+        return summary, list(csv.DictReader(fh))
+
+
+@pytest.mark.background(*FREE)
+def test_without_the_controller_the_board_drifts_away(background):
+    summary, _ = finished(background, "surf-free")
     figures = summary["scene_figures"]
     assert summary["status"] == "body_left_domain" or figures["max_distance_from_start"] > 0.3
 
 
-
-def test_with_the_controller_the_board_holds_its_target_and_the_sheet_its_water(tmp_path):
+@pytest.mark.background(*HELD)
+def test_with_the_controller_the_board_holds_its_target_and_the_sheet_its_water(background):
     """sigma = 10, Z~ = -0.4 (the start): 10 s on the wave with mean |Z - Z~| under the paper's
     best 0.05 m, and the fluid alone (the 8,500 walls would hide a loss) within 6 % of its
     count at release all along, with no drift once the sheet has settled round the released
     board (measured: -0.4 % .. +4.8 % of 4,586, the 2-s means from 2 s on within 0.3 %)."""
-    out = run_cli("run", "surf", "--no-record", "--quiet", "--out", str(tmp_path))
-    summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["status"] == "completed", out.stderr
+    summary, rows = finished(background, "surf")
+    assert summary["status"] == "completed"
     assert summary["sim_time"] == pytest.approx(10.0)
     assert summary["parameters"]["controller"]["sigma"] == 10.0
     assert summary["scene_figures"]["mean_abs_error"] <= 0.05
-    with open(tmp_path / "timeseries.csv") as fh:
-        rows = list(csv.DictReader(fh))
     t = np.array([float(r["t"]) for r in rows])
     fluid = np.array([float(r["fluid_particles"]) for r in rows])[t >= 0]
     t = t[t >= 0]
@@ -43,7 +58,8 @@ def test_with_the_controller_the_board_holds_its_target_and_the_sheet_its_water(
     assert (max(windows) - min(windows)) / fluid[0] < 0.01
 
 
-def test_the_papers_printed_controller_set_holds_the_board(tmp_path):
+@pytest.mark.background(*PRINTED)
+def test_the_papers_printed_controller_set_holds_the_board(background):
     """The paper's Fig. 7 set as printed, on the nose-upstream convention: Z~ = -0.2, mu = 5,
     theta~ = -0.07, sigma = 10, 7 s (settled from 3 s on). The board stays on the wave and
     settles near its target (it was lost at 1.85 s when the nose was the downstream end). The
@@ -52,17 +68,11 @@ def test_the_papers_printed_controller_set_holds_the_board(tmp_path):
     (about -0.03) leaves the board about 0.05 m downstream of Z~ (measured over 7 s: mean
     |Z - Z~| = 0.054 m, z = -0.148 m from 4 s on; over 10 s, 0.053 m and -0.149 m). The bound
     is that offset, not the paper's 0.05 m, which its own trim met."""
-    out = run_cli("run", "surf", "--duration", "7", "--no-record", "--quiet", "--out",
-                  str(tmp_path),
-                  "--set", "controller.z_target=-0.2", "--set", "controller.mu=5",
-                  "--set", "controller.theta_target=-0.07", "--set", "controller.sigma=10")
-    summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["status"] == "completed", out.stderr
+    summary, rows = finished(background, "surf-printed")
+    assert summary["status"] == "completed"
     assert summary["sim_time"] == pytest.approx(7.0)
     figures = summary["scene_figures"]
     assert figures["mean_abs_error"] <= 0.06
-    with open(tmp_path / "timeseries.csv") as fh:
-        rows = list(csv.DictReader(fh))
     t = np.array([float(r["t"]) for r in rows])
     z = np.array([float(r["z"]) for r in rows])
     theta = np.array([float(r["theta_target"]) for r in rows])

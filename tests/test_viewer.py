@@ -15,6 +15,7 @@ import socket
 import subprocess
 import sys
 import time
+from contextlib import contextmanager
 from io import BytesIO
 from pathlib import Path
 
@@ -105,8 +106,21 @@ def app(browser, tmp_path_factory):
     wait_for(lambda: viewer.live.sim is not None and viewer.live.steps > 5, 120,
              "the first steps of the run")
     assert viewer.live.numba_threads == THREADS  # the stepping thread's own count
+    # between the tests the run waits paused (a paused run still serves the frames and the
+    # changes it is asked for); a test that needs it stepping says so (``stepping``)
+    viewer.live.pause()
     yield viewer
     viewer.stop()
+
+
+@contextmanager
+def stepping(app):
+    """The module's run stepping for the body of the ``with``, paused again after it."""
+    app.live.resume()
+    try:
+        yield app.live
+    finally:
+        app.live.pause()
 
 
 # Headless Chromium draws the scene in software (SwiftShader) on the cores the stepper uses:
@@ -169,14 +183,12 @@ def test_page_connects_and_shows_the_particle_cloud(browser, app):
         assert len(frame.fluid_positions) > 1000
         assert app.fluid_cloud.points.dtype == np.float32
         page.get_by_text("surf", exact=True).first.wait_for()
-        app.live.pause()  # the last frame stays on screen; the rasteriser gets the cores
         time.sleep(1.0)  # a few renders of the software rasteriser
         shot = page.locator("canvas").first.screenshot()
         pixels = np.asarray(Image.open(BytesIO(shot)).convert("RGB")).reshape(-1, 3)
         colours = {tuple(c) for c in pixels[:: max(1, len(pixels) // 20000)] // 16}
         assert len(colours) > 20, "the 3-D view is blank"
     finally:
-        app.live.resume()
         page.close()
 
 
@@ -185,12 +197,13 @@ def test_sliders_set_the_values_the_running_controller_uses(browser, app):
     try:
         live = app.live
         controller = lambda: live.sim.board.controller  # noqa: E731
-        type_value(page, "σ (weight shift gain)", 25)
-        wait_for(lambda: live.sim.config.controller.sigma == 25.0, 20, "sigma = 25 in the run")
+        with stepping(app):
+            type_value(page, "σ (weight shift gain)", 25)
+            wait_for(lambda: live.sim.config.controller.sigma == 25.0, 20,
+                     "sigma = 25 in the run")
         # The rest is typed with the run paused: a paused run applies a change between steps
         # through the same call, and headless Chromium draws the page in software, so with the
         # stepper on the other core a value takes 40 s to type instead of 12 (measured).
-        live.pause()
         type_value(page, "Z̃ (target position) [m]", -0.5)
         wait_for(lambda: controller().z_target == -0.5, 20, "Z~ = -0.5 in the controller")
         mu_before = controller().mu
@@ -238,24 +251,22 @@ def test_sliders_set_the_values_the_running_controller_uses(browser, app):
         wait_for(lambda: config.controller.theta_max == cap_before, 20, "theta_m again")
         wait_for(lambda: config.surfer.weight == weight_before, 20, "W again")
     finally:
-        app.live.resume()
         page.close()
 
 
 def test_two_pages_see_the_same_slider_value(browser, app):
     first, second = open_page(browser, app), open_page(browser, app)
-    try:
-        app.live.pause()  # typed while paused, as in the test above
+    try:  # typed while paused, as in the test above
         type_value(first, "Z̃ (target position) [m]", -0.3)
         wait_for(lambda: app.live.sim.board.controller.z_target == -0.3, 20, "Z~ = -0.3")
         box = number_input(second, "Z̃ (target position) [m]")
         wait_for(lambda: box.input_value() == "-0.3", 20, "the second page to show -0.3")
     finally:
-        app.live.resume()
         first.close()
     # a tab that closes harms nothing: the run goes on
-    steps = app.live.steps
-    wait_for(lambda: app.live.steps > steps + 10, 30, "the run to go on")
+    with stepping(app) as live:
+        steps = live.steps
+        wait_for(lambda: live.steps > steps + 10, 30, "the run to go on")
     second.close()
 
 
@@ -263,6 +274,7 @@ def test_pause_stops_sim_time_resume_continues_it_reset_starts_a_new_run(browser
     page = open_page(browser, app)
     try:
         live = app.live
+        live.resume()
         page.get_by_role("button", name="Pause").click()
         wait_for(lambda: live.paused, 10, "paused")
         time.sleep(0.3)
@@ -283,6 +295,7 @@ def test_pause_stops_sim_time_resume_continues_it_reset_starts_a_new_run(browser
         # the new run keeps the values the sliders hold
         assert app.live.sim.board.controller.z_target == -0.3
     finally:
+        app.live.pause()  # the new run, as the module's run waits between the tests
         page.close()
 
 
