@@ -37,21 +37,39 @@ def pytest_sessionstart(session):
 #
 #     @pytest.mark.background("name", "surfview", "run", "surf", "--out", "{out}", env={...})
 #
-# has its command started as soon as the session's tests are collected, at the idle CPU
-# priority (SCHED_IDLE: it runs only on a core that nothing else wants, so the other tests keep
-# their speed), with ``{out}`` a fresh folder of its own ("surfview" stands for this Python's
-# ``-m surfview``). The tests marked with it run after all the others, and the ``background``
+# has its command started as soon as the session's tests are collected, at the lowest CPU
+# priority (it runs on what the other tests leave, and they keep their speed), with ``{out}`` a
+# fresh folder of its own ("surfview" stands for this Python's ``-m surfview``, "python" for
+# this Python). The tests marked with it run after all the others, and the ``background``
 # fixture waits for the command and returns it as a CompletedProcess (with ``out``); once a
 # test waits, nothing else runs, so the command has the machine. Tests that name the same
-# command share it; one that is not selected never starts.
+# command share it; one that no selected test names never starts.
 
 
-def _idle_priority() -> None:
-    """``preexec_fn``: the child runs on idle cores only (SCHED_IDLE; nice 19 without it)."""
+def _lowest_priority() -> None:
+    """``preexec_fn`` of a background run: a session of its own, its scheduling group's nice
+    and its own at 19, and killed with the test session.
+
+    Linux schedules sessions as groups (autogroup) and shares the cores fairly between the
+    groups, so a plain nice 19 counts only within pytest's own group: a test's subprocess in a
+    session of its own (``start_new_session``) would share the cores half and half with it, and
+    a two-thread numba step waits on its starved partner (a sweep's 6-s run took 100 s). The
+    group's own nice, 19, makes it yield to every other group. Not SCHED_IDLE: with two such
+    runs beside a two-thread numba step, the step slowed thirtyfold (kernel 6.18, measured)."""
+    os.setsid()
     try:
-        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
-    except (AttributeError, OSError):
-        os.nice(19)
+        with open("/proc/self/autogroup", "w") as group:
+            group.write("19")
+    except OSError:  # no autogroup (another kernel, another OS): the process's nice is all
+        pass
+    os.nice(19)
+    try:  # killed when the test session ends, however it ends (Linux)
+        import ctypes
+        import signal
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
 
 
 class BackgroundRun:
@@ -69,7 +87,7 @@ class BackgroundRun:
         self._stdout = open(self.out.parent / f"{self.name}.stdout", "w+")
         self._stderr = open(self.out.parent / f"{self.name}.stderr", "w+")
         self.proc = subprocess.Popen(self.command, cwd=REPO, env=self.env, stdout=self._stdout,
-                                     stderr=self._stderr, text=True, preexec_fn=_idle_priority)
+                                     stderr=self._stderr, text=True, preexec_fn=_lowest_priority)
 
     def wait(self, timeout: float) -> subprocess.CompletedProcess:
         if self.done is None:
