@@ -65,13 +65,13 @@ def cmd_config(args) -> int:
 
 def cmd_check(args) -> int:
     """The scene's stability report (surfview/simulation/stability.py); exit 2 if it cannot run."""
+    config = _load(args)  # bad input is refused before the engine (numba) is imported
     from .scene import validate
     from .scene.loader import ConfigError, load_scene
     from .scene.schema import Stepping
     from .simulation import stability
     from .simulation.loop import Simulation
 
-    config = _load(args)
     problems = validate.scene_problems(config)
     if problems:
         for problem in problems:
@@ -101,13 +101,13 @@ def cmd_check(args) -> int:
 
 
 def cmd_run(args) -> int:
+    config = _load(args)  # bad input is refused before the engine (numba) is imported
     import numba
 
     from .simulation import watchdog
     from .simulation.headless import default_run_folder, run_headless
     from .simulation.progress import ProgressBar
 
-    config = _load(args)
     if args.threads:
         numba.set_num_threads(args.threads)
     out = Path(args.out) if args.out else default_run_folder(config)
@@ -137,6 +137,7 @@ def cmd_serve(args) -> int:
     import signal
     import threading
 
+    _load(args)  # bad input is refused before the viewer (viser, numba) is imported
     from .viewer.app import PortInUse, ViewerApp, is_loopback, yield_idle_cores
 
     yield_idle_cores()  # before numba starts its thread pool

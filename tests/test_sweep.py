@@ -19,9 +19,12 @@ from conftest import REPO, run_cli
 from surfview.batch.sweep import execute, load_sweep
 from surfview.simulation.watchdog import RunStatus
 
+# surf at the live preview's resolution: the sweeps' machinery (resuming, reports, workers,
+# failures) is what these tests check, in runs of seconds
 TINY = """\
 scene: surf
 set:
+  physics.h: 0.04
   run.duration: {duration}
   relaxation.duration: 0.02
 grid:
@@ -205,7 +208,7 @@ def test_comparison_against_a_baseline_sweep_run_by_two_workers(tmp_path):
     assert comparison.count("**best**") == 1
     second = tmp_path / "second"
     spec = (f"scene: surf\nname: second\nbaseline: {first}\n"
-            "set: {run.duration: 0.05, relaxation.duration: 0.02}\n"
+            "set: {physics.h: 0.04, run.duration: 0.05, relaxation.duration: 0.02}\n"
             "grid:\n  controller.sigma: [10, 20]\n  controller.z_target: [-0.4, -0.3]\n")
     ran = run_cli("sweep", str(write(tmp_path, spec, "second.yaml")), "--out", str(second),
                   "--workers", "2", "--no-record")
@@ -275,7 +278,8 @@ def test_a_sweep_whose_outputs_cannot_be_written_stops_with_one_line(tmp_path):
     sweep = write(tmp_path, TINY.format(duration=0.5))
     out = tmp_path / "out"
     warm_numba_cache([sys.executable, "-m", "surfview", "run", "surf", "--duration", "0.05",
-                      "--set", "relaxation.duration=0.02", "--no-record", "--quiet",
+                      "--set", "relaxation.duration=0.02", "--set", "physics.h=0.04",
+                      "--no-record", "--quiet",
                       "--out", str(tmp_path / "warm")])
     command = [sys.executable, "-m", "surfview", "sweep", str(sweep), "--out", str(out),
                "--no-record", "--workers", "1", "--set", "observe.sample_interval=0.001"]
