@@ -74,6 +74,7 @@ def _lowest_priority() -> None:
 
 class BackgroundRun:
     def __init__(self, name: str, args: tuple, env: dict | None, folder: Path):
+        self.spec = (args, env)
         self.name, self.out = name, folder / name
         self.out.mkdir(parents=True)
         self.command = [*([sys.executable, "-m", "surfview"] if args[0] == "surfview"
@@ -127,9 +128,14 @@ def pytest_collection_finish(session):
     for item in session.items:
         for mark in item.iter_markers("background"):
             name, *args = mark.args
-            if name not in runs:
-                folder = folder or Path(tempfile.mkdtemp(prefix="surfview-background-"))
-                runs[name] = BackgroundRun(name, tuple(args), mark.kwargs.get("env"), folder)
+            if name in runs:
+                if (tuple(args), mark.kwargs.get("env")) != runs[name].spec:
+                    raise pytest.UsageError(f"{item.nodeid}: background run {name!r} is "
+                                            f"another test's with another command; name it "
+                                            f"apart")
+                continue
+            folder = folder or Path(tempfile.mkdtemp(prefix="surfview-background-"))
+            runs[name] = BackgroundRun(name, tuple(args), mark.kwargs.get("env"), folder)
     session.config._background_runs = runs
     session.config._background_folder = folder
     for run in runs.values():

@@ -4,7 +4,6 @@ import json
 
 import numpy as np
 import pytest
-from conftest import run_cli
 
 from surfview.scene.loader import load_scene
 from surfview.simulation.loop import Simulation
@@ -48,12 +47,15 @@ def test_paper_coupling_feels_measurably_less():
 
 
 @pytest.mark.slow
-def test_free_box_of_density_500_settles_at_half_its_thickness(tmp_path):
-    proc = run_cli("run", "floating-board", "--set", "board.density=500",
-                   "--set", "board.center=[0.15, 0.2, 0.3]", "--duration", "1.5",
-                   "--out", str(tmp_path), "--no-record", "--quiet")
+@pytest.mark.background("free-box-500", "surfview", "run", "floating-board", "--set",
+                        "board.density=500", "--set", "board.center=[0.15, 0.2, 0.3]",
+                        "--duration", "1.5", "--out", "{out}", "--no-record", "--quiet",
+                        "--threads", "1")
+def test_free_box_of_density_500_settles_at_half_its_thickness(background):
+    """(The run starts in the background when the tests are collected: conftest.py.)"""
+    proc = background("free-box-500")
     assert proc.returncode == 0, proc.stderr
-    figures = json.loads((tmp_path / "summary.json").read_text())["scene_figures"]
+    figures = json.loads((proc.out / "summary.json").read_text())["scene_figures"]
     assert figures["draft_archimedes"] == pytest.approx(0.02)
     # README: 16.7 mm for 20 mm; a quarter of a particle spacing
     assert abs(figures["draft"] - figures["draft_archimedes"]) < 0.005

@@ -13,18 +13,21 @@ from surfview.simulation.outputs import read_timeseries
 COARSE_H = 0.55 / 15
 
 
-@pytest.fixture(scope="module")
-def first_impact(tmp_path_factory):
-    from conftest import run_cli
-
-    out = tmp_path_factory.mktemp("spheric2")
-    proc = run_cli("run", "spheric2", "--set", f"physics.h={COARSE_H}", "--duration", "0.6",
-                   "--out", str(out), "--no-record", "--quiet")
-    assert proc.returncode == 0, proc.stderr
-    summary = json.loads((out / "summary.json").read_text())
-    return summary, *read_timeseries(out / "timeseries.csv"), out
+# the run starts in the background when the tests are collected (conftest.py)
+FIRST_IMPACT = pytest.mark.background(
+    "spheric2-coarse-0.6s", "surfview", "run", "spheric2", "--set", f"physics.h={COARSE_H}",
+    "--duration", "0.6", "--out", "{out}", "--no-record", "--quiet", "--threads", "1")
 
 
+@pytest.fixture
+def first_impact(background):
+    done = background("spheric2-coarse-0.6s")
+    assert done.returncode == 0, done.stderr
+    summary = json.loads((done.out / "summary.json").read_text())
+    return summary, *read_timeseries(done.out / "timeseries.csv"), done.out
+
+
+@FIRST_IMPACT
 def test_every_probe_is_a_column_named_as_the_benchmark_names_it(first_impact):
     summary, t, series, _ = first_impact
     assert summary["status"] == "completed"
@@ -33,6 +36,7 @@ def test_every_probe_is_a_column_named_as_the_benchmark_names_it(first_impact):
     assert abs((t[-1] - t[0]) / (len(t) - 1) - 0.001) < 5e-5
 
 
+@FIRST_IMPACT
 def test_at_the_release_the_heights_are_the_column_s_and_the_dry_bed_s(first_impact):
     _, t, series, _ = first_impact
     assert t[0] == 0.0
@@ -43,6 +47,7 @@ def test_at_the_release_the_heights_are_the_column_s_and_the_dry_bed_s(first_imp
         assert np.isnan(series[name][0])  # no water within the kernel's reach of the box
 
 
+@FIRST_IMPACT
 def test_the_first_impact_on_p1(first_impact):
     """The front reaches the box and P1 passes 2 kPa within 60 ms of the experiment's 0.394 s
     (about 40 ms late at this resolution, README); before that the box is dry, and the
@@ -55,6 +60,7 @@ def test_the_first_impact_on_p1(first_impact):
     assert abs(series["H4"][-1] - np.interp(t[-1], exp["t"], exp["H4"])) < 0.03
 
 
+@FIRST_IMPACT
 def test_report_on_the_run_writes_the_table_and_the_plots(first_impact, cli):
     """`surfview report DIR` on one run: the table row as summary.json's figures say, the two
     plots of the probes against the experiment."""

@@ -149,14 +149,35 @@ def test_a_zero_largest_inclination_runs(tmp_path):
 
 # -- the board in unusual places --------------------------------------------------------------
 
-def test_a_board_dropped_from_half_a_metre_lands_and_floats_back_to_its_draft(tmp_path):
+def read_case(done) -> tuple[dict, list[dict]]:
+    """A finished ``surfview run``'s outputs, checked as :func:`run_case` checks its own."""
+    summary = json.loads((done.out / "summary.json").read_text())  # strict JSON: no NaN
+    assert summary["status"] in STATUSES, done.stderr
+    if summary["status"] != watchdog.COMPLETED:
+        assert summary["failed_at"] is not None and summary["reason"]
+    text = (done.out / "timeseries.csv").read_text()
+    assert not re.search(r"\b(nan|inf)\b", text, re.IGNORECASE), "NaN in timeseries.csv"
+    rows = list(csv.DictReader(text.splitlines()))
+    assert rows, "no samples written"
+    return summary, rows
+
+
+# two runs of 1.2 s, started in the background when the tests are collected (conftest.py)
+CASE = ("floating-board", "--duration", "1.2", "--set", "relaxation.duration=0", "--out",
+        "{out}", "--no-record", "--quiet", "--threads", "1")
+
+
+@pytest.mark.background("board-dropped", "surfview", "run", *CASE,
+                        "--set", "board.center=[0.15, 0.72, 0.3]",
+                        "--set", "domain.max=[0.4, 1.0, 0.7]",
+                        "--set", "observe.sample_interval=0.005")
+@pytest.mark.background("board-released", "surfview", "run", *CASE)
+def test_a_board_dropped_from_half_a_metre_lands_and_floats_back_to_its_draft(background):
     """The still water's surface is at y = 0.2; the board's bottom starts 0.5 m above it and
     hits the water at about 3 m/s. The run completes, the board never reaches the tank's floor,
     and after the splash it floats at rest where a board released at the surface floats (the
     equilibrium does not depend on the way there), within a quarter of a spacing."""
-    overrides = ["board.center=[0.15, 0.72, 0.3]", "domain.max=[0.4, 1.0, 0.7]",
-                 "relaxation.duration=0", "observe.sample_interval=0.005"]
-    summary, rows = run_case(tmp_path, "floating-board", overrides, 1.2)
+    summary, rows = read_case(background("board-dropped"))
     assert summary["status"] == "completed"
     t, y = column(rows, "t"), column(rows, "y")
     assert y.min() > 0.1  # it never went through the water to the floor
@@ -164,8 +185,7 @@ def test_a_board_dropped_from_half_a_metre_lands_and_floats_back_to_its_draft(tm
     assert np.allclose(y[free_fall], 0.72 - 0.5 * 9.81 * t[free_fall] ** 2, atol=2e-3)
     late = t > 0.9
     assert np.ptp(y[late]) < 2e-3  # at rest
-    released, rows_released = run_case(tmp_path / "released", "floating-board",
-                                       ["relaxation.duration=0"], 1.2)
+    released, rows_released = read_case(background("board-released"))
     t1, y1 = column(rows_released, "t"), column(rows_released, "y")
     assert np.ptp(y1[t1 > 0.9]) < 2e-3
     assert abs(y[late].mean() - y1[t1 > 0.9].mean()) < 5e-3  # a quarter of a spacing

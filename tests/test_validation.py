@@ -8,7 +8,6 @@ import json
 
 import numpy as np
 import pytest
-from conftest import run_cli
 
 
 def read_series(path):
@@ -17,16 +16,24 @@ def read_series(path):
     return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
 
 
-@pytest.fixture(scope="module")
-def still_tank(tmp_path_factory):
-    out = tmp_path_factory.mktemp("still")
-    proc = run_cli("run", "still-tank", "--duration", "2.5", "--out", str(out), "--no-record",
-                   "--quiet")
-    assert proc.returncode == 0, proc.stderr
-    return json.loads((out / "summary.json").read_text()), read_series(out / "timeseries.csv")
+# the runs start in the background when the tests are collected (conftest.py)
+QUIET = ("--out", "{out}", "--no-record", "--quiet", "--threads", "1")
+STILL_TANK = pytest.mark.background("still-tank-2.5s", "surfview", "run", "still-tank",
+                                    "--duration", "2.5", *QUIET)
+DAMBREAK = pytest.mark.background("dambreak-0.32s", "surfview", "run", "dambreak", "--duration",
+                                  "0.32", *QUIET)
+
+
+@pytest.fixture
+def still_tank(background):
+    done = background("still-tank-2.5s")
+    assert done.returncode == 0, done.stderr
+    return (json.loads((done.out / "summary.json").read_text()),
+            read_series(done.out / "timeseries.csv"))
 
 
 @pytest.mark.slow
+@STILL_TANK
 def test_hydrostatic_pressure_within_3_percent(still_tank):
     """p = rho0 g (H - y) at probes 0.05-0.2 m deep in the middle of the tank, away from the
     walls, averaged over the last quarter of a 2.5 s run at the paper's dt."""
@@ -38,6 +45,7 @@ def test_hydrostatic_pressure_within_3_percent(still_tank):
 
 
 @pytest.mark.slow
+@STILL_TANK
 def test_the_probes_on_the_tank_s_walls_and_its_height_probe(still_tank):
     """A probe on the floor and one on the side wall, sampled h out into the water and carried
     back by rho0 g h, within 3 % of rho0 g d; the height probe within one spacing (0.02 m) of H
@@ -50,6 +58,7 @@ def test_the_probes_on_the_tank_s_walls_and_its_height_probe(still_tank):
 
 
 @pytest.mark.slow
+@STILL_TANK
 def test_still_tank_stays_still(still_tank):
     """The lattice relaxes near the walls once (speeds stay under 6 % of sqrt(g H)) and the
     motion then decays: the semi-implicit Euler does not pump energy into still water."""
@@ -61,16 +70,15 @@ def test_still_tank_stays_still(still_tank):
     assert ke[late].mean() < 0.1 * ke.max()
 
 
-@pytest.fixture(scope="module")
-def dambreak(tmp_path_factory):
-    out = tmp_path_factory.mktemp("dambreak")
-    proc = run_cli("run", "dambreak", "--duration", "0.32", "--out", str(out), "--no-record",
-                   "--quiet")
-    assert proc.returncode == 0, proc.stderr
-    return json.loads((out / "summary.json").read_text())
+@pytest.fixture
+def dambreak(background):
+    done = background("dambreak-0.32s")
+    assert done.returncode == 0, done.stderr
+    return json.loads((done.out / "summary.json").read_text())
 
 
 @pytest.mark.slow
+@DAMBREAK
 def test_dambreak_front_against_martin_moyce(dambreak):
     """Front x/a against the experiment at h = 0.02 (a = 10 h) and the paper's dt.
 
