@@ -3,9 +3,14 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import threading
 from pathlib import Path
 
 import pytest
+
+# The suite shares the cores with its own background runs (below): numba's OpenMP threads wait
+# for each other asleep, not spinning, so that a core a test's step leaves idle is idle
+os.environ.setdefault("OMP_WAIT_POLICY", "passive")
 
 # Hypothesis keeps its example database and caches under .hypothesis/ in the working directory;
 # the tests must write nothing into the repository, so they go to a temporary folder
@@ -35,15 +40,17 @@ def pytest_sessionstart(session):
 # agreement cases): minutes of one core each, and most of that time the rest of the suite leaves
 # a core idle (a browser drawing, a subprocess starting, a test waiting). A test marked
 #
-#     @pytest.mark.background("name", "surfview", "run", "surf", "--out", "{out}", env={...})
+#     @pytest.mark.background("name", "surfview", "run", "surf", "--out", "{out}", cost=180)
 #
-# has its command started as soon as the session's tests are collected, at the lowest CPU
-# priority (it runs on what the other tests leave, and they keep their speed), with ``{out}`` a
-# fresh folder of its own ("surfview" stands for this Python's ``-m surfview``, "python" for
-# this Python). The tests marked with it run after all the others, and the ``background``
-# fixture waits for the command and returns it as a CompletedProcess (with ``out``); once a
-# test waits, nothing else runs, so the command has the machine. Tests that name the same
-# command share it; one that no selected test names never starts.
+# has its command run in the background from the moment the session's tests are collected, at
+# the lowest CPU priority (it runs on what the other tests leave, and they keep their speed),
+# with ``{out}`` a fresh folder of its own ("surfview" stands for this Python's ``-m surfview``,
+# "python" for this Python; ``env=`` adds variables). As many run at once as there are cores,
+# the costliest first (``cost``: about how many seconds of one core it takes), so that the last
+# to end ends soonest and no two compile the same numba kernels into a cold cache at once. The
+# tests marked with one run after all the others, and the ``background`` fixture waits for it
+# (starting it at once if it is still queued) and returns it as a CompletedProcess (with
+# ``out``). Tests that name the same run share it; one that no selected test names never starts.
 
 
 def _lowest_priority() -> None:
@@ -73,8 +80,8 @@ def _lowest_priority() -> None:
 
 
 class BackgroundRun:
-    def __init__(self, name: str, args: tuple, env: dict | None, folder: Path):
-        self.spec = (args, env)
+    def __init__(self, name: str, args: tuple, env: dict | None, cost: float, folder: Path):
+        self.spec, self.cost = (args, env), cost
         self.name, self.out = name, folder / name
         self.out.mkdir(parents=True)
         self.command = [*([sys.executable, "-m", "surfview"] if args[0] == "surfview"
@@ -110,14 +117,55 @@ class BackgroundRun:
 
 
 def pytest_configure(config):
-    config.addinivalue_line("markers", "background(name, *command, env=None): a run this test "
-                            "reads, started in the background when the tests are collected "
-                            "(tests/conftest.py)")
+    config.addinivalue_line("markers", "background(name, *command, env=None, cost=10): a run "
+                            "this test reads, run in the background from the moment the tests "
+                            "are collected (tests/conftest.py)")
 
 
 def pytest_collection_modifyitems(session, config, items):
     """The tests that read a background run go last, so that it has the longest to run."""
     items.sort(key=lambda item: item.get_closest_marker("background") is not None)
+
+
+class BackgroundQueue:
+    """The session's background runs: as many at once as there are cores, the costliest first;
+    a run a test waits for starts at once."""
+
+    def __init__(self, runs: dict[str, BackgroundRun], slots: int):
+        self.runs = runs
+        self.waiting = sorted(runs.values(), key=lambda run: -run.cost)
+        self.slots = max(1, slots)
+        self.lock = threading.Lock()
+        self.stopped = threading.Event()
+        self.thread = threading.Thread(target=self._feed, name="background-runs", daemon=True)
+        self.thread.start()
+
+    def _feed(self) -> None:
+        while not self.stopped.is_set():
+            with self.lock:
+                running = sum(run.proc.poll() is None for run in self.runs.values()
+                              if run.proc is not None)
+                while self.waiting and running < self.slots:
+                    self.waiting.pop(0).start()
+                    running += 1
+                if not self.waiting:
+                    return
+            self.stopped.wait(0.2)
+
+    def wait(self, name: str, timeout: float) -> subprocess.CompletedProcess:
+        run = self.runs[name]
+        with self.lock:
+            if run in self.waiting:  # a test needs it now: nothing else is running
+                self.waiting.remove(run)
+                run.start()
+        return run.wait(timeout)
+
+    def stop(self) -> None:
+        self.stopped.set()
+        with self.lock:
+            self.waiting.clear()
+            for run in self.runs.values():
+                run.stop()
 
 
 def pytest_collection_finish(session):
@@ -128,23 +176,24 @@ def pytest_collection_finish(session):
     for item in session.items:
         for mark in item.iter_markers("background"):
             name, *args = mark.args
+            env, cost = mark.kwargs.get("env"), float(mark.kwargs.get("cost", 10.0))
             if name in runs:
-                if (tuple(args), mark.kwargs.get("env")) != runs[name].spec:
+                if (tuple(args), env) != runs[name].spec:
                     raise pytest.UsageError(f"{item.nodeid}: background run {name!r} is "
                                             f"another test's with another command; name it "
                                             f"apart")
                 continue
             folder = folder or Path(tempfile.mkdtemp(prefix="surfview-background-"))
-            runs[name] = BackgroundRun(name, tuple(args), mark.kwargs.get("env"), folder)
-    session.config._background_runs = runs
+            runs[name] = BackgroundRun(name, tuple(args), env, cost, folder)
     session.config._background_folder = folder
-    for run in runs.values():
-        run.start()
+    if runs:
+        session.config._background_queue = BackgroundQueue(runs, os.cpu_count() or 1)
 
 
 def _stop_background_runs(config) -> None:
-    for run in getattr(config, "_background_runs", {}).values():
-        run.stop()
+    queue = getattr(config, "_background_queue", None)
+    if queue is not None:
+        queue.stop()
     folder = getattr(config, "_background_folder", None)
     if folder is not None:
         shutil.rmtree(folder, ignore_errors=True)
@@ -154,12 +203,10 @@ def _stop_background_runs(config) -> None:
 def background(request):
     """``background(name, timeout=1800)``: the finished background run ``name`` of this test's
     ``background`` marks (see above), a CompletedProcess with ``out``, its folder."""
-    runs = request.config._background_runs
-
     def finished(name: str, timeout: float = 1800.0) -> subprocess.CompletedProcess:
         names = [m.args[0] for m in request.node.iter_markers("background")]
         assert name in names, f"{request.node.name} has no background mark for {name!r}"
-        return runs[name].wait(timeout)
+        return request.config._background_queue.wait(name, timeout)
 
     return finished
 

@@ -50,7 +50,7 @@ def test_paper_coupling_feels_measurably_less():
 @pytest.mark.background("free-box-500", "surfview", "run", "floating-board", "--set",
                         "board.density=500", "--set", "board.center=[0.15, 0.2, 0.3]",
                         "--duration", "1.5", "--out", "{out}", "--no-record", "--quiet",
-                        "--threads", "1")
+                        "--threads", "1", cost=20)
 def test_free_box_of_density_500_settles_at_half_its_thickness(background):
     """(The run starts in the background when the tests are collected: conftest.py.)"""
     proc = background("free-box-500")

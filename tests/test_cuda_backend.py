@@ -75,7 +75,7 @@ def agreement(test):
         test = pytest.mark.background(
             name, "python", str(HERE / "cuda_agreement.py"), "{out}/agreement.json",
             "--signatures", "{out}/signatures.pkl", "--cases", cases,
-            env={**SIMULATOR, "NUMBA_NUM_THREADS": "1"})(test)
+            env={**SIMULATOR, "NUMBA_NUM_THREADS": "1"}, cost=40)(test)
     return test
 
 

@@ -16,7 +16,8 @@ COARSE_H = 0.55 / 15
 # the run starts in the background when the tests are collected (conftest.py)
 FIRST_IMPACT = pytest.mark.background(
     "spheric2-coarse-0.6s", "surfview", "run", "spheric2", "--set", f"physics.h={COARSE_H}",
-    "--duration", "0.6", "--out", "{out}", "--no-record", "--quiet", "--threads", "1")
+    "--duration", "0.6", "--out", "{out}", "--no-record", "--quiet", "--threads", "1",
+    cost=25)
 
 
 @pytest.fixture

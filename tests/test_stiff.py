@@ -170,8 +170,8 @@ CASE = ("floating-board", "--duration", "1.2", "--set", "relaxation.duration=0",
 @pytest.mark.background("board-dropped", "surfview", "run", *CASE,
                         "--set", "board.center=[0.15, 0.72, 0.3]",
                         "--set", "domain.max=[0.4, 1.0, 0.7]",
-                        "--set", "observe.sample_interval=0.005")
-@pytest.mark.background("board-released", "surfview", "run", *CASE)
+                        "--set", "observe.sample_interval=0.005", cost=15)
+@pytest.mark.background("board-released", "surfview", "run", *CASE, cost=15)
 def test_a_board_dropped_from_half_a_metre_lands_and_floats_back_to_its_draft(background):
     """The still water's surface is at y = 0.2; the board's bottom starts 0.5 m above it and
     hits the water at about 3 m/s. The run completes, the board never reaches the tank's floor,

@@ -14,12 +14,15 @@ import json
 import numpy as np
 import pytest
 
+# cost: seconds of one core (1 s of relaxation and the run at 8 ms a step)
 QUIET = ("--no-record", "--quiet", "--threads", "1", "--out", "{out}")
-FREE = ("surf-free", "surfview", "run", "surf-free", "--duration", "4", *QUIET)
-HELD = ("surf", "surfview", "run", "surf", *QUIET)
-PRINTED = ("surf-printed", "surfview", "run", "surf", "--duration", "7", *QUIET,
-           "--set", "controller.z_target=-0.2", "--set", "controller.mu=5",
-           "--set", "controller.theta_target=-0.07", "--set", "controller.sigma=10")
+FREE = pytest.mark.background("surf-free", "surfview", "run", "surf-free", "--duration", "4",
+                              *QUIET, cost=60)  # the board is lost at about 2.8 s
+HELD = pytest.mark.background("surf", "surfview", "run", "surf", *QUIET, cost=180)
+PRINTED = pytest.mark.background(
+    "surf-printed", "surfview", "run", "surf", "--duration", "5", *QUIET,
+    "--set", "controller.z_target=-0.2", "--set", "controller.mu=5",
+    "--set", "controller.theta_target=-0.07", "--set", "controller.sigma=10", cost=100)
 
 
 def finished(background, name: str) -> tuple[dict, list[dict]]:
@@ -31,14 +34,14 @@ def finished(background, name: str) -> tuple[dict, list[dict]]:
         return summary, list(csv.DictReader(fh))
 
 
-@pytest.mark.background(*FREE)
+@FREE
 def test_without_the_controller_the_board_drifts_away(background):
     summary, _ = finished(background, "surf-free")
     figures = summary["scene_figures"]
     assert summary["status"] == "body_left_domain" or figures["max_distance_from_start"] > 0.3
 
 
-@pytest.mark.background(*HELD)
+@HELD
 def test_with_the_controller_the_board_holds_its_target_and_the_sheet_its_water(background):
     """sigma = 10, Z~ = -0.4 (the start): 10 s on the wave with mean |Z - Z~| under the paper's
     best 0.05 m, and the fluid alone (the 8,500 walls would hide a loss) within 6 % of its
@@ -58,25 +61,26 @@ def test_with_the_controller_the_board_holds_its_target_and_the_sheet_its_water(
     assert (max(windows) - min(windows)) / fluid[0] < 0.01
 
 
-@pytest.mark.background(*PRINTED)
+@PRINTED
 def test_the_papers_printed_controller_set_holds_the_board(background):
     """The paper's Fig. 7 set as printed, on the nose-upstream convention: Z~ = -0.2, mu = 5,
-    theta~ = -0.07, sigma = 10, 7 s (settled from 3 s on). The board stays on the wave and
+    theta~ = -0.07, sigma = 10, 5 s (settled from 3 s on). The board stays on the wave and
     settles near its target (it was lost at 1.85 s when the nose was the downstream end). The
     paper's controller has no integral term: it settles where a (Z - Z~) = 12 (theta - theta~),
     so a trim theta~ 0.04 rad more nose-up than the pitch at which this sheet holds the board
-    (about -0.03) leaves the board about 0.05 m downstream of Z~ (measured over 7 s: mean
-    |Z - Z~| = 0.054 m, z = -0.148 m from 4 s on; over 10 s, 0.053 m and -0.149 m). The bound
-    is that offset, not the paper's 0.05 m, which its own trim met."""
+    (about -0.03) leaves the board about 0.05 m downstream of Z~ (measured over 5 s: mean
+    |Z - Z~| = 0.055 m, z = -0.150 m from 3 s on, 0.002 m from the offset theta says; over
+    7 s, 0.054 m and -0.148 m from 4 s on; over 10 s, 0.053 m and -0.149 m). The bound is that
+    offset, not the paper's 0.05 m, which its own trim met."""
     summary, rows = finished(background, "surf-printed")
     assert summary["status"] == "completed"
-    assert summary["sim_time"] == pytest.approx(7.0)
+    assert summary["sim_time"] == pytest.approx(5.0)
     figures = summary["scene_figures"]
     assert figures["mean_abs_error"] <= 0.06
     t = np.array([float(r["t"]) for r in rows])
     z = np.array([float(r["z"]) for r in rows])
     theta = np.array([float(r["theta_target"]) for r in rows])
-    late = t >= 4
+    late = t >= 3
     # settled downstream of the target by the controller's own steady-state offset
     offset = z[late].mean() + 0.2
     assert 0.0 < offset < 0.07

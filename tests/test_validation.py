@@ -19,9 +19,9 @@ def read_series(path):
 # the runs start in the background when the tests are collected (conftest.py)
 QUIET = ("--out", "{out}", "--no-record", "--quiet", "--threads", "1")
 STILL_TANK = pytest.mark.background("still-tank-2.5s", "surfview", "run", "still-tank",
-                                    "--duration", "2.5", *QUIET)
+                                    "--duration", "2.5", *QUIET, cost=25)
 DAMBREAK = pytest.mark.background("dambreak-0.32s", "surfview", "run", "dambreak", "--duration",
-                                  "0.32", *QUIET)
+                                  "0.32", *QUIET, cost=10)
 
 
 @pytest.fixture
