@@ -97,3 +97,35 @@ def test_a_cluster_in_a_large_grid_bins_into_its_own_box():
         expected = (reference[i] if kind[i] == FLUID
                     else {j for j in reference[i] if kind[j] == FLUID})
         assert listed(grid, i) == expected
+
+
+def test_a_cached_binning_whose_parallel_callee_came_from_the_cache_loads_in_a_fresh_process(
+        tmp_path):
+    """The order that two runs compiling into one cold cache produce: the parallel
+    ``_cell_indices`` is cached first, then a process loads it from the cache and compiles
+    ``_bin_particles`` around it (numba then saves the caller without the note that starts the
+    threads, numba issue 8578). A third process whose first kernel is that cached binning died
+    with SIGSEGV until ``surfview.physics`` started the threads on import."""
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache"), "NUMBA_NUM_THREADS": "2"}
+    arrays = ("import numpy as np\n"
+              "from surfview.physics import neighbours\n"
+              "pos = np.random.default_rng(0).uniform(0, 0.2, (300, 3))\n"
+              "kind = np.zeros(300, dtype=np.int8)\n"
+              "grid = neighbours.NeighbourGrid([0, 0, 0], [0.2, 0.2, 0.2], 0.02, 300)\n")
+    steps = {
+        "the parallel callee alone": "neighbours._cell_indices(pos, grid.origin, "
+                                     "grid.cell_size, grid.dims, grid.cell_of)\n",
+        "the caller around the cached callee": "grid.bin(pos, kind)\n",
+        "the cached caller first thing": "grid.bin(pos, kind)\n"
+                                         "assert sorted(grid.order) == list(range(300))\n",
+    }
+    for name, step in steps.items():
+        done = subprocess.run([sys.executable, "-c", arrays + step], env=env,
+                              capture_output=True, text=True, timeout=300)
+        assert done.returncode == 0, f"{name}: exit {done.returncode}\n{done.stderr[-2000:]}"
+    cached = {path.name.split("-")[0] for path in (tmp_path / "cache").rglob("*.nbc")}
+    assert {"neighbours._cell_indices", "neighbours._bin_particles"} <= cached
