@@ -70,7 +70,7 @@ def _lowest_priority() -> None:
     except OSError:  # no autogroup (another kernel, another OS): the process's nice is all
         pass
     os.nice(19)
-    try:  # killed when the test session ends, however it ends (Linux)
+    try:  # killed when the thread that started it ends: the session's, however it ends
         import ctypes
         import signal
 
@@ -148,8 +148,9 @@ class BackgroundQueue:
                 while self.waiting and running < self.slots:
                     self.waiting.pop(0).start()
                     running += 1
-                if not self.waiting:
-                    return
+            # Not returning once all have started: the parent-death signal that ends a run
+            # with the session comes when the *thread* that started it ends (prctl(2)), so a
+            # run this thread started lives only as long as the thread does.
             self.stopped.wait(0.2)
 
     def wait(self, name: str, timeout: float) -> subprocess.CompletedProcess:
