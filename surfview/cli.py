@@ -138,9 +138,8 @@ def cmd_serve(args) -> int:
     import threading
 
     _load(args)  # bad input is refused before the viewer (viser, numba) is imported
-    from .viewer.app import PortInUse, ViewerApp, is_loopback, yield_idle_cores
+    from .viewer.app import PortInUse, ViewerApp, is_loopback  # OpenMP threads sleep idle
 
-    yield_idle_cores()  # before numba starts its thread pool
     done = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: done.set())
     from .scene.loader import check_output_folder

@@ -577,3 +577,23 @@ def test_each_wall_spec_becomes_its_wetted_surface():
     vertices, triangles = wall_mesh(tank)  # floor and four sides, no lid
     assert triangles.shape == (10, 3) and vertices[:, 1].max() == pytest.approx(0.6)
     assert not np.any(np.all(np.isclose(vertices[triangles][:, :, 1], 0.6), axis=1))
+
+
+def test_the_viewer_sets_its_openmp_threads_to_sleep_before_the_engine_starts_them():
+    """libgomp reads OMP_WAIT_POLICY once, when numba's threads start, and importing the engine
+    (``surfview.physics``) starts them: the viewer's passive policy (its stepper at 60 % of
+    its headless speed beside the browser, 4 % spinning) must be set before that import."""
+    spy = ("import os, sys\n"
+           "seen = {}\n"
+           "class Spy:\n"
+           "    def find_spec(self, name, path=None, target=None):\n"
+           "        if name == 'surfview.physics':\n"
+           "            seen['policy'] = os.environ.get('OMP_WAIT_POLICY')\n"
+           "sys.meta_path.insert(0, Spy())\n"
+           "import surfview.viewer.app\n"
+           "print(seen.get('policy', 'engine not imported'))\n")
+    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+    done = subprocess.run([sys.executable, "-c", spy], env=env, capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["passive"]

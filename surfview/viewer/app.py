@@ -19,7 +19,6 @@ import errno
 import ipaddress
 import logging
 import math
-import os
 import socket
 import threading
 import time
@@ -47,19 +46,6 @@ PROBE_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b"
 PLOT_POINTS = 1500  # the live plots show at most this many samples (evenly thinned)
 LIVE_PRESET_H = 0.04
 RESOLUTIONS = ("scene", "live preview")
-
-
-def yield_idle_cores() -> None:
-    """Let numba's OpenMP threads sleep, not spin, between parallel loops.
-
-    Spinning is the faster policy when the stepper has the cores to itself (headless runs keep
-    it), but beside a browser that renders the scene on the same cores, a spinning thread that
-    waits at a barrier takes the time its partner needs: with Chromium on the same two cores the
-    stepper ran at 4 % of its headless speed spinning and at 60 % sleeping
-    (``python benchmarks/viewer.py``). Effective only before the process's first parallel loop;
-    a user's own OMP_WAIT_POLICY wins.
-    """
-    os.environ.setdefault("OMP_WAIT_POLICY", "passive")
 
 
 class PortInUse(RuntimeError):
@@ -104,7 +90,6 @@ class ViewerApp:
 
         from .origin import OriginGuard, guarded_serve
 
-        yield_idle_cores()
         self.cli_scene = scene
         self.cli_overrides = list(overrides)
         self.threads = threads  # numba threads of every run's stepping thread (None: all)
