@@ -33,7 +33,12 @@ def _add_backend_arg(p: argparse.ArgumentParser) -> None:
 
 def _load(args):
     """The scene named on the command line with its overrides, validated."""
-    from .scene.loader import load_scene
+    return _resolve(args)[0]
+
+
+def _resolve(args):
+    """:func:`_load`, and how the fixed step followed an overridden h (None if it did not)."""
+    from .scene.loader import resolve_scene
 
     overrides = list(args.overrides)
     if getattr(args, "duration", None) is not None:
@@ -44,7 +49,7 @@ def _load(args):
         overrides.append("run.record=false")
     if getattr(args, "recordings", None):
         overrides.append(f"run.recordings={json.dumps(args.recordings)}")
-    return load_scene(args.scene, overrides)
+    return resolve_scene(args.scene, overrides)
 
 
 def cmd_scenes(args) -> int:
@@ -65,7 +70,7 @@ def cmd_config(args) -> int:
 
 def cmd_check(args) -> int:
     """The scene's stability report (surfview/simulation/stability.py); exit 2 if it cannot run."""
-    config = _load(args)  # bad input is refused before the engine (numba) is imported
+    config, scaled = _resolve(args)  # bad input is refused before the engine is imported
     from .scene import validate
     from .scene.loader import ConfigError, load_scene
     from .scene.schema import Stepping
@@ -91,6 +96,8 @@ def cmd_check(args) -> int:
     report = stability.stability_report(config, state.pos, state.vel, state.kind, counts)
     for line in stability.format_report(config, report):
         print(line)
+        if scaled is not None and line.startswith("stepping fixed"):
+            print(f"  {scaled.describe()}")
     if not report.runnable:
         for problem in report.problems:
             print(f"not runnable: {problem}", file=sys.stderr)
@@ -101,7 +108,9 @@ def cmd_check(args) -> int:
 
 
 def cmd_run(args) -> int:
-    config = _load(args)  # bad input is refused before the engine (numba) is imported
+    config, scaled = _resolve(args)  # bad input is refused before the engine is imported
+    if scaled is not None and not args.quiet:
+        print(f"note: {scaled.describe()}", file=sys.stderr)
     import numba
 
     from .simulation import watchdog

@@ -37,6 +37,15 @@ def test_check_runnable_and_not(cli):
     bad = cli("check", "dambreak", "--set", "time.dt=0.002")
     assert bad.returncode == 2
     assert "time.dt = 0.002" in bad.stderr and "use time.dt=" in bad.stderr
+    assert "scaled" not in ok.stdout
+    coarse = cli("check", "dambreak", "--set", "physics.h=0.04")
+    assert coarse.returncode == 0, coarse.stderr
+    lines = coarse.stdout.splitlines()
+    at = next(i for i, line in enumerate(lines) if line.startswith("stepping fixed"))
+    assert lines[at].startswith("stepping fixed: dt = 0.001 s")
+    assert lines[at + 1].strip() == ("time.dt = 0.001 s: the scene's 0.0005 s at its h = 0.02 m, "
+                                     "scaled to physics.h = 0.04 m (the same Courant number); "
+                                     "--set time.dt=S sets a step of your own")
 
 
 def test_run_writes_summary_and_timeseries(cli, tmp_path):

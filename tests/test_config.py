@@ -117,3 +117,38 @@ def test_the_papers_parameters_are_the_defaults(tmp_path):
         assert tuple(config.physics.gravity) == (0.0, -9.81, 0.0)
         assert config.physics.h == 0.02 and config.physics.sound_speed == 20.0
 
+
+
+@pytest.mark.parametrize("overrides, dt", [
+    ([], 0.0005),                                     # the scene's own h: the paper's dt
+    (["physics.h=0.04"], 0.001),                      # the live preview: the same Courant number
+    (["physics.h=0.01"], 0.00025),
+    (["physics={h: 0.04, sound_speed: 20}"], 0.001),  # the section as a whole
+    (["physics.h=0.04", "time.dt=0.0004"], 0.0004),   # a step of the user's own is kept
+    (["time={stepping: fixed, dt: 0.0003}", "physics.h=0.04"], 0.0003),
+    (["physics.h=0.02"], 0.0005),                     # the scene's h named again
+    (["physics.sound_speed=40"], 0.0005),             # h unchanged: nothing follows
+])
+def test_a_fixed_step_follows_an_overridden_h_unless_a_step_is_given(overrides, dt):
+    from surfview.scene.loader import resolve_scene
+    from surfview.simulation.timestep import limits
+
+    config, scaled = resolve_scene("surf", overrides)
+    assert config.time.dt == dt
+    assert (scaled is not None) == (dt != 0.0005 and not any("dt" in o for o in overrides))
+    if scaled is not None:
+        assert (scaled.scene_dt, scaled.scene_h, scaled.dt) == (0.0005, 0.02, dt)
+        assert "--set time.dt=" in scaled.describe()
+        # the scaled step sits where the scene's sits under its Courant limit
+        ph, scene = config.physics, load_scene("surf")
+        ratio = dt / limits(ph.h, ph.sound_speed, ph.viscosity_alpha, 0.6, 2.5, 9.81).courant
+        scene_ratio = scene.time.dt / limits(0.02, ph.sound_speed, ph.viscosity_alpha, 0.6,
+                                             2.5, 9.81).courant
+        assert ratio == pytest.approx(scene_ratio, rel=1e-9)
+
+
+def test_an_adaptive_scene_keeps_its_stepping_at_any_h():
+    from surfview.scene.loader import resolve_scene
+
+    config, scaled = resolve_scene("spheric2", ["physics.h=0.036667"])
+    assert config.time.stepping == "adaptive" and scaled is None

@@ -394,7 +394,8 @@ def test_a_change_from_another_thread_is_applied_between_two_steps_and_logged(tm
     assert (key, value, source) == ("controller.sigma", 30.0, "slider")
     assert all(sigma == 10.0 for s, sigma in seen if s <= step)
     assert all(sigma == 30.0 for s, sigma in seen if s > step)
-    assert t == pytest.approx(-0.01 + step * 0.0005, abs=1e-12)
+    assert config.time.dt == 0.001  # the scene's 0.0005 s at h = 0.02, scaled to h = 0.04
+    assert t == pytest.approx(-0.01 + step * config.time.dt, abs=1e-12)
     summary = json.loads((tmp_path / "live" / "summary.json").read_text())
     assert summary["parameter_changes"] == [
         {"step": step, "t": t, "key": "controller.sigma", "value": 30.0, "source": "slider"}]

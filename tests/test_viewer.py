@@ -378,6 +378,9 @@ def test_serve_preset_live_steps_the_preview_resolution(browser, tmp_path):
                 return False
 
         wait_while_working(server, shown, "the panel showed h = 0.04 m")
+        # the scene's fixed step follows the preview's h (the same Courant number)
+        page.get_by_text("0.001 s: the scene's 0.0005 s at h = 0.02 m, scaled with h",
+                         exact=True).first.wait_for(timeout=10_000)
         page.close()
         server.send_signal(signal.SIGTERM)
         assert server.wait(60) == 0
@@ -385,6 +388,7 @@ def test_serve_preset_live_steps_the_preview_resolution(browser, tmp_path):
         assert len(runs) == 1
         summary = json.loads((runs[0] / "summary.json").read_text())
         assert summary["parameters"]["physics"]["h"] == 0.04
+        assert summary["parameters"]["time"]["dt"] == 0.001
     finally:
         if server.poll() is None:
             server.kill()

@@ -6,6 +6,7 @@ allowed, so the CLI can print it without a traceback.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import difflib
 import math
@@ -187,15 +188,60 @@ def read_yaml(path: Path) -> dict:
 
 
 def load_scene(scene: str, overrides: list[str] | tuple[str, ...] = ()) -> SceneConfig:
-    """Load a bundled scene or YAML file, apply ``KEY=VALUE`` overrides, and validate it."""
+    """Load a bundled scene or YAML file, apply ``KEY=VALUE`` overrides, and validate it; a
+    fixed step follows an overridden h (:func:`resolve_scene`)."""
+    return resolve_scene(scene, overrides)[0]
+
+
+@dataclasses.dataclass(frozen=True)
+class ScaledStep:
+    """A fixed step that followed h: the scene file's ``time.dt`` at its own ``physics.h``, and
+    the run's step at the run's h."""
+
+    scene_dt: float
+    scene_h: float
+    dt: float
+    h: float
+
+    def describe(self) -> str:
+        return (f"time.dt = {self.dt:g} s: the scene's {self.scene_dt:g} s at its h = "
+                f"{self.scene_h:g} m, scaled to physics.h = {self.h:g} m (the same Courant "
+                f"number); --set time.dt=S sets a step of your own")
+
+
+def resolve_scene(scene: str, overrides: list[str] | tuple[str, ...] = ()
+                  ) -> tuple[SceneConfig, ScaledStep | None]:
+    """:func:`load_scene`, and how the fixed step was chosen when it followed h.
+
+    A scene's fixed ``time.dt`` is chosen for its ``physics.h``: the acoustic limit
+    C h / (c + u_max) is proportional to h, so a run whose h is overridden without a ``time.dt``
+    of its own (the viewer's live preview, ``--set physics.h=...``, a sweep over h) takes
+    dt x h / h_scene, the same Courant number as the scene's own. At the scene's h the step is
+    the file's, so the paper's dt stays at the paper's h.
+    """
     data = read_yaml(resolve_scene_path(scene))
     _check_file_paths(data, scene)
+    as_written = copy.deepcopy(data) if overrides else None
+    keys = []
     for item in overrides:
         key, value = parse_override(item)
         set_dotted(data, key, value)
+        keys.append(key)
     config = build(SceneConfig, data, "")
     _check_scene_name(config)
-    return config
+    scaled = None
+    if (any(key in ("physics", "physics.h") for key in keys)
+            and not any(key in ("time", "time.dt") for key in keys)
+            and config.time.stepping == schema.Stepping.FIXED):
+        try:
+            own = build(SceneConfig, as_written, "")
+        except ConfigError:  # the file alone is not a scene (an override completes it)
+            own = None
+        if own is not None and own.physics.h != config.physics.h:
+            dt = float(f"{own.time.dt * config.physics.h / own.physics.h:.12g}")
+            config.time.dt = dt
+            scaled = ScaledStep(own.time.dt, own.physics.h, dt, config.physics.h)
+    return config, scaled
 
 
 # Keys of a scene file that name a place to write. A scene file may come from anyone, so it may

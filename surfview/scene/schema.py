@@ -188,7 +188,10 @@ class TimeConfig:
         doc="fixed: use time.dt every step (reproduction); adaptive: the largest step the "
         "Courant, force and viscous limits allow, times time.cfl",
     )
-    dt: float = param(0.0005, unit="s", gt=0.0, le=0.1, doc="fixed time step (the paper's tau)")
+    dt: float = param(0.0005, unit="s", gt=0.0, le=0.1,
+                      doc="fixed time step (the paper's tau) at the scene's physics.h; a run "
+                      "that overrides physics.h without time.dt steps at dt x h / h_scene, the "
+                      "same Courant number")
     cfl: float = param(
         0.6, gt=0.0, le=2.0,
         doc="Courant coefficient C: the acoustic limit is C*h/(c + u_max). Its default comes from "

@@ -29,8 +29,8 @@ import numpy as np
 from ..colors import SPEED_SCALE_MAX, speed_colors, speed_scale_html
 from ..record.recorder import RerunRecorder, recording_path
 from ..scene.live import LiveParameter, live_parameters
-from ..scene.loader import ConfigError, bundled_scenes, load_scene
-from ..scene.schema import SceneConfig
+from ..scene.loader import ConfigError, bundled_scenes, resolve_scene
+from ..scene.schema import SceneConfig, Stepping
 from ..simulation.outputs import RunDirectory
 from .live import Frame, LiveRun, default_output
 from .walls import wall_mesh
@@ -46,6 +46,16 @@ PROBE_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b"
 PLOT_POINTS = 1500  # the live plots show at most this many samples (evenly thinned)
 LIVE_PRESET_H = 0.04
 RESOLUTIONS = ("scene", "live preview")
+
+
+def step_text(config: SceneConfig, scaled) -> str:
+    """The panel's time-step row: the fixed dt and where it comes from, or adaptive."""
+    if config.time.stepping != Stepping.FIXED:
+        return f"adaptive (time.cfl = {config.time.cfl:g})"
+    if scaled is not None:
+        return (f"{scaled.dt:g} s: the scene's {scaled.scene_dt:g} s at h = {scaled.scene_h:g} m, "
+                f"scaled with h")
+    return f"{config.time.dt:g} s (time.dt)"
 
 
 class PortInUse(RuntimeError):
@@ -143,7 +153,8 @@ class ViewerApp:
             overrides = [*overrides, f"physics.h={LIVE_PRESET_H}"]
         if not self.record:
             overrides = [*overrides, "run.record=false"]
-        return load_scene(scene, overrides)
+        config, self.scaled_step = resolve_scene(scene, overrides)
+        return config
 
     def _start(self, config: SceneConfig, initial_changes=()) -> None:
         out = default_output(config, self.out_root)
@@ -496,6 +507,7 @@ class ViewerApp:
                 ("real-time factor", "—" if not np.isfinite(rtf) else f"{rtf:.3f}"),
                 ("particle-steps/s", "—" if not np.isfinite(rate) else f"{rate / 1e6:.2f} M"),
                 ("particles", f"{n}"), ("h", f"{live.config.physics.h:g} m"),
+                ("time step", step_text(live.config, self.scaled_step)),
                 ("output", f"`{self.output_dir}`"),
                 ("recording", f"`{self.recording}`" if self.recording else "off")]
         recorder = getattr(self, "recorder", None)
