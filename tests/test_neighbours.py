@@ -99,33 +99,34 @@ def test_a_cluster_in_a_large_grid_bins_into_its_own_box():
         assert listed(grid, i) == expected
 
 
-def test_a_cached_binning_whose_parallel_callee_came_from_the_cache_loads_in_a_fresh_process(
-        tmp_path):
-    """The order that two runs compiling into one cold cache produce: the parallel
-    ``_cell_indices`` is cached first, then a process loads it from the cache and compiles
-    ``_bin_particles`` around it (numba then saves the caller without the note that starts the
-    threads, numba issue 8578). A third process whose first kernel is that cached binning died
-    with SIGSEGV until ``surfview.physics`` started the threads on import."""
-    import os
-    import subprocess
-    import sys
+def test_no_serial_cached_kernel_calls_a_parallel_one():
+    """numba saves a serial cached kernel that calls a parallel one with a note to start the
+    threading layer when it loads, and loses the note when the parallel callee came from the
+    cache in the process that compiled the caller (numba issue 8578). Two runs compiling into a
+    cold cache at once wrote such an entry for ``_bin_particles`` (then calling the parallel
+    ``_cell_indices``), and every later process whose first kernel it was died with SIGSEGV
+    (reproduced with a cold ``NUMBA_CACHE_DIR``: the callee cached alone, the caller compiled
+    around it, then a fresh process). So no serial kernel of the package calls a parallel one;
+    Python calls the two in turn."""
+    import ast
+    from pathlib import Path
 
-    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache"), "NUMBA_NUM_THREADS": "2"}
-    arrays = ("import numpy as np\n"
-              "from surfview.physics import neighbours\n"
-              "pos = np.random.default_rng(0).uniform(0, 0.2, (300, 3))\n"
-              "kind = np.zeros(300, dtype=np.int8)\n"
-              "grid = neighbours.NeighbourGrid([0, 0, 0], [0.2, 0.2, 0.2], 0.02, 300)\n")
-    steps = {
-        "the parallel callee alone": "neighbours._cell_indices(pos, grid.origin, "
-                                     "grid.cell_size, grid.dims, grid.cell_of)\n",
-        "the caller around the cached callee": "grid.bin(pos, kind)\n",
-        "the cached caller first thing": "grid.bin(pos, kind)\n"
-                                         "assert sorted(grid.order) == list(range(300))\n",
-    }
-    for name, step in steps.items():
-        done = subprocess.run([sys.executable, "-c", arrays + step], env=env,
-                              capture_output=True, text=True, timeout=300)
-        assert done.returncode == 0, f"{name}: exit {done.returncode}\n{done.stderr[-2000:]}"
-    cached = {path.name.split("-")[0] for path in (tmp_path / "cache").rglob("*.nbc")}
-    assert {"neighbours._cell_indices", "neighbours._bin_particles"} <= cached
+    import surfview.physics
+
+    kernels = {}
+    for path in Path(surfview.physics.__file__).parent.glob("*.py"):
+        for node in ast.parse(path.read_text()).body:
+            if not isinstance(node, ast.FunctionDef):
+                continue
+            for deco in node.decorator_list:
+                if isinstance(deco, ast.Call) and getattr(deco.func, "attr", "") == "njit":
+                    options = {k.arg: getattr(k.value, "value", None) for k in deco.keywords}
+                    called = {getattr(call.func, "id", getattr(call.func, "attr", None))
+                              for call in ast.walk(node) if isinstance(call, ast.Call)}
+                    kernels[f"{path.stem}.{node.name}"] = (node.name, options, called)
+    parallel = {name for name, options, _ in kernels.values() if options.get("parallel")}
+    assert {"_cell_indices", "momentum", "continuity"} <= parallel  # the scan sees them
+    offenders = {qualified: sorted(called & parallel)
+                 for qualified, (_, options, called) in kernels.items()
+                 if options.get("cache") and not options.get("parallel") and called & parallel}
+    assert offenders == {}

@@ -584,9 +584,10 @@ def test_each_wall_spec_becomes_its_wetted_surface():
 
 
 def test_the_viewer_sets_its_openmp_threads_to_sleep_before_the_engine_starts_them():
-    """libgomp reads OMP_WAIT_POLICY once, when numba's threads start, and importing the engine
-    (``surfview.physics``) starts them: the viewer's passive policy (its stepper at 60 % of
-    its headless speed beside the browser, 4 % spinning) must be set before that import."""
+    """libgomp reads OMP_WAIT_POLICY once, when numba's threads start at a process's first
+    parallel kernel: the viewer's passive policy (its stepper at 60 % of its headless speed
+    beside the browser, 4 % spinning) is set as the viewer is imported, before the engine
+    (``surfview.physics``) is, so that no kernel of the engine can have run before it."""
     spy = ("import os, sys\n"
            "seen = {}\n"
            "class Spy:\n"

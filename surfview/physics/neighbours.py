@@ -51,19 +51,25 @@ def _cell_indices(pos, origin, cell_size, dims, cell_of):
 
 
 @nb.njit(cache=True, nogil=True)
-def _bin_particles(pos, kind, origin, cell_size, dims, cell_of, cell_start, fluid_in_cell, order,
-                   sorted_pos, sorted_kind, box):
-    """Counting sort of the particles into the cells of their bounding box.
+def _bin_particles(pos, kind, dims, cell_of, cell_start, fluid_in_cell, order, sorted_pos,
+                   sorted_kind, box):
+    """Counting sort of the particles into the cells of their bounding box; ``cell_of`` holds
+    each particle's cell in the whole grid on entry (:func:`_cell_indices`).
 
     The box is the smallest block of the grid's cells that holds every particle: its first
     cell and its size go to ``box[0:3]`` and ``box[3:6]``, and ``cell_of`` holds cell indices
     within it (x fastest). Cells outside it hold nothing, so slot order is that of the whole
     grid, but the per-cell arrays (``cell_start``, ``fluid_in_cell``) that are cleared and
     summed every step are only as large as the box: on ``surf`` a fifth of the grid.
+
+    Serial, and it calls no parallel kernel: numba can cache a serial kernel that calls a
+    parallel one without the note that starts the threading layer when it loads (the note is
+    lost when the parallel callee itself came from the cache; numba issue 8578), and such an
+    entry, the first kernel of a process, dies with SIGSEGV. ``NeighbourGrid.bin`` calls the
+    two in turn.
     """
     n = pos.shape[0]
     nx, ny = dims[0], dims[1]
-    _cell_indices(pos, origin, cell_size, dims, cell_of)
     lo = np.empty(3, dtype=np.int64)
     hi = np.empty(3, dtype=np.int64)
     lo[:] = dims
@@ -288,9 +294,9 @@ class NeighbourGrid:
         n = pos.shape[0]
         if n != self.order.shape[0]:
             self.resize(n)
-        _bin_particles(pos, kind, self.origin, self.cell_size, self.dims, self.cell_of,
-                       self.cell_start, self.fluid_in_cell, self.order, self.sorted_pos,
-                       self.sorted_kind, self.box)
+        _cell_indices(pos, self.origin, self.cell_size, self.dims, self.cell_of)
+        _bin_particles(pos, kind, self.dims, self.cell_of, self.cell_start, self.fluid_in_cell,
+                       self.order, self.sorted_pos, self.sorted_kind, self.box)
 
     def build(self, pos: np.ndarray, kind: np.ndarray) -> None:
         """Bin the particles and list every pair closer than 2h; grows the capacity if needed."""
