@@ -111,14 +111,12 @@ def cmd_run(args) -> int:
     config, scaled = _resolve(args)  # bad input is refused before the engine is imported
     if scaled is not None and not args.quiet:
         print(f"note: {scaled.describe()}", file=sys.stderr)
-    import numba
-
     from .simulation import watchdog
     from .simulation.headless import default_run_folder, run_headless
     from .simulation.progress import ProgressBar
+    from .simulation.threads import use_numba_threads
 
-    if args.threads:
-        numba.set_num_threads(args.threads)
+    use_numba_threads(args.threads)
     out = Path(args.out) if args.out else default_run_folder(config)
     result, summary, recording = run_headless(
         config, out, args.overrides, [] if args.quiet else [ProgressBar(config.run.duration)])

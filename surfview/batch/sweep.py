@@ -55,6 +55,7 @@ from ..scene.loader import (
 )
 from ..scene.schema import Backend
 from ..simulation.outputs import RUNNING, effective_status, read_summary, write_json_atomic
+from ..simulation.threads import use_numba_threads
 from ..simulation.watchdog import ERROR, INTERRUPTED, OUTPUT_FAILED, output_failure
 
 SWEEP_KEYS = ("scene", "set", "grid", "runs", "name", "baseline")
@@ -163,18 +164,11 @@ def run_one(scene: str, overrides: list[str], run_dir: str, point: dict, record:
             threads: int) -> dict:
     """One run of the sweep, in a worker process (or on a Dask worker): its outputs in
     ``run_dir``, its summary returned. Any failure is a summary with a status."""
-    _use_threads(threads)
+    use_numba_threads(threads)  # this worker's share of the cores
     run = SweepRun(scene, overrides, run_dir, point, record)
     run.prepare()
     run.execute()
     return run.summary
-
-
-def _use_threads(threads: int) -> None:
-    """This worker's share of the cores for numba (building a scene, the cpu backend)."""
-    import numba
-
-    numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
 
 
 def run_batch(jobs: list[tuple]) -> list[dict]:
@@ -187,7 +181,7 @@ def run_batch(jobs: list[tuple]) -> list[dict]:
 
     if len(jobs) == 1:
         return [run_one(*jobs[0])]
-    _use_threads(jobs[0][5])
+    use_numba_threads(jobs[0][5])
     batch = CudaBatch()
     runs = [SweepRun(*job[:5]) for job in jobs]
     for run in runs:  # one after the other: building a scene uses every core

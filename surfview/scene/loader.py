@@ -221,18 +221,16 @@ def resolve_scene(scene: str, overrides: list[str] | tuple[str, ...] = ()
     """
     data = read_yaml(resolve_scene_path(scene))
     _check_file_paths(data, scene)
-    as_written = copy.deepcopy(data) if overrides else None
-    keys = []
-    for item in overrides:
-        key, value = parse_override(item)
+    parsed = [parse_override(item) for item in overrides]
+    keys = {key for key, _ in parsed}
+    may_follow = bool(keys & {"physics", "physics.h"}) and not keys & {"time", "time.dt"}
+    as_written = copy.deepcopy(data) if may_follow else None
+    for key, value in parsed:
         set_dotted(data, key, value)
-        keys.append(key)
     config = build(SceneConfig, data, "")
     _check_scene_name(config)
     scaled = None
-    if (any(key in ("physics", "physics.h") for key in keys)
-            and not any(key in ("time", "time.dt") for key in keys)
-            and config.time.stepping == schema.Stepping.FIXED):
+    if may_follow and config.time.stepping == schema.Stepping.FIXED:
         try:
             own = build(SceneConfig, as_written, "")
         except ConfigError:  # the file alone is not a scene (an override completes it)

@@ -26,6 +26,7 @@ from ..scene.live import check_live_value
 from ..scene.loader import ConfigError
 from ..scene.schema import SceneConfig
 from ..simulation.loop import RunResult, Simulation, run
+from ..simulation.threads import use_numba_threads
 
 log = logging.getLogger(__name__)
 
@@ -183,11 +184,7 @@ class LiveRun:
 
     def _main(self) -> None:
         try:
-            import numba
-
-            if self.threads:
-                numba.set_num_threads(max(1, min(self.threads, numba.config.NUMBA_NUM_THREADS)))
-            self.numba_threads = numba.get_num_threads()
+            self.numba_threads = use_numba_threads(self.threads)
             self.status = "compiling"
             self.sim = Simulation(self.config)
             self.status = "relaxing" if self.sim.time < 0 else "running"
