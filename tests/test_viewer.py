@@ -261,12 +261,16 @@ def test_two_pages_see_the_same_slider_value(browser, app):
         wait_for(lambda: app.live.sim.board.controller.z_target == -0.3, 20, "Z~ = -0.3")
         box = number_input(second, "Z̃ (target position) [m]")
         wait_for(lambda: box.input_value() == "-0.3", 20, "the second page to show -0.3")
+        typed = number_input(first, "Z̃ (target position) [m]").input_value()
+        assert typed == box.input_value() == "-0.3"
+        assert app.live.sim.board.controller.z_target == -0.3
     finally:
         first.close()
     # a tab that closes harms nothing: the run goes on
     with stepping(app) as live:
         steps = live.steps
         wait_for(lambda: live.steps > steps + 10, 30, "the run to go on")
+    assert live.status in ("relaxing", "running")  # stepping on, not ended
     second.close()
 
 
