@@ -47,7 +47,8 @@ def pytest_sessionstart(session):
 # with ``{out}`` a fresh folder of its own ("surfview" stands for this Python's ``-m surfview``,
 # "python" for this Python; ``env=`` adds variables). As many run at once as there are cores,
 # the costliest first (``cost``: about how many seconds of one core it takes), so that the last
-# to end ends soonest and no two compile the same numba kernels into a cold cache at once. The
+# to end ends soonest (two may compile the same numba kernels into a cold cache at once; see
+# ``test_no_serial_cached_kernel_calls_a_parallel_one`` for what that once broke). The
 # tests marked with one run after all the others, and the ``background`` fixture waits for it
 # (starting it at once if it is still queued) and returns it as a CompletedProcess (with
 # ``out``). Tests that name the same run share it; one that no selected test names never starts.
@@ -156,7 +157,7 @@ class BackgroundQueue:
     def wait(self, name: str, timeout: float) -> subprocess.CompletedProcess:
         run = self.runs[name]
         with self.lock:
-            if run in self.waiting:  # a test needs it now: nothing else is running
+            if run in self.waiting:  # a test needs it now: it starts beside the others
                 self.waiting.remove(run)
                 run.start()
         return run.wait(timeout)
