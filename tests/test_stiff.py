@@ -44,12 +44,8 @@ def run_case(tmp_path: Path, scene: str, overrides: list[str], duration: float,
     assert result.status in STATUSES, result
     if result.status != watchdog.COMPLETED:
         assert result.failed_at is not None and result.reason
-    summary = json.loads((out / "summary.json").read_text())  # strict JSON: no NaN
+    summary, rows = read_outputs(out)
     assert summary["status"] == result.status and summary["steps"] == result.steps
-    text = (out / "timeseries.csv").read_text()
-    assert not re.search(r"\b(nan|inf)\b", text, re.IGNORECASE), "NaN in timeseries.csv"
-    rows = list(csv.DictReader(text.splitlines()))
-    assert rows, "no samples written"
     if record:
         verified = rrd_verify(recording)
         assert verified.returncode == 0, verified.stderr
@@ -151,11 +147,20 @@ def test_a_zero_largest_inclination_runs(tmp_path):
 
 def read_case(done) -> tuple[dict, list[dict]]:
     """A finished ``surfview run``'s outputs, checked as :func:`run_case` checks its own."""
-    summary = json.loads((done.out / "summary.json").read_text())  # strict JSON: no NaN
+    summary, rows = read_outputs(done.out)
     assert summary["status"] in STATUSES, done.stderr
     if summary["status"] != watchdog.COMPLETED:
         assert summary["failed_at"] is not None and summary["reason"]
-    text = (done.out / "timeseries.csv").read_text()
+    return summary, rows
+
+
+def read_outputs(out: Path) -> tuple[dict, list[dict]]:
+    """A run folder's summary (strict JSON: no NaN) and its samples (no NaN, at least one)."""
+    def refuse(constant: str):
+        raise AssertionError(f"{constant} in summary.json")
+
+    summary = json.loads((out / "summary.json").read_text(), parse_constant=refuse)
+    text = (out / "timeseries.csv").read_text()
     assert not re.search(r"\b(nan|inf)\b", text, re.IGNORECASE), "NaN in timeseries.csv"
     rows = list(csv.DictReader(text.splitlines()))
     assert rows, "no samples written"
