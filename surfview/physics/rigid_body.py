@@ -36,21 +36,21 @@ class Hold(enum.Enum):
     FIXED = "fixed"  # does not move
 
 
+@nb.njit(cache=True, nogil=True)
 def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product of two quaternions in (w, x, y, z) order."""
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
     return np.array([
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
+        a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
+        a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
+        a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
+        a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0],
     ])
 
 
+@nb.njit(cache=True, nogil=True)
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     """Rotation matrix (body -> world) of a unit quaternion (w, x, y, z)."""
-    w, x, y, z = q
+    w, x, y, z = q[0], q[1], q[2], q[3]
     return np.array([
         [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
@@ -64,12 +64,15 @@ def quat_from_axis_angle(axis, angle: float) -> np.ndarray:
     return np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * axis])
 
 
+@nb.njit(cache=True, nogil=True)
 def quat_exp(rotation_vector: np.ndarray) -> np.ndarray:
     """The unit quaternion of a rotation by |v| about v (body frame)."""
-    angle = float(np.linalg.norm(rotation_vector))
+    v = rotation_vector
+    angle = np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
     if angle < 1e-15:
-        return np.array([1.0, *(0.5 * rotation_vector)])
-    return np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * rotation_vector / angle])
+        return np.array([1.0, 0.5 * v[0], 0.5 * v[1], 0.5 * v[2]])
+    s = np.sin(0.5 * angle) / angle
+    return np.array([np.cos(0.5 * angle), s * v[0], s * v[1], s * v[2]])
 
 
 def inertia_tensor(offsets: np.ndarray, particle_mass: float) -> np.ndarray:
@@ -215,46 +218,73 @@ class RigidBody:
         d = self.axis()
         return float(-np.arctan2(d[1], np.hypot(d[0], d[2])))
 
-    def _euler_rate(self, w: np.ndarray, torque_body: np.ndarray) -> np.ndarray:
-        return self.inertia_inv @ (torque_body - cross3(w, self.inertia @ w))
-
     def step(self, force: np.ndarray, torque: np.ndarray, dt: float) -> None:
-        """Advance by dt under a world-frame force and a torque about the centre of mass.
+        """Advance by dt under a world-frame force and a torque about the centre of mass
+        (:func:`advance_rigid`, compiled: the board steps every fluid step)."""
+        com, com_velocity, omega_body, orientation = advance_rigid(
+            self.center_of_mass, self.com_velocity, self.omega_body, self.orientation,
+            np.asarray(force, dtype=np.float64), np.asarray(torque, dtype=np.float64),
+            float(dt), HOLD_CODES[self.held], self.planar, self.mass, self.inertia,
+            self.inertia_inv, self.rotation)
+        self.center_of_mass, self.com_velocity, self.omega_body = com, com_velocity, omega_body
+        if orientation is not self._orientation:
+            self._orientation = orientation
+            self._rotation = quat_to_matrix(orientation)
 
-        Semi-implicit like the fluid: velocities first (Newton; Euler's equations by RK4 with the
-        torque held over the step), then the pose from the new velocities. A body held
-        "floating" keeps its attitude and its x and z but may move up or down (y) to its
-        floating height; one held "fixed" does not move.
-        """
-        force = np.asarray(force, dtype=np.float64)
-        torque = np.asarray(torque, dtype=np.float64)
-        if self.held is Hold.FIXED:
-            self.com_velocity[:] = 0.0
-            self.omega_body[:] = 0.0
-            return
-        if self.held is Hold.FLOATING:
-            # held along the flow and in attitude; free to find its floating height
-            self.omega_body[:] = 0.0
-            self.com_velocity = np.array([0.0, self.com_velocity[1] + dt * force[1] / self.mass,
-                                          0.0])
-            self.center_of_mass = self.center_of_mass + dt * self.com_velocity
-            return
-        if self.planar:
-            force = force * np.array([0.0, 1.0, 1.0])
-            torque = torque * np.array([1.0, 0.0, 0.0])
-        self.com_velocity = self.com_velocity + dt * force / self.mass
-        k_body = self.rotation.T @ torque
-        w0 = self.omega_body
-        if self.planar:
-            # rotation about world x only, which stays body x
-            w1 = np.array([w0[0] + dt * k_body[0] / self.inertia[0, 0], 0.0, 0.0])
-        else:
-            k1 = self._euler_rate(w0, k_body)
-            k2 = self._euler_rate(w0 + 0.5 * dt * k1, k_body)
-            k3 = self._euler_rate(w0 + 0.5 * dt * k2, k_body)
-            k4 = self._euler_rate(w0 + dt * k3, k_body)
-            w1 = w0 + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-        self.omega_body = w1
-        self.center_of_mass = self.center_of_mass + dt * self.com_velocity
-        q = quat_multiply(self.orientation, quat_exp(0.5 * (w0 + w1) * dt))
-        self.orientation = q / np.linalg.norm(q)
+
+HOLD_CODES = {Hold.FREE: 0, Hold.FLOATING: 1, Hold.FIXED: 2}  # advance_rigid's ``hold``
+
+
+@nb.njit(cache=True, nogil=True)
+def _matvec(m, v):
+    return np.array([m[0, 0] * v[0] + m[0, 1] * v[1] + m[0, 2] * v[2],
+                     m[1, 0] * v[0] + m[1, 1] * v[1] + m[1, 2] * v[2],
+                     m[2, 0] * v[0] + m[2, 1] * v[1] + m[2, 2] * v[2]])
+
+
+@nb.njit(cache=True, nogil=True)
+def _euler_rate(w, torque_body, inertia, inertia_inv):
+    """dw/dt = J^-1 (K - w x (J w)), Euler's equations in the body frame (paper Eq. 16)."""
+    return _matvec(inertia_inv, torque_body - cross3(w, _matvec(inertia, w)))
+
+
+@nb.njit(cache=True, nogil=True)
+def advance_rigid(center_of_mass, com_velocity, omega_body, orientation, force, torque, dt,
+                  hold, planar, mass, inertia, inertia_inv, rotation):
+    """One step of the rigid body under a world-frame force and a torque about the centre of
+    mass; returns the new (centre of mass, its velocity, body-frame angular velocity,
+    orientation), new arrays (the orientation is the one given when it does not change).
+
+    Semi-implicit like the fluid: velocities first (Newton, M dU/dt = F, paper Eq. 15;
+    Euler's equations, Eq. 16, by RK4 with the torque held over the step), then the pose
+    from the new velocities, the orientation by the exponential map of the mean body-frame
+    rotation. ``hold`` (:data:`HOLD_CODES`): 0 free; 1 floating, held along the flow and in
+    attitude but free to find its floating height (y); 2 fixed, not moving. ``planar`` keeps
+    the motion in the y-z plane (translation in y and z, rotation about x, which stays body
+    x). ``rotation`` is R(orientation).
+    """
+    if hold == 2:
+        return center_of_mass.copy(), np.zeros(3), np.zeros(3), orientation
+    if hold == 1:
+        velocity = np.array([0.0, com_velocity[1] + dt * force[1] / mass, 0.0])
+        return center_of_mass + dt * velocity, velocity, np.zeros(3), orientation
+    f = force.copy()
+    k = torque.copy()
+    if planar:
+        f[0] = 0.0
+        k[1] = 0.0
+        k[2] = 0.0
+    velocity = com_velocity + dt * f / mass
+    k_body = _matvec(rotation.T, k)
+    w0 = omega_body
+    if planar:
+        w1 = np.array([w0[0] + dt * k_body[0] / inertia[0, 0], 0.0, 0.0])
+    else:
+        k1 = _euler_rate(w0, k_body, inertia, inertia_inv)
+        k2 = _euler_rate(w0 + 0.5 * dt * k1, k_body, inertia, inertia_inv)
+        k3 = _euler_rate(w0 + 0.5 * dt * k2, k_body, inertia, inertia_inv)
+        k4 = _euler_rate(w0 + dt * k3, k_body, inertia, inertia_inv)
+        w1 = w0 + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    q = quat_multiply(orientation, quat_exp(0.5 * (w0 + w1) * dt))
+    q /= np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    return center_of_mass + dt * velocity, velocity, w1, q

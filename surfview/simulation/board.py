@@ -125,9 +125,10 @@ class BoardSystem:
         touching), ``nose`` and ``tail`` (T W and (1 - T) W at the contact points)."""
         b = self.body
         com = b.center_of_mass
+        position, rotation = b.position, b.rotation  # (each a product: read once per step)
         loads = {"fluid": self.fluid_force()}
         weight = self.board_mass * self.gravity
-        loads["weight"] = (weight, cross3(b.position - com, weight))
+        loads["weight"] = (weight, cross3(position - com, weight))
         pos, vel, index = self.stepper.body_points(b)
         push, self.touching = self.contact.resultant(pos, vel, index, com)
         if self.touching:
@@ -135,18 +136,22 @@ class BoardSystem:
         if self.config.surfer is not None:
             w = self.config.surfer.weight
             if self.controller is not None and released:
-                z, v = float(b.position[2]), float(b.velocity[2])
+                z, v = float(position[2]), float(b.velocity[2])
                 self.controller.step(z, v, dt)
                 self.weight_ratio = self.weight_shift.ratio(self.config.controller, b.pitch(),
                                                             self.controller.theta, dt)
+            arm = position - com
             for name, local, share in (("nose", self.nose_local, self.weight_ratio),
                                        ("tail", self.tail_local, 1.0 - self.weight_ratio)):
                 f = share * w * self.down
-                loads[name] = (f, cross3(b.position + b.rotation @ local - com, f))
+                loads[name] = (f, cross3(arm + rotation @ local, f))
         self.loads = loads
-        self.force = sum(f for f, _ in loads.values())
-        self.torque = sum(t for _, t in loads.values())
-        force, torque = self.force, self.torque
+        terms = list(loads.values())
+        force, torque = terms[0][0].copy(), terms[0][1].copy()
+        for f, t in terms[1:]:
+            force += f
+            torque += t
+        self.force, self.torque = force, torque
         hold = self.config.relaxation.hold if self.config.relaxation else HoldMode.FLOATING
         b.held = Hold.FREE if released else Hold(hold)
         com_velocity, omega = b.com_velocity.copy(), b.omega.copy()
@@ -154,8 +159,9 @@ class BoardSystem:
         # the boundary pressure of each board particle accounts for its own acceleration
         motion = self.stepper.body_motion
         motion[0:3] = (b.com_velocity - com_velocity) / dt
-        motion[3:6] = (b.omega - omega) / dt
-        motion[6:9] = b.omega
+        omega_now = b.omega
+        motion[3:6] = (omega_now - omega) / dt
+        motion[6:9] = omega_now
         motion[9:12] = b.center_of_mass
         if released and self.controller is not None:
             self.error_sum += abs(float(self.body.position[2]) - self.controller.z_target)
