@@ -35,9 +35,8 @@ def main() -> None:
         fluid.continuity(pos, vel, rho, fs.volume, kind, g.order, g.pairs, g.count,
                          g.chunk_len, fs.constants, fs.drho)
         fluid.kick(vel, fs.acc, kind, dt)
-        raw = fluid.drift_and_update(pos, vel, fs.acc, rho, fs.drho, mass, kind,
-                                     fs.p_over_rho2, fs.volume, dt, p.rho0, p.tait_b, p.gamma,
-                                     fs.lower, fs.upper, 8)
+        raw = fluid.drift_and_update(pos, vel, fs.acc, rho, fs.drho, kind, dt, fs.lower,
+                                     fs.upper, 8)
         fs.steps += 1
         lo, hi = raw[:, fluid.STAT_MIN_RHO].min(), raw[:, fluid.STAT_MAX_RHO].max()
         if not (p.rho0 * (1 - band) <= lo and hi <= p.rho0 * (1 + band)):

@@ -280,6 +280,10 @@ def test_boundary_pressure_matches_naive(particles):
     assert (rho_out[kind == BODY] > RHO0 * 1.001).sum() >= 3
     assert np.allclose(P[solid], tait(rho_out[solid]) / rho_out[solid] ** 2, rtol=1e-12)
     assert np.allclose(volume[solid], mass[solid] / rho_out[solid], rtol=1e-12)
+    # the step's first pass: it also gives fluid and ghosts their p/rho^2 and m/rho, which
+    # nothing else computes
+    assert np.allclose(P[~solid], tait(rho[~solid]) / rho[~solid] ** 2, rtol=1e-12)
+    assert np.allclose(volume[~solid], mass[~solid] / rho[~solid], rtol=1e-12)
 
 
 def test_boundary_pressure_of_a_wall_under_water_at_rest_is_hydrostatic():
@@ -325,16 +329,13 @@ def test_pressure_terms_kick_and_drift_update_only_what_they_own(particles):
     assert np.allclose(v1[moved], vel[moved] + dt * acc[moved], rtol=1e-14)
     assert np.array_equal(v1[~moved], vel[~moved])
     x1, r1 = pos.copy(), rho.copy()
-    P1, vol1 = P.copy(), volume.copy()
     lower, upper = pos.min(0) + 0.02, pos.max(0)  # some fluid lies outside this box
-    stats = fluid.drift_and_update(x1, v1, acc, r1, drho, mass, kind, P1, vol1, dt, RHO0, B,
-                                   GAMMA, lower, upper, 4)
+    stats = fluid.drift_and_update(x1, v1, acc, r1, drho, kind, dt, lower, upper, 4)
     ghost, solid = kind == GHOST, (kind == WALL) | (kind == BODY)
     assert np.allclose(r1[moved], rho[moved] + dt * drho[moved], rtol=1e-14)
     assert np.allclose(x1[moved | ghost], pos[moved | ghost] + dt * v1[moved | ghost], rtol=1e-14)
     assert np.array_equal(r1[ghost | solid], rho[ghost | solid])
     assert np.array_equal(x1[solid], pos[solid])
-    assert np.allclose(P1[moved | ghost], tait(r1[moved | ghost]) / r1[moved | ghost] ** 2)
     speed2 = (v1[moved] ** 2).sum(axis=1)
     assert stats[:, fluid.STAT_MAX_SPEED2].max() == pytest.approx(speed2.max())
     assert stats[:, fluid.STAT_MAX_ACC2].max() == pytest.approx((acc[moved] ** 2).sum(1).max())

@@ -350,6 +350,11 @@ def boundary_pressure(pos, rho, kind, order, pairs, count, chunk_len, k, body_mo
     within 2h keeps rho0. Unlike a density integrated by the continuity equation (dynamic
     boundary particles), this leaves no gap between fluid and boundary, so a submerged body
     feels rho0 V g. ``k`` is the :class:`FluidConstants`.
+
+    It is the first pass over the particles in a step, so it also sets p/rho^2 and the volume
+    m/rho of the fluid and ghost particles from their densities (:func:`pressure_terms`'
+    values): nothing else computes them, so a step needs no refresh of them after particles
+    were removed, added, reordered or had their density reset.
     """
     n = pos.shape[0]
     h, rho0, b, gamma, gravity = k.h, k.rho0, k.b, k.gamma, k.gravity
@@ -357,6 +362,10 @@ def boundary_pressure(pos, rho, kind, order, pairs, count, chunk_len, k, body_mo
         weight[i] = 0.0
         p_sum[i] = 0.0
         g_sum[i] = 0.0
+        if kind[i] == FLUID or kind[i] == GHOST:
+            r = rho[i]
+            p_over_rho2[i] = tait_pressure(r, rho0, b, gamma) / (r * r)
+            volume[i] = mass[i] / r
     for colour in range(2):
         for q in nb.prange(coloured_chunks(n, chunk_len, colour)):
             for s in range(*chunk_slots(q, colour, chunk_len, n)):
@@ -417,11 +426,11 @@ N_STATS = 6
 
 
 @nb.njit(cache=True, nogil=True, parallel=True, fastmath=False)
-def drift_and_update(pos, vel, acc, rho, drho, mass, kind, p_over_rho2, volume, dt, rho0, b,
-                     gamma, lower, upper, n_chunks):
-    """rho <- rho + dt drho (walls and board kept >= rho0), x <- x + dt u for fluid and ghosts
-    (ghosts keep their density), the new p/rho^2 and volume m/rho. Board particles are placed
-    by the rigid body, not here.
+def drift_and_update(pos, vel, acc, rho, drho, kind, dt, lower, upper, n_chunks):
+    """rho <- rho + dt drho for fluid, x <- x + dt u for fluid and ghosts (ghosts keep their
+    density). Walls and board particles take their density from :func:`boundary_pressure`
+    and are placed by the rigid body, not here; p/rho^2 and m/rho of the new densities are
+    computed where the next step first reads them (:func:`boundary_pressure`).
 
     Returns per-chunk statistics [n_chunks, N_STATS] over the fluid: max speed^2, max |a|^2,
     min and max density, the number of non-finite values and of particles outside the domain.
@@ -441,9 +450,6 @@ def drift_and_update(pos, vel, acc, rho, drho, mass, kind, p_over_rho2, volume, 
             kd = kind[i]
             if kd == GHOST:
                 # fixed density and velocity; it drifts and stays a neighbour
-                r = rho[i]
-                p_over_rho2[i] = tait_pressure(r, rho0, b, gamma) / (r * r)
-                volume[i] = mass[i] / r
                 for d in range(3):
                     pos[i, d] += dt * vel[i, d]
                 continue
@@ -451,8 +457,6 @@ def drift_and_update(pos, vel, acc, rho, drho, mass, kind, p_over_rho2, volume, 
                 continue  # walls and board: density from boundary_pressure, placed elsewhere
             r = rho[i] + dt * drho[i]
             rho[i] = r
-            p_over_rho2[i] = tait_pressure(r, rho0, b, gamma) / (r * r)
-            volume[i] = mass[i] / r
             s2 = 0.0
             a2 = 0.0
             for d in range(3):

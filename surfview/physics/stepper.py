@@ -133,10 +133,11 @@ class FluidStepper:
             "_weight": 0, "_p_sum": 0, "_g_sum": 0}
 
     def particles_changed(self) -> None:
-        """Fit the work arrays to the particles and recompute p/rho^2 and m/rho after
-        particles were added, removed, reordered or had their density set. The buffers behind
-        them grow with the state's capacity, never per step."""
-        s, p = self.state, self.params
+        """Fit the work arrays to the particles after particles were added, removed, reordered
+        or had their density set. The buffers behind them grow with the state's capacity,
+        never per step; nothing in them outlives a step (p/rho^2 and m/rho are computed from
+        the densities by the step's first pass, :func:`fluid.boundary_pressure`)."""
+        s = self.state
         n = s.n
         if not self.park_far_walls:
             self.active = n
@@ -156,8 +157,6 @@ class FluidStepper:
             # no clearing: every step's kernels write these before anything reads them
             setattr(self, name, buffers[name][:m])
         self.body_index = np.flatnonzero(s.kind[:m] == BODY)  # board particles
-        fluid.pressure_terms(s.rho[:m], s.mass[:m], p.rho0, p.tait_b, p.gamma, self.p_over_rho2,
-                             self.volume)
 
     def park_walls(self) -> None:
         """Choose the walls that take part (see the class docstring) and put the arrays in
@@ -232,9 +231,8 @@ class FluidStepper:
                          g.chunk_len, self.constants, self.drho)
         self._lap("continuity")
         chunks = 4 * nb.get_num_threads()
-        raw = fluid.drift_and_update(pos, vel, self.acc, rho, self.drho, mass, kind,
-                                     self.p_over_rho2, self.volume, dt, p.rho0, p.tait_b,
-                                     p.gamma, self.lower, self.upper, chunks)
+        raw = fluid.drift_and_update(pos, vel, self.acc, rho, self.drho, kind, dt, self.lower,
+                                     self.upper, chunks)
         if self.park_far_walls:
             self._moved += dt * _largest_moving_speed(vel, kind)
         self._lap("update")
