@@ -60,6 +60,25 @@ def test_capacity_grows_instead_of_dropping_neighbours():
     assert all(listed(grid, i) == reference[i] for i in range(len(pos)))
 
 
+def test_a_list_filled_to_its_capacity_keeps_every_pair():
+    """A slot with exactly ``capacity`` partners, and candidates after its last partner, keeps
+    them all: the candidates written past the last partner go to the scratch column."""
+    rng = np.random.default_rng(6)
+    pos = rng.uniform(0.0, 0.15, size=(600, 3))
+    kind = np.where(rng.random(len(pos)) < 0.7, FLUID, WALL).astype(np.int8)
+    roomy = NeighbourGrid([0, 0, 0], [0.15, 0.15, 0.15], H, len(pos), capacity=200)
+    roomy.build(pos, kind)
+    full = int(roomy.count.max())
+    grid = NeighbourGrid([0, 0, 0], [0.15, 0.15, 0.15], H, len(pos), capacity=full)
+    grid.build(pos, kind)
+    assert grid.capacity == full and int(grid.count.max()) == full  # filled, not grown
+    reference = brute_force_neighbours(pos, 2 * H)
+    for i in range(len(pos)):
+        expected = (reference[i] if kind[i] == FLUID
+                    else {j for j in reference[i] if kind[j] == FLUID})
+        assert listed(grid, i) == expected
+
+
 def test_each_pair_listed_once_and_chunks_cover_every_pair():
     """Pairs are found by their lower slot only, and no pair spans more than one chunk edge."""
     rng = np.random.default_rng(5)
