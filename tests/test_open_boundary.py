@@ -247,3 +247,22 @@ def test_the_particle_arrays_do_not_reallocate_as_layers_enter(tmp_path):
     assert sim.state.reallocations <= 1
     assert len(set(buffers)) <= 2
     assert sim.state.capacity >= sim.state.n
+
+
+@pytest.mark.parametrize("gone", ["none", "all", "first", "last", "half"])
+def test_removing_particles_keeps_the_others_in_order_in_every_field(gone):
+    """ParticleState.keep moves every field's kept rows to the front in one pass, in order,
+    whichever rows go (none, all, only the first or the last, every other one)."""
+    n = 50
+    rng = np.random.default_rng(7)
+    state = ParticleState(rng.normal(size=(n, 3)), rng.normal(size=(n, 3)), rng.random(n),
+                          rng.random(n), rng.integers(0, 4, n).astype(np.int8),
+                          rng.permutation(n).astype(np.int64), rng.normal(size=(n, 3)))
+    keep = {"none": np.ones(n, bool), "all": np.zeros(n, bool),
+            "first": np.arange(n) != 0, "last": np.arange(n) != n - 1,
+            "half": np.arange(n) % 2 == 0}[gone]
+    before = {name: getattr(state, name).copy() for name in ParticleState.FIELDS}
+    state.keep(keep)
+    assert state.n == keep.sum()
+    for name in ParticleState.FIELDS:
+        assert np.array_equal(getattr(state, name), before[name][keep]), name

@@ -46,13 +46,23 @@ def lattice(lo, hi, dx: float, axis=lattice_axis) -> np.ndarray:
 
 
 @nb.njit(cache=True, nogil=True)
-def _compact(values, keep, n):
-    """Move the rows i < n with keep[i] to the front, in order, in place; their count."""
+def _compact(keep, n, pos, vel, rho, mass, kind, ids, local):
+    """Move the rows i < n with keep[i] to the front of every field, in order, in place; their
+    count. One pass for all the fields (an open boundary removes a few particles most steps),
+    from the first row that goes: the rows before it stay where they are."""
     j = 0
-    for i in range(n):
+    while j < n and keep[j]:
+        j += 1
+    for i in range(j + 1, n):
         if keep[i]:
-            if j != i:
-                values[j] = values[i]
+            for d in range(3):
+                pos[j, d] = pos[i, d]
+                vel[j, d] = vel[i, d]
+                local[j, d] = local[i, d]
+            rho[j] = rho[i]
+            mass[j] = mass[i]
+            kind[j] = kind[i]
+            ids[j] = ids[i]
             j += 1
     return j
 
@@ -104,10 +114,7 @@ class ParticleState:
     def keep(self, mask: np.ndarray) -> None:
         """Drop the particles where ``mask`` is False (the others keep their order)."""
         keep = np.ascontiguousarray(mask, dtype=np.bool_)
-        n = self._n
-        for buf in self._buffers.values():
-            kept = _compact(buf, keep, n)
-        self._n = kept
+        self._n = _compact(keep, self._n, *(self._buffers[name] for name in self.FIELDS))
 
     def _reserve(self, total: int) -> None:
         if total <= self.capacity:
