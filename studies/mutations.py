@@ -99,8 +99,8 @@ MUTATIONS = [
              "surfview/physics/fluid.py", "visc *= wall_viscosity", "visc *= 1.0", FLUID_TESTS),
     Mutation("planar torque sign flipped",
              "surfview/physics/rigid_body.py",
-             "w0[0] + dt * k_body[0] / self.inertia[0, 0]",
-             "w0[0] - dt * k_body[0] / self.inertia[0, 0]", ("tests/test_rigid_body.py",)),
+             "w0[0] + dt * k_body[0] / inertia[0, 0]",
+             "w0[0] - dt * k_body[0] / inertia[0, 0]", ("tests/test_rigid_body.py",)),
     Mutation("Tait exponent gamma = 7 changed in the schema's default",
              "surfview/scene/schema.py", "gamma: float = param(7.0,", "gamma: float = param(6.0,",
              ("tests/test_config.py",)),
@@ -184,8 +184,18 @@ MUTATIONS = [
              BOARD_TESTS),
     Mutation("board's weight: its torque about the centre of mass with the wrong arm",
              "surfview/simulation/board.py",
-             'loads["weight"] = (weight, cross3(b.position - com, weight))',
-             'loads["weight"] = (weight, cross3(com - b.position, weight))', BOARD_TESTS),
+             'loads["weight"] = (weight, cross3(position - com, weight))',
+             'loads["weight"] = (weight, cross3(com - position, weight))', BOARD_TESTS),
+    Mutation("pair list: a full list's candidates written over its last partner",
+             "surfview/physics/neighbours.py",
+             "hit = dx * dx + dy * dy + dz * dz < r2max\n"
+             "                        pairs[s, min(k, capacity)] = order[t]",
+             "hit = dx * dx + dy * dy + dz * dz < r2max\n"
+             "                        pairs[s, min(k, capacity - 1)] = order[t]",
+             ("tests/test_neighbours.py::test_a_list_filled_to_its_capacity_keeps_every_pair",)),
+    Mutation("boundary pass: ghosts' p/rho^2 and volume not set",
+             "surfview/physics/fluid.py", "if kind[i] == FLUID or kind[i] == GHOST:\n",
+             "if kind[i] == FLUID:\n", FLUID_TESTS),
 ]
 
 
