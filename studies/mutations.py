@@ -186,13 +186,6 @@ MUTATIONS = [
              "surfview/simulation/board.py",
              'loads["weight"] = (weight, cross3(position - com, weight))',
              'loads["weight"] = (weight, cross3(com - position, weight))', BOARD_TESTS),
-    Mutation("pair list: a full list's candidates written over its last partner",
-             "surfview/physics/neighbours.py",
-             "hit = dx * dx + dy * dy + dz * dz < r2max\n"
-             "                        pairs[s, min(k, capacity)] = order[t]",
-             "hit = dx * dx + dy * dy + dz * dz < r2max\n"
-             "                        pairs[s, min(k, capacity - 1)] = order[t]",
-             ("tests/test_neighbours.py::test_a_list_filled_to_its_capacity_keeps_every_pair",)),
     Mutation("boundary pass: ghosts' p/rho^2 and volume not set",
              "surfview/physics/fluid.py", "if kind[i] == FLUID or kind[i] == GHOST:\n",
              "if kind[i] == FLUID:\n", FLUID_TESTS),

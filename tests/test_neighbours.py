@@ -62,7 +62,7 @@ def test_capacity_grows_instead_of_dropping_neighbours():
 
 def test_a_list_filled_to_its_capacity_keeps_every_pair():
     """A slot with exactly ``capacity`` partners, and candidates after its last partner, keeps
-    them all: the candidates written past the last partner go to the scratch column."""
+    them all (the list grows only past its capacity, and truncates nothing at it)."""
     rng = np.random.default_rng(6)
     pos = rng.uniform(0.0, 0.15, size=(600, 3))
     kind = np.where(rng.random(len(pos)) < 0.7, FLUID, WALL).astype(np.int8)

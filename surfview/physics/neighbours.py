@@ -135,14 +135,9 @@ def _list_pairs(cell_of, cell_start, fluid_in_cell, order, sorted_pos, sorted_ki
 
     Returns (largest count seen, which may exceed the capacity; largest slot distance t - s of a
     listed pair).
-
-    The candidate loops have no branch on the distance: every candidate is written to the next
-    free column and the column advances only for a partner (a pair is about one candidate in
-    five, a branch on it mispredicted often). The last column of ``pairs`` is scratch for the
-    writes past the capacity, so the capacity is ``pairs.shape[1] - 1``.
     """
     n = order.shape[0]
-    capacity = pairs.shape[1] - 1
+    capacity = pairs.shape[1]
     nx, ny, nz = box_dims[0], box_dims[1], box_dims[2]
     r2max = radius * radius
     most = np.zeros(n, dtype=np.int64)
@@ -175,25 +170,17 @@ def _list_pairs(cell_of, cell_start, fluid_in_cell, order, sorted_pos, sorted_ki
                     if has_fluid == 0:
                         continue
                 first = s + 1 if (jz == iz and jy == iy) else cell_start[row + x_lo]
-                end = cell_start[row + x_hi + 1]
-                if wall:
-                    for t in range(first, end):
-                        dx = sorted_pos[t, 0] - x0
-                        dy = sorted_pos[t, 1] - y0
-                        dz = sorted_pos[t, 2] - z0
-                        hit = (dx * dx + dy * dy + dz * dz < r2max) & (sorted_kind[t] == FLUID)
-                        pairs[s, min(k, capacity)] = order[t]
-                        k += hit
-                        far = max(far, (t - s) * hit)
-                else:
-                    for t in range(first, end):
-                        dx = sorted_pos[t, 0] - x0
-                        dy = sorted_pos[t, 1] - y0
-                        dz = sorted_pos[t, 2] - z0
-                        hit = dx * dx + dy * dy + dz * dz < r2max
-                        pairs[s, min(k, capacity)] = order[t]
-                        k += hit
-                        far = max(far, (t - s) * hit)
+                for t in range(first, cell_start[row + x_hi + 1]):
+                    dx = sorted_pos[t, 0] - x0
+                    dy = sorted_pos[t, 1] - y0
+                    dz = sorted_pos[t, 2] - z0
+                    if dx * dx + dy * dy + dz * dz < r2max:
+                        if wall and sorted_kind[t] != FLUID:
+                            continue
+                        if k < capacity:
+                            pairs[s, k] = order[t]
+                        k += 1
+                        far = max(far, t - s)
         count[s] = min(k, capacity)
         most[s] = k
         offset[s] = far
@@ -250,10 +237,9 @@ def mark_needed(cell_of, kind, dims, reach, marks, work, needed):
 class NeighbourGrid:
     """Cell grid over a box and the pair list it produces.
 
-    Arrays: ``order`` [n] (slot -> particle index), ``pairs`` [n, capacity + 1] int32 (particle
-    indices of the partners of each slot in its first ``count`` columns; the last is scratch),
-    ``count`` [n] int32 per slot; ``chunk_len`` is the slot chunk length that makes the
-    coloured force loops race-free.
+    Arrays: ``order`` [n] (slot -> particle index), ``pairs`` [n, capacity] int32 (particle
+    indices of the partners of each slot), ``count`` [n] int32 per slot; ``chunk_len`` is the
+    slot chunk length that makes the coloured force loops race-free.
     """
 
     def __init__(self, lower, upper, h: float, n: int, capacity: int = 24,
@@ -270,7 +256,7 @@ class NeighbourGrid:
         self.fluid_in_cell = np.zeros(ncell, dtype=np.int32)
         self.capacity = capacity
         self.chunk_len = max(n, 1)
-        self._pairs_buffer = np.zeros((0, capacity + 1), dtype=np.int32)
+        self._pairs_buffer = np.zeros((0, capacity), dtype=np.int32)
         self.box = np.zeros(6, dtype=np.int64)  # the last bin's first cell and size (cells)
         self.resize(n)
 
@@ -290,7 +276,7 @@ class NeighbourGrid:
         buffers that grow geometrically, so a count that goes up and down reallocates
         nothing."""
         room = getattr(self, "_room", -1)
-        if n > room or self._pairs_buffer.shape[1] != self.capacity + 1:
+        if n > room or self._pairs_buffer.shape[1] != self.capacity:
             room = max(n, int(1.5 * room) + 64) if n > room else room
             self._room = room
             self._buffers = dict(cell_of=np.zeros(room, dtype=np.int64),
@@ -298,7 +284,7 @@ class NeighbourGrid:
                                  sorted_pos=np.zeros((room, 3), dtype=np.float64),
                                  sorted_kind=np.zeros(room, dtype=np.int8),
                                  count=np.zeros(room, dtype=np.int32))
-            self._pairs_buffer = np.zeros((room, self.capacity + 1), dtype=np.int32)
+            self._pairs_buffer = np.zeros((room, self.capacity), dtype=np.int32)
         for name, buf in self._buffers.items():
             setattr(self, name, buf[:n])
         self.pairs = self._pairs_buffer[:n]
@@ -326,7 +312,7 @@ class NeighbourGrid:
                 break
             # A compressed region has more pairs than the list holds: grow and search again.
             self.capacity = int(most * 1.25) + 1
-            self._pairs_buffer = np.zeros((self._room, self.capacity + 1), dtype=np.int32)
+            self._pairs_buffer = np.zeros((self._room, self.capacity), dtype=np.int32)
             self.pairs = self._pairs_buffer[:n]
         # Many chunks balance the threads; none may be shorter than the longest pair.
         self.chunk_len = max(int(max_offset) + 1, -(-n // (16 * nb.get_num_threads())), 1)
