@@ -31,7 +31,7 @@ def main() -> None:
         g = fs.grid
         # the density rate from the old velocities, *then* the kick: forward Euler
         m = fs.active  # the particles in the step (far walls are parked after them)
-        pos, vel, rho, mass, kind = s.pos[:m], s.vel[:m], s.rho[:m], s.mass[:m], s.kind[:m]
+        pos, vel, rho, kind = s.pos[:m], s.vel[:m], s.rho[:m], s.kind[:m]
         fluid.continuity(pos, vel, rho, fs.volume, kind, g.order, g.pairs, g.count,
                          g.chunk_len, fs.constants, fs.drho)
         fluid.kick(vel, fs.acc, kind, dt)

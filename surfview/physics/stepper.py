@@ -221,10 +221,10 @@ class FluidStepper:
 
     def advance(self, dt: float) -> StepStats:
         """Kick, continuity with the new velocities, drift (see the module docstring)."""
-        s, p = self.state, self.params
+        s = self.state
         self._last_lap = time.perf_counter()
         m = self.active
-        pos, vel, rho, mass, kind = s.pos[:m], s.vel[:m], s.rho[:m], s.mass[:m], s.kind[:m]
+        pos, vel, rho, kind = s.pos[:m], s.vel[:m], s.rho[:m], s.kind[:m]
         fluid.kick(vel, self.acc, kind, dt)
         g = self.grid
         fluid.continuity(pos, vel, rho, self.volume, kind, g.order, g.pairs, g.count,
