@@ -126,9 +126,10 @@ class BoardSystem:
         b = self.body
         com = b.center_of_mass
         position, rotation = b.position, b.rotation  # (each a product: read once per step)
+        arm = position - com  # from the centre of mass to the frame origin
         loads = {"fluid": self.fluid_force()}
         weight = self.board_mass * self.gravity
-        loads["weight"] = (weight, cross3(position - com, weight))
+        loads["weight"] = (weight, cross3(arm, weight))
         pos, vel, index = self.stepper.body_points(b)
         push, self.touching = self.contact.resultant(pos, vel, index, com)
         if self.touching:
@@ -140,7 +141,6 @@ class BoardSystem:
                 self.controller.step(z, v, dt)
                 self.weight_ratio = self.weight_shift.ratio(self.config.controller, b.pitch(),
                                                             self.controller.theta, dt)
-            arm = position - com
             for name, local, share in (("nose", self.nose_local, self.weight_ratio),
                                        ("tail", self.tail_local, 1.0 - self.weight_ratio)):
                 f = share * w * self.down
