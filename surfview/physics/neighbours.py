@@ -51,7 +51,7 @@ def _cell_indices(pos, origin, cell_size, dims, cell_of):
 
 
 @nb.njit(cache=True, nogil=True)
-def _bin_particles(pos, kind, dims, cell_of, cell_start, fluid_in_cell, order, sorted_pos,
+def _bin_particles(pos, kind, dims, cell_of, cell_start, fluid_before, order, sorted_pos,
                    sorted_kind, box):
     """Counting sort of the particles into the cells of their bounding box; ``cell_of`` holds
     each particle's cell in the whole grid on entry (:func:`_cell_indices`).
@@ -59,8 +59,10 @@ def _bin_particles(pos, kind, dims, cell_of, cell_start, fluid_in_cell, order, s
     The box is the smallest block of the grid's cells that holds every particle: its first
     cell and its size go to ``box[0:3]`` and ``box[3:6]``, and ``cell_of`` holds cell indices
     within it (x fastest). Cells outside it hold nothing, so slot order is that of the whole
-    grid, but the per-cell arrays (``cell_start``, ``fluid_in_cell``) that are cleared and
+    grid, but the per-cell arrays (``cell_start``, ``fluid_before``) that are cleared and
     summed every step are only as large as the box: on ``surf`` a fifth of the grid.
+    ``fluid_before[c]`` is the number of fluid particles in the cells before c, so that the
+    fluid of a row of cells is the difference of two entries.
 
     Serial, and it calls no parallel kernel: numba can cache a serial kernel that calls a
     parallel one without the note that starts the threading layer when it loads (the note is
@@ -87,20 +89,22 @@ def _bin_particles(pos, kind, dims, cell_of, cell_start, fluid_in_cell, order, s
     box[0], box[1], box[2], box[3], box[4], box[5] = lo[0], lo[1], lo[2], bx, by, bz
     ncell = bx * by * bz
     cell_start[:ncell + 1] = 0
-    fluid_in_cell[:ncell] = 0
+    fluid_before[:ncell + 1] = 0
     for i in range(n):
         c = cell_of[i]
         local = ((c // (nx * ny) - lo[2]) * by + (c // nx) % ny - lo[1]) * bx + c % nx - lo[0]
         cell_of[i] = local
         cell_start[local] += 1
         if kind[i] == FLUID:
-            fluid_in_cell[local] += 1
+            fluid_before[local + 1] += 1
     # inclusive sums (cell_start[c] = end of cell c), then each particle, from the last,
     # takes the slot before its cell's end: cell_start[c] ends at the start of cell c and the
     # particles of a cell keep their order, with no second array
     for c in range(1, ncell):
         cell_start[c] += cell_start[c - 1]
     cell_start[ncell] = n
+    for c in range(1, ncell + 1):
+        fluid_before[c] += fluid_before[c - 1]
     for i in range(n - 1, -1, -1):
         c = cell_of[i]
         s = cell_start[c] - 1
@@ -124,7 +128,7 @@ def _gap(value, low_edge, cell_size, j, i):
 
 
 @nb.njit(cache=True, nogil=True, parallel=True, fastmath=True)
-def _list_pairs(cell_of, cell_start, fluid_in_cell, order, sorted_pos, sorted_kind, box_origin,
+def _list_pairs(cell_of, cell_start, fluid_before, order, sorted_pos, sorted_kind, box_origin,
                 box_dims, cell_size, reach, radius, pairs, count):
     """Fill ``pairs[s]`` with the partners of slot s found in the forward half-stencil.
 
@@ -163,12 +167,8 @@ def _list_pairs(cell_of, cell_start, fluid_in_cell, order, sorted_pos, sorted_ki
                 if gy * gy + gz * gz >= r2max:
                     continue  # the whole row lies farther than 2h
                 row = (jz * ny + jy) * nx
-                if wall:
-                    has_fluid = 0
-                    for jx in range(x_lo, x_hi + 1):
-                        has_fluid += fluid_in_cell[row + jx]
-                    if has_fluid == 0:
-                        continue
+                if wall and fluid_before[row + x_hi + 1] == fluid_before[row + x_lo]:
+                    continue  # a wall pairs only with fluid, and the row holds none
                 first = s + 1 if (jz == iz and jy == iy) else cell_start[row + x_lo]
                 for t in range(first, cell_start[row + x_hi + 1]):
                     dx = sorted_pos[t, 0] - x0
@@ -253,7 +253,7 @@ class NeighbourGrid:
         self.dims = np.maximum(np.ceil(extent / self.cell_size).astype(np.int64), 1)
         ncell = int(np.prod(self.dims))
         self.cell_start = np.zeros(ncell + 1, dtype=np.int64)
-        self.fluid_in_cell = np.zeros(ncell, dtype=np.int32)
+        self.fluid_before = np.zeros(ncell + 1, dtype=np.int64)
         self.capacity = capacity
         self.chunk_len = max(n, 1)
         self._pairs_buffer = np.zeros((0, capacity), dtype=np.int32)
@@ -263,7 +263,7 @@ class NeighbourGrid:
     @property
     def box_dims(self) -> np.ndarray:
         """Size in cells of the block of the grid that the last bin used (``cell_of``,
-        ``cell_start`` and ``fluid_in_cell`` index its cells, x fastest)."""
+        ``cell_start`` and ``fluid_before`` index its cells, x fastest)."""
         return self.box[3:6]
 
     @property
@@ -295,7 +295,7 @@ class NeighbourGrid:
         if n != self.order.shape[0]:
             self.resize(n)
         _cell_indices(pos, self.origin, self.cell_size, self.dims, self.cell_of)
-        _bin_particles(pos, kind, self.dims, self.cell_of, self.cell_start, self.fluid_in_cell,
+        _bin_particles(pos, kind, self.dims, self.cell_of, self.cell_start, self.fluid_before,
                        self.order, self.sorted_pos, self.sorted_kind, self.box)
 
     def build(self, pos: np.ndarray, kind: np.ndarray) -> None:
@@ -304,7 +304,7 @@ class NeighbourGrid:
         self.bin(pos, kind)
         box_origin, box_dims = self.box_origin, self.box_dims
         while True:
-            most, max_offset = _list_pairs(self.cell_of, self.cell_start, self.fluid_in_cell,
+            most, max_offset = _list_pairs(self.cell_of, self.cell_start, self.fluid_before,
                                            self.order, self.sorted_pos, self.sorted_kind,
                                            box_origin, box_dims, self.cell_size, self.reach,
                                            self.radius, self.pairs, self.count)
