@@ -56,10 +56,10 @@ def kernel_times(sim: Simulation, dtype, repeats: int) -> dict[str, float]:
     chunks = 4 * numba.get_num_threads()
 
     def neighbours():
-        nbr._cell_indices(pos, cast(g.origin), f(g.cell_size), g.dims, g.cell_of)
-        nbr._bin_particles(pos, kind, g.dims, g.cell_of, g.cell_start, g.fluid_before, g.order,
+        nbr.cell_indices(pos, cast(g.origin), f(g.cell_size), g.dims, g.cell_of)
+        nbr.bin_particles(pos, kind, g.dims, g.cell_of, g.cell_start, g.fluid_before, g.order,
                            sorted_pos, g.sorted_kind, g.box)
-        nbr._list_pairs(g.cell_of, g.cell_start, g.fluid_before, g.order, sorted_pos,
+        nbr.list_pairs(g.cell_of, g.cell_start, g.fluid_before, g.order, sorted_pos,
                         g.sorted_kind, cast(g.box_origin), g.box_dims, f(g.cell_size), g.reach,
                         f(g.radius), g.pairs, g.count)
 

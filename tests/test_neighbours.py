@@ -122,8 +122,8 @@ def test_no_serial_cached_kernel_calls_a_parallel_one():
     """numba saves a serial cached kernel that calls a parallel one with a note to start the
     threading layer when it loads, and loses the note when the parallel callee came from the
     cache in the process that compiled the caller (numba issue 8578). Two runs compiling into a
-    cold cache at once wrote such an entry for ``_bin_particles`` (then calling the parallel
-    ``_cell_indices``), and every later process whose first kernel it was died with SIGSEGV
+    cold cache at once wrote such an entry for ``bin_particles`` (then calling the parallel
+    ``cell_indices``), and every later process whose first kernel it was died with SIGSEGV
     (reproduced with a cold ``NUMBA_CACHE_DIR``: the callee cached alone, the caller compiled
     around it, then a fresh process). So no serial kernel of the package calls a parallel one;
     Python calls the two in turn."""
@@ -144,7 +144,7 @@ def test_no_serial_cached_kernel_calls_a_parallel_one():
                               for call in ast.walk(node) if isinstance(call, ast.Call)}
                     kernels[f"{path.stem}.{node.name}"] = (node.name, options, called)
     parallel = {name for name, options, _ in kernels.values() if options.get("parallel")}
-    assert {"_cell_indices", "momentum", "continuity"} <= parallel  # the scan sees them
+    assert {"cell_indices", "momentum", "continuity"} <= parallel  # the scan sees them
     offenders = {qualified: sorted(called & parallel)
                  for qualified, (_, options, called) in kernels.items()
                  if options.get("cache") and not options.get("parallel") and called & parallel}

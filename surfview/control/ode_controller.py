@@ -14,9 +14,19 @@ paper's plant slows the board (dV/dt = -mu (theta - theta~)) and brings it back 
 
 from __future__ import annotations
 
+import numba as nb
 import numpy as np
 
+A_GAIN = 60.0  # a = A_GAIN / mu
+B_GAIN = 46.0  # b = B_GAIN / mu
 C_THETA = -12.0
+
+
+@nb.njit(cache=True, nogil=True)
+def theta_rate(z: float, v: float, theta: float, z_target: float, theta_target: float,
+               mu: float) -> float:
+    """dtheta/dt of Eq. 22: a (Z - Z~) + b V + c (theta - theta~), a = 60/mu, b = 46/mu."""
+    return A_GAIN / mu * (z - z_target) + B_GAIN / mu * v + C_THETA * (theta - theta_target)
 
 
 class OdeController:
@@ -27,7 +37,15 @@ class OdeController:
 
     def __init__(self, gains, theta: float):
         self.gains = gains
-        self.theta = float(theta)
+        self.state = np.array([float(theta)])  # theta, as the compiled board step advances it
+
+    @property
+    def theta(self) -> float:
+        return float(self.state[0])
+
+    @theta.setter
+    def theta(self, value: float) -> None:
+        self.state[0] = value
 
     @property
     def z_target(self) -> float:
@@ -43,15 +61,14 @@ class OdeController:
 
     @property
     def a(self) -> float:
-        return 60.0 / self.mu
+        return A_GAIN / self.mu
 
     @property
     def b(self) -> float:
-        return 46.0 / self.mu
+        return B_GAIN / self.mu
 
     def rate(self, z: float, v: float) -> float:
-        return (self.a * (z - self.z_target) + self.b * v
-                + C_THETA * (self.theta - self.theta_target))
+        return theta_rate(z, v, self.theta, self.z_target, self.theta_target, self.mu)
 
     def step(self, z: float, v: float, dt: float) -> float:
         """Advance theta by dt from the observed Z and V; returns the new theta."""
@@ -63,4 +80,4 @@ def closed_loop_matrix(mu: float) -> np.ndarray:
     """d/dt (Z - Z~, V, theta - theta~) on the paper's linear plant dV/dt = -mu (theta - theta~)."""
     return np.array([[0.0, 1.0, 0.0],
                      [0.0, 0.0, -mu],
-                     [60.0 / mu, 46.0 / mu, C_THETA]])
+                     [A_GAIN / mu, B_GAIN / mu, C_THETA]])

@@ -30,29 +30,89 @@ from __future__ import annotations
 import math
 from typing import Protocol
 
+import numba as nb
+import numpy as np
 
+from . import gains as live
+
+
+@nb.njit(cache=True, nogil=True)
 def weight_ratio(sigma: float, pitch_observed: float, theta: float, theta_max: float) -> float:
     """T of Eq. 25, clipped to [0, 1]."""
     t = 0.5 - sigma * (pitch_observed - bounded_target(theta, theta_max))
     return min(max(t, 0.0), 1.0)
 
 
+@nb.njit(cache=True, nogil=True)
 def bounded_target(theta: float, theta_max: float) -> float:
     """The target the weight shift steers to: min(theta, theta_m) (Eq. 25)."""
     return min(theta, theta_max)
 
 
+# the PID law's state, one float64 array (see PidShift)
+PID_INTEGRAL, PID_DERIVATIVE, PID_LAST_ERROR, PID_HAS_LAST_ERROR, PID_SATURATED = range(5)
+
+
+@nb.njit(cache=True, nogil=True)
+def pid_ratio(state, sigma, ki, kd, tau_f, theta_max, pitch_observed, theta, dt) -> float:
+    """T of the PID law (module docstring), advancing ``state`` (indices PID_*) by dt."""
+    error = pitch_observed - bounded_target(theta, theta_max)
+    if not math.isfinite(error):  # an undefined pitch: even weight, and the state starts afresh
+        state[:] = 0.0
+        return 0.5
+    if state[PID_HAS_LAST_ERROR] != 0.0 and dt > 0:
+        # backward Euler of tau_f dD/dt = de/dt - D: stable for any dt, D -> de/dt as tau_f -> 0
+        slope = (error - state[PID_LAST_ERROR]) / dt
+        state[PID_DERIVATIVE] += dt / (tau_f + dt) * (slope - state[PID_DERIVATIVE])
+    state[PID_LAST_ERROR] = error
+    state[PID_HAS_LAST_ERROR] = 1.0
+    increment = ki * error * dt
+    candidate = state[PID_INTEGRAL] + increment
+    t = 0.5 - (sigma * error + candidate + kd * state[PID_DERIVATIVE])
+    # conditional integration: keep the step only if it does not push T further out of [0, 1]
+    winding = (t > 1.0 and increment < 0.0) or (t < 0.0 and increment > 0.0)
+    if not winding:
+        state[PID_INTEGRAL] = candidate
+    t = 0.5 - (sigma * error + state[PID_INTEGRAL] + kd * state[PID_DERIVATIVE])
+    state[PID_SATURATED] = 0.0 if 0.0 <= t <= 1.0 else 1.0
+    return min(max(t, 0.0), 1.0)
+
+
+LAW_CODES = {"proportional": 0, "pid": 1}  # shift_ratio's ``law``
+
+
+@nb.njit(cache=True, nogil=True)
+def shift_ratio(law, state, gains, pitch_observed, theta, dt) -> float:
+    """T by the law of code ``law`` (:data:`LAW_CODES`) from the live values ``gains``
+    (:mod:`surfview.control.gains`), for the compiled board step."""
+    if law == 0:
+        return weight_ratio(gains[live.SIGMA], pitch_observed, theta, gains[live.THETA_MAX])
+    return pid_ratio(state, gains[live.SIGMA], gains[live.KI], gains[live.KD],
+                     gains[live.DERIVATIVE_FILTER], gains[live.THETA_MAX], pitch_observed,
+                     theta, dt)
+
+
 class WeightShift(Protocol):
     """One weight-shift law: T from the observed pitch and the controller's target, each step.
 
-    ``gains`` is the live controller section (read every step, so a slider change applies at
-    once); ``dt`` the step just taken."""
+    ``gains`` holds the live values by name (:class:`surfview.control.gains.LiveGains` in a
+    run, read every step, so that a slider change applies at once); ``dt`` the step just
+    taken. ``law`` and ``state`` are what the compiled board step passes to
+    :func:`shift_ratio`."""
+
+    law: int
+    state: np.ndarray
 
     def ratio(self, gains, pitch_observed: float, theta: float, dt: float) -> float: ...
 
 
 class ProportionalShift:
     """The paper's Eq. 25: T = 0.5 - sigma (theta^ - min(theta, theta_m)), clipped."""
+
+    law = LAW_CODES["proportional"]
+
+    def __init__(self) -> None:
+        self.state = np.zeros(0)
 
     def ratio(self, gains, pitch_observed: float, theta: float, dt: float) -> float:
         return weight_ratio(gains.sigma, pitch_observed, theta, gains.theta_max)
@@ -62,36 +122,36 @@ class PidShift:
     """T = 0.5 - (K_p e + K_i I + K_d D), clipped to [0, 1]; see the module docstring.
 
     K_p = ``gains.sigma`` [1/rad], K_i = ``gains.ki`` [1/(rad s)], K_d = ``gains.kd`` [s/rad],
-    tau_f = ``gains.derivative_filter`` [s]. State: the integral term K_i I (integrated as
-    K_i e dt, so that a change of K_i while running changes its rate, not its value, and with
-    K_i = 0 it stays 0), the filtered derivative D [rad/s] and the last error."""
+    tau_f = ``gains.derivative_filter`` [s]. State (``state``, :func:`pid_ratio`): the integral
+    term K_i I (integrated as K_i e dt, so that a change of K_i while running changes its rate,
+    not its value, and with K_i = 0 it stays 0), the filtered derivative D [rad/s] and the
+    last error."""
+
+    law = LAW_CODES["pid"]
 
     def __init__(self) -> None:
-        self.integral_term = 0.0  # K_i I, dimensionless like T
-        self.derivative = 0.0
-        self.last_error: float | None = None
-        self.saturated = False
+        self.state = np.zeros(5)
+
+    @property
+    def integral_term(self) -> float:
+        """K_i I, dimensionless like T."""
+        return float(self.state[PID_INTEGRAL])
+
+    @property
+    def derivative(self) -> float:
+        return float(self.state[PID_DERIVATIVE])
+
+    @property
+    def last_error(self) -> float | None:
+        return float(self.state[PID_LAST_ERROR]) if self.state[PID_HAS_LAST_ERROR] else None
+
+    @property
+    def saturated(self) -> bool:
+        return bool(self.state[PID_SATURATED])
 
     def ratio(self, gains, pitch_observed: float, theta: float, dt: float) -> float:
-        error = pitch_observed - bounded_target(theta, gains.theta_max)
-        if not math.isfinite(error):  # an undefined pitch: even weight, and the state starts afresh
-            self.__init__()
-            return 0.5
-        if self.last_error is not None and dt > 0:
-            # backward Euler of tau_f dD/dt = de/dt - D: stable for any dt, D -> de/dt as tau_f -> 0
-            slope = (error - self.last_error) / dt
-            self.derivative += dt / (gains.derivative_filter + dt) * (slope - self.derivative)
-        self.last_error = error
-        increment = gains.ki * error * dt
-        candidate = self.integral_term + increment
-        t = 0.5 - (gains.sigma * error + candidate + gains.kd * self.derivative)
-        # conditional integration: keep the step only if it does not push T further out of [0, 1]
-        winding = (t > 1.0 and increment < 0.0) or (t < 0.0 and increment > 0.0)
-        if not winding:
-            self.integral_term = candidate
-        t = 0.5 - (gains.sigma * error + self.integral_term + gains.kd * self.derivative)
-        self.saturated = not 0.0 <= t <= 1.0
-        return min(max(t, 0.0), 1.0)
+        return pid_ratio(self.state, gains.sigma, gains.ki, gains.kd, gains.derivative_filter,
+                         gains.theta_max, float(pitch_observed), float(theta), float(dt))
 
 
 WEIGHT_SHIFT_LAWS: dict[str, type] = {"proportional": ProportionalShift, "pid": PidShift}

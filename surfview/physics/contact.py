@@ -57,7 +57,7 @@ def _contact_forces(points, velocities, wall_sorted, cell_start, origin, cell, d
 
 
 @nb.njit(cache=True, nogil=True)
-def _contact_resultant(pos, vel, index, center, wall_sorted, cell_start, origin, cell, dims,
+def contact_resultant(pos, vel, index, center, wall_sorted, cell_start, origin, cell, dims,
                        reach, k, c, out):
     """The contact forces of the particles ``index`` summed into a force and a torque about
     ``center`` (out[:3], out[3:]); the number of touching pairs."""
@@ -107,7 +107,7 @@ class WallContact:
         """Contact force and torque about ``center`` on the particles ``index`` of ``pos`` and
         ``vel`` ([6]: force, torque) and the number of touching pairs, in one compiled pass."""
         out = np.zeros(6)
-        touching = _contact_resultant(pos, vel, index, center, self.sorted, self.cell_start,
+        touching = contact_resultant(pos, vel, index, center, self.sorted, self.cell_start,
                                       self.origin, self.reach, self.dims, self.reach, self.k,
                                       self.c, out)
         return out, touching

@@ -38,7 +38,7 @@ from .particles import BODY, FLUID, GHOST, WALL  # noqa: F401 (the kernels below
 
 
 @nb.njit(cache=True, nogil=True, parallel=True)
-def _cell_indices(pos, origin, cell_size, dims, cell_of):
+def cell_indices(pos, origin, cell_size, dims, cell_of):
     """Cell (ix, iy, iz) of every particle in the whole grid, clamped into it, packed as
     ``(iz * ny + iy) * nx + ix``."""
     nx, ny, nz = dims[0], dims[1], dims[2]
@@ -51,10 +51,10 @@ def _cell_indices(pos, origin, cell_size, dims, cell_of):
 
 
 @nb.njit(cache=True, nogil=True)
-def _bin_particles(pos, kind, dims, cell_of, cell_start, fluid_before, order, sorted_pos,
+def bin_particles(pos, kind, dims, cell_of, cell_start, fluid_before, order, sorted_pos,
                    sorted_kind, box):
     """Counting sort of the particles into the cells of their bounding box; ``cell_of`` holds
-    each particle's cell in the whole grid on entry (:func:`_cell_indices`).
+    each particle's cell in the whole grid on entry (:func:`cell_indices`).
 
     The box is the smallest block of the grid's cells that holds every particle: its first
     cell and its size go to ``box[0:3]`` and ``box[3:6]``, and ``cell_of`` holds cell indices
@@ -128,7 +128,7 @@ def _gap(value, low_edge, cell_size, j, i):
 
 
 @nb.njit(cache=True, nogil=True, parallel=True, fastmath=True)
-def _list_pairs(cell_of, cell_start, fluid_before, order, sorted_pos, sorted_kind, box_origin,
+def list_pairs(cell_of, cell_start, fluid_before, order, sorted_pos, sorted_kind, box_origin,
                 box_dims, cell_size, reach, radius, pairs, count):
     """Fill ``pairs[s]`` with the partners of slot s found in the forward half-stencil.
 
@@ -294,8 +294,8 @@ class NeighbourGrid:
         n = pos.shape[0]
         if n != self.order.shape[0]:
             self.resize(n)
-        _cell_indices(pos, self.origin, self.cell_size, self.dims, self.cell_of)
-        _bin_particles(pos, kind, self.dims, self.cell_of, self.cell_start, self.fluid_before,
+        cell_indices(pos, self.origin, self.cell_size, self.dims, self.cell_of)
+        bin_particles(pos, kind, self.dims, self.cell_of, self.cell_start, self.fluid_before,
                        self.order, self.sorted_pos, self.sorted_kind, self.box)
 
     def build(self, pos: np.ndarray, kind: np.ndarray) -> None:
@@ -304,7 +304,7 @@ class NeighbourGrid:
         self.bin(pos, kind)
         box_origin, box_dims = self.box_origin, self.box_dims
         while True:
-            most, max_offset = _list_pairs(self.cell_of, self.cell_start, self.fluid_before,
+            most, max_offset = list_pairs(self.cell_of, self.cell_start, self.fluid_before,
                                            self.order, self.sorted_pos, self.sorted_kind,
                                            box_origin, box_dims, self.cell_size, self.reach,
                                            self.radius, self.pairs, self.count)

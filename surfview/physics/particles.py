@@ -46,7 +46,7 @@ def lattice(lo, hi, dx: float, axis=lattice_axis) -> np.ndarray:
 
 
 @nb.njit(cache=True, nogil=True)
-def _compact(keep, n, pos, vel, rho, mass, kind, ids, local):
+def compact_rows(keep, n, pos, vel, rho, mass, kind, ids, local):
     """Move the rows i < n with keep[i] to the front of every field, in order, in place; their
     count. One pass for all the fields (an open boundary removes a few particles most steps),
     from the first row that goes: the rows before it stay where they are."""
@@ -114,7 +114,7 @@ class ParticleState:
     def keep(self, mask: np.ndarray) -> None:
         """Drop the particles where ``mask`` is False (the others keep their order)."""
         keep = np.ascontiguousarray(mask, dtype=np.bool_)
-        self._n = _compact(keep, self._n, *(self._buffers[name] for name in self.FIELDS))
+        self._n = compact_rows(keep, self._n, *(self._buffers[name] for name in self.FIELDS))
 
     def _reserve(self, total: int) -> None:
         if total <= self.capacity:

@@ -23,6 +23,7 @@ higher than the tail.
 from __future__ import annotations
 
 import enum
+import math
 
 import numba as nb
 import numpy as np
@@ -172,7 +173,7 @@ class RigidBody:
     @property
     def position(self) -> np.ndarray:
         """The frame origin (the particles' centroid) in world coordinates."""
-        return self.center_of_mass - self.rotation @ self.com_local
+        return self.center_of_mass - matvec(self.rotation, self.com_local)
 
     @property
     def velocity(self) -> np.ndarray:
@@ -196,7 +197,7 @@ class RigidBody:
     @property
     def omega(self) -> np.ndarray:
         """Angular velocity in world coordinates."""
-        return self.rotation @ self.omega_body
+        return matvec(self.rotation, self.omega_body)
 
     def world(self, local: np.ndarray) -> np.ndarray:
         """World positions of body-frame points [n, 3]."""
@@ -215,8 +216,7 @@ class RigidBody:
 
     def pitch(self) -> float:
         """Observed inclination: angle of the long axis to the horizontal, < 0 nose up."""
-        d = self.axis()
-        return float(-np.arctan2(d[1], np.hypot(d[0], d[2])))
+        return pitch_of(self.rotation)
 
     def step(self, force: np.ndarray, torque: np.ndarray, dt: float) -> None:
         """Advance by dt under a world-frame force and a torque about the centre of mass
@@ -226,17 +226,30 @@ class RigidBody:
             np.asarray(force, dtype=np.float64), np.asarray(torque, dtype=np.float64),
             float(dt), HOLD_CODES[self.held], self.planar, self.mass, self.inertia,
             self.inertia_inv, self.rotation)
-        self.center_of_mass, self.com_velocity, self.omega_body = com, com_velocity, omega_body
+        self.set_motion(com, com_velocity, omega_body, orientation)
+
+    def set_motion(self, center_of_mass, com_velocity, omega_body, orientation) -> None:
+        """Take the state a step computed (:func:`advance_rigid`'s results)."""
+        self.center_of_mass, self.com_velocity, self.omega_body = (center_of_mass, com_velocity,
+                                                                   omega_body)
         if orientation is not self._orientation:
             self._orientation = orientation
             self._rotation = quat_to_matrix(orientation)
+
+
+@nb.njit(cache=True, nogil=True)
+def pitch_of(rotation) -> float:
+    """The pitch of a body of rotation R: the angle of its long axis toward the nose, -R[:, 2],
+    to the horizontal, < 0 nose up (see the module docstring)."""
+    dx, dy, dz = -rotation[0, 2], -rotation[1, 2], -rotation[2, 2]
+    return -math.atan2(dy, math.sqrt(dx * dx + dz * dz))
 
 
 HOLD_CODES = {Hold.FREE: 0, Hold.FLOATING: 1, Hold.FIXED: 2}  # advance_rigid's ``hold``
 
 
 @nb.njit(cache=True, nogil=True)
-def _matvec(m, v):
+def matvec(m, v):
     return np.array([m[0, 0] * v[0] + m[0, 1] * v[1] + m[0, 2] * v[2],
                      m[1, 0] * v[0] + m[1, 1] * v[1] + m[1, 2] * v[2],
                      m[2, 0] * v[0] + m[2, 1] * v[1] + m[2, 2] * v[2]])
@@ -245,7 +258,7 @@ def _matvec(m, v):
 @nb.njit(cache=True, nogil=True)
 def _euler_rate(w, torque_body, inertia, inertia_inv):
     """dw/dt = J^-1 (K - w x (J w)), Euler's equations in the body frame (paper Eq. 16)."""
-    return _matvec(inertia_inv, torque_body - cross3(w, _matvec(inertia, w)))
+    return matvec(inertia_inv, torque_body - cross3(w, matvec(inertia, w)))
 
 
 @nb.njit(cache=True, nogil=True)
@@ -275,7 +288,7 @@ def advance_rigid(center_of_mass, com_velocity, omega_body, orientation, force, 
         k[1] = 0.0
         k[2] = 0.0
     velocity = com_velocity + dt * f / mass
-    k_body = _matvec(rotation.T, k)
+    k_body = matvec(rotation.T, k)
     w0 = omega_body
     if planar:
         w1 = np.array([w0[0] + dt * k_body[0] / inertia[0, 0], 0.0, 0.0])

@@ -73,7 +73,7 @@ class StepStats:
 
 
 @nb.njit(cache=True, nogil=True)
-def _largest_moving_speed(vel, kind):
+def largest_moving_speed(vel, kind):
     """The largest speed of a particle that moves (anything but a wall)."""
     most = 0.0
     for i in range(vel.shape[0]):
@@ -234,7 +234,7 @@ class FluidStepper:
         raw = fluid.drift_and_update(pos, vel, self.acc, rho, self.drho, kind, dt, self.lower,
                                      self.upper, chunks)
         if self.park_far_walls:
-            self._moved += dt * _largest_moving_speed(vel, kind)
+            self._moved += dt * largest_moving_speed(vel, kind)
         self._lap("update")
         self.steps += 1
         return StepStats(

@@ -24,15 +24,33 @@ walls (:mod:`surfview.physics.contact`) so that the board cannot pass through th
 
 from __future__ import annotations
 
+import numba as nb
 import numpy as np
 
-from ..control.ode_controller import OdeController
-from ..control.weight_shift import make_weight_shift
-from ..physics.contact import WallContact
+from ..control import gains as live
+from ..control.gains import LiveGains
+from ..control.ode_controller import OdeController, theta_rate
+from ..control.weight_shift import make_weight_shift, shift_ratio
+from ..physics.contact import WallContact, contact_resultant
 from ..physics.particles import WALL
-from ..physics.rigid_body import Hold, RigidBody, cross3
+from ..physics.rigid_body import (
+    HOLD_CODES,
+    Hold,
+    RigidBody,
+    advance_rigid,
+    cross3,
+    matvec,
+    pitch_of,
+    quat_to_matrix,
+)
 from ..physics.stepper import FluidStepper
 from ..scene.schema import HoldMode, SceneConfig
+
+# rows of the loads array, each a force and a torque about the centre of mass
+LOAD_NAMES = ("fluid", "weight", "contact", "nose", "tail")
+FLUID_LOAD, WEIGHT_LOAD, CONTACT_LOAD, NOSE_LOAD, TAIL_LOAD = range(len(LOAD_NAMES))
+# the board's tracking state: the weight ratio T, and |Z - Z~| summed over the steps since release
+TRACK_RATIO, TRACK_ERROR_SUM, TRACK_ERROR_STEPS = range(3)
 
 
 def board_extent(config: SceneConfig) -> np.ndarray:
@@ -75,15 +93,14 @@ class BoardSystem:
         self.extent = board_extent(config)
         self.nose_local, self.tail_local = contact_points(config)
         c = config.controller
-        # the controller reads its gains from the live section, as the weight shift does
-        self.controller = OdeController(c, theta=c.theta_target) if c is not None else None
+        # the live values (Simulation.set_parameter writes them), read by the controller and the
+        # weight shift whether compiled or not
+        self.gains = LiveGains(c, config.surfer)
+        self.controller = OdeController(self.gains, theta=c.theta_target) if c is not None else None
         self.weight_shift = make_weight_shift(c.law) if c is not None else None
-        self.weight_ratio = 0.5
-        self.force = np.zeros(3)
-        self.torque = np.zeros(3)
-        self.loads: dict[str, tuple[np.ndarray, np.ndarray]] = {}  # the last step's terms
-        self.error_sum = 0.0
-        self.error_steps = 0
+        self._no_state = np.zeros(1)
+        self._loads = np.zeros((len(LOAD_NAMES), 6))  # the last step's, rows *_LOAD
+        self._tracking = np.array([0.5, 0.0, 0.0])  # rows TRACK_*
         self.board_mass = body.particle_total  # the board's own, without the surfer
         self.z_start = float(body.position[2])
         # Board-wall contact: stiff enough that the board and surfer resting on a tenth of the
@@ -117,62 +134,76 @@ class BoardSystem:
         return loads[:3].copy(), loads[3:].copy()
 
     def advance(self, dt: float, released: bool) -> None:
-        """Controller, weight shift and rigid-body step, from the forces of this step.
-
-        The loads on the board, each a force and a torque about the centre of mass, kept by
-        name in ``loads``: ``fluid`` (Eq. 20 or the reaction, ``board.coupling``),
-        ``weight`` (M g at the particles' centroid), ``contact`` (the bed's penalty push, when
-        touching), ``nose`` and ``tail`` (T W and (1 - T) W at the contact points)."""
+        """Controller, weight shift and rigid-body step, from the forces of this step, in one
+        compiled call (:func:`advance_board`); the loads on the board by name in ``loads``."""
         b = self.body
-        com = b.center_of_mass
-        position, rotation = b.position, b.rotation  # (each a product: read once per step)
-        arm = position - com  # from the centre of mass to the frame origin
-        loads = {"fluid": self.fluid_force()}
-        weight = self.board_mass * self.gravity
-        loads["weight"] = (weight, cross3(arm, weight))
-        pos, vel, index = self.stepper.body_points(b)
-        push, self.touching = self.contact.resultant(pos, vel, index, com)
-        if self.touching:
-            loads["contact"] = (push[:3], push[3:])
-        if self.config.surfer is not None:
-            w = self.config.surfer.weight
-            if self.controller is not None and released:
-                z, v = float(position[2]), float(b.velocity[2])
-                self.controller.step(z, v, dt)
-                self.weight_ratio = self.weight_shift.ratio(self.config.controller, b.pitch(),
-                                                            self.controller.theta, dt)
-            for name, local, share in (("nose", self.nose_local, self.weight_ratio),
-                                       ("tail", self.tail_local, 1.0 - self.weight_ratio)):
-                f = share * w * self.down
-                loads[name] = (f, cross3(arm + rotation @ local, f))
-        self.loads = loads
-        terms = list(loads.values())
-        force, torque = terms[0][0].copy(), terms[0][1].copy()
-        for f, t in terms[1:]:
-            force += f
-            torque += t
-        self.force, self.torque = force, torque
         hold = self.config.relaxation.hold if self.config.relaxation else HoldMode.FLOATING
         b.held = Hold.FREE if released else Hold(hold)
-        com_velocity, omega = b.com_velocity.copy(), b.omega.copy()
-        b.step(force, torque, dt)
-        # the boundary pressure of each board particle accounts for its own acceleration
-        motion = self.stepper.body_motion
-        motion[0:3] = (b.com_velocity - com_velocity) / dt
-        omega_now = b.omega
-        motion[3:6] = (omega_now - omega) / dt
-        motion[6:9] = omega_now
-        motion[9:12] = b.center_of_mass
-        if released and self.controller is not None:
-            self.error_sum += abs(float(self.body.position[2]) - self.controller.z_target)
-            self.error_steps += 1
+        scale = self.paper_mass if self.paper else 1.0
+        fluid_load = self.stepper.body_resultant(self.paper, scale, b.center_of_mass)
+        pos, vel, index = self.stepper.body_points(b)
+        contact, controller = self.contact, self.controller
+        com, com_velocity, omega_body, orientation, self.touching = advance_board(
+            float(dt), released, HOLD_CODES[b.held], b.planar, fluid_load, pos, vel, index,
+            b.center_of_mass, b.com_velocity, b.omega_body, b.orientation, b.rotation,
+            b.com_local, b.mass, b.inertia, b.inertia_inv, self.board_mass, self.gravity,
+            self.down, contact.sorted, contact.cell_start, contact.origin, contact.dims,
+            contact.reach, contact.k, contact.c, self.config.surfer is not None,
+            self.nose_local, self.tail_local, controller is not None,
+            controller.state if controller is not None else self._no_state,
+            self.weight_shift.law if controller is not None else 0,
+            self.weight_shift.state if controller is not None else self._no_state,
+            self.gains.values, self._loads, self._tracking, self.stepper.body_motion)
+        b.set_motion(com, com_velocity, omega_body, orientation)
+
+    @property
+    def loads(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """The last step's loads, each (force, torque about the centre of mass): ``fluid``
+        (Eq. 20 or the reaction, ``board.coupling``), ``weight`` (M g at the particles'
+        centroid), ``contact`` (the bed's penalty push, when touching), ``nose`` and ``tail``
+        (T W and (1 - T) W at the contact points, with a surfer)."""
+        names = ["fluid", "weight"]
+        if self.touching:
+            names.append("contact")
+        if self.config.surfer is not None:
+            names += ["nose", "tail"]
+        return {name: (self._loads[LOAD_NAMES.index(name), :3].copy(),
+                       self._loads[LOAD_NAMES.index(name), 3:].copy()) for name in names}
+
+    @property
+    def force(self) -> np.ndarray:
+        """The last step's resultant force on the board."""
+        return self._resultant[:3].copy()
+
+    @property
+    def torque(self) -> np.ndarray:
+        """... and torque about its centre of mass."""
+        return self._resultant[3:].copy()
+
+    @property
+    def _resultant(self) -> np.ndarray:
+        return sum(self._loads[LOAD_NAMES.index(name)] for name in self.loads)
+
+    @property
+    def weight_ratio(self) -> float:
+        """T of the weight shift (0.5 until the controller acts)."""
+        return float(self._tracking[TRACK_RATIO])
+
+    @weight_ratio.setter
+    def weight_ratio(self, value: float) -> None:
+        self._tracking[TRACK_RATIO] = value
+
+    @property
+    def error_steps(self) -> int:
+        return int(self._tracking[TRACK_ERROR_STEPS])
 
     # -- what the run reports ----------------------------------------------------------------
 
     @property
     def mean_abs_error(self) -> float:
         """Mean of |Z - Z~| over every step since release (the paper's error measure)."""
-        return self.error_sum / self.error_steps if self.error_steps else float("nan")
+        steps = self._tracking[TRACK_ERROR_STEPS]
+        return float(self._tracking[TRACK_ERROR_SUM] / steps) if steps else float("nan")
 
     def sample(self) -> dict[str, float]:
         out = {
@@ -192,3 +223,85 @@ class BoardSystem:
         if self.controller is not None:
             cols += ["theta_target", "T", "abs_error"]
         return cols
+
+
+@nb.njit(cache=True, nogil=True)
+def _set_load(loads, row, force, torque):
+    for d in range(3):
+        loads[row, d] = force[d]
+        loads[row, 3 + d] = torque[d]
+
+
+@nb.njit(cache=True, nogil=True)
+def advance_board(dt, released, hold, planar, fluid_load, pos, vel, index, com, com_velocity,
+                  omega_body, orientation, rotation, com_local, mass, inertia, inertia_inv,
+                  board_mass, gravity, down, walls, wall_cell_start, wall_origin, wall_dims,
+                  contact_reach, contact_k, contact_c, has_surfer, nose_local, tail_local,
+                  has_controller, controller_state, law, law_state, gains, loads, tracking,
+                  motion):
+    """One step of the board (paper Fig. 3) from the fluid's load on it this step.
+
+    The loads, each a force and a torque about the centre of mass, into the rows of ``loads``
+    (:data:`LOAD_NAMES`): the fluid's (given, ``fluid_load`` [6]), the board's weight M g at
+    the particles' centroid, the bed's penalty contact (:mod:`surfview.physics.contact`) on
+    the board particles ``index`` of ``pos``/``vel``, and with a surfer T W at the nose and
+    (1 - T) W at the tail along gravity. Released, the controller advances theta by Eq. 22
+    from the observed Z and V (``controller_state[0]``), and the weight shift of code ``law``
+    sets T (``tracking[TRACK_RATIO]``) from the observed pitch, with the live values
+    ``gains`` (:mod:`surfview.control.gains`). Then the rigid body steps
+    (:func:`advance_rigid`, ``hold`` one of its codes); ``motion`` gets the board's
+    acceleration, angular acceleration, angular velocity and centre of mass for the boundary
+    pressure of its particles (``fluid.boundary_pressure``), and after release |Z - Z~| is
+    added to ``tracking``. Returns the new (centre of mass, its velocity, body-frame angular
+    velocity, orientation) and the number of touching contact pairs.
+    """
+    position = com - matvec(rotation, com_local)  # the frame origin
+    arm = position - com
+    _set_load(loads, FLUID_LOAD, fluid_load[:3], fluid_load[3:])
+    weight = board_mass * gravity
+    _set_load(loads, WEIGHT_LOAD, weight, cross3(arm, weight))
+    push = np.zeros(6)
+    touching = contact_resultant(pos, vel, index, com, walls, wall_cell_start, wall_origin,
+                                  contact_reach, wall_dims, contact_reach, contact_k, contact_c,
+                                  push)
+    _set_load(loads, CONTACT_LOAD, push[:3], push[3:])
+    force = loads[FLUID_LOAD, :3] + loads[WEIGHT_LOAD, :3]
+    torque = loads[FLUID_LOAD, 3:] + loads[WEIGHT_LOAD, 3:]
+    if touching:
+        force += loads[CONTACT_LOAD, :3]
+        torque += loads[CONTACT_LOAD, 3:]
+    omega = matvec(rotation, omega_body)
+    if has_surfer:
+        if has_controller and released:
+            v = com_velocity + cross3(omega, arm)  # of the frame origin
+            theta = controller_state[0]
+            theta += dt * theta_rate(position[2], v[2], theta, gains[live.Z_TARGET],
+                                     gains[live.THETA_TARGET], gains[live.MU])
+            controller_state[0] = theta
+            tracking[TRACK_RATIO] = shift_ratio(law, law_state, gains, pitch_of(rotation), theta,
+                                                dt)
+        ratio = tracking[TRACK_RATIO]
+        w = gains[live.WEIGHT]
+        nose = ratio * w * down
+        tail = (1.0 - ratio) * w * down
+        _set_load(loads, NOSE_LOAD, nose, cross3(arm + matvec(rotation, nose_local), nose))
+        _set_load(loads, TAIL_LOAD, tail, cross3(arm + matvec(rotation, tail_local), tail))
+        force += loads[NOSE_LOAD, :3]
+        torque += loads[NOSE_LOAD, 3:]
+        force += loads[TAIL_LOAD, :3]
+        torque += loads[TAIL_LOAD, 3:]
+    new_com, new_velocity, new_omega_body, new_orientation = advance_rigid(
+        com, com_velocity, omega_body, orientation, force, torque, dt, hold, planar, mass,
+        inertia, inertia_inv, rotation)
+    new_rotation = quat_to_matrix(new_orientation)
+    omega_now = matvec(new_rotation, new_omega_body)
+    for d in range(3):
+        motion[d] = (new_velocity[d] - com_velocity[d]) / dt
+        motion[3 + d] = (omega_now[d] - omega[d]) / dt
+        motion[6 + d] = omega_now[d]
+        motion[9 + d] = new_com[d]
+    if released and has_controller:
+        z_now = new_com[2] - matvec(new_rotation, com_local)[2]
+        tracking[TRACK_ERROR_SUM] += abs(z_now - gains[live.Z_TARGET])
+        tracking[TRACK_ERROR_STEPS] += 1.0
+    return new_com, new_velocity, new_omega_body, new_orientation, touching

@@ -138,7 +138,9 @@ class Simulation:
         the key may not change or the value is outside its live range. Returns the value."""
         value = check_live_value(self.config, key, value)
         section, name = key.split(".")
-        # the controller and the weight shift read the live section itself: one source
+        if self.board is not None:
+            self.board.gains.set(key, value)  # what the board's step reads
+        # and the configuration, so that what the run reports shows the values in force
         setattr(getattr(self.config, section), name, value)
         if key == "surfer.weight" and self.board is not None and self.config.surfer.carried:
             # a heavier surfer is heavier on the board too: its carried mass follows W

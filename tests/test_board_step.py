@@ -1,0 +1,104 @@
+"""The board's compiled step against the same step written plainly in Python, over a run.
+
+:func:`surfview.simulation.board.advance_board` does the board's whole step in one compiled call:
+loads, contact, controller (Eq. 22), weight shift (Eq. 25 or PID), rigid body. ``reference_advance``
+below is that step as a sequence of the Python objects' own methods (``OdeController.step``,
+``WeightShift.ratio``, ``RigidBody.step``, numpy products), as the board stepped before it was
+compiled. Two runs of ``surf`` at the live preview's h, one with each, board free and the
+controller on, must agree over 2,000 steps within 1e-9. Both do the same operations in the same
+order with the same helpers (R r by ``matvec`` in both), and agree bit for bit on this machine;
+the tolerance leaves room for another compiler's round-off, which SPH amplifies step by step
+(an R r written with ``@`` in one of them parts the runs from the release on, by 4e-9 after
+2,000 steps).
+"""
+
+import types
+
+import numpy as np
+import pytest
+
+from surfview.physics.rigid_body import Hold, cross3, matvec
+from surfview.scene.loader import load_scene
+from surfview.scene.schema import HoldMode
+from surfview.simulation.board import LOAD_NAMES, TRACK_ERROR_STEPS, TRACK_ERROR_SUM
+from surfview.simulation.loop import Simulation
+
+STEPS = 2000
+PREVIEW = ["physics.h=0.04", "relaxation.duration=0.02", "run.record=false"]
+
+
+def reference_advance(board, dt: float, released: bool) -> None:
+    """The board's step from the Python objects, writing what ``BoardSystem.advance`` writes."""
+    b = board.body
+    com = b.center_of_mass
+    position, rotation = b.position, b.rotation
+    arm = position - com
+    loads = {"fluid": board.fluid_force()}
+    weight = board.board_mass * board.gravity
+    loads["weight"] = (weight, cross3(arm, weight))
+    pos, vel, index = board.stepper.body_points(b)
+    push, board.touching = board.contact.resultant(pos, vel, index, com)
+    loads["contact"] = (push[:3], push[3:])
+    w = board.gains.weight
+    if board.controller is not None and released:
+        z, v = float(position[2]), float(b.velocity[2])
+        board.controller.step(z, v, dt)
+        board.weight_ratio = board.weight_shift.ratio(board.gains, b.pitch(),
+                                                      board.controller.theta, dt)
+    for name, local, share in (("nose", board.nose_local, board.weight_ratio),
+                               ("tail", board.tail_local, 1.0 - board.weight_ratio)):
+        f = share * w * board.down
+        loads[name] = (f, cross3(arm + matvec(rotation, local), f))
+    used = ["fluid", "weight"] + (["contact"] if board.touching else []) + ["nose", "tail"]
+    force, torque = loads["fluid"][0].copy(), loads["fluid"][1].copy()
+    for name in used[1:]:
+        force += loads[name][0]
+        torque += loads[name][1]
+    for k, name in enumerate(LOAD_NAMES):
+        board._loads[k] = np.concatenate(loads[name])
+    hold = board.config.relaxation.hold if board.config.relaxation else HoldMode.FLOATING
+    b.held = Hold.FREE if released else Hold(hold)
+    com_velocity, omega = b.com_velocity.copy(), b.omega.copy()
+    b.step(force, torque, dt)
+    motion = board.stepper.body_motion
+    motion[0:3] = (b.com_velocity - com_velocity) / dt
+    motion[3:6] = (b.omega - omega) / dt
+    motion[6:9] = b.omega
+    motion[9:12] = b.center_of_mass
+    if released and board.controller is not None:
+        board._tracking[TRACK_ERROR_SUM] += abs(float(b.position[2]) - board.gains.z_target)
+        board._tracking[TRACK_ERROR_STEPS] += 1
+
+
+def pair(extra=()):
+    compiled = Simulation(load_scene("surf", [*PREVIEW, *extra]))
+    plain = Simulation(load_scene("surf", [*PREVIEW, *extra]))
+    plain.board.advance = types.MethodType(reference_advance, plain.board)
+    return compiled, plain
+
+
+def state_of(sim):
+    b = sim.board
+    return np.concatenate([b.body.center_of_mass, b.body.com_velocity, b.body.omega_body,
+                           b.body.orientation, [b.controller.theta, b.weight_ratio,
+                                                b.mean_abs_error]])
+
+
+@pytest.mark.parametrize("law", ["proportional", "pid"])
+def test_the_compiled_board_step_follows_the_python_one_over_2000_steps(law):
+    extra = ["controller.law=pid", "controller.ki=20", "controller.kd=0.05"] if law == "pid" else []
+    compiled, plain = pair(extra)
+    for sim in (compiled, plain):
+        for step in range(STEPS):
+            if step == STEPS // 2:  # a slider moved half-way: both read it from the same place
+                sim.set_parameter("controller.sigma", 20.0, "test")
+                sim.set_parameter("surfer.weight", 3.0, "test")
+            sim.step()
+    assert compiled.released and compiled.board.error_steps > STEPS // 2
+    a, b = state_of(compiled), state_of(plain)
+    assert np.allclose(a, b, rtol=1e-9, atol=1e-12), np.abs(a - b).max()
+    assert compiled.state.n == plain.state.n
+    assert np.allclose(compiled.state.pos, plain.state.pos, rtol=1e-9, atol=1e-12)
+    # the controller did act: theta left its trim, T left 0.5
+    assert compiled.board.controller.theta != pytest.approx(-0.07, abs=1e-4)
+    assert compiled.board.weight_ratio != 0.5
