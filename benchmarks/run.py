@@ -13,10 +13,12 @@ work is included in the time and their count is printed beside it.
 
 ``surf`` is the scene a user runs, timed as ``surfview run`` steps it: after its 1-s relaxation
 (the sheet established, the board released), each step with the open boundary, the board and
-the controller, the watchdog's checks and the observers' samples at the scene's cadence. Its
-time is split into every phase of the step, Python included (``ms_per_phase``): neighbours,
-reorder, boundary pressure, momentum, continuity, update, open boundary, board, observers
-(watchdog and sampling), and the remainder.
+the controller, the watchdog's checks and the observers' samples at the scene's cadence, several
+steps to a compiled call (:mod:`surfview.simulation.compiled_steps`). Each timed block
+alternates with a block of the same steps taken one at a time, whose time is split into every
+phase of the step, Python included (``ms_per_phase``): neighbours, reorder, boundary pressure,
+momentum, continuity, update, open boundary, board, observers (watchdog and sampling), and the
+remainder; ``ms_per_step_one_at_a_time`` is that loop's time per step, for the ratio.
 
 ``--backend cuda`` steps the same cases on an NVIDIA GPU (``physics.backend: cuda``; the
 ``--threads`` then do not apply); ``block1m`` is the block with 100^3 = 1,000,000 particles, the
@@ -58,7 +60,7 @@ import numba
 import numpy as np
 
 from surfview.scene.loader import load_scene
-from surfview.simulation.loop import Simulation, check_step, run
+from surfview.simulation.loop import Schedule, Simulation, advance, check_step, run
 
 
 def _block(edge: float) -> list[str]:
@@ -97,10 +99,22 @@ def _scene_step(sim: Simulation, profile: dict, next_sample: list) -> None:
     profile["observers"] = profile.get("observers", 0.0) + time.perf_counter() - start
 
 
+def _scene_block(sim: Simulation, steps: int, sampling: Schedule) -> None:
+    """``steps`` steps as ``surfview run`` takes them: several to a compiled call where they
+    may (:meth:`Simulation.step_many`), the watchdog after each call, a sample when due."""
+    advance(sim, sim.time + steps * sim.config.time.dt, schedules=[sampling],
+            check_every=sim.config.watchdog.every)
+
+
 def measure(case: str, threads: int, steps: int, repeats: int = 8, warmup: int = 5,
             backend: str = "cpu", extra: list[str] = ()) -> dict:
     """Time ``repeats`` blocks of ``steps`` steps and keep the fastest block: on a shared machine
-    the other blocks measure the neighbours' load, not the code."""
+    the other blocks measure the neighbours' load, not the code.
+
+    A scene case is timed as the run loop steps it, compiled calls included; its phases are
+    then timed over as many blocks one step at a time (the phases cannot be timed inside a
+    compiled call), so ``ms_per_step_one_at_a_time`` is the step-by-step loop's time measured
+    in the same process, alternating block by block with the other."""
     scene, overrides = CASES[case]
     numba.set_num_threads(threads)
     sim = Simulation(load_scene(scene, [*overrides, *extra, f"physics.backend={backend}"]))
@@ -109,15 +123,18 @@ def measure(case: str, threads: int, steps: int, repeats: int = 8, warmup: int =
     for _ in range(warmup):
         sim.step()
     next_sample = [sim.time]
-    elapsed, phases, fluid = float("inf"), {}, 0
+    sampling = Schedule(sim.config.observe.sample_interval, lambda s: s.sample(), sim.time)
+    elapsed, one_by_one, phases, fluid = float("inf"), float("inf"), {}, 0
+    if case in SCENE_CASES:
+        _scene_block(sim, steps, sampling)  # (compiles the compiled steps)
     for _ in range(repeats):
-        sim.stepper.profile = {}
+        sim.stepper.profile = None
         fluid_before = int((sim.state.kind == 0).sum())
         start = time.perf_counter()
-        for _ in range(steps):
-            if case in SCENE_CASES:
-                _scene_step(sim, sim.stepper.profile, next_sample)
-            else:
+        if case in SCENE_CASES:
+            _scene_block(sim, steps, sampling)
+        else:
+            for _ in range(steps):
                 sim.step()
         if backend == "cuda":
             from numba import cuda
@@ -126,19 +143,38 @@ def measure(case: str, threads: int, steps: int, repeats: int = 8, warmup: int =
         block = time.perf_counter() - start
         if block < elapsed:
             elapsed = block
-            phases = dict(sim.stepper.profile)
-            phases["remainder"] = block - sum(phases.values())
             fluid = 0.5 * (fluid_before + int((sim.state.kind == 0).sum()))
+            if case not in SCENE_CASES:
+                phases = dict(sim.stepper.profile or {})
+        if case in SCENE_CASES:  # the same steps one at a time, each phase timed
+            sim.stepper.profile = {}
+            next_sample[0] = sampling.next_time
+            start = time.perf_counter()
+            for _ in range(steps):
+                _scene_step(sim, sim.stepper.profile, next_sample)
+            block = time.perf_counter() - start
+            sampling.next_time = next_sample[0]
+            if block < one_by_one:
+                one_by_one = block
+                phases = dict(sim.stepper.profile)
+                phases["remainder"] = block - sum(phases.values())
+    sim.stepper.profile = None
     if case not in SCENE_CASES:
         fluid = sim.counts["fluid"]
+        if phases:
+            phases["remainder"] = elapsed - sum(phases.values())
+    timed = one_by_one if case in SCENE_CASES else elapsed
     return dict(
         case=case, backend=backend, device=_device(backend), threads=threads,
         particles=int(fluid), wall_particles=sim.counts["wall"],
         steps=steps, ms_per_step=1e3 * elapsed / steps,
+        ms_per_step_one_at_a_time=1e3 * one_by_one / steps if case in SCENE_CASES else None,
+        compiled_calls_per_step=(sim._compiled.calls / max(sim._compiled.steps, 1)
+                                 if case in SCENE_CASES and sim._compiled is not None else None),
         particle_steps_per_s=fluid * steps / elapsed,
         all_particle_steps_per_s=sim.state.n * steps / elapsed,
         real_time_factor=sim.config.time.dt * steps / elapsed, precision="float64",
-        percent_of_step={k: round(100 * v / elapsed, 1) for k, v in phases.items()},
+        percent_of_step={k: round(100 * v / timed, 1) for k, v in phases.items()},
         ms_per_phase={k: round(1e3 * v / steps, 3) for k, v in phases.items()},
     )
 
@@ -292,7 +328,15 @@ def main() -> None:
             print(f"\n{r['case']}: {r['runs']} runs in one batch, {r['ms_per_step']:.2f} ms per "
                   f"batched step; Table 1's {r['table1_steps']} steps: "
                   f"{r['table1_minutes']:.1f} min")
-    print("\nms per step, by phase (share of the step; table1: with --runs 1 only):")
+    for r in records:
+        if r.get("ms_per_step_one_at_a_time"):
+            print(f"\n{r['case']} {r['threads']} threads: {r['ms_per_step']:.2f} ms per step in "
+                  f"compiled calls ({r['compiled_calls_per_step']:.2f} calls a step), "
+                  f"{r['ms_per_step_one_at_a_time']:.2f} ms one step at a time (same process, "
+                  f"blocks alternating): "
+                  f"{r['ms_per_step_one_at_a_time'] / r['ms_per_step']:.2f}x")
+    print("\nms per step, by phase, one step at a time (share of the step; table1: with --runs 1 "
+          "only):")
     for r in records:
         if not r["percent_of_step"]:
             continue

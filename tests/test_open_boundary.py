@@ -220,7 +220,7 @@ def test_the_compiled_open_boundary_matches_the_numpy_rules_step_by_step(tmp_pat
     ob = compiled.open_boundary
     ref = NumpyOpenBoundary(ob.lower, ob.upper, ob.h, ob.dx, ob.rho0, ob.particle_mass,
                             ob.inflow)
-    ref._upstream_z = ob._upstream_z
+    ref.upstream_z = ob.upstream_z
     reference.open_boundary = ref
     for _ in range(400):  # 0.2 s: the first water crosses the outlet
         compiled.step()

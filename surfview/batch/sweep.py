@@ -236,6 +236,9 @@ class _BatchInterrupt(threading.Event):
     """The run control of a batch's runs: once set, each run ends at its next step as
     interrupted (a sweep resumed runs it again), as a run alone ends on Ctrl-C."""
 
+    def steps_until_due(self, sim) -> int:
+        return 1_000_000  # (an interrupt may wait for the end of a compiled call)
+
     def between_steps(self, sim) -> bool:
         if self.is_set():
             raise KeyboardInterrupt

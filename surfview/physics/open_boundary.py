@@ -116,15 +116,15 @@ class OpenBoundary:
             ys = lattice_axis(*inflow.y_range, dx)
             gx, gy = np.meshgrid(xs, ys, indexing="ij")
             self._section = np.stack([gx.ravel(), gy.ravel()], axis=1)
-            self._upstream_start = inflow.z - (inflow.layers - 0.5) * dx
-            self._upstream_z = None  # z of the most upstream buffer layer
+            self.upstream_start = inflow.z - (inflow.layers - 0.5) * dx
+            self.upstream_z = None  # z of the most upstream buffer layer
 
     def initial_buffer(self) -> dict[str, np.ndarray]:
         """The inflow buffer's particles at the start, as arrays for ParticleState.append."""
         if self.inflow is None:
             return {}
         zs = self.inflow.z - (np.arange(self.inflow.layers) + 0.5) * self.dx
-        self._upstream_z = float(zs.min())
+        self.upstream_z = float(zs.min())
         return self._layers(zs)
 
     def _layers(self, zs) -> dict[str, np.ndarray]:
@@ -165,13 +165,21 @@ class OpenBoundary:
     def feed(self, state: ParticleState, dt: float) -> bool:
         """Advance the inflow buffer by dt and lay a new layer upstream for every spacing it
         has travelled; True when a layer was added."""
-        if self.inflow is None or self._upstream_z is None:
+        if self.inflow is None or self.upstream_z is None:
             return False
-        self._upstream_z += self.inflow.speed * dt
+        self.upstream_z += self.inflow.speed * dt
+        return self.lay_due_layers(state)
+
+    def lay_due_layers(self, state: ParticleState) -> bool:
+        """Lay a new layer upstream for every spacing the buffer has travelled since the last
+        one (``upstream_z``, advanced by :meth:`feed` or by a caller's compiled step, which
+        advances it the same way); True when a layer was added."""
+        if self.inflow is None or self.upstream_z is None:
+            return False
         new_layers = []
-        while self._upstream_z - self.dx >= self._upstream_start - 1e-12:
-            self._upstream_z -= self.dx
-            new_layers.append(self._upstream_z)
+        while self.upstream_z - self.dx >= self.upstream_start - 1e-12:
+            self.upstream_z -= self.dx
+            new_layers.append(self.upstream_z)
         if not new_layers:
             return False
         fresh = self._layers(new_layers)

@@ -115,6 +115,13 @@ class RerunRecorder:
         self._log_fluid(sim)
         self._log_board(sim)
 
+    def steps_until_due(self, sim) -> int:
+        """Steps until the next fluid frame (one while a parameter change waits to be
+        logged)."""
+        if len(sim.parameter_log) > self._logged_changes:
+            return 1
+        return self.fluid_every - sim.steps % self.fluid_every
+
     def on_step(self, sim) -> None:
         if len(sim.parameter_log) > self._logged_changes:
             self._log_changes(sim)

@@ -119,6 +119,12 @@ class Simulation:
         self.parameter_log: list[tuple[int, float, str, float, str]] = []
         self.removed_out_of_band = 0  # fluid particles removed for leaving the density band
         self.removed_out_of_domain = 0  # ... and for leaving the domain
+        self._compiled = None  # the compiled steps' driver, where they apply (step_many)
+        if (isinstance(self.stepper, FluidStepper) and self.stepper.park_far_walls
+                and config.time.stepping == Stepping.FIXED):
+            from .compiled_steps import CompiledSteps
+
+            self._compiled = CompiledSteps(self)
 
     @property
     def state(self) -> ParticleState:
@@ -200,15 +206,25 @@ class Simulation:
             self.board.advance(dt, self.released)
             lap = _lap(profile, "board", lap)
         stats = self.stepper.advance(dt)
-        lap = time.perf_counter() if profile is not None else 0.0
+        return self._finish_step(stats, dt, time.perf_counter() if profile is not None else 0.0)
+
+    def _finish_step(self, stats: StepStats, dt: float, lap: float = 0.0,
+                     rules_applied: bool = False) -> StepStats:
+        """The rest of a step after the fluid's update: the watchdog's removals, the open
+        boundary, the counts and the time. ``rules_applied``: the open boundary's rules have
+        run already (the compiled steps stopped for an inflow layer), only the layer is laid."""
+        profile = self.stepper.profile
         changed = False
-        if self.config.watchdog.out_of_band == "remove":
-            changed = self._remove_out_of_band(stats)
-        if stats.outside and self.config.watchdog.out_of_domain == "remove":
-            stats = self._remove_out_of_domain(stats)
-            changed = True
-        if (self.open_boundary is not None
-                and self.stepper.update_open_boundary(self.open_boundary, dt)):
+        if not rules_applied:
+            if self.config.watchdog.out_of_band == "remove":
+                changed = self._remove_out_of_band(stats)
+            if stats.outside and self.config.watchdog.out_of_domain == "remove":
+                stats = self._remove_out_of_domain(stats)
+                changed = True
+            if (self.open_boundary is not None
+                    and self.stepper.update_open_boundary(self.open_boundary, dt)):
+                changed = True
+        elif self.open_boundary.lay_due_layers(self.stepper.state):
             changed = True
         if changed:
             self.stepper.particles_changed()
@@ -216,11 +232,63 @@ class Simulation:
             _lap(profile, "open_boundary", lap)
         self.particle_steps += self.stepper.n
         self.steps += 1
+        self._advance_clock(dt)
+        self.last_stats = stats
+        return stats
+
+    def _advance_clock(self, dt: float) -> None:
         if self.config.time.stepping == Stepping.FIXED:
             # no round-off accumulates over long runs
             self.time = self.start_time + self.steps * dt
         else:
             self.time += dt
+
+    @property
+    def compiled(self) -> bool:
+        """Whether :meth:`step_many` runs steps in one compiled call: the CPU backend at a
+        fixed dt, the walls parked, the phases not being timed (``stepper.profile``), and
+        after the first step (which starts numba's threads from a parallel kernel, so that no
+        cached caller of one is a process's first: numba issue 8578)."""
+        return (self._compiled is not None and self.steps > 0
+                and self.stepper.profile is None)
+
+    def steps_to_reach(self, target: float) -> int:
+        """The fewest steps (at least one) after which the time is at or past ``target``, at
+        the fixed dt; 1 with adaptive stepping."""
+        if self.config.time.stepping != Stepping.FIXED:
+            return 1
+        if target == math.inf:  # (a run without end)
+            return 2**62
+        dt = self.config.time.dt
+        j = max(1, math.ceil((target - self.start_time) / dt) - self.steps)
+        while j > 1 and self.start_time + (self.steps + j - 1) * dt >= target:
+            j -= 1
+        while self.start_time + (self.steps + j) * dt < target:
+            j += 1
+        return j
+
+    def step_many(self, max_steps: int) -> StepStats:
+        """Up to ``max_steps`` steps, at least one, as many in one compiled call as
+        :mod:`surfview.simulation.compiled_steps` may take (:attr:`compiled`; else one step),
+        the same steps as :meth:`step` would take one by one. Returns the last step's
+        statistics."""
+        if max_steps <= 1 or not self.compiled:
+            return self.step()
+        from .compiled_steps import EXIT_AFTER_UPDATE, EXIT_CAPACITY, EXIT_LAYER_DUE
+
+        dt = self.config.time.dt
+        why, whole, _ = self._compiled.advance(max_steps, dt)
+        if whole:
+            self.steps += whole
+            self._advance_clock(dt)
+        stats = StepStats(*(float(v) for v in self._compiled.stats[:4]),
+                          int(self._compiled.stats[4]), int(self._compiled.stats[5]))
+        if why == EXIT_AFTER_UPDATE:
+            return self._finish_step(stats, dt)
+        if why == EXIT_LAYER_DUE:
+            return self._finish_step(stats, dt, rules_applied=True)
+        if why == EXIT_CAPACITY:
+            return self.step()  # the pair list grows in Python, and this step is taken there
         self.last_stats = stats
         return stats
 
@@ -297,7 +365,10 @@ class Observer(Protocol):
 
 
 class StepObserver(Observer, Protocol):
-    """An observer that also sees every step (a recorder writing frames every k steps)."""
+    """An observer that also sees the steps (a recorder writing frames every k steps): its
+    ``on_step`` is called after every step, or, where the steps run compiled several at a
+    time (:meth:`Simulation.step_many`), after the last of as many as its optional
+    ``steps_until_due(sim)`` allows (one step for an observer without it)."""
 
     def on_step(self, sim: Simulation) -> None: ...
 
@@ -305,7 +376,9 @@ class StepObserver(Observer, Protocol):
 class RunControl(Protocol):
     """Called by the loop before every step (relaxation included), from the stepping thread:
     the place to apply parameter changes, to wait while paused; returns False to end the run
-    (status ``stopped``)."""
+    (status ``stopped``). Where the steps run compiled several at a time, it is called before
+    each such call, of at most as many steps as its optional ``steps_until_due(sim)`` allows
+    (one step for a control without it)."""
 
     def between_steps(self, sim: Simulation) -> bool: ...
 
@@ -349,6 +422,10 @@ class Schedule:
     def __init__(self, interval: float, action: Callable[[Simulation], None], start: float):
         self.interval, self.action, self.next_time = interval, action, start
 
+    def steps_until_due(self, sim: Simulation) -> int:
+        """How many steps may be taken before this schedule must look (at least one)."""
+        return sim.steps_to_reach(self.next_time - 1e-12)
+
     def due(self, sim: Simulation) -> None:
         if sim.time >= self.next_time - 1e-12:
             self.action(sim)
@@ -367,7 +444,8 @@ def advance(sim: Simulation, until: float, control: RunControl | None = None,
     while sim.time < until - 0.5 * sim.next_dt():
         if control is not None and not control.between_steps(sim):
             raise _Stopped(watchdog.STOPPED, f"stopped{' ' + stage if stage else ''}")
-        stats = sim.step()
+        stats = sim.step_many(_steps_allowed(sim, until, control, step_observers, schedules,
+                                             check_every))
         for obs in step_observers:
             obs.on_step(sim)
         if sim.steps % check_every == 0 or sim.time >= until - 0.5 * sim.next_dt():
@@ -377,6 +455,30 @@ def advance(sim: Simulation, until: float, control: RunControl | None = None,
                                (f"{stage}: " if stage else "") + failure.reason)
         for schedule in schedules:
             schedule.due(sim)
+
+
+MAX_STEPS_PER_CALL = 20  # steps in one compiled call at most: the viewer's changes wait no longer
+
+
+def _steps_allowed(sim: Simulation, until: float, control: RunControl | None, step_observers,
+                   schedules, check_every: int) -> int:
+    """How many steps the loop may take before anything outside the step must look: the end
+    at ``until``, the next schedule due, the next watchdog check, what the run control and
+    each step observer say (``steps_until_due``; one step for one that does not say). A step
+    that the watchdog would stop (its statistics, a removal, the board outside the domain) ends a
+    compiled call where it happens, so with a check after every step the checks still see
+    every step that could fail."""
+    if not sim.compiled:
+        return 1
+    allowed = min(MAX_STEPS_PER_CALL, sim.steps_to_reach(until - 0.5 * sim.config.time.dt))
+    if check_every > 1:  # the checks at the same steps as one by one (a failing step ends a
+        allowed = min(allowed, check_every - sim.steps % check_every)  # compiled call anyway)
+    for schedule in schedules:
+        allowed = min(allowed, schedule.steps_until_due(sim))
+    for obs in [control, *step_observers] if control is not None else step_observers:
+        until_due = getattr(obs, "steps_until_due", None)
+        allowed = min(allowed, until_due(sim) if until_due is not None else 1)
+    return max(allowed, 1)
 
 
 def relax(sim: Simulation, control: RunControl | None = None,
@@ -424,6 +526,9 @@ class _StepTimer:
     def __init__(self):
         self.after_first: float | None = None
         self.first_particle_steps = 0
+
+    def steps_until_due(self, sim: Simulation) -> int:
+        return 1 if self.after_first is None else MAX_STEPS_PER_CALL
 
     def on_step(self, sim: Simulation) -> None:
         if self.after_first is None:

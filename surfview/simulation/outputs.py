@@ -173,6 +173,9 @@ class RunDirectory:
                          "host": socket.gethostname()}
         self._write_progress(sim)
 
+    def steps_until_due(self, sim: Simulation) -> int:
+        return 1_000_000  # its progress file is written by the wall clock, not by the step
+
     def on_step(self, sim: Simulation) -> None:
         # every step, the relaxation's too: a long relaxation samples nothing
         if time.perf_counter() - self._last_progress >= PROGRESS_INTERVAL_S:

@@ -25,6 +25,7 @@ from ..physics.particles import FLUID, WALL
 from ..scene.live import check_live_value
 from ..scene.loader import ConfigError
 from ..scene.schema import SceneConfig
+from ..simulation import loop
 from ..simulation.loop import RunResult, Simulation, run
 from ..simulation.threads import use_numba_threads
 
@@ -196,6 +197,10 @@ class LiveRun:
         except Exception as err:  # a viewer must show what went wrong, not die with the thread
             log.exception("live run failed")
             self.status, self.error = "error", f"{type(err).__name__}: {err}"
+
+    def steps_until_due(self, sim: Simulation) -> int:
+        # a change or a frame waits for at most one compiled call of the loop's largest size
+        return loop.MAX_STEPS_PER_CALL
 
     def between_steps(self, sim: Simulation) -> bool:
         self._serve(sim)

@@ -1,0 +1,428 @@
+"""Many steps of a run in one compiled call: the step of :meth:`Simulation.step`, without Python.
+
+One call of :func:`advance_steps` advances a run on the CPU backend by up to k steps, each the
+same sequence of the same kernels as :meth:`surfview.simulation.loop.Simulation.step`: the
+walls chosen again when the water may have reached new ones (the parking of
+:class:`surfview.physics.stepper.FluidStepper`, which puts the arrays in cell order), the
+board's particles placed from its pose, the neighbour search, the boundary pressure and the
+momentum equation, the board's step (loads, contact, controller, weight shift, rigid body:
+:func:`surfview.simulation.board.advance_board`), the kick, the continuity equation and the
+drift, the open boundary's rules with the removal of the particles that leave, and the
+watchdog's statistics. The results are those of the step-by-step loop bit for bit
+(``tests/test_compiled_steps.py``).
+
+A call returns early, and Python takes over, whenever the step needs something only Python
+does, at a defined point of the step:
+
+* before a step: the pair list is full (its capacity grows);
+* after the fluid's update (:data:`EXIT_AFTER_UPDATE`): a statistic that the watchdog acts on
+  (a density outside the band, a particle outside the domain, a speed past the limit, a value
+  not finite); Python does the rest of that step as it always does (removals, the open
+  boundary) and its checks then report it;
+* after the open boundary's rules (:data:`EXIT_LAYER_DUE`): the inflow must lay a new layer
+  (an append, which may grow the arrays);
+* after a whole step: the board has left the domain.
+
+Between calls Python runs what is per sample or per frame: observers, the viewer's changes
+(which write the live values, :mod:`surfview.control.gains`), the schedules.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from ..physics import fluid
+from ..physics.neighbours import bin_particles, cell_indices, list_pairs, mark_needed
+from ..physics.open_boundary import apply_free_boundary
+from ..physics.particles import BODY, compact_rows
+from ..physics.rigid_body import matvec, place_points, quat_to_matrix, resultant
+from ..physics.stepper import largest_moving_speed
+from .board import advance_board
+
+# why a call returned (counters[COUNT_EXIT])
+EXIT_DONE = 0  # k steps, all whole
+EXIT_CAPACITY = 2  # before a step: the pair list is full
+EXIT_AFTER_UPDATE = 3  # a step ended after its update: the watchdog's statistic needs Python
+EXIT_LAYER_DUE = 4  # a step ended after the open boundary's rules: an inflow layer is due
+EXIT_BOARD_OUTSIDE = 5  # after a whole step: the board's frame origin left the domain
+
+# the counters array, in and out
+(COUNT_EXIT, COUNT_WHOLE_STEPS, COUNT_N, COUNT_ACTIVE, COUNT_REMOVED, COUNT_PARTICLE_STEPS,
+ COUNT_TOUCHING, COUNT_BODY, COUNT_PARKED) = range(9)
+N_COUNTS = 9
+
+
+@nb.njit(cache=True, nogil=True)
+def _stat_reduce(raw, out):
+    """The step's statistics from the drift's per-chunk rows (as :class:`StepStats` takes
+    them): max speed, max |a|, min and max density, non-finite count, coordinates outside."""
+    vmax2 = raw[0, fluid.STAT_MAX_SPEED2]
+    amax2 = raw[0, fluid.STAT_MAX_ACC2]
+    rmin = raw[0, fluid.STAT_MIN_RHO]
+    rmax = raw[0, fluid.STAT_MAX_RHO]
+    bad = 0.0
+    outside = 0.0
+    for c in range(raw.shape[0]):
+        vmax2 = max(vmax2, raw[c, fluid.STAT_MAX_SPEED2])
+        amax2 = max(amax2, raw[c, fluid.STAT_MAX_ACC2])
+        rmin = min(rmin, raw[c, fluid.STAT_MIN_RHO])
+        rmax = max(rmax, raw[c, fluid.STAT_MAX_RHO])
+        bad += raw[c, fluid.STAT_NOT_FINITE]
+        outside += raw[c, fluid.STAT_OUTSIDE]
+    out[0] = math.sqrt(vmax2)
+    out[1] = math.sqrt(amax2)
+    out[2] = rmin
+    out[3] = rmax
+    out[4] = bad
+    out[5] = outside
+
+
+@nb.njit(cache=True, nogil=True)
+def _body_index(kind, m, out):
+    """The board particles among the first m, in order, into ``out``; how many."""
+    count = 0
+    for i in range(m):
+        if kind[i] == BODY:
+            out[count] = i
+            count += 1
+    return count
+
+
+@nb.njit(cache=True, nogil=True)
+def _permute(order, n, field, scratch):
+    """field[k] = field[order[k]] for k < n (rows), through ``scratch``."""
+    for k in range(n):
+        scratch[k] = field[order[k]]
+    for k in range(n):
+        field[k] = scratch[k]
+
+
+@nb.njit(cache=True, nogil=True)
+def park_walls(n, pos, vel, rho, mass, kind, ids, local, origin, cell_size, dims, reach,
+               marks, marks_work, cell_of, cell_start, fluid_before, order, sorted_pos,
+               sorted_kind, box):
+    """:meth:`FluidStepper.park_walls` compiled: bin all n particles, mark those that take
+    part (:func:`mark_needed`) and put the arrays in cell order, those first, the parked walls
+    after them. Returns how many take part."""
+    cell_indices(pos[:n], origin, cell_size, dims, cell_of[:n])
+    bin_particles(pos[:n], kind[:n], dims, cell_of[:n], cell_start, fluid_before, order[:n],
+                  sorted_pos[:n], sorted_kind[:n], box)
+    needed = np.empty(n, dtype=np.bool_)
+    mark_needed(cell_of[:n], kind[:n], box[3:6], reach, marks, marks_work, needed)
+    perm = np.empty(n, dtype=np.int64)
+    front = 0
+    for s in range(n):
+        if needed[order[s]]:
+            perm[front] = order[s]
+            front += 1
+    back = front
+    for s in range(n):
+        if not needed[order[s]]:
+            perm[back] = order[s]
+            back += 1
+    vectors = np.empty((n, 3))
+    _permute(perm, n, pos, vectors)
+    _permute(perm, n, vel, vectors)
+    _permute(perm, n, local, vectors)
+    scalars = np.empty(n)
+    _permute(perm, n, rho, scalars)
+    _permute(perm, n, mass, scalars)
+    _permute(perm, n, kind, np.empty(n, dtype=kind.dtype))
+    _permute(perm, n, ids, np.empty(n, dtype=ids.dtype))
+    return front
+
+
+@nb.njit(cache=True, nogil=True)
+def advance_steps(
+        max_steps, dt, start_time, steps, n_threads, counters, stats, moved, park_distance,
+        park_reach, marks, marks_work,
+        # the particles (whole buffers; rows [0, n) live, [0, active) stepped)
+        pos, vel, rho, mass, kind, ids, local,
+        # the stepper's work buffers
+        acc, body_pressure, drho, p_over_rho2, volume, weight, p_sum, g_sum, body_motion,
+        body_index, constants, lower, upper, paper_coupling,
+        # the neighbour grid
+        origin, cell_size, dims, reach, radius, cell_of, cell_start, fluid_before, order,
+        sorted_pos, sorted_kind, box, pairs, count, chunk_len,
+        # the board (has_board False: the rest of this group is not read)
+        has_board, hold_relaxing, planar, paper_scale, com, com_velocity, omega_body,
+        orientation, com_local, body_mass, inertia, inertia_inv, board_mass, gravity, down,
+        walls, wall_cell_start, wall_origin, wall_dims, contact_reach, contact_k, contact_c,
+        has_surfer, nose_local, tail_local, has_controller, controller_state, law, law_state,
+        gains, loads, tracking, domain_min, domain_max,
+        # the open boundary (has_boundary False: not read)
+        has_boundary, region_lower, region_upper, boundary_h, rho0, buffer_z_min, keep,
+        has_inflow, upstream, inflow_speed, inflow_dx, upstream_start,
+        # the watchdog's limits: a statistic past one of them ends the call
+        rho_low, rho_high, speed_limit):
+    """Up to ``max_steps`` steps of fixed length dt (see the module docstring).
+
+    ``counters`` (:data:`N_COUNTS`) carries n, the active count and the board particles'
+    count in and out, and returns why the call ended, the whole steps taken, the particles
+    removed by the open boundary, the particle-steps (each whole step adds n after its open
+    boundary) and the contact's touching pairs of the last board step. ``stats`` [6] gets the
+    last step's statistics; ``moved`` [1] is the parking's travelled distance, ``upstream`` [1]
+    the inflow buffer's most upstream layer, ``com`` .. ``orientation`` the board's state
+    (written back in place). The time before step j is start_time + (steps + j) dt.
+    """
+    n = counters[COUNT_N]
+    m = counters[COUNT_ACTIVE]
+    n_body = counters[COUNT_BODY]
+    counters[COUNT_EXIT] = EXIT_DONE
+    counters[COUNT_WHOLE_STEPS] = 0
+    counters[COUNT_REMOVED] = 0
+    counters[COUNT_PARTICLE_STEPS] = 0
+    counters[COUNT_PARKED] = 0
+    rotation = quat_to_matrix(orientation)
+    no_weights = np.zeros(0)
+    fluid_load = np.zeros(6)
+    for j in range(max_steps):
+        t = start_time + (steps + j) * dt
+        released = t >= -1e-12
+        # the board's particles where its pose says (BoardSystem.place_particles)
+        if has_board:
+            arm = matvec(rotation, com_local)
+            omega = matvec(rotation, omega_body)
+            place_points(local, body_index[:n_body], rotation, com - arm, com, com_velocity,
+                         omega, pos, vel)
+        if moved[0] >= park_distance:
+            # the walls chosen again, the arrays in cell order (FluidStepper.park_walls;
+            # after the placement, as compute_forces follows place_particles)
+            m = park_walls(n, pos, vel, rho, mass, kind, ids, local, origin, cell_size, dims,
+                           park_reach, marks, marks_work, cell_of, cell_start, fluid_before,
+                           order, sorted_pos, sorted_kind, box)
+            moved[0] = 0.0
+            n_body = _body_index(kind, m, body_index)
+            counters[COUNT_PARKED] += 1
+        # the neighbour search (NeighbourGrid.build)
+        p_m, k_m = pos[:m], kind[:m]
+        cell_indices(p_m, origin, cell_size, dims, cell_of[:m])
+        bin_particles(p_m, k_m, dims, cell_of[:m], cell_start, fluid_before, order[:m],
+                       sorted_pos[:m], sorted_kind[:m], box)
+        box_origin = origin + box[0:3] * cell_size
+        most, max_offset = list_pairs(cell_of[:m], cell_start, fluid_before, order[:m],
+                                       sorted_pos[:m], sorted_kind[:m], box_origin, box[3:6],
+                                       cell_size, reach, radius, pairs[:m], count[:m])
+        if most > pairs.shape[1]:
+            counters[COUNT_EXIT] = EXIT_CAPACITY
+            break
+        chunk_len[0] = max(max_offset + 1, -(-m // (16 * n_threads)), 1)
+        cl = chunk_len[0]
+        o_m, pr_m, c_m = order[:m], pairs[:m], count[:m]
+        # the forces (FluidStepper.compute_forces)
+        fluid.boundary_pressure(p_m, rho[:m], k_m, o_m, pr_m, c_m, cl, constants, body_motion,
+                                weight[:m], p_sum[:m], g_sum[:m], p_over_rho2[:m], volume[:m],
+                                mass[:m])
+        fluid.momentum(p_m, vel[:m], rho[:m], mass[:m], k_m, p_over_rho2[:m], o_m, pr_m, c_m,
+                       cl, constants, acc[:m])
+        if paper_coupling:
+            fluid.paper_body_pressure(p_m, mass[:m], k_m, p_over_rho2[:m], o_m, pr_m, c_m, cl,
+                                      constants.h, body_pressure[:m])
+        # the board's step (BoardSystem.advance)
+        if has_board:
+            if paper_coupling:
+                resultant(body_pressure[:m], no_weights, paper_scale, body_index[:n_body], pos,
+                          com, fluid_load)
+            else:
+                resultant(acc[:m], mass[:n], 1.0, body_index[:n_body], pos, com, fluid_load)
+            hold = 0 if released else hold_relaxing
+            new_com, new_velocity, new_omega_body, new_orientation, touching = advance_board(
+                dt, released, hold, planar, fluid_load, pos, vel, body_index[:n_body], com,
+                com_velocity, omega_body, orientation, rotation, com_local, body_mass, inertia,
+                inertia_inv, board_mass, gravity, down, walls, wall_cell_start, wall_origin,
+                wall_dims, contact_reach, contact_k, contact_c, has_surfer, nose_local,
+                tail_local, has_controller, controller_state, law, law_state, gains, loads,
+                tracking, body_motion)
+            com[:] = new_com
+            com_velocity[:] = new_velocity
+            omega_body[:] = new_omega_body
+            orientation[:] = new_orientation
+            rotation = quat_to_matrix(orientation)
+            counters[COUNT_TOUCHING] = touching
+        # the update (FluidStepper.advance)
+        v_m = vel[:m]
+        fluid.kick(v_m, acc[:m], k_m, dt)
+        fluid.continuity(p_m, v_m, rho[:m], volume[:m], k_m, o_m, pr_m, c_m, cl, constants,
+                         drho[:m])
+        raw = fluid.drift_and_update(p_m, v_m, acc[:m], rho[:m], drho[:m], k_m, dt, lower,
+                                     upper, 4 * n_threads)
+        moved[0] += dt * largest_moving_speed(v_m, k_m)
+        _stat_reduce(raw, stats)
+        if (stats[4] > 0 or stats[5] > 0 or stats[2] < rho_low or stats[3] > rho_high
+                or stats[0] > speed_limit):
+            counters[COUNT_EXIT] = EXIT_AFTER_UPDATE
+            break
+        # the open boundary (OpenBoundary.update)
+        if has_boundary:
+            converted, removed = apply_free_boundary(pos[:n], kind[:n], rho[:n], region_lower,
+                                                     region_upper, boundary_h, rho0,
+                                                     buffer_z_min, keep[:n])
+            if removed:
+                n = compact_rows(keep[:n], n, pos, vel, rho, mass, kind, ids, local)
+                m -= removed  # (only moving particles leave, and they lie in [0, active))
+                counters[COUNT_REMOVED] += removed
+                n_body = _body_index(kind, m, body_index)
+            if has_inflow:
+                upstream[0] += inflow_speed * dt
+                if upstream[0] - inflow_dx >= upstream_start - 1e-12:
+                    counters[COUNT_EXIT] = EXIT_LAYER_DUE
+                    break
+        counters[COUNT_PARTICLE_STEPS] += n
+        counters[COUNT_WHOLE_STEPS] += 1
+        if has_board:
+            origin_z = com - matvec(rotation, com_local)
+            outside = False
+            for d in range(3):
+                outside = outside or origin_z[d] < domain_min[d] or origin_z[d] > domain_max[d]
+            if outside:
+                counters[COUNT_EXIT] = EXIT_BOARD_OUTSIDE
+                break
+    counters[COUNT_N] = n
+    counters[COUNT_ACTIVE] = m
+    counters[COUNT_BODY] = n_body
+
+
+class CompiledSteps:
+    """Runs :func:`advance_steps` for a :class:`surfview.simulation.loop.Simulation` on the CPU
+    backend, its arrays taken from the run's objects and the results given back to them.
+
+    :meth:`advance` leaves the objects (particles, stepper, neighbour grid, board, open
+    boundary) as the step-by-step loop would after the same whole steps, and says where the
+    call stopped; the caller finishes a step cut short (:data:`EXIT_AFTER_UPDATE`,
+    :data:`EXIT_LAYER_DUE`) and runs a step itself after :data:`EXIT_CAPACITY`.
+    """
+
+    def __init__(self, sim):
+        self.sim = sim
+        self.counters = np.zeros(N_COUNTS, dtype=np.int64)
+        self.stats = np.zeros(6)
+        self.moved = np.zeros(1)
+        self.upstream = np.zeros(1)
+        self.chunk_len = np.zeros(1, dtype=np.int64)
+        board = sim.board
+        self._no_board = None if board is not None else self._absent_board()
+        self._no_keep = np.ones(1, dtype=np.bool_)
+        self.calls = 0  # calls of advance_steps so far
+        self.steps = 0  # whole steps they took
+
+    @staticmethod
+    def _absent_board() -> dict:
+        """Arrays of the board's types for a run without one (never read; the same types keep
+        to one compiled specialization)."""
+        z3 = np.zeros(3)
+        return dict(com=z3.copy(), com_velocity=z3.copy(), omega_body=z3.copy(),
+                    orientation=np.array([1.0, 0, 0, 0]), com_local=z3.copy(),
+                    inertia=np.eye(3), walls=np.zeros((1, 3)),
+                    wall_cell_start=np.zeros(2, dtype=np.int64),
+                    wall_dims=np.ones(3, dtype=np.int64), loads=np.zeros((5, 6)),
+                    tracking=np.zeros(3), gains=np.zeros(9))
+
+    def advance(self, max_steps: int, dt: float) -> tuple[int, int, int]:
+        """Up to ``max_steps`` steps; returns (why it stopped, the whole steps taken, the fluid
+        updates done: the whole steps plus one for a step cut short after its update)."""
+        from ..physics.rigid_body import HOLD_CODES, Hold
+        from ..scene.schema import HoldMode
+        from . import watchdog
+
+        sim = self.sim
+        stepper, state, grid = sim.stepper, sim.stepper.state, sim.stepper.grid
+        config = sim.config
+        board, boundary = sim.board, sim.open_boundary
+        buffers = state._buffers
+        work = stepper._work
+        n = state.n
+        c = self.counters
+        c[COUNT_N] = n
+        c[COUNT_ACTIVE] = stepper.active
+        body_index = np.array(stepper.body_index, dtype=np.int64)
+        c[COUNT_BODY] = len(body_index)
+        self.moved[0] = stepper._moved
+        if grid._room < n:
+            grid.resize(n)  # (room for all n: the parking bins them all)
+        lo, hi = watchdog.density_limits(config)
+        speed_limit = config.watchdog.max_speed_fraction * config.physics.sound_speed
+        if board is not None:
+            b = board.body
+            com, com_velocity = b.center_of_mass.copy(), b.com_velocity.copy()
+            omega_body, orientation = b.omega_body.copy(), b.orientation.copy()
+            relax = config.relaxation.hold if config.relaxation else HoldMode.FLOATING
+            contact, controller = board.contact, board.controller
+            board_args = (
+                True, HOLD_CODES[Hold(relax)], b.planar,
+                board.paper_mass if board.paper else 1.0, com, com_velocity, omega_body,
+                orientation, b.com_local, b.mass, b.inertia, b.inertia_inv, board.board_mass,
+                board.gravity, board.down, contact.sorted, contact.cell_start, contact.origin,
+                contact.dims, contact.reach, contact.k, contact.c, config.surfer is not None,
+                board.nose_local, board.tail_local, controller is not None,
+                controller.state if controller is not None else board._no_state,
+                board.weight_shift.law if controller is not None else 0,
+                board.weight_shift.state if controller is not None else board._no_state,
+                board.gains.values, board._loads, board._tracking,
+                np.asarray(config.domain.min, dtype=np.float64),
+                np.asarray(config.domain.max, dtype=np.float64))
+        else:
+            a = self._no_board
+            board_args = (
+                False, 0, False, 1.0, a["com"], a["com_velocity"], a["omega_body"],
+                a["orientation"], a["com_local"], 1.0, a["inertia"], a["inertia"], 0.0,
+                a["com"], a["com"], a["walls"], a["wall_cell_start"], a["com"],
+                a["wall_dims"], 1.0, 0.0, 0.0, False, a["com"], a["com"], False,
+                a["tracking"], 0, a["tracking"], a["gains"], a["loads"], a["tracking"],
+                a["com"], a["com"])
+        if boundary is not None:
+            if len(boundary._keep) < n:
+                boundary._keep = np.ones(max(n, int(1.5 * len(boundary._keep))), dtype=np.bool_)
+            inflow = boundary.inflow
+            has_inflow = inflow is not None and boundary.upstream_z is not None
+            self.upstream[0] = boundary.upstream_z if has_inflow else 0.0
+            boundary_args = (True, boundary.lower, boundary.upper, boundary.h, boundary.rho0,
+                             boundary.buffer_z_min(), boundary._keep, has_inflow, self.upstream,
+                             inflow.speed if has_inflow else 0.0, boundary.dx,
+                             boundary.upstream_start if has_inflow else 0.0)
+        else:
+            boundary_args = (False, stepper.lower, stepper.upper, 0.0, 0.0, 0.0, self._no_keep,
+                             False, self.upstream, 0.0, 0.0, 0.0)
+        gb = grid._buffers
+        advance_steps(
+            max_steps, dt, sim.start_time, sim.steps, nb.get_num_threads(), c, self.stats,
+            self.moved, 0.9 * stepper.skin, stepper.reach, stepper._marks, stepper._marks_work,
+            buffers["pos"], buffers["vel"], buffers["rho"], buffers["mass"], buffers["kind"],
+            buffers["ids"], buffers["local"],
+            work["acc"], work["body_pressure"], work["drho"], work["p_over_rho2"],
+            work["volume"], work["_weight"], work["_p_sum"], work["_g_sum"],
+            stepper.body_motion, body_index, stepper.constants, stepper.lower, stepper.upper,
+            stepper.paper_coupling,
+            grid.origin, grid.cell_size, grid.dims, grid.reach, grid.radius, gb["cell_of"],
+            grid.cell_start, grid.fluid_before, gb["order"], gb["sorted_pos"],
+            gb["sorted_kind"], grid.box, grid._pairs_buffer, gb["count"], self.chunk_len,
+            *board_args, *boundary_args, lo, hi, speed_limit)
+        why, whole = int(c[COUNT_EXIT]), int(c[COUNT_WHOLE_STEPS])
+        self.calls += 1
+        self.steps += whole
+        updates = whole + (1 if why in (EXIT_AFTER_UPDATE, EXIT_LAYER_DUE) else 0)
+        # give the results back to the objects, as the step-by-step loop leaves them
+        stepper._moved = float(self.moved[0])
+        stepper.steps += updates
+        if updates:
+            grid.chunk_len = int(self.chunk_len[0])
+        if int(c[COUNT_N]) != n or c[COUNT_PARKED]:
+            state.resize(int(c[COUNT_N]))  # (fewer: the rows were compacted in place)
+            stepper.active = int(c[COUNT_ACTIVE])
+            stepper._n_seen = state.n
+            stepper.particles_changed()
+        if updates and grid.order.shape[0] != stepper.active:
+            grid.resize(stepper.active)
+        if boundary is not None:
+            boundary.removed += int(c[COUNT_REMOVED])
+            if boundary_args[7]:
+                boundary.upstream_z = float(self.upstream[0])
+        if board is not None and updates:
+            board.touching = int(c[COUNT_TOUCHING])
+            released = sim.start_time + (sim.steps + updates - 1) * dt >= -1e-12
+            b.held = Hold.FREE if released else Hold(relax)
+            b.set_motion(com, com_velocity, omega_body, orientation)
+        sim.particle_steps += int(c[COUNT_PARTICLE_STEPS])
+        return why, whole, updates
