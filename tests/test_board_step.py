@@ -55,7 +55,7 @@ def reference_advance(board, dt: float, released: bool) -> None:
         force += loads[name][0]
         torque += loads[name][1]
     for k, name in enumerate(LOAD_NAMES):
-        board._loads[k] = np.concatenate(loads[name])
+        board.load_rows[k] = np.concatenate(loads[name])
     hold = board.config.relaxation.hold if board.config.relaxation else HoldMode.FLOATING
     b.held = Hold.FREE if released else Hold(hold)
     com_velocity, omega = b.com_velocity.copy(), b.omega.copy()
@@ -66,8 +66,8 @@ def reference_advance(board, dt: float, released: bool) -> None:
     motion[6:9] = b.omega
     motion[9:12] = b.center_of_mass
     if released and board.controller is not None:
-        board._tracking[TRACK_ERROR_SUM] += abs(float(b.position[2]) - board.gains.z_target)
-        board._tracking[TRACK_ERROR_STEPS] += 1
+        board.tracking[TRACK_ERROR_SUM] += abs(float(b.position[2]) - board.gains.z_target)
+        board.tracking[TRACK_ERROR_STEPS] += 1
 
 
 def pair(extra=()):

@@ -271,6 +271,17 @@ class NeighbourGrid:
         """Lower corner of that block [m]."""
         return self.origin + self.box[0:3] * self.cell_size
 
+    @property
+    def room(self) -> int:
+        """Particles the buffers hold without growing."""
+        return self._room
+
+    @property
+    def buffers(self) -> dict[str, np.ndarray]:
+        """The per-particle arrays' whole buffers by name (``room`` rows), and the pair list's
+        as ``pairs`` [room, capacity]."""
+        return {**self._buffers, "pairs": self._pairs_buffer}
+
     def resize(self, n: int) -> None:
         """Fit the arrays to ``n`` particles (the count may change between steps): views of
         buffers that grow geometrically, so a count that goes up and down reallocates

@@ -142,6 +142,13 @@ class OpenBoundary:
             return -np.inf
         return self.inflow.z - (self.inflow.layers + 1) * self.dx
 
+    def keep_buffer(self, n: int) -> np.ndarray:
+        """The per-particle flags the rules write (``keep`` of :func:`apply_free_boundary`),
+        room for at least n, grown geometrically."""
+        if len(self._keep) < n:
+            self._keep = np.ones(max(n, int(1.5 * len(self._keep))), dtype=np.bool_)
+        return self._keep
+
     def update(self, state: ParticleState, dt: float) -> bool:
         """Convert, remove and feed particles; True when the particle set changed in a way
         that needs the stepper's work arrays refreshed (any conversion, removal or addition).
@@ -149,9 +156,7 @@ class OpenBoundary:
         a new inflow layer is written after the live particles, so nothing is reallocated
         until the buffers are full."""
         n = state.n
-        if len(self._keep) < n:
-            self._keep = np.ones(max(n, int(1.5 * len(self._keep))), dtype=np.bool_)
-        keep = self._keep[:n]
+        keep = self.keep_buffer(n)[:n]
         converted, removed = apply_free_boundary(state.pos, state.kind, state.rho, self.lower,
                                                  self.upper, self.h, self.rho0,
                                                  self.buffer_z_min(), keep)

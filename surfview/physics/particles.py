@@ -102,6 +102,13 @@ class ParticleState:
         return self._n
 
     @property
+    def buffers(self) -> dict[str, np.ndarray]:
+        """The fields' whole buffers by name (``capacity`` rows; rows from ``n`` on hold
+        nothing), for a compiled caller that compacts them in place and then calls
+        :meth:`resize` with the new count."""
+        return self._buffers
+
+    @property
     def capacity(self) -> int:
         return len(self._buffers["pos"])
 

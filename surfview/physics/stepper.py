@@ -116,7 +116,7 @@ class FluidStepper:
         self._marks = np.zeros(ncell, dtype=np.int32)
         self._marks_work = np.zeros(ncell, dtype=np.int32)
         self.active = state.n  # particles [0, active) take part in the step
-        self._moved = math.inf  # distance the moving particles may have gone since parking
+        self.moved = math.inf  # distance the moving particles may have gone since parking
         self._appended_seen = state.appended
         self._n_seen = state.n
         self.paper_coupling = False  # collect paper Eq. 20's pressure sum on board particles
@@ -143,7 +143,7 @@ class FluidStepper:
             self.active = n
         elif s.appended != self._appended_seen:
             self.active = n  # new particles lie after the parked walls: choose again
-            self._moved = math.inf
+            self.moved = math.inf
         else:
             self.active -= self._n_seen - n  # only moving particles are removed
         self._appended_seen, self._n_seen = s.appended, n
@@ -158,6 +158,26 @@ class FluidStepper:
             setattr(self, name, buffers[name][:m])
         self.body_index = np.flatnonzero(s.kind[:m] == BODY)  # board particles
 
+    @property
+    def work_buffers(self) -> dict[str, np.ndarray]:
+        """The work arrays' whole buffers by name (:data:`WORK`), as large as the state's."""
+        return self._work
+
+    @property
+    def park_marks(self) -> tuple[np.ndarray, np.ndarray]:
+        """The per-cell arrays that choosing the walls works in (:func:`mark_needed`)."""
+        return self._marks, self._marks_work
+
+    def after_compiled_steps(self, active: int, moved: float, updates: int) -> None:
+        """Take the state that compiled steps left (``surfview.simulation.compiled_steps``):
+        ``active`` particles stepped (the particle set may have been compacted and put in cell
+        order there), ``moved`` since the walls were last chosen, ``updates`` steps taken."""
+        self.moved = moved
+        self.steps += updates
+        self.active = active
+        self._n_seen = self.state.n
+        self.particles_changed()
+
     def park_walls(self) -> None:
         """Choose the walls that take part (see the class docstring) and put the arrays in
         cell order, the parked walls last."""
@@ -170,7 +190,7 @@ class FluidStepper:
         take = needed[in_cell_order]
         s.reorder(np.concatenate([in_cell_order[take], in_cell_order[~take]]))
         self.active = int(take.sum())
-        self._moved = 0.0
+        self.moved = 0.0
         self._appended_seen, self._n_seen = s.appended, s.n
         self.particles_changed()
 
@@ -196,7 +216,7 @@ class FluidStepper:
         s, p = self.state, self.params
         self._last_lap = time.perf_counter()
         if self.park_far_walls:
-            if self._moved >= 0.9 * self.skin:
+            if self.moved >= 0.9 * self.skin:
                 self.park_walls()
                 self._lap("reorder")
         elif self.steps % self.reorder_every == 0:
@@ -234,7 +254,7 @@ class FluidStepper:
         raw = fluid.drift_and_update(pos, vel, self.acc, rho, self.drho, kind, dt, self.lower,
                                      self.upper, chunks)
         if self.park_far_walls:
-            self._moved += dt * largest_moving_speed(vel, kind)
+            self.moved += dt * largest_moving_speed(vel, kind)
         self._lap("update")
         self.steps += 1
         return StepStats(

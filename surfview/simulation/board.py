@@ -98,9 +98,11 @@ class BoardSystem:
         self.gains = LiveGains(c, config.surfer)
         self.controller = OdeController(self.gains, theta=c.theta_target) if c is not None else None
         self.weight_shift = make_weight_shift(c.law) if c is not None else None
-        self._no_state = np.zeros(1)
-        self._loads = np.zeros((len(LOAD_NAMES), 6))  # the last step's, rows *_LOAD
-        self._tracking = np.array([0.5, 0.0, 0.0])  # rows TRACK_*
+        self._no_state = np.zeros(1)  # the state arrays' place without a controller
+        # the last step's loads, rows *_LOAD (force, torque), and T with the error's sum, rows
+        # TRACK_*: written by the compiled step
+        self.load_rows = np.zeros((len(LOAD_NAMES), 6))
+        self.tracking = np.array([0.5, 0.0, 0.0])
         self.board_mass = body.particle_total  # the board's own, without the surfer
         self.z_start = float(body.position[2])
         # Board-wall contact: stiff enough that the board and surfer resting on a tenth of the
@@ -150,11 +152,24 @@ class BoardSystem:
             self.down, contact.sorted, contact.cell_start, contact.origin, contact.dims,
             contact.reach, contact.k, contact.c, self.config.surfer is not None,
             self.nose_local, self.tail_local, controller is not None,
-            controller.state if controller is not None else self._no_state,
-            self.weight_shift.law if controller is not None else 0,
-            self.weight_shift.state if controller is not None else self._no_state,
-            self.gains.values, self._loads, self._tracking, self.stepper.body_motion)
+            self.controller_state, self.law, self.law_state, self.gains.values,
+            self.load_rows, self.tracking, self.stepper.body_motion)
         b.set_motion(com, com_velocity, omega_body, orientation)
+
+    @property
+    def controller_state(self) -> np.ndarray:
+        """The controller's state array (theta), for the compiled step; unused without one."""
+        return self.controller.state if self.controller is not None else self._no_state
+
+    @property
+    def law(self) -> int:
+        """The weight-shift law's code (``weight_shift.LAW_CODES``)."""
+        return self.weight_shift.law if self.weight_shift is not None else 0
+
+    @property
+    def law_state(self) -> np.ndarray:
+        """The weight-shift law's state array, for the compiled step."""
+        return self.weight_shift.state if self.weight_shift is not None else self._no_state
 
     @property
     def loads(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -167,8 +182,8 @@ class BoardSystem:
             names.append("contact")
         if self.config.surfer is not None:
             names += ["nose", "tail"]
-        return {name: (self._loads[LOAD_NAMES.index(name), :3].copy(),
-                       self._loads[LOAD_NAMES.index(name), 3:].copy()) for name in names}
+        return {name: (self.load_rows[LOAD_NAMES.index(name), :3].copy(),
+                       self.load_rows[LOAD_NAMES.index(name), 3:].copy()) for name in names}
 
     @property
     def force(self) -> np.ndarray:
@@ -182,28 +197,28 @@ class BoardSystem:
 
     @property
     def _resultant(self) -> np.ndarray:
-        return sum(self._loads[LOAD_NAMES.index(name)] for name in self.loads)
+        return sum(self.load_rows[LOAD_NAMES.index(name)] for name in self.loads)
 
     @property
     def weight_ratio(self) -> float:
         """T of the weight shift (0.5 until the controller acts)."""
-        return float(self._tracking[TRACK_RATIO])
+        return float(self.tracking[TRACK_RATIO])
 
     @weight_ratio.setter
     def weight_ratio(self, value: float) -> None:
-        self._tracking[TRACK_RATIO] = value
+        self.tracking[TRACK_RATIO] = value
 
     @property
     def error_steps(self) -> int:
-        return int(self._tracking[TRACK_ERROR_STEPS])
+        return int(self.tracking[TRACK_ERROR_STEPS])
 
     # -- what the run reports ----------------------------------------------------------------
 
     @property
     def mean_abs_error(self) -> float:
         """Mean of |Z - Z~| over every step since release (the paper's error measure)."""
-        steps = self._tracking[TRACK_ERROR_STEPS]
-        return float(self._tracking[TRACK_ERROR_SUM] / steps) if steps else float("nan")
+        steps = self.tracking[TRACK_ERROR_STEPS]
+        return float(self.tracking[TRACK_ERROR_SUM] / steps) if steps else float("nan")
 
     def sample(self) -> dict[str, float]:
         out = {

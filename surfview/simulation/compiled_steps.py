@@ -331,16 +331,16 @@ class CompiledSteps:
         stepper, state, grid = sim.stepper, sim.stepper.state, sim.stepper.grid
         config = sim.config
         board, boundary = sim.board, sim.open_boundary
-        buffers = state._buffers
-        work = stepper._work
+        buffers = state.buffers
+        work = stepper.work_buffers
         n = state.n
         c = self.counters
         c[COUNT_N] = n
         c[COUNT_ACTIVE] = stepper.active
         body_index = np.array(stepper.body_index, dtype=np.int64)
         c[COUNT_BODY] = len(body_index)
-        self.moved[0] = stepper._moved
-        if grid._room < n:
+        self.moved[0] = stepper.moved
+        if grid.room < n:
             grid.resize(n)  # (room for all n: the parking bins them all)
         lo, hi = watchdog.density_limits(config)
         speed_limit = config.watchdog.max_speed_fraction * config.physics.sound_speed
@@ -357,10 +357,8 @@ class CompiledSteps:
                 board.gravity, board.down, contact.sorted, contact.cell_start, contact.origin,
                 contact.dims, contact.reach, contact.k, contact.c, config.surfer is not None,
                 board.nose_local, board.tail_local, controller is not None,
-                controller.state if controller is not None else board._no_state,
-                board.weight_shift.law if controller is not None else 0,
-                board.weight_shift.state if controller is not None else board._no_state,
-                board.gains.values, board._loads, board._tracking,
+                board.controller_state, board.law, board.law_state, board.gains.values,
+                board.load_rows, board.tracking,
                 np.asarray(config.domain.min, dtype=np.float64),
                 np.asarray(config.domain.max, dtype=np.float64))
         else:
@@ -373,22 +371,22 @@ class CompiledSteps:
                 a["tracking"], 0, a["tracking"], a["gains"], a["loads"], a["tracking"],
                 a["com"], a["com"])
         if boundary is not None:
-            if len(boundary._keep) < n:
-                boundary._keep = np.ones(max(n, int(1.5 * len(boundary._keep))), dtype=np.bool_)
             inflow = boundary.inflow
             has_inflow = inflow is not None and boundary.upstream_z is not None
             self.upstream[0] = boundary.upstream_z if has_inflow else 0.0
             boundary_args = (True, boundary.lower, boundary.upper, boundary.h, boundary.rho0,
-                             boundary.buffer_z_min(), boundary._keep, has_inflow, self.upstream,
+                             boundary.buffer_z_min(), boundary.keep_buffer(n), has_inflow,
+                             self.upstream,
                              inflow.speed if has_inflow else 0.0, boundary.dx,
                              boundary.upstream_start if has_inflow else 0.0)
         else:
             boundary_args = (False, stepper.lower, stepper.upper, 0.0, 0.0, 0.0, self._no_keep,
                              False, self.upstream, 0.0, 0.0, 0.0)
-        gb = grid._buffers
+        gb = grid.buffers
+        marks, marks_work = stepper.park_marks
         advance_steps(
             max_steps, dt, sim.start_time, sim.steps, nb.get_num_threads(), c, self.stats,
-            self.moved, 0.9 * stepper.skin, stepper.reach, stepper._marks, stepper._marks_work,
+            self.moved, 0.9 * stepper.skin, stepper.reach, marks, marks_work,
             buffers["pos"], buffers["vel"], buffers["rho"], buffers["mass"], buffers["kind"],
             buffers["ids"], buffers["local"],
             work["acc"], work["body_pressure"], work["drho"], work["p_over_rho2"],
@@ -397,22 +395,17 @@ class CompiledSteps:
             stepper.paper_coupling,
             grid.origin, grid.cell_size, grid.dims, grid.reach, grid.radius, gb["cell_of"],
             grid.cell_start, grid.fluid_before, gb["order"], gb["sorted_pos"],
-            gb["sorted_kind"], grid.box, grid._pairs_buffer, gb["count"], self.chunk_len,
+            gb["sorted_kind"], grid.box, gb["pairs"], gb["count"], self.chunk_len,
             *board_args, *boundary_args, lo, hi, speed_limit)
         why, whole = int(c[COUNT_EXIT]), int(c[COUNT_WHOLE_STEPS])
         self.calls += 1
         self.steps += whole
         updates = whole + (1 if why in (EXIT_AFTER_UPDATE, EXIT_LAYER_DUE) else 0)
         # give the results back to the objects, as the step-by-step loop leaves them
-        stepper._moved = float(self.moved[0])
-        stepper.steps += updates
         if updates:
             grid.chunk_len = int(self.chunk_len[0])
-        if int(c[COUNT_N]) != n or c[COUNT_PARKED]:
-            state.resize(int(c[COUNT_N]))  # (fewer: the rows were compacted in place)
-            stepper.active = int(c[COUNT_ACTIVE])
-            stepper._n_seen = state.n
-            stepper.particles_changed()
+        state.resize(int(c[COUNT_N]))  # (fewer after removals: compacted in place)
+        stepper.after_compiled_steps(int(c[COUNT_ACTIVE]), float(self.moved[0]), updates)
         if updates and grid.order.shape[0] != stepper.active:
             grid.resize(stepper.active)
         if boundary is not None:
