@@ -135,6 +135,11 @@ MUTATIONS = [
              "fluid_before[row + x_hi + 1] == fluid_before[row + x_lo]",
              "fluid_before[row + x_hi] == fluid_before[row + x_lo]",
              ("tests/test_neighbours.py",)),
+    Mutation("compiled steps: the inflow buffer not advanced (no layer laid between calls)",
+             "surfview/simulation/compiled_steps.py",
+             "upstream[0] += inflow_speed * dt", "upstream[0] += 0.0 * dt",
+             ("tests/test_compiled_steps.py::"
+              "test_surf_with_the_board_free_and_the_controller_on_runs_the_same_compiled",)),
     Mutation("parked walls never chosen again as the water moves",
              "surfview/physics/stepper.py", "if self.moved >= 0.9 * self.skin:",
              "if self.moved >= 1e9 * self.skin:",
