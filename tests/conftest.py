@@ -300,3 +300,14 @@ def warm_numba_cache(command: list[str]) -> None:
     the run writes a row (``test_a_cold_numba_cache_that_cannot_be_written_...``)."""
     warm = subprocess.run(command, capture_output=True, text=True, timeout=600, cwd=REPO)
     assert warm.returncode == 0, warm.stderr
+
+
+def board_state(sim):
+    """A run's board and controller as one vector: centre of mass, its velocity, body-frame
+    angular velocity, orientation, theta, T and the mean abs(Z - Z~), for comparing two runs."""
+    import numpy as np
+
+    b = sim.board
+    return np.concatenate([b.body.center_of_mass, b.body.com_velocity, b.body.omega_body,
+                           b.body.orientation, [b.controller.theta, b.weight_ratio,
+                                                b.mean_abs_error]])

@@ -16,6 +16,7 @@ import types
 
 import numpy as np
 import pytest
+from conftest import board_state
 
 from surfview.physics.rigid_body import Hold, cross3, matvec
 from surfview.scene.loader import load_scene
@@ -77,13 +78,6 @@ def pair(extra=()):
     return compiled, plain
 
 
-def state_of(sim):
-    b = sim.board
-    return np.concatenate([b.body.center_of_mass, b.body.com_velocity, b.body.omega_body,
-                           b.body.orientation, [b.controller.theta, b.weight_ratio,
-                                                b.mean_abs_error]])
-
-
 @pytest.mark.parametrize("law", ["proportional", "pid"])
 def test_the_compiled_board_step_follows_the_python_one_over_2000_steps(law):
     extra = ["controller.law=pid", "controller.ki=20", "controller.kd=0.05"] if law == "pid" else []
@@ -95,7 +89,7 @@ def test_the_compiled_board_step_follows_the_python_one_over_2000_steps(law):
                 sim.set_parameter("surfer.weight", 3.0, "test")
             sim.step()
     assert compiled.released and compiled.board.error_steps > STEPS // 2
-    a, b = state_of(compiled), state_of(plain)
+    a, b = board_state(compiled), board_state(plain)
     assert np.allclose(a, b, rtol=1e-9, atol=1e-12), np.abs(a - b).max()
     assert compiled.state.n == plain.state.n
     assert np.allclose(compiled.state.pos, plain.state.pos, rtol=1e-9, atol=1e-12)

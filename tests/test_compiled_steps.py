@@ -11,6 +11,7 @@ tests allow 1e-9 relative for another compiler's round-off.
 
 import numpy as np
 import pytest
+from conftest import board_state
 
 from surfview.scene.loader import load_scene
 from surfview.simulation import loop
@@ -61,13 +62,6 @@ def assert_same_particles(a, b):
     for field in ("pos", "vel", "rho"):
         x, y = getattr(a.state, field), getattr(b.state, field)
         assert np.allclose(x, y, rtol=1e-9, atol=1e-12), (field, np.abs(x - y).max())
-
-
-def board_state(sim):
-    b = sim.board
-    return np.concatenate([b.body.center_of_mass, b.body.com_velocity, b.body.omega_body,
-                           b.body.orientation, [b.controller.theta, b.weight_ratio,
-                                                b.mean_abs_error]])
 
 
 @pytest.mark.parametrize("law", ["proportional", "pid"])
