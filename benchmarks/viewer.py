@@ -24,6 +24,7 @@ measures the worst case of a browser on the simulating machine.
 from __future__ import annotations
 
 import argparse
+import base64
 import contextlib
 import json
 import socket
@@ -77,10 +78,31 @@ def windowed(live, seconds: float) -> tuple[float, float]:
     return (p1 - p0) / (w1 - w0), (t1 - t0) / (w1 - w0)
 
 
-def count_websocket_frames(page, min_bytes: int = 20_000) -> list[float]:
-    """Arrival times of the large websocket messages the page receives: the point-cloud
-    updates. viser's client keeps its websocket in a web worker, out of Playwright's sight, so
-    the worker is attached through the DevTools protocol and its Network events are read."""
+ZSTD_MAGIC = b"\x28\xb5\x2f\xfd"  # viser sends its messages zstd-compressed
+
+
+def updates_the_fluid_cloud(payload: bytes) -> bool:
+    """Whether a websocket message from viser updates the fluid's point cloud: its
+    decompressed body names the ``/fluid`` node and its ``points``."""
+    import zstandard
+
+    start = payload.find(ZSTD_MAGIC)
+    if start < 0:
+        return False
+    try:
+        body = zstandard.ZstdDecompressor().decompressobj().decompress(payload[start:])
+    except zstandard.ZstdError:
+        return False
+    return b"/fluid" in body and b"points" in body
+
+
+def count_websocket_frames(page) -> list[float]:
+    """Arrival times of the websocket messages that update the fluid's point cloud
+    (:func:`updates_the_fluid_cloud`). Telling them by size alone does not work: the live
+    preview's cloud (about 700 points) is smaller than other messages, and at the scene's h
+    other messages are as large. viser's client keeps its websocket in a web worker, out of
+    Playwright's sight, so the worker is attached through the DevTools protocol and its
+    Network events are read."""
     arrivals: list[float] = []
     cdp = page.context.new_cdp_session(page)
 
@@ -94,7 +116,7 @@ def count_websocket_frames(page, min_bytes: int = 20_000) -> list[float]:
         message = json.loads(event["message"])
         if message.get("method") == "Network.webSocketFrameReceived":
             payload = message["params"]["response"]["payloadData"]  # base64 for binary
-            if len(payload) * 3 // 4 >= min_bytes:
+            if updates_the_fluid_cloud(base64.b64decode(payload)):
                 arrivals.append(time.perf_counter())
 
     cdp.on("Target.attachedToTarget", attached)
