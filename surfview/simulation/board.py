@@ -131,30 +131,46 @@ class BoardSystem:
         """Total fluid force and torque (about the centre of mass) on the board."""
         # paper: m_k c_V times the pressure sum of Eq. 20; else the reaction m_k a_k of what
         # the fluid receives
-        scale = self.paper_mass if self.paper else 1.0
-        loads = self.stepper.body_resultant(self.paper, scale, self.body.center_of_mass)
+        loads = self.stepper.body_resultant(self.paper, self.fluid_scale,
+                                            self.body.center_of_mass)
         return loads[:3].copy(), loads[3:].copy()
 
     def advance(self, dt: float, released: bool) -> None:
         """Controller, weight shift and rigid-body step, from the forces of this step, in one
         compiled call (:func:`advance_board`); the loads on the board by name in ``loads``."""
         b = self.body
-        hold = self.config.relaxation.hold if self.config.relaxation else HoldMode.FLOATING
-        b.held = Hold.FREE if released else Hold(hold)
-        scale = self.paper_mass if self.paper else 1.0
-        fluid_load = self.stepper.body_resultant(self.paper, scale, b.center_of_mass)
+        b.held = Hold.FREE if released else self.relaxation_hold
+        fluid_load = self.stepper.body_resultant(self.paper, self.fluid_scale, b.center_of_mass)
         pos, vel, index = self.stepper.body_points(b)
-        contact, controller = self.contact, self.controller
         com, com_velocity, omega_body, orientation, self.touching = advance_board(
             float(dt), released, HOLD_CODES[b.held], b.planar, fluid_load, pos, vel, index,
             b.center_of_mass, b.com_velocity, b.omega_body, b.orientation, b.rotation,
-            b.com_local, b.mass, b.inertia, b.inertia_inv, self.board_mass, self.gravity,
-            self.down, contact.sorted, contact.cell_start, contact.origin, contact.dims,
-            contact.reach, contact.k, contact.c, self.config.surfer is not None,
-            self.nose_local, self.tail_local, controller is not None,
-            self.controller_state, self.law, self.law_state, self.gains.values,
-            self.load_rows, self.tracking, self.stepper.body_motion)
+            *self.step_arrays(), self.stepper.body_motion)
         b.set_motion(com, com_velocity, omega_body, orientation)
+
+    @property
+    def relaxation_hold(self) -> Hold:
+        """How the body is held before the release (``relaxation.hold``; floating without a
+        relaxation section)."""
+        return Hold(self.config.relaxation.hold if self.config.relaxation else HoldMode.FLOATING)
+
+    @property
+    def fluid_scale(self) -> float:
+        """The factor of the fluid's load: m_k c_V of Eq. 20 (``paper`` coupling), else 1."""
+        return self.paper_mass if self.paper else 1.0
+
+    def step_arrays(self) -> tuple:
+        """:func:`advance_board`'s arguments from ``com_local`` to ``tracking``: the body's
+        mass properties, gravity, the contact's walls, the surfer, the controller and the weight
+        shift with their states, the live values, and the arrays the step writes (the compiled
+        steps pass the same run of arguments on)."""
+        b, contact = self.body, self.contact
+        return (b.com_local, b.mass, b.inertia, b.inertia_inv, self.board_mass, self.gravity,
+                self.down, contact.sorted, contact.cell_start, contact.origin, contact.dims,
+                contact.reach, contact.k, contact.c, self.config.surfer is not None,
+                self.nose_local, self.tail_local, self.controller is not None,
+                self.controller_state, self.law, self.law_state, self.gains.values,
+                self.load_rows, self.tracking)
 
     @property
     def controller_state(self) -> np.ndarray:

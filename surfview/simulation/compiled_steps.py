@@ -38,8 +38,9 @@ from ..physics import fluid
 from ..physics.neighbours import bin_particles, cell_indices, list_pairs, mark_needed
 from ..physics.open_boundary import apply_free_boundary
 from ..physics.particles import BODY, compact_rows
-from ..physics.rigid_body import matvec, place_points, quat_to_matrix, resultant
+from ..physics.rigid_body import HOLD_CODES, Hold, matvec, place_points, quat_to_matrix, resultant
 from ..physics.stepper import largest_moving_speed
+from . import watchdog
 from .board import advance_board
 
 # why a call returned (counters[COUNT_EXIT])
@@ -302,34 +303,34 @@ class CompiledSteps:
         self.moved = np.zeros(1)
         self.upstream = np.zeros(1)
         self.chunk_len = np.zeros(1, dtype=np.int64)
-        board = sim.board
-        self._no_board = None if board is not None else self._absent_board()
         self._no_keep = np.ones(1, dtype=np.bool_)
+        config = sim.config
+        # what a run does not change: the watchdog's limits and the domain the board must stay in
+        lo, hi = watchdog.density_limits(config)
+        self._limits = (lo, hi, config.watchdog.max_speed_fraction * config.physics.sound_speed)
+        self._domain = (np.asarray(config.domain.min, dtype=np.float64),
+                        np.asarray(config.domain.max, dtype=np.float64))
+        self._no_board = self._absent_board() if sim.board is None else None
         self.calls = 0  # calls of advance_steps so far
         self.steps = 0  # whole steps they took
 
-    @staticmethod
-    def _absent_board() -> dict:
-        """Arrays of the board's types for a run without one (never read; the same types keep
-        to one compiled specialization)."""
+    def _absent_board(self) -> tuple:
+        """The board's part of the arguments for a run without one: never read, of the board's
+        types, so that one compiled specialization serves both."""
         z3 = np.zeros(3)
-        return dict(com=z3.copy(), com_velocity=z3.copy(), omega_body=z3.copy(),
-                    orientation=np.array([1.0, 0, 0, 0]), com_local=z3.copy(),
-                    inertia=np.eye(3), walls=np.zeros((1, 3)),
-                    wall_cell_start=np.zeros(2, dtype=np.int64),
-                    wall_dims=np.ones(3, dtype=np.int64), loads=np.zeros((5, 6)),
-                    tracking=np.zeros(3), gains=np.zeros(9))
+        no_state = np.zeros(1)
+        return (False, 0, False, 1.0, z3, z3.copy(), z3.copy(), np.array([1.0, 0, 0, 0]),
+                z3.copy(), 1.0, np.eye(3), np.eye(3), 0.0, z3.copy(), z3.copy(),
+                np.zeros((1, 3)), np.zeros(2, dtype=np.int64), z3.copy(),
+                np.ones(3, dtype=np.int64), 1.0, 0.0, 0.0, False, z3.copy(), z3.copy(), False,
+                no_state, 0, no_state, np.zeros(9), np.zeros((5, 6)), np.zeros(3),
+                *self._domain)
 
     def advance(self, max_steps: int, dt: float) -> tuple[int, int, int]:
         """Up to ``max_steps`` steps; returns (why it stopped, the whole steps taken, the fluid
         updates done: the whole steps plus one for a step cut short after its update)."""
-        from ..physics.rigid_body import HOLD_CODES, Hold
-        from ..scene.schema import HoldMode
-        from . import watchdog
-
         sim = self.sim
         stepper, state, grid = sim.stepper, sim.stepper.state, sim.stepper.grid
-        config = sim.config
         board, boundary = sim.board, sim.open_boundary
         buffers = state.buffers
         work = stepper.work_buffers
@@ -342,34 +343,16 @@ class CompiledSteps:
         self.moved[0] = stepper.moved
         if grid.room < n:
             grid.resize(n)  # (room for all n: the parking bins them all)
-        lo, hi = watchdog.density_limits(config)
-        speed_limit = config.watchdog.max_speed_fraction * config.physics.sound_speed
         if board is not None:
             b = board.body
+            # (copies: the body keeps value semantics, set_motion takes the results)
             com, com_velocity = b.center_of_mass.copy(), b.com_velocity.copy()
             omega_body, orientation = b.omega_body.copy(), b.orientation.copy()
-            relax = config.relaxation.hold if config.relaxation else HoldMode.FLOATING
-            contact, controller = board.contact, board.controller
-            board_args = (
-                True, HOLD_CODES[Hold(relax)], b.planar,
-                board.paper_mass if board.paper else 1.0, com, com_velocity, omega_body,
-                orientation, b.com_local, b.mass, b.inertia, b.inertia_inv, board.board_mass,
-                board.gravity, board.down, contact.sorted, contact.cell_start, contact.origin,
-                contact.dims, contact.reach, contact.k, contact.c, config.surfer is not None,
-                board.nose_local, board.tail_local, controller is not None,
-                board.controller_state, board.law, board.law_state, board.gains.values,
-                board.load_rows, board.tracking,
-                np.asarray(config.domain.min, dtype=np.float64),
-                np.asarray(config.domain.max, dtype=np.float64))
+            board_args = (True, HOLD_CODES[board.relaxation_hold], b.planar, board.fluid_scale,
+                          com, com_velocity, omega_body, orientation, *board.step_arrays(),
+                          *self._domain)
         else:
-            a = self._no_board
-            board_args = (
-                False, 0, False, 1.0, a["com"], a["com_velocity"], a["omega_body"],
-                a["orientation"], a["com_local"], 1.0, a["inertia"], a["inertia"], 0.0,
-                a["com"], a["com"], a["walls"], a["wall_cell_start"], a["com"],
-                a["wall_dims"], 1.0, 0.0, 0.0, False, a["com"], a["com"], False,
-                a["tracking"], 0, a["tracking"], a["gains"], a["loads"], a["tracking"],
-                a["com"], a["com"])
+            board_args = self._no_board
         if boundary is not None:
             inflow = boundary.inflow
             has_inflow = inflow is not None and boundary.upstream_z is not None
@@ -396,7 +379,7 @@ class CompiledSteps:
             grid.origin, grid.cell_size, grid.dims, grid.reach, grid.radius, gb["cell_of"],
             grid.cell_start, grid.fluid_before, gb["order"], gb["sorted_pos"],
             gb["sorted_kind"], grid.box, gb["pairs"], gb["count"], self.chunk_len,
-            *board_args, *boundary_args, lo, hi, speed_limit)
+            *board_args, *boundary_args, *self._limits)
         why, whole = int(c[COUNT_EXIT]), int(c[COUNT_WHOLE_STEPS])
         self.calls += 1
         self.steps += whole
@@ -415,7 +398,7 @@ class CompiledSteps:
         if board is not None and updates:
             board.touching = int(c[COUNT_TOUCHING])
             released = sim.start_time + (sim.steps + updates - 1) * dt >= -1e-12
-            b.held = Hold.FREE if released else Hold(relax)
+            b.held = Hold.FREE if released else board.relaxation_hold
             b.set_motion(com, com_velocity, omega_body, orientation)
         sim.particle_steps += int(c[COUNT_PARTICLE_STEPS])
         return why, whole, updates
