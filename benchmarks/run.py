@@ -164,13 +164,14 @@ def measure(case: str, threads: int, steps: int, repeats: int = 8, warmup: int =
         if phases:
             phases["remainder"] = elapsed - sum(phases.values())
     timed = one_by_one if case in SCENE_CASES else elapsed
+    driver = sim.compiled_steps
     return dict(
         case=case, backend=backend, device=_device(backend), threads=threads,
         particles=int(fluid), wall_particles=sim.counts["wall"],
         steps=steps, ms_per_step=1e3 * elapsed / steps,
         ms_per_step_one_at_a_time=1e3 * one_by_one / steps if case in SCENE_CASES else None,
-        compiled_calls_per_step=(sim._compiled.calls / max(sim._compiled.steps, 1)
-                                 if case in SCENE_CASES and sim._compiled is not None else None),
+        compiled_calls_per_step=(driver.calls / max(driver.steps, 1)
+                                 if case in SCENE_CASES and driver is not None else None),
         particle_steps_per_s=fluid * steps / elapsed,
         all_particle_steps_per_s=sim.state.n * steps / elapsed,
         real_time_factor=sim.config.time.dt * steps / elapsed, precision="float64",

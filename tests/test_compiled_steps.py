@@ -47,10 +47,10 @@ def both_ways(monkeypatch, scene, overrides, duration, changes=None):
         assert result.status == "completed", result.reason
         sims.append(sim)
     stepwise, compiled = sims
-    assert stepwise._compiled.calls == 0
+    assert stepwise.compiled_steps.calls == 0
     # the compiled calls did take the run, several steps at a time
-    assert compiled._compiled.steps > 0.8 * compiled.steps
-    assert compiled._compiled.calls < compiled._compiled.steps / 4
+    assert compiled.compiled_steps.steps > 0.8 * compiled.steps
+    assert compiled.compiled_steps.calls < compiled.compiled_steps.steps / 4
     return stepwise, compiled
 
 

@@ -190,6 +190,14 @@ def list_pairs(cell_of, cell_start, fluid_before, order, sorted_pos, sorted_kind
 
 
 @nb.njit(cache=True, nogil=True)
+def chunk_length(max_offset, n, threads):
+    """The slot chunk length of the coloured force loops: no shorter than the longest pair's
+    slot distance (race-free, see the module docstring), and short enough for 16 chunks a
+    thread."""
+    return max(max_offset + 1, -(-n // (16 * threads)), 1)
+
+
+@nb.njit(cache=True, nogil=True)
 def _dilate_axis(src, dst, dims, axis, reach):
     """dst[c] = number of marked cells within ``reach`` cells of c along ``axis``."""
     nx, ny, nz = dims[0], dims[1], dims[2]
@@ -326,7 +334,7 @@ class NeighbourGrid:
             self._pairs_buffer = np.zeros((self._room, self.capacity), dtype=np.int32)
             self.pairs = self._pairs_buffer[:n]
         # Many chunks balance the threads; none may be shorter than the longest pair.
-        self.chunk_len = max(int(max_offset) + 1, -(-n // (16 * nb.get_num_threads())), 1)
+        self.chunk_len = int(chunk_length(int(max_offset), n, nb.get_num_threads()))
 
     def neighbour_sets(self) -> list[set[int]]:
         """Every particle's partners as a set (both directions of each pair), for tests."""

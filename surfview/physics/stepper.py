@@ -72,6 +72,38 @@ class StepStats:
     outside: int
 
 
+    @classmethod
+    def from_vector(cls, v) -> StepStats:
+        """From :func:`reduce_stats`' six values, in the order of the fields."""
+        return cls(float(v[0]), float(v[1]), float(v[2]), float(v[3]), int(v[4]), int(v[5]))
+
+
+@nb.njit(cache=True, nogil=True)
+def reduce_stats(raw, out):
+    """A step's statistics from the drift's per-chunk rows (:func:`fluid.drift_and_update`)
+    into ``out`` [6], in the order of :class:`StepStats`: max speed, max |a|, min and max
+    density, non-finite values, coordinates outside the domain."""
+    vmax2 = raw[0, fluid.STAT_MAX_SPEED2]
+    amax2 = raw[0, fluid.STAT_MAX_ACC2]
+    rmin = raw[0, fluid.STAT_MIN_RHO]
+    rmax = raw[0, fluid.STAT_MAX_RHO]
+    bad = 0.0
+    outside = 0.0
+    for c in range(raw.shape[0]):
+        vmax2 = max(vmax2, raw[c, fluid.STAT_MAX_SPEED2])
+        amax2 = max(amax2, raw[c, fluid.STAT_MAX_ACC2])
+        rmin = min(rmin, raw[c, fluid.STAT_MIN_RHO])
+        rmax = max(rmax, raw[c, fluid.STAT_MAX_RHO])
+        bad += raw[c, fluid.STAT_NOT_FINITE]
+        outside += raw[c, fluid.STAT_OUTSIDE]
+    out[0] = math.sqrt(vmax2)
+    out[1] = math.sqrt(amax2)
+    out[2] = rmin
+    out[3] = rmax
+    out[4] = bad
+    out[5] = outside
+
+
 @nb.njit(cache=True, nogil=True)
 def largest_moving_speed(vel, kind):
     """The largest speed of a particle that moves (anything but a wall)."""
@@ -124,6 +156,7 @@ class FluidStepper:
         # acceleration, angular velocity, centre of mass (fluid.boundary_pressure)
         self.body_motion = np.zeros(12)
         self._loads = np.zeros(6)  # the board's force and torque, filled by the resultant
+        self._stats = np.zeros(6)  # the last step's statistics (reduce_stats)
         self.steps = 0
         self.profile: dict[str, float] | None = None  # set to {} to time each phase
         self.particles_changed()
@@ -257,14 +290,8 @@ class FluidStepper:
             self.moved += dt * largest_moving_speed(vel, kind)
         self._lap("update")
         self.steps += 1
-        return StepStats(
-            max_speed=float(np.sqrt(raw[:, fluid.STAT_MAX_SPEED2].max())),
-            max_acceleration=float(np.sqrt(raw[:, fluid.STAT_MAX_ACC2].max())),
-            min_density=float(raw[:, fluid.STAT_MIN_RHO].min()),
-            max_density=float(raw[:, fluid.STAT_MAX_RHO].max()),
-            not_finite=int(raw[:, fluid.STAT_NOT_FINITE].sum()),
-            outside=int(raw[:, fluid.STAT_OUTSIDE].sum()),
-        )
+        reduce_stats(raw, self._stats)
+        return StepStats.from_vector(self._stats)
 
     def step(self, dt: float) -> StepStats:
         self.compute_forces()

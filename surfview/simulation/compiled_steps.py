@@ -29,17 +29,21 @@ Between calls Python runs what is per sample or per frame: observers, the viewer
 
 from __future__ import annotations
 
-import math
-
 import numba as nb
 import numpy as np
 
 from ..physics import fluid
-from ..physics.neighbours import bin_particles, cell_indices, list_pairs, mark_needed
+from ..physics.neighbours import (
+    bin_particles,
+    cell_indices,
+    chunk_length,
+    list_pairs,
+    mark_needed,
+)
 from ..physics.open_boundary import apply_free_boundary
 from ..physics.particles import BODY, compact_rows
 from ..physics.rigid_body import HOLD_CODES, Hold, matvec, place_points, quat_to_matrix, resultant
-from ..physics.stepper import largest_moving_speed
+from ..physics.stepper import largest_moving_speed, reduce_stats
 from . import watchdog
 from .board import advance_board
 
@@ -54,31 +58,6 @@ EXIT_BOARD_OUTSIDE = 5  # after a whole step: the board's frame origin left the 
 (COUNT_EXIT, COUNT_WHOLE_STEPS, COUNT_N, COUNT_ACTIVE, COUNT_REMOVED, COUNT_PARTICLE_STEPS,
  COUNT_TOUCHING, COUNT_BODY, COUNT_PARKED) = range(9)
 N_COUNTS = 9
-
-
-@nb.njit(cache=True, nogil=True)
-def _stat_reduce(raw, out):
-    """The step's statistics from the drift's per-chunk rows (as :class:`StepStats` takes
-    them): max speed, max |a|, min and max density, non-finite count, coordinates outside."""
-    vmax2 = raw[0, fluid.STAT_MAX_SPEED2]
-    amax2 = raw[0, fluid.STAT_MAX_ACC2]
-    rmin = raw[0, fluid.STAT_MIN_RHO]
-    rmax = raw[0, fluid.STAT_MAX_RHO]
-    bad = 0.0
-    outside = 0.0
-    for c in range(raw.shape[0]):
-        vmax2 = max(vmax2, raw[c, fluid.STAT_MAX_SPEED2])
-        amax2 = max(amax2, raw[c, fluid.STAT_MAX_ACC2])
-        rmin = min(rmin, raw[c, fluid.STAT_MIN_RHO])
-        rmax = max(rmax, raw[c, fluid.STAT_MAX_RHO])
-        bad += raw[c, fluid.STAT_NOT_FINITE]
-        outside += raw[c, fluid.STAT_OUTSIDE]
-    out[0] = math.sqrt(vmax2)
-    out[1] = math.sqrt(amax2)
-    out[2] = rmin
-    out[3] = rmax
-    out[4] = bad
-    out[5] = outside
 
 
 @nb.njit(cache=True, nogil=True)
@@ -210,7 +189,7 @@ def advance_steps(
         if most > pairs.shape[1]:
             counters[COUNT_EXIT] = EXIT_CAPACITY
             break
-        chunk_len[0] = max(max_offset + 1, -(-m // (16 * n_threads)), 1)
+        chunk_len[0] = chunk_length(max_offset, m, n_threads)
         cl = chunk_len[0]
         o_m, pr_m, c_m = order[:m], pairs[:m], count[:m]
         # the forces (FluidStepper.compute_forces)
@@ -251,7 +230,7 @@ def advance_steps(
         raw = fluid.drift_and_update(p_m, v_m, acc[:m], rho[:m], drho[:m], k_m, dt, lower,
                                      upper, 4 * n_threads)
         moved[0] += dt * largest_moving_speed(v_m, k_m)
-        _stat_reduce(raw, stats)
+        reduce_stats(raw, stats)
         if (stats[4] > 0 or stats[5] > 0 or stats[2] < rho_low or stats[3] > rho_high
                 or stats[0] > speed_limit):
             counters[COUNT_EXIT] = EXIT_AFTER_UPDATE

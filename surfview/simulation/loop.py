@@ -119,12 +119,12 @@ class Simulation:
         self.parameter_log: list[tuple[int, float, str, float, str]] = []
         self.removed_out_of_band = 0  # fluid particles removed for leaving the density band
         self.removed_out_of_domain = 0  # ... and for leaving the domain
-        self._compiled = None  # the compiled steps' driver, where they apply (step_many)
+        self.compiled_steps = None  # the compiled steps' driver, where they apply (step_many)
         if (isinstance(self.stepper, FluidStepper) and self.stepper.park_far_walls
                 and config.time.stepping == Stepping.FIXED):
             from .compiled_steps import CompiledSteps
 
-            self._compiled = CompiledSteps(self)
+            self.compiled_steps = CompiledSteps(self)
 
     @property
     def state(self) -> ParticleState:
@@ -249,7 +249,7 @@ class Simulation:
         fixed dt, the walls parked, the phases not being timed (``stepper.profile``), and
         after the first step (which starts numba's threads from a parallel kernel, so that no
         cached caller of one is a process's first: numba issue 8578)."""
-        return (self._compiled is not None and self.steps > 0
+        return (self.compiled_steps is not None and self.steps > 0
                 and self.stepper.profile is None)
 
     def steps_to_reach(self, target: float) -> int:
@@ -277,12 +277,11 @@ class Simulation:
         from .compiled_steps import EXIT_AFTER_UPDATE, EXIT_CAPACITY, EXIT_LAYER_DUE
 
         dt = self.config.time.dt
-        why, whole, _ = self._compiled.advance(max_steps, dt)
+        why, whole, _ = self.compiled_steps.advance(max_steps, dt)
         if whole:
             self.steps += whole
             self._advance_clock(dt)
-        stats = StepStats(*(float(v) for v in self._compiled.stats[:4]),
-                          int(self._compiled.stats[4]), int(self._compiled.stats[5]))
+        stats = StepStats.from_vector(self.compiled_steps.stats)
         if why == EXIT_AFTER_UPDATE:
             return self._finish_step(stats, dt)
         if why == EXIT_LAYER_DUE:
