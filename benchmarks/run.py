@@ -186,20 +186,30 @@ TABLE1_SWEEP = "sweeps/table1.yaml"
 def _without_the_device(batch) -> None:
     """Make the batch's three device phases return at once: no fluid force on the boards,
     steady statistics, an open boundary that changes nothing (``--host-only``)."""
-    from surfview.physics.stepper import StepStats
+    from surfview.physics.fluid import (
+        N_STATS,
+        STAT_MAX_ACC2,
+        STAT_MAX_RHO,
+        STAT_MAX_SPEED2,
+        STAT_MIN_RHO,
+    )
 
-    still = StepStats(max_speed=2.5, max_acceleration=50.0, min_density=1000.0,
-                      max_density=1000.0, not_finite=0, outside=0)
-    batch._forces = lambda frames: {r: (False, np.zeros(6)) for r in frames}
-    batch._advance = lambda dts: dict.fromkeys(dts, still)
-    batch._boundary = lambda regions: dict.fromkeys(regions, (0, 0))
+    still = np.zeros((batch.runs, N_STATS))
+    still[:, STAT_MAX_SPEED2], still[:, STAT_MAX_ACC2] = 2.5**2, 50.0**2
+    still[:, STAT_MIN_RHO] = still[:, STAT_MAX_RHO] = 1000.0
+    batch.device_forces = lambda paper: np.zeros((batch.runs, 6)) if batch.body_count else None
+    batch.device_advance = lambda: still.copy()
+    batch.device_boundary = lambda: np.zeros((batch.runs, 2), dtype=np.int32)
     batch._run = lambda kernel, shape, *args: None  # (a new inflow layer's one launch)
 
 
 def measure_batch(runs: int, steps: int, repeats: int, backend: str, extra: list[str],
-                  warmup: int = 5, host_only: bool = False) -> dict:
+                  warmup: int = 5, host_only: bool = False, one_at_a_time: bool = False
+                  ) -> dict:
     """Time ``repeats`` blocks of ``steps`` batched steps of Table 1's first ``runs`` points,
-    each run stepping in a thread of its own; the fastest block counts."""
+    each run stepping in a thread of its own as ``surfview sweep`` steps it (several steps to
+    a meeting of the runs, :mod:`surfview.simulation.batch_steps`; with ``one_at_a_time``
+    one step at a time, three meetings a step); the fastest block counts."""
     import threading
     from pathlib import Path
 
@@ -221,30 +231,36 @@ def measure_batch(runs: int, steps: int, repeats: int, backend: str, extra: list
     batch.seal()
     if host_only:
         _without_the_device(batch)
-    total = warmup + repeats * steps
-    ends: list[float] = []  # when the first run finished each of its steps (lockstep: all did)
-    laps: list[dict] = []  # the phases' times summed over the runs, after each of those steps
+    ends: list[float] = []  # when the first run finished each block (lockstep: all did)
+    laps: list[dict] = []  # the phases' times summed over the runs, after each of those blocks
     failures: list[str] = []
     phases: dict[str, float] = {}
-    if len(sims) == 1:
+    if len(sims) == 1 and one_at_a_time:
         # the phases of one run alone (each of several threads' would hold its waits too);
         # profiling synchronizes the device at every phase, so only then
         batch.profile = phases
 
     def go(k: int) -> None:
-        next_sample = [sims[k].time]
+        sim = sims[k]
+        next_sample = [sim.time]
+        sampling = Schedule(sim.config.observe.sample_interval, lambda s: s.sample(), sim.time)
         try:
-            while sims[k].time < -1e-12:  # the relaxation, untimed: the board is then free
-                _scene_step(sims[k], phases, next_sample)
-            for _ in range(total):
-                _scene_step(sims[k], phases, next_sample)  # the watchdog and samples too
+            while sim.time < -1e-12:  # the relaxation, untimed: the board is then free
+                _scene_step(sim, phases, next_sample)
+            sampling.next_time = next_sample[0]
+            for _ in range(warmup + repeats):
+                if one_at_a_time:
+                    for _ in range(steps):
+                        _scene_step(sim, phases, next_sample)  # the watchdog and samples too
+                else:
+                    _scene_block(sim, steps, sampling)
                 if k == 0:
                     ends.append(time.perf_counter())
                     laps.append(dict(phases))
         except BaseException as err:
             failures.append(f"run {points[k]}: {err!r}")
         finally:
-            sims[k].leave_batch()
+            sim.leave_batch()
 
     threads = [threading.Thread(target=go, args=(k,)) for k in range(len(sims))]
     for t in threads:
@@ -253,28 +269,31 @@ def measure_batch(runs: int, steps: int, repeats: int, backend: str, extra: list
         t.join()
     if failures:
         raise SystemExit("\n".join(failures))
-    blocks = [(ends[warmup + (b + 1) * steps - 1] - ends[warmup + b * steps - 1], b)
-              for b in range(repeats)]
+    blocks = [(ends[warmup + b] - ends[warmup + b - 1], b) for b in range(repeats)]
     elapsed, fastest = min(blocks)
-    before, after = laps[warmup + fastest * steps - 1], laps[warmup + (fastest + 1) * steps - 1]
+    before, after = laps[warmup + fastest - 1], laps[warmup + fastest]
     spent = {k: v - before.get(k, 0.0) for k, v in after.items()}
     fluid = sum(s.counts["fluid"] for s in sims)
     c = load_scene(sweep.scene, sweep.overrides(points[0]))  # (without --host-only's change)
     table1_steps = round(((c.relaxation.duration if c.relaxation else 0.0) + c.run.duration)
                          / c.time.dt)
     per_step = elapsed / steps
-    return dict(case="table1-host-only" if host_only else "table1", backend=backend,
+    # Table 1's time at the mean step (the fastest block may hold no sample of the runs)
+    mean_step = (ends[-1] - ends[warmup - 1]) / (repeats * steps)
+    name = "table1-host-only" if host_only else "table1"
+    return dict(case=name + ("-stepwise" if one_at_a_time else ""), backend=backend,
                 device="none (host only)" if host_only else _device(backend), threads=1,
                 runs=len(sims), particles=int(fluid),
                 wall_particles=sum(s.counts["wall"] for s in sims), steps=steps,
                 ms_per_step=1e3 * per_step, particle_steps_per_s=fluid / per_step,
                 all_particle_steps_per_s=sum(s.state.n for s in sims) / per_step,
                 real_time_factor=c.time.dt / per_step, precision="float64",
-                table1_steps=table1_steps, table1_minutes=table1_steps * per_step / 60.0,
+                ms_per_step_mean=1e3 * mean_step, table1_steps=table1_steps,
+                table1_minutes=table1_steps * mean_step / 60.0,
                 percent_of_step={k: round(100 * v / elapsed, 1) for k, v in spent.items()}
-                if len(sims) == 1 else {},
+                if len(sims) == 1 and one_at_a_time else {},
                 ms_per_phase={k: round(1e3 * v / steps, 3) for k, v in spent.items()}
-                if len(sims) == 1 else {})
+                if len(sims) == 1 and one_at_a_time else {})
 
 
 def _device(backend: str) -> str:
@@ -313,9 +332,10 @@ def main() -> None:
     print("-" * len(header))
     for case in args.cases.split(","):
         for threads in (int(t) for t in args.threads.split(",")):
-            if case == "table1":
+            if case in ("table1", "table1-stepwise"):
                 r = measure_batch(args.runs, args.steps, args.repeats, args.backend, args.extra,
-                                  host_only=args.host_only)
+                                  host_only=args.host_only,
+                                  one_at_a_time=case == "table1-stepwise")
             else:
                 r = measure(case, threads, args.steps, args.repeats, backend=args.backend,
                             extra=args.extra)
@@ -327,7 +347,8 @@ def main() -> None:
     for r in records:
         if r["case"].startswith("table1"):
             print(f"\n{r['case']}: {r['runs']} runs in one batch, {r['ms_per_step']:.2f} ms per "
-                  f"batched step; Table 1's {r['table1_steps']} steps: "
+                  f"batched step in the fastest block, {r['ms_per_step_mean']:.2f} ms on "
+                  f"average; Table 1's {r['table1_steps']} steps at the average: "
                   f"{r['table1_minutes']:.1f} min")
     for r in records:
         if r.get("ms_per_step_one_at_a_time"):

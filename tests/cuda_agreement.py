@@ -217,6 +217,78 @@ def compare_batch() -> dict:
     return out
 
 
+# Two runs of the small surf stepped as one batch as a sweep steps them (several steps to a
+# meeting of the runs: surfview.simulation.batch_steps), against the same batch stepped one
+# step at a time: the PID weight shift in one run, a watchdog that removes the fluid outside a
+# narrow density band in the other (a call cut short after its update), the release within a
+# call, inflow layers laid and outflow removed within calls, and runs of different lengths.
+BATCH_STEPS = [
+    ([*TINY_SURF[1], "controller.law=pid", "controller.z_target=-0.1"], 26),
+    ([*TINY_SURF[1], "watchdog.out_of_band=remove", "watchdog.density_band=0.005",
+      "watchdog.max_removed_fraction=1"], 34),
+]
+
+
+def compare_batch_steps() -> dict:
+    """The BATCH_STEPS runs in one batch through the run loop's ``advance`` (batched steps),
+    and in another batch one step at a time; every difference, which must be none."""
+    import threading
+
+    from surfview.physics.cuda_stepper import CudaBatch
+    from surfview.scene.loader import load_scene
+    from surfview.simulation.loop import Simulation, advance
+
+    def stepped(batched: bool) -> tuple:
+        batch = CudaBatch()
+        sims = [Simulation(load_scene("surf", [*overrides, "physics.backend=cuda"]),
+                           batch=batch) for overrides, _ in BATCH_STEPS]
+        batch.seal()
+
+        def go(k: int) -> None:
+            sim, steps = sims[k], BATCH_STEPS[k][1]
+            try:
+                if batched:
+                    advance(sim, sim.start_time + steps * sim.config.time.dt)
+                else:
+                    for _ in range(steps):
+                        sim.step()
+            finally:
+                sim.leave_batch()
+
+        threads = [threading.Thread(target=go, args=(k,)) for k in range(len(sims))]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        return batch, sims
+
+    many_batch, many = stepped(True)
+    _, one = stepped(False)
+    out = {"phases": dict(many_batch.phases), "runs": []}
+    for a, b in zip(one, many, strict=True):
+        sa, sb = a.state, b.state
+        run = {"steps": [a.steps, b.steps], "times": [a.time, b.time],
+               "calls": b.compiled_steps.calls, "particles": [sa.n, sb.n],
+               "ids_equal": bool(np.array_equal(sa.ids, sb.ids)),
+               "kinds_equal": bool(np.array_equal(sa.kind, sb.kind)),
+               "removed": [a.open_boundary.removed, b.open_boundary.removed],
+               "added": [a.open_boundary.added, b.open_boundary.added],
+               "removed_out_of_band": [a.removed_out_of_band, b.removed_out_of_band],
+               "particle_steps": [a.particle_steps, b.particle_steps]}
+        if run["ids_equal"]:
+            for field in ("pos", "vel", "rho"):
+                run[field] = float(np.abs(getattr(sa, field) - getattr(sb, field)).max())
+        ba, bb = a.board, b.board
+        run["board"] = max(float(np.abs(x - y).max(initial=0.0)) for x, y in (
+            (ba.body.center_of_mass, bb.body.center_of_mass),
+            (ba.body.com_velocity, bb.body.com_velocity), (ba.body.omega_body, bb.body.omega_body),
+            (ba.body.orientation, bb.body.orientation), (ba.tracking, bb.tracking),
+            (ba.load_rows, bb.load_rows), (ba.controller.state, bb.controller.state),
+            (ba.law_state, bb.law_state), (a.stepper.body_motion, b.stepper.body_motion)))
+        out["runs"].append(run)
+    return out
+
+
 def compile_kernels(signatures: dict, cc=(9, 0)) -> dict:
     """Compile every kernel for a GPU of compute capability ``cc`` (PTX, through NVVM; no GPU
     needed): the check the simulator cannot make, that each kernel types on the CUDA target."""
@@ -236,7 +308,7 @@ def compile_kernels(signatures: dict, cc=(9, 0)) -> dict:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser()
     parser.add_argument("out")
-    parser.add_argument("--cases", default=",".join([*CASES, "batch"]))
+    parser.add_argument("--cases", default=",".join([*CASES, "batch", "batch_steps"]))
     parser.add_argument("--signatures", help="pickle the kernels' argument types here")
     parser.add_argument("--compile", metavar="FILE",
                         help="compile the kernels whose types FILE holds, for a GPU (no "
@@ -251,7 +323,8 @@ def main(argv=None) -> int:
     signatures: dict = {}
     if args.signatures:
         _record_launches(signatures)
-    results = {name: compare_batch() if name == "batch" else compare(name)
+    special = {"batch": compare_batch, "batch_steps": compare_batch_steps}
+    results = {name: special[name]() if name in special else compare(name)
                for name in args.cases.split(",")}
     with open(args.out, "w") as f:
         json.dump(results, f, indent=1)

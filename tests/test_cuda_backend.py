@@ -66,7 +66,8 @@ def _agreement(out: Path, simulator: bool, signatures: Path | None = None) -> di
 # Every agreement case on both backends, the cuda one in the simulator (single-threaded Python:
 # a minute of one core), split in two processes that start in the background when the tests are
 # collected (conftest.py); with the kernels' argument types.
-AGREEMENT = {"cuda-agreement-1": "dambreak,still_tank,surf_paper", "cuda-agreement-2": "surf,batch"}
+AGREEMENT = {"cuda-agreement-1": "dambreak,still_tank,surf_paper",
+             "cuda-agreement-2": "surf,batch,batch_steps"}
 
 
 def agreement(test):
@@ -188,6 +189,29 @@ def test_a_batch_steps_all_its_runs_with_one_set_of_launches(simulated):
     done 20 times for both runs, not 31 or 32 times, one run after the other."""
     phases = simulated[0]["batch"]["phases"]
     assert phases == {"forces": 20, "advance": 20, "boundary": 20}
+
+
+@agreement
+def test_a_batch_stepped_as_a_sweep_steps_it_takes_the_steps_of_one_at_a_time(simulated):
+    """The two runs of cuda_agreement.BATCH_STEPS through the run loop (several steps to a
+    meeting of the runs, their boards stepped by one compiled function for both) against the
+    same batch one step at a time: the same particles, fields, boards, controllers, weight
+    shifts and counts, bit for bit, over 26 and 34 steps with the release, inflow layers,
+    outflow removals and density-band removals (calls cut short) among them."""
+    result = simulated[0]["batch_steps"]
+    first, second = result["runs"]
+    for run, steps in ((first, 26), (second, 34)):
+        assert run["steps"] == [steps, steps] and run["times"][0] == run["times"][1]
+        assert run["ids_equal"] and run["kinds_equal"], run
+        assert run["pos"] == run["vel"] == run["rho"] == run["board"] == 0.0, run
+        for name in ("particles", "removed", "added", "removed_out_of_band", "particle_steps"):
+            assert run[name][0] == run[name][1], (name, run)
+        assert run["calls"] < steps / 3  # the batched path took them, not one step per call
+    assert first["removed"][0] > 0 and first["added"][0] > 0
+    assert second["removed_out_of_band"][0] > 0
+    # every device phase once per step of the longer run, both runs in each
+    assert {k: result["phases"][k] for k in ("forces", "advance", "boundary")} == {
+        "forces": 34, "advance": 34, "boundary": 34}
 
 
 @agreement

@@ -75,7 +75,7 @@ from .fluid import (
 )
 from .kernel import cubic_dwdr_over_r, cubic_w
 from .open_boundary import free_boundary_rule
-from .particles import BODY, FLUID, GHOST, WALL, ParticleState
+from .particles import BODY, FLUID, GHOST, WALL, ParticleState, fluid_summary
 from .rigid_body import place_points
 from .stepper import StepStats
 
@@ -755,6 +755,14 @@ def fluid_constants(p) -> tuple:
             float(p.wall_viscosity), float(p.diffusion), float(p.delta))
 
 
+def stats_of(raw: np.ndarray) -> StepStats:
+    """A run's :class:`StepStats` from its row of the device's raw statistics."""
+    return StepStats(max_speed=float(np.sqrt(raw[STAT_MAX_SPEED2])),
+                     max_acceleration=float(np.sqrt(raw[STAT_MAX_ACC2])),
+                     min_density=float(raw[STAT_MIN_RHO]), max_density=float(raw[STAT_MAX_RHO]),
+                     not_finite=int(raw[STAT_NOT_FINITE]), outside=int(raw[STAT_OUTSIDE]))
+
+
 class BatchError(RuntimeError):
     """A batch of runs cannot go on: its runs differ where they must not, or fell out of step,
     or a batched launch failed (every run of the batch ends with it)."""
@@ -846,12 +854,12 @@ class CudaBatch:
         self._counts = cuda.device_array((k, 2), dtype=np.int32)
         self._no_counts = np.zeros((k, 2), dtype=np.int32)
         self._loads = cuda.device_array((k, 6), dtype=np.float64)
-        self._frames_host = np.zeros((k, FRAME))
-        self._frames = cuda.to_device(self._frames_host)
-        self._dts_host = np.zeros(k)
-        self._dts = cuda.to_device(self._dts_host)
-        self._regions_host = np.zeros((k, 8))
-        self._regions = cuda.to_device(self._regions_host)
+        self.frames_host = np.zeros((k, FRAME))
+        self._frames = cuda.to_device(self.frames_host)
+        self.dts_host = np.zeros(k)
+        self._dts = cuda.to_device(self.dts_host)
+        self.regions_host = np.zeros((k, 8))
+        self._regions = cuda.to_device(self.regions_host)
         self._totals = cuda.device_array(SCAN_WIDTH, dtype=np.int64)
         self.counts = [v._host.n for v in self.views]
         largest = max(max(v._host.capacity, v._host.n) for v in self.views)
@@ -936,6 +944,10 @@ class CudaBatch:
     def _changed(self) -> None:
         self.version += 1
 
+    def count_phase(self, phase: str) -> None:
+        """One more ``phase`` done for all runs (:attr:`phases`), by a "steps" meeting."""
+        self.phases[phase] = self.phases.get(phase, 0) + 1
+
     def _upload_counts(self) -> None:
         self._n_of.copy_to_device(np.asarray(self.counts, dtype=np.int64))
 
@@ -952,7 +964,8 @@ class CudaBatch:
             elif phase != self._phase:
                 self._fail(BatchError(
                     f"the runs of a batch fell out of step: run {run} asks for '{phase}' while "
-                    f"others wait in '{self._phase}' (batch only runs of the same scene)"))
+                    f"others wait in '{self._phase}' (batch only runs of the same scene and "
+                    f"time.stepping)"))
             self._requests[run] = request
             if self._active <= set(self._requests):
                 self._execute()
@@ -1012,10 +1025,21 @@ class CudaBatch:
     def _forces(self, frames: dict) -> dict:
         """The board's placement, binning, boundary pressure, accelerations; with boards, each
         run's fluid force and torque (unscaled) about its centre of mass."""
-        self._last_lap = time.perf_counter()
         for r, frame in frames.items():
-            self._frames_host[r] = frame
-        self._frames.copy_to_device(self._frames_host)
+            self.frames_host[r] = frame
+        paper = self.paper_of(frames)
+        loads = self.device_forces(paper)
+        if loads is None:
+            return {}
+        return {r: (paper, loads[r]) for r in frames}
+
+    def device_forces(self, paper: bool) -> np.ndarray | None:
+        """The forces phase of every run from the frames in :attr:`frames_host` (each run's
+        board pose and motion, ``FRAME`` numbers): the board's placement, binning, boundary
+        pressure, accelerations; with boards, every run's fluid force and torque (unscaled)
+        about its centre of mass [runs, 6] (None without boards)."""
+        self._last_lap = time.perf_counter()
+        self._frames.copy_to_device(self.frames_host)
         d, w = self._d, self._w
         if self.body_count:
             self._launch(_place_body, self.body_count, self._body_index, self.body_count,
@@ -1029,23 +1053,24 @@ class CudaBatch:
                      w["sp"], w["svol"], w["skind"], w["smass"], self.fluid_k, self._frames,
                      d["rho"], w["p_over_rho2"], w["volume"])
         self._lap("boundary")
-        paper = self._paper(frames)
         self._launch(_momentum, n, w["order"], n, self.cap, self.ncell, self._cell_start,
                      self.grid, w["spos"], w["svel"], w["srho"], w["sp"], w["smass"], w["skind"],
                      self.fluid_k, paper, w["acc"], w["body_pressure"])
         self._lap("momentum")
         self._changed()
         if not self.body_count:
-            return {}
+            return None
         values = w["body_pressure"] if paper else w["acc"]
         self._run(_body_resultant, (self.runs, self.launch.reduce_threads), self._body_index,
                   self._body_start, values, d["mass"], not paper, d["pos"], self._frames,
                   self._loads)
         loads = self._loads.copy_to_host()
         self._lap("board")
-        return {r: (paper, loads[r]) for r in frames}
+        return loads
 
-    def _paper(self, runs) -> bool:
+    def paper_of(self, runs) -> bool:
+        """Whether the runs ``runs`` (indices) couple their boards as the paper's Eq. 20 does
+        (one choice for all of them, else BatchError)."""
         choices = {self.views[r].paper_coupling for r in runs}
         if len(choices) > 1:
             raise BatchError("the runs of a batch differ in board.coupling; batch only runs "
@@ -1083,10 +1108,17 @@ class CudaBatch:
     def _advance(self, dts: dict) -> dict:
         """Kick, continuity with the kicked velocities, drift, each run with its time step;
         each run's statistics."""
-        self._last_lap = time.perf_counter()
         for r, dt in dts.items():
-            self._dts_host[r] = dt
-        self._dts.copy_to_device(self._dts_host)
+            self.dts_host[r] = dt
+        raw = self.device_advance()
+        return {r: stats_of(raw[r]) for r in dts}
+
+    def device_advance(self) -> np.ndarray:
+        """The advance phase of every run, each with its time step in :attr:`dts_host`: kick,
+        continuity with the kicked velocities, drift. Every run's raw statistics [runs,
+        N_STATS] (``fluid.STAT_*``: squared speed and acceleration; :func:`stats_of`)."""
+        self._last_lap = time.perf_counter()
+        self._dts.copy_to_device(self.dts_host)
         d, w = self._d, self._w
         n = self._slots
         self._launch(_kick, max(n, self.runs), w["order"], n, self.cap, d["vel"], w["acc"],
@@ -1101,19 +1133,21 @@ class CudaBatch:
         raw = self._stats.copy_to_host()
         self._lap("update")
         self._changed()
-        return {r: StepStats(
-            max_speed=float(np.sqrt(raw[r, STAT_MAX_SPEED2])),
-            max_acceleration=float(np.sqrt(raw[r, STAT_MAX_ACC2])),
-            min_density=float(raw[r, STAT_MIN_RHO]), max_density=float(raw[r, STAT_MAX_RHO]),
-            not_finite=int(raw[r, STAT_NOT_FINITE]), outside=int(raw[r, STAT_OUTSIDE]))
-            for r in dts}
+        return raw
 
     def _boundary(self, regions: dict) -> dict:
         """The free-boundary rules of every run and one compaction for all; each run's
         (converted, removed)."""
         for r, region in regions.items():
-            self._regions_host[r] = region
-        self._regions.copy_to_device(self._regions_host)
+            self.regions_host[r] = region
+        counts = self.device_boundary()
+        return {r: (int(counts[r, 0]), int(counts[r, 1])) for r in regions}
+
+    def device_boundary(self) -> np.ndarray:
+        """The boundary phase of every run, each with its region in :attr:`regions_host`
+        (lower, upper, h, the inflow buffer's upstream end): the free-boundary rules and one
+        compaction for all. Every run's (converted, removed) [runs, 2]."""
+        self._regions.copy_to_device(self.regions_host)
         self._counts.copy_to_device(self._no_counts)
         d, w = self._d, self._w
         self._rows(_free_boundary, self.cap, self.cap, self._n_of, d["pos"], d["kind"], d["rho"],
@@ -1123,7 +1157,14 @@ class CudaBatch:
         self._changed()
         if counts[:, 1].any():
             self._compact()
-        return {r: (int(counts[r, 0]), int(counts[r, 1])) for r in regions}
+        return counts
+
+    def _steps(self, requests: dict) -> dict:
+        """Several steps of every run in one meeting: each request is (driver, ...) and the
+        driver (the simulation's, :mod:`surfview.simulation.batch_steps`) takes the steps
+        with the device phases above; each run's share of its result."""
+        driver = next(iter(requests.values()))[0]
+        return driver.execute(self, requests)
 
     # -- what one run does at once -----------------------------------------------------------
 
@@ -1193,6 +1234,14 @@ class CudaBatch:
                     getattr(state, name)[:] = self._d[name][first:first + n].copy_to_host()
             return self.version
 
+    def fields_of(self, run: int, names: tuple[str, ...]) -> list[np.ndarray]:
+        """Particle fields of run ``run`` by name, copied to the host (a few, where the whole
+        host copy is not needed)."""
+        with self.device_lock:
+            first = run * self.cap
+            n = self.counts[run]
+            return [self._d[name][first:first + n].copy_to_host() for name in names]
+
     def rows_of(self, run: int, name: str) -> np.ndarray:
         """A work array's rows of run ``run`` (``acc``), on the host."""
         with self.device_lock:
@@ -1211,8 +1260,8 @@ class CudaBatch:
         """Run ``run``'s unscaled board loads about ``center`` at the present state, out of
         step."""
         with self.device_lock:
-            self._frames_host[run, 12:15] = center
-            self._frames.copy_to_device(self._frames_host)
+            self.frames_host[run, 12:15] = center
+            self._frames.copy_to_device(self.frames_host)
             values = self._w["body_pressure"] if paper else self._w["acc"]
             self._run(_body_resultant, (self.runs, self.launch.reduce_threads),
                       self._body_index, self._body_start, values, self._d["mass"], not paper,
@@ -1277,6 +1326,18 @@ class CudaFluidStepper:
         if batch.sealed and not self._left and self._seen != batch.version:
             self._seen = batch.copy_to_host(self.run, self._host, self._seen)
         return self._host
+
+    def fluid_summary(self) -> tuple[float, float, float, float, int]:
+        """The fluid's kinetic energy, largest squared speed, density range and count
+        (:func:`surfview.physics.particles.fluid_summary`), from the four fields it reads
+        rather than a whole host copy."""
+        batch = self.batch
+        if batch.sealed and not self._left and self._seen != batch.version:
+            vel, rho, mass, kind = batch.fields_of(self.run, ("vel", "rho", "mass", "kind"))
+        else:
+            s = self._host
+            vel, rho, mass, kind = s.vel, s.rho, s.mass, s.kind
+        return fluid_summary(vel, rho, mass, kind)
 
     def pressure(self) -> np.ndarray:
         p = self.params
@@ -1346,6 +1407,17 @@ class CudaFluidStepper:
         f[15:18] = body.com_velocity
         f[18:21] = body.omega
 
+    @property
+    def body_local(self) -> np.ndarray:
+        """The board particles' body-frame offsets, in the order of their rows."""
+        return self._body_local
+
+    def took_forces(self, loads) -> None:
+        """A "steps" meeting did this run's forces phases: its last (paper, unscaled loads)
+        and the frame they were computed with, as :meth:`compute_forces` would leave them."""
+        self._loads = loads
+        self._frame[:] = self.batch.frames_host[self.run]
+
     def body_resultant(self, paper: bool, scale: float, center) -> np.ndarray:
         """Force and torque about ``center`` on the board: sum of scale m_k a_k (the reaction),
         or with ``paper`` of scale times Eq. 20's pressure sum. Computed in the forces phase
@@ -1392,6 +1464,10 @@ class CudaFluidStepper:
         boundary.removed += removed
         fed = boundary.feed(_DeviceAppender(self), dt)
         return fed or removed > 0 or converted > 0
+
+    def lay_due_layers(self, boundary) -> bool:
+        """The inflow layers due (OpenBoundary.lay_due_layers), laid on the device."""
+        return boundary.lay_due_layers(_DeviceAppender(self))
 
     def append(self, pos, vel, rho, mass, kind) -> None:
         """Add particles (an inflow layer) after the live ones, with fresh ids."""

@@ -10,6 +10,8 @@ and its faces lie half a spacing outside the outermost particles.
 
 from __future__ import annotations
 
+import math
+
 import numba as nb
 import numpy as np
 
@@ -43,6 +45,30 @@ def lattice(lo, hi, dx: float, axis=lattice_axis) -> np.ndarray:
     axes = [axis(lo[d], hi[d], dx) for d in range(3)]
     grid = np.meshgrid(*axes, indexing="ij")
     return np.stack([g.ravel() for g in grid], axis=1)
+
+
+@nb.njit(cache=True, nogil=True)
+def fluid_summary(vel, rho, mass, kind):
+    """The fluid's kinetic energy sum 1/2 m_i |u_i|^2 [J], its largest squared speed, its
+    smallest and largest density and its particle count, in one pass (what every sample
+    reports; NaN densities with no fluid)."""
+    energy = 0.0
+    speed2 = 0.0
+    low = math.inf
+    high = -math.inf
+    count = 0
+    for i in range(kind.shape[0]):
+        if kind[i] != FLUID:
+            continue
+        u2 = vel[i, 0] * vel[i, 0] + vel[i, 1] * vel[i, 1] + vel[i, 2] * vel[i, 2]
+        energy += 0.5 * mass[i] * u2
+        speed2 = max(speed2, u2)
+        low = min(low, rho[i])
+        high = max(high, rho[i])
+        count += 1
+    if count == 0:
+        low = high = math.nan
+    return energy, speed2, low, high, count
 
 
 @nb.njit(cache=True, nogil=True)

@@ -26,7 +26,7 @@ import numpy as np
 
 from . import fluid
 from .neighbours import NeighbourGrid, mark_needed
-from .particles import BODY, FLUID, WALL, ParticleState
+from .particles import BODY, FLUID, WALL, ParticleState, fluid_summary
 from .rigid_body import place_points, resultant
 
 
@@ -232,6 +232,12 @@ class FluidStepper:
         self.state.reorder(self.grid.order.copy())
         self.particles_changed()
 
+    def fluid_summary(self) -> tuple[float, float, float, float, int]:
+        """The fluid's kinetic energy, largest squared speed, density range and count
+        (:func:`surfview.physics.particles.fluid_summary`)."""
+        s = self.state
+        return fluid_summary(s.vel, s.rho, s.mass, s.kind)
+
     def pressure(self) -> np.ndarray:
         """Pressure of every particle from the Tait EOS [Pa]."""
         p = self.params
@@ -346,6 +352,10 @@ class FluidStepper:
     def update_open_boundary(self, boundary, dt: float) -> bool:
         """The open boundary's rules and inflow (OpenBoundary.update) on the particles."""
         return boundary.update(self.state, dt)
+
+    def lay_due_layers(self, boundary) -> bool:
+        """The inflow layers due (OpenBoundary.lay_due_layers) after the particles."""
+        return boundary.lay_due_layers(self.state)
 
 
 _NO_WEIGHTS = np.zeros(0)

@@ -275,6 +275,8 @@ class CompiledSteps:
     :data:`EXIT_LAYER_DUE`) and runs a step itself after :data:`EXIT_CAPACITY`.
     """
 
+    lockstep = False  # a single step may as well be taken by Simulation.step
+
     def __init__(self, sim):
         self.sim = sim
         self.counters = np.zeros(N_COUNTS, dtype=np.int64)

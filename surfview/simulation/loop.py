@@ -120,11 +120,15 @@ class Simulation:
         self.removed_out_of_band = 0  # fluid particles removed for leaving the density band
         self.removed_out_of_domain = 0  # ... and for leaving the domain
         self.compiled_steps = None  # the compiled steps' driver, where they apply (step_many)
-        if (isinstance(self.stepper, FluidStepper) and self.stepper.park_far_walls
-                and config.time.stepping == Stepping.FIXED):
-            from .compiled_steps import CompiledSteps
+        if config.time.stepping == Stepping.FIXED:
+            if isinstance(self.stepper, FluidStepper) and self.stepper.park_far_walls:
+                from .compiled_steps import CompiledSteps
 
-            self.compiled_steps = CompiledSteps(self)
+                self.compiled_steps = CompiledSteps(self)
+            elif config.physics.backend == Backend.CUDA:
+                from .batch_steps import BatchedSteps
+
+                self.compiled_steps = BatchedSteps(self)
 
     @property
     def state(self) -> ParticleState:
@@ -224,7 +228,7 @@ class Simulation:
             if (self.open_boundary is not None
                     and self.stepper.update_open_boundary(self.open_boundary, dt)):
                 changed = True
-        elif self.open_boundary.lay_due_layers(self.stepper.state):
+        elif self.stepper.lay_due_layers(self.open_boundary):
             changed = True
         if changed:
             self.stepper.particles_changed()
@@ -246,9 +250,11 @@ class Simulation:
     @property
     def compiled(self) -> bool:
         """Whether :meth:`step_many` runs steps in one compiled call: the CPU backend at a
-        fixed dt, the walls parked, the phases not being timed (``stepper.profile``), and
-        after the first step (which starts numba's threads from a parallel kernel, so that no
-        cached caller of one is a process's first: numba issue 8578)."""
+        fixed dt with the walls parked, or the cuda backend at a fixed dt (every run of the
+        batch in one meeting, :mod:`surfview.simulation.batch_steps`); the phases not being
+        timed (``stepper.profile``), and after the first step (which starts numba's threads
+        from a parallel kernel, so that no cached caller of one is a process's first: numba
+        issue 8578)."""
         return (self.compiled_steps is not None and self.steps > 0
                 and self.stepper.profile is None)
 
@@ -272,7 +278,7 @@ class Simulation:
         :mod:`surfview.simulation.compiled_steps` may take (:attr:`compiled`; else one step),
         the same steps as :meth:`step` would take one by one. Returns the last step's
         statistics."""
-        if max_steps <= 1 or not self.compiled:
+        if not self.compiled or (max_steps <= 1 and not self.compiled_steps.lockstep):
             return self.step()
         from .compiled_steps import EXIT_AFTER_UPDATE, EXIT_CAPACITY, EXIT_LAYER_DUE
 

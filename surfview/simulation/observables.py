@@ -127,23 +127,26 @@ class Observables:
                     dy=dy, samples=int(math.ceil(length / dy)))
 
     def sample(self, stepper: FluidStepper) -> dict[str, float]:
-        s = stepper.state
-        fluid = s.kind == FLUID
-        vel = s.vel[fluid]
-        rho = s.rho[fluid]
-        speed2 = (vel**2).sum(axis=1)
+        energy, speed2, low, high, count = stepper.fluid_summary()
         out = {
-            "kinetic_energy": float(0.5 * (s.mass[fluid] * speed2).sum()),
-            "max_speed": float(np.sqrt(speed2.max())) if speed2.size else 0.0,
-            "min_density": float(rho.min()) if rho.size else float("nan"),
-            "max_density": float(rho.max()) if rho.size else float("nan"),
-            "particles": float(s.n),
-            "fluid_particles": float(fluid.sum()),  # what inflow and outflow must balance
+            "kinetic_energy": float(energy),
+            "max_speed": float(math.sqrt(speed2)),
+            "min_density": float(low),
+            "max_density": float(high),
+            "particles": float(stepper.n),
+            "fluid_particles": float(count),  # what inflow and outflow must balance
         }
         if self.board is not None:
             out.update(self.board.sample())
-            if self.floating:
-                out.update(self._draft(s.pos[fluid]))
+        with_positions = (self.board is not None and self.floating
+                          or self.config.observe.surge_front or self.pressure_names
+                          or self.height_names)
+        if not with_positions:
+            return out  # (on the cuda backend: no whole host copy of the particles)
+        s = stepper.state
+        fluid = s.kind == FLUID
+        if self.board is not None and self.floating:
+            out.update(self._draft(s.pos[fluid]))
         if self.config.observe.surge_front:
             out.update(self._surge_front(s.pos[fluid]))
         if self.pressure_names or self.height_names:
@@ -175,9 +178,7 @@ class Observables:
         return self.board is not None and self.config.inflow is None
 
     def kinetic_energy(self, stepper: FluidStepper) -> float:
-        s = stepper.state
-        fluid = s.kind == FLUID
-        return float(0.5 * (s.mass[fluid] * (s.vel[fluid] ** 2).sum(axis=1)).sum())
+        return float(stepper.fluid_summary()[0])
 
     def _draft(self, pos: np.ndarray) -> dict[str, float]:
         """Depth of the board's bottom below the free surface, the surface taken as the mean
