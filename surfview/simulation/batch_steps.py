@@ -73,7 +73,7 @@ def place_frames(active, com, com_velocity, omega_body, orientation, boards, fra
             frames[r, MOTION_AT + d] = motion[d]
 
 
-@nb.njit(cache=True, nogil=True)
+@nb.njit(cache=True, nogil=True, parallel=True)
 def advance_boards(dt, released, active, fluid_loads, com, com_velocity, omega_body, orientation,
                    boards, touching, outside, domain_min, domain_max):
     """Each active run's board step (:func:`advance_board`) from its fluid load this step
@@ -83,10 +83,12 @@ def advance_boards(dt, released, active, fluid_loads, com, com_velocity, omega_b
     back; ``touching[r]`` gets the contact's touching pairs and ``outside[r]`` whether the new
     frame origin lies outside domain.min..max.
 
+    The runs' boards step in parallel (each reads and writes only its own row and tuple).
+
     ``boards[r]``: (particles' body-frame offsets, their positions and velocities (scratch), their
     indices, planar, the relaxation's hold code, the fluid load's factor, then
     ``BoardSystem.step_arrays()``, then the stepper's body motion)."""
-    for r in range(active.shape[0]):
+    for r in nb.prange(active.shape[0]):
         if not active[r]:
             continue
         (body_local, pos, vel, index, planar, hold_relaxing, scale, com_local, mass, inertia,
