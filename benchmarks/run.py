@@ -37,14 +37,19 @@ step's time, the particle-steps per second of all runs together and the wall tim
     python benchmarks/run.py --backend cuda --cases table1
 
 ``--host-only`` times what the host does per batched step, without the GPU's work: the three
-device phases return at once (no launch, no copy), so what is left is each run's step in
-Python, its board, controller, watchdog and samples, and the meetings of the runs' threads.
+device phases return at once (no launch, no copy), so what is left is the boards' steps, each
+run's watchdog and samples, and the meetings of the runs' threads. ``table1`` steps the batch
+as ``surfview sweep`` does (several steps to a meeting, :mod:`surfview.simulation.batch_steps`),
+``table1-stepwise`` one step at a time (three meetings a step), and the time per step is also
+given as the average over the timed blocks (``ms_per_step_mean``), from which Table 1's wall
+time is estimated.
 The boards are released after 2 steps (with no open boundary on the device, the inflow would
 otherwise pile up particles over the relaxation). With ``--runs 1`` it also splits the host's
 step into its phases (board, open boundary, observers).
 No GPU is needed (under the simulator, NUMBA_ENABLE_CUDASIM=1, the arrays are on the host):
 
-    NUMBA_ENABLE_CUDASIM=1 python benchmarks/run.py --backend cuda --cases table1 --host-only
+    NUMBA_ENABLE_CUDASIM=1 python benchmarks/run.py --backend cuda \
+        --cases table1,table1-stepwise --host-only
 
 ``--set KEY=VALUE`` changes every case (repeatable), e.g. to try a case small under numba-cuda's
 simulator.

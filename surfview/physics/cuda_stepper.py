@@ -38,7 +38,9 @@ board, whose indices shift), after 1 that flags them for the density band or the
 is a batch of one): run r owns rows r cap .. r cap + n_r of the particle arrays and its own
 block of cells, its inputs and results are rows of the small per-run arrays, and the launches
 above are made once per step for all K runs. Each run keeps its own ``Simulation`` and steps
-in a thread of its own, meeting the others at a step's three device phases.
+in a thread of its own, meeting the others at a step's three device phases
+(:meth:`Simulation.step`) or once for several steps (:meth:`Simulation.step_many`: the
+"steps" meeting, whose steps :mod:`surfview.simulation.batch_steps` takes for all runs).
 
 Every kernel loops over its items with a grid stride, so any launch shape is correct: on a GPU
 blocks of :data:`THREADS` threads, under numba-cuda's simulator (``NUMBA_ENABLE_CUDASIM=1``,
