@@ -149,3 +149,41 @@ def test_no_serial_cached_kernel_calls_a_parallel_one():
                  for qualified, (_, options, called) in kernels.items()
                  if options.get("cache") and not options.get("parallel") and called & parallel}
     assert offenders == {}
+
+
+def _pair_keys(grid: NeighbourGrid, ids: np.ndarray) -> np.ndarray:
+    """Every listed pair as one sorted integer key of the two particles' ids."""
+    counts = grid.count.astype(np.int64)
+    first = np.repeat(grid.order, counts)
+    second = np.concatenate([grid.pairs[s, :c] for s, c in enumerate(counts)]) if counts.sum() \
+        else np.zeros(0, dtype=np.int64)
+    a, b = ids[first], ids[second]
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    return np.sort(lo * (1 << 32) + hi)
+
+
+def test_the_pair_list_kept_over_steps_holds_every_pair_of_a_fresh_search_at_every_step():
+    """The live preview's surf, 600 steps from its start (the inflow laid, the outflow
+    removed, ghosts turned to fluid, the walls chosen again, the board released at step 40):
+    at every step the pairs the kept list gives (VerletPairs) are those a fresh search of the
+    same particles lists, each once, while the candidates are built again only every few
+    steps."""
+    from surfview.scene.loader import load_scene
+    from surfview.simulation.loop import Simulation
+
+    sim = Simulation(load_scene("surf", ["physics.h=0.04", "relaxation.duration=0.02"]))
+    stepper = sim.stepper
+    fresh = NeighbourGrid(stepper.lower, stepper.upper, stepper.params.h, stepper.active)
+    steps, compared = 600, 0
+    for _ in range(steps):
+        sim.step()  # (its forces used the kept list at the step's start)
+        m = stepper.active
+        s = sim.state
+        stepper.kept_pairs.refresh(s.pos[:m], s.kind[:m], stepper.grid)
+        fresh.build(s.pos[:m], s.kind[:m])
+        kept, new = _pair_keys(stepper.grid, s.ids[:m]), _pair_keys(fresh, s.ids[:m])
+        assert len(kept) == len(new) and np.array_equal(kept, new), sim.steps
+        compared += 1
+    assert compared == steps
+    assert sim.open_boundary.removed > 0 and sim.open_boundary.added > 0
+    assert stepper.kept_pairs.builds < steps / 2  # kept, not built every step

@@ -242,6 +242,144 @@ def mark_needed(cell_of, kind, dims, reach, marks, work, needed):
     return count
 
 
+@nb.njit(cache=True, nogil=True)
+def displacement_bounds(pos, kind, current, built, built_pos):
+    """Since a candidate list was built from ``built_pos``: the largest displacement of a
+    moving particle (anything but a wall) and the largest distance of one's displacement from
+    the centre of the displacements' bounding box (``current``: build index -> index now)."""
+    lo = np.full(3, np.inf)
+    hi = np.full(3, -np.inf)
+    most = 0.0
+    for b in range(built):
+        i = current[b]
+        if i < 0 or kind[i] == WALL:
+            continue
+        d2 = 0.0
+        for a in range(3):
+            d = pos[i, a] - built_pos[b, a]
+            lo[a] = min(lo[a], d)
+            hi[a] = max(hi[a], d)
+            d2 += d * d
+        most = max(most, d2)
+    if lo[0] > hi[0]:
+        return 0.0, 0.0
+    centre = 0.5 * (lo + hi)
+    spread = 0.0
+    for b in range(built):
+        i = current[b]
+        if i < 0 or kind[i] == WALL:
+            continue
+        d2 = 0.0
+        for a in range(3):
+            d = pos[i, a] - built_pos[b, a] - centre[a]
+            d2 += d * d
+        spread = max(spread, d2)
+    return math.sqrt(most), math.sqrt(spread)
+
+
+# the kept list's state (VerletPairs.state): whether it holds a build, the particles built
+# from, those removed since, the candidates' largest slot distance, and the last refresh's
+# displacement bounds (displacement_bounds)
+(KEPT_VALID, KEPT_BUILT, KEPT_REMOVED, KEPT_OFFSET, KEPT_MOVED, KEPT_SPREAD) = range(6)
+N_KEPT = 6
+
+
+@nb.njit(cache=True, nogil=True)
+def candidate_kinds(kind, out):
+    """The kinds a candidate list is built with: a ghost as fluid (it may turn to fluid while
+    the list is kept, and then pairs with walls and other ghosts)."""
+    for i in range(kind.shape[0]):
+        out[i] = FLUID if kind[i] == GHOST else kind[i]
+
+
+@nb.njit(cache=True, nogil=True)
+def list_is_stale(state, skin, pos, kind, current, built_pos):
+    """Whether the kept candidates may miss a pair within 2h at ``pos`` (see
+    :class:`VerletPairs`); the displacement bounds into ``state``."""
+    m = pos.shape[0]
+    if state[KEPT_VALID] == 0.0 or m != int(state[KEPT_BUILT]) - int(state[KEPT_REMOVED]):
+        return True
+    moved, spread = displacement_bounds(pos, kind, current, int(state[KEPT_BUILT]), built_pos)
+    state[KEPT_MOVED] = moved
+    state[KEPT_SPREAD] = spread
+    # (a hair of round-off kept off the skin)
+    return moved >= (1.0 - 1e-9) * skin or 2.0 * spread >= (1.0 - 1e-9) * skin
+
+
+@nb.njit(cache=True, nogil=True)
+def start_list(state, pos, current, built_pos, max_offset):
+    """The kept list's state after a build from the m particles ``pos``."""
+    m = pos.shape[0]
+    for b in range(m):
+        current[b] = b
+        for a in range(3):
+            built_pos[b, a] = pos[b, a]
+    state[KEPT_VALID] = 1.0
+    state[KEPT_BUILT] = m
+    state[KEPT_REMOVED] = 0.0
+    state[KEPT_OFFSET] = max_offset
+    state[KEPT_MOVED] = 0.0
+    state[KEPT_SPREAD] = 0.0
+
+
+@nb.njit(cache=True, nogil=True)
+def remap_after_removal(current, built, keep, n):
+    """``current[b]`` (b < built: the particle index a candidate list was built with -> its
+    index now, -1 once removed) after a compaction that kept ``keep[:n]`` in order."""
+    now = np.empty(n, dtype=np.int64)
+    kept = 0
+    for i in range(n):
+        if keep[i]:
+            now[i] = kept
+            kept += 1
+        else:
+            now[i] = -1
+    for b in range(built):
+        j = current[b]
+        if j >= 0:
+            current[b] = now[j]
+    return n - kept
+
+
+@nb.njit(cache=True, nogil=True, parallel=True, fastmath=True)
+def filter_pairs(pos, kind, cand_order, cand, cand_count, current, radius, order, pairs, count):
+    """The pair list at the present positions from a kept list of candidates: slot by slot of
+    the candidates' order (slots whose particle was removed dropped, the others keeping their
+    order), each candidate pair that is still there, has a fluid particle and lies within 2h,
+    as particle indices of now (``current``, :func:`remap_after_removal`). Returns the slots."""
+    built = cand_order.shape[0]
+    slot = np.empty(built, dtype=np.int64)
+    live = 0
+    for s in range(built):
+        if current[cand_order[s]] >= 0:
+            slot[s] = live
+            live += 1
+        else:
+            slot[s] = -1
+    r2max = radius * radius
+    for s in nb.prange(built):
+        o = slot[s]
+        if o < 0:
+            continue
+        i = current[cand_order[s]]
+        order[o] = i
+        x0, y0, z0 = pos[i, 0], pos[i, 1], pos[i, 2]
+        wall = kind[i] != FLUID  # pairs only with fluid
+        k = 0
+        for q in range(cand_count[s]):
+            j = current[cand[s, q]]
+            if j < 0 or (wall and kind[j] != FLUID):
+                continue
+            dx = pos[j, 0] - x0
+            dy = pos[j, 1] - y0
+            dz = pos[j, 2] - z0
+            if dx * dx + dy * dy + dz * dz < r2max:
+                pairs[o, k] = j
+                k += 1
+        count[o] = k
+    return live
+
+
 class NeighbourGrid:
     """Cell grid over a box and the pair list it produces.
 
@@ -264,6 +402,7 @@ class NeighbourGrid:
         self.fluid_before = np.zeros(ncell + 1, dtype=np.int64)
         self.capacity = capacity
         self.chunk_len = max(n, 1)
+        self.max_offset = 0  # the last build's largest slot distance of a listed pair
         self._pairs_buffer = np.zeros((0, capacity), dtype=np.int32)
         self.box = np.zeros(6, dtype=np.int64)  # the last bin's first cell and size (cells)
         self.resize(n)
@@ -334,7 +473,15 @@ class NeighbourGrid:
             self._pairs_buffer = np.zeros((self._room, self.capacity), dtype=np.int32)
             self.pairs = self._pairs_buffer[:n]
         # Many chunks balance the threads; none may be shorter than the longest pair.
-        self.chunk_len = int(chunk_length(int(max_offset), n, nb.get_num_threads()))
+        self.max_offset = int(max_offset)
+        self.chunk_len = int(chunk_length(self.max_offset, n, nb.get_num_threads()))
+
+    def fit_capacity(self, capacity: int) -> None:
+        """Room for ``capacity`` partners a slot in the pair list (kept when larger)."""
+        if capacity > self.capacity:
+            self.capacity = capacity
+            self._pairs_buffer = np.zeros((self._room, capacity), dtype=np.int32)
+            self.pairs = self._pairs_buffer[:self.order.shape[0]]
 
     def neighbour_sets(self) -> list[set[int]]:
         """Every particle's partners as a set (both directions of each pair), for tests."""
@@ -345,6 +492,97 @@ class NeighbourGrid:
                 sets[i].add(j)
                 sets[j].add(i)
         return sets
+
+
+class VerletPairs:
+    """A pair list kept over several steps (a Verlet list) and filtered every step.
+
+    The candidates are every pair within 2h + ``skin`` that may interact while the list is
+    kept (a ghost counts as fluid: it may turn to fluid), found by a :class:`NeighbourGrid` of
+    that radius. Each step :func:`filter_pairs` writes the pairs among them that lie within 2h
+    into the step's grid (``order``, ``pairs``, ``count``), in the candidates' slot order: the
+    same pairs as a fresh search (the kernels vanish beyond 2h), summed in an order that
+    differs from a fresh search's by round-off.
+
+    The candidates are built again when they may miss a pair. A pair of a wall and a moving
+    particle comes from beyond 2h + skin to within 2h only once that particle has moved more
+    than the skin; a pair of two moving particles only once their displacements differ by more
+    than the skin, which needs one of them to lie more than half the skin from any one
+    displacement (the rule of Allen & Tildesley, *Computer Simulation of Liquids*, 1987,
+    Sec. 5.3, about the displacements' common part: on ``surf`` the sheet's 2.5 m/s is
+    shared, and it is the largest displacement that walls see). Both are measured on the
+    positions at each refresh against those at the build (:func:`displacement_bounds`). The
+    list is also built again after particles were added or reordered (:meth:`invalidate`) and
+    whenever the particle count is not the one it tracked; a removal keeps it, its indices
+    remapped (:meth:`removed`).
+    """
+
+    def __init__(self, lower, upper, h: float, n: int, skin: float):
+        self.h = h
+        self.skin = skin
+        self.candidates = NeighbourGrid(lower, upper, h + 0.5 * skin, n)
+        self.state = np.zeros(N_KEPT)
+        self._room = 0
+        self.builds = 0  # candidate lists built so far
+        self.resize(n)
+
+    @property
+    def buffers(self) -> dict[str, np.ndarray]:
+        """The candidates' kinds, the build's indices now and its positions (``room`` rows)."""
+        return {"kinds": self._kinds, "current": self._current, "built_pos": self._built_pos}
+
+    @property
+    def room(self) -> int:
+        return self._room
+
+    def resize(self, n: int) -> None:
+        """Room for n particles (kept when larger, the build kept with it)."""
+        if n > self._room:
+            old = self._room
+            self._room = max(n, int(1.5 * old) + 64)
+            current = np.zeros(self._room, dtype=np.int64)
+            built_pos = np.zeros((self._room, 3))
+            if old:
+                current[:old] = self._current
+                built_pos[:old] = self._built_pos
+            self._current, self._built_pos = current, built_pos
+            self._kinds = np.zeros(self._room, dtype=np.int8)
+        if self.candidates.room < n:
+            self.candidates.resize(n)  # (new buffers: the candidates are gone)
+            self.invalidate()
+
+    def invalidate(self) -> None:
+        """The particles were added or reordered: the next refresh builds the list again."""
+        self.state[KEPT_VALID] = 0.0
+
+    def removed(self, keep: np.ndarray, n: int) -> None:
+        """The particles were compacted to those ``keep[:n]`` flags, in order."""
+        if self.state[KEPT_VALID] != 0.0:
+            self.state[KEPT_REMOVED] += remap_after_removal(
+                self._current, int(self.state[KEPT_BUILT]), keep, n)
+
+    def refresh(self, pos: np.ndarray, kind: np.ndarray, grid: NeighbourGrid) -> None:
+        """The step's pair list into ``grid`` (order, pairs, count, chunk_len) for the
+        particles ``pos``/``kind`` (the stepped ones), building the candidates if they may
+        miss a pair."""
+        m = pos.shape[0]
+        self.resize(m)  # (the stepper makes room for all its particles as they change)
+        if list_is_stale(self.state, self.skin, pos, kind, self._current, self._built_pos):
+            kinds = self._kinds[:m]
+            candidate_kinds(kind, kinds)
+            self.candidates.build(pos, kinds)
+            start_list(self.state, pos, self._current, self._built_pos,
+                       self.candidates.max_offset)
+            self.builds += 1
+        built = int(self.state[KEPT_BUILT])
+        if grid.order.shape[0] != m:
+            grid.resize(m)
+        grid.fit_capacity(self.candidates.capacity)
+        c = self.candidates.buffers
+        filter_pairs(pos, kind, c["order"][:built], c["pairs"][:built], c["count"][:built],
+                     self._current[:built], 2.0 * self.h, grid.order, grid.pairs, grid.count)
+        grid.chunk_len = int(chunk_length(int(self.state[KEPT_OFFSET]), m,
+                                          nb.get_num_threads()))
 
 
 def brute_force_neighbours(pos: np.ndarray, radius: float) -> list[set[int]]:

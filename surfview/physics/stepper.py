@@ -25,7 +25,7 @@ import numba as nb
 import numpy as np
 
 from . import fluid
-from .neighbours import NeighbourGrid, mark_needed
+from .neighbours import NeighbourGrid, VerletPairs, mark_needed
 from .particles import BODY, FLUID, WALL, ParticleState, fluid_summary
 from .rigid_body import place_points, resultant
 
@@ -104,6 +104,9 @@ def reduce_stats(raw, out):
     out[5] = outside
 
 
+KEPT_SKIN = 0.3  # the kept pair list's skin, in h (studies/neighbour_search.py)
+
+
 @nb.njit(cache=True, nogil=True)
 def largest_moving_speed(vel, kind):
     """The largest speed of a particle that moves (anything but a wall)."""
@@ -144,6 +147,10 @@ class FluidStepper:
         self.park_far_walls = park_far_walls
         self.skin = params.h
         self.reach = int(math.ceil((2.0 * params.h + self.skin) / self.grid.cell_size - 1e-9))
+        # the pair list kept over several steps (with the walls parked: their reordering is
+        # the list's rebuild); without parking a fresh search every step
+        self.kept_pairs = VerletPairs(self.lower, self.upper, params.h, state.n,
+                                      KEPT_SKIN * params.h)
         ncell = int(np.prod(self.grid.dims))
         self._marks = np.zeros(ncell, dtype=np.int32)
         self._marks_work = np.zeros(ncell, dtype=np.int32)
@@ -174,12 +181,15 @@ class FluidStepper:
         n = s.n
         if not self.park_far_walls:
             self.active = n
+            self.kept_pairs.invalidate()  # (used only with the walls parked)
         elif s.appended != self._appended_seen:
             self.active = n  # new particles lie after the parked walls: choose again
             self.moved = math.inf
+            self.kept_pairs.invalidate()
         else:
             self.active -= self._n_seen - n  # only moving particles are removed
         self._appended_seen, self._n_seen = s.appended, n
+        self.kept_pairs.resize(n)  # (room for all, so that neither path grows it alone)
         m = self.active
         buffers = getattr(self, "_work", None)
         if buffers is None or len(buffers["acc"]) < s.capacity:
@@ -222,6 +232,7 @@ class FluidStepper:
         in_cell_order = g.order
         take = needed[in_cell_order]
         s.reorder(np.concatenate([in_cell_order[take], in_cell_order[~take]]))
+        self.kept_pairs.invalidate()
         self.active = int(take.sum())
         self.moved = 0.0
         self._appended_seen, self._n_seen = s.appended, s.n
@@ -264,7 +275,10 @@ class FluidStepper:
             self._lap("reorder")
         m = self.active
         pos, vel, rho, mass, kind = s.pos[:m], s.vel[:m], s.rho[:m], s.mass[:m], s.kind[:m]
-        self.grid.build(pos, kind)
+        if self.park_far_walls:
+            self.kept_pairs.refresh(pos, kind, self.grid)
+        else:
+            self.grid.build(pos, kind)
         self._lap("neighbours")
         g, k = self.grid, self.constants
         fluid.boundary_pressure(pos, rho, kind, g.order, g.pairs, g.count, g.chunk_len, k,
@@ -336,7 +350,7 @@ class FluidStepper:
         out = (s.kind == FLUID) & ((s.rho < lo) | (s.rho > hi))
         count = int(out.sum())
         if count:
-            s.keep(~out)
+            self._keep(~out)
         return count
 
     def remove_fluid_outside_domain(self, lower, upper) -> int:
@@ -346,12 +360,23 @@ class FluidStepper:
         out = outside & (s.kind == FLUID)
         count = int(out.sum())
         if count:
-            s.keep(~out)
+            self._keep(~out)
         return count
+
+    def _keep(self, keep: np.ndarray) -> None:
+        """Keep the particles ``keep`` flags (the pair list kept follows)."""
+        n = self.state.n
+        self.state.keep(keep)
+        self.kept_pairs.removed(keep, n)
 
     def update_open_boundary(self, boundary, dt: float) -> bool:
         """The open boundary's rules and inflow (OpenBoundary.update) on the particles."""
-        return boundary.update(self.state, dt)
+        s = self.state
+        n, appended = s.n, s.appended
+        changed = boundary.update(s, dt)
+        if s.appended == appended and s.n < n:
+            self.kept_pairs.removed(boundary.keep_buffer(n), n)  # (an addition rebuilds it)
+        return changed
 
     def lay_due_layers(self, boundary) -> bool:
         """The inflow layers due (OpenBoundary.lay_due_layers) after the particles."""

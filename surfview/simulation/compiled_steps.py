@@ -34,11 +34,20 @@ import numpy as np
 
 from ..physics import fluid
 from ..physics.neighbours import (
+    KEPT_BUILT,
+    KEPT_OFFSET,
+    KEPT_REMOVED,
+    KEPT_VALID,
     bin_particles,
+    candidate_kinds,
     cell_indices,
     chunk_length,
+    filter_pairs,
+    list_is_stale,
     list_pairs,
     mark_needed,
+    remap_after_removal,
+    start_list,
 )
 from ..physics.open_boundary import apply_free_boundary
 from ..physics.particles import BODY, compact_rows
@@ -56,8 +65,8 @@ EXIT_BOARD_OUTSIDE = 5  # after a whole step: the board's frame origin left the 
 
 # the counters array, in and out
 (COUNT_EXIT, COUNT_WHOLE_STEPS, COUNT_N, COUNT_ACTIVE, COUNT_REMOVED, COUNT_PARTICLE_STEPS,
- COUNT_TOUCHING, COUNT_BODY, COUNT_PARKED) = range(9)
-N_COUNTS = 9
+ COUNT_TOUCHING, COUNT_BODY, COUNT_PARKED, COUNT_BUILDS) = range(10)
+N_COUNTS = 10
 
 
 @nb.njit(cache=True, nogil=True)
@@ -124,9 +133,13 @@ def advance_steps(
         # the stepper's work buffers
         acc, body_pressure, drho, p_over_rho2, volume, weight, p_sum, g_sum, body_motion,
         body_index, constants, lower, upper, paper_coupling,
-        # the neighbour grid
+        # the neighbour grid (the step's pair list: order, pairs, count)
         origin, cell_size, dims, reach, radius, cell_of, cell_start, fluid_before, order,
         sorted_pos, sorted_kind, box, pairs, count, chunk_len,
+        # the pair list kept over steps (VerletPairs) and its candidates' grid
+        kept, skin, kept_kinds, current, built_pos, c_origin, c_cell_size, c_dims, c_reach,
+        c_radius, c_cell_of, c_cell_start, c_fluid_before, c_order, c_sorted_pos,
+        c_sorted_kind, c_box, c_pairs, c_count,
         # the board (has_board False: the rest of this group is not read)
         has_board, hold_relaxing, planar, paper_scale, com, com_velocity, omega_body,
         orientation, com_local, body_mass, inertia, inertia_inv, board_mass, gravity, down,
@@ -156,6 +169,7 @@ def advance_steps(
     counters[COUNT_REMOVED] = 0
     counters[COUNT_PARTICLE_STEPS] = 0
     counters[COUNT_PARKED] = 0
+    counters[COUNT_BUILDS] = 0
     rotation = quat_to_matrix(orientation)
     no_weights = np.zeros(0)
     fluid_load = np.zeros(6)
@@ -175,21 +189,33 @@ def advance_steps(
                            park_reach, marks, marks_work, cell_of, cell_start, fluid_before,
                            order, sorted_pos, sorted_kind, box)
             moved[0] = 0.0
+            kept[KEPT_VALID] = 0.0
             n_body = _body_index(kind, m, body_index)
             counters[COUNT_PARKED] += 1
-        # the neighbour search (NeighbourGrid.build)
+        # the pair list (VerletPairs.refresh): the candidates built again when they may miss
+        # a pair (NeighbourGrid.build of radius 2h + skin), then filtered to the pairs within 2h
         p_m, k_m = pos[:m], kind[:m]
-        cell_indices(p_m, origin, cell_size, dims, cell_of[:m])
-        bin_particles(p_m, k_m, dims, cell_of[:m], cell_start, fluid_before, order[:m],
-                       sorted_pos[:m], sorted_kind[:m], box)
-        box_origin = origin + box[0:3] * cell_size
-        most, max_offset = list_pairs(cell_of[:m], cell_start, fluid_before, order[:m],
-                                       sorted_pos[:m], sorted_kind[:m], box_origin, box[3:6],
-                                       cell_size, reach, radius, pairs[:m], count[:m])
-        if most > pairs.shape[1]:
-            counters[COUNT_EXIT] = EXIT_CAPACITY
-            break
-        chunk_len[0] = chunk_length(max_offset, m, n_threads)
+        if list_is_stale(kept, skin, p_m, k_m, current, built_pos):
+            ck = kept_kinds[:m]
+            candidate_kinds(k_m, ck)
+            cell_indices(p_m, c_origin, c_cell_size, c_dims, c_cell_of[:m])
+            bin_particles(p_m, ck, c_dims, c_cell_of[:m], c_cell_start, c_fluid_before,
+                          c_order[:m], c_sorted_pos[:m], c_sorted_kind[:m], c_box)
+            box_origin = c_origin + c_box[0:3] * c_cell_size
+            most, max_offset = list_pairs(c_cell_of[:m], c_cell_start, c_fluid_before,
+                                           c_order[:m], c_sorted_pos[:m], c_sorted_kind[:m],
+                                           box_origin, c_box[3:6], c_cell_size, c_reach,
+                                           c_radius, c_pairs[:m], c_count[:m])
+            if most > c_pairs.shape[1]:
+                kept[KEPT_VALID] = 0.0  # (the build is incomplete)
+                counters[COUNT_EXIT] = EXIT_CAPACITY
+                break
+            start_list(kept, p_m, current, built_pos, max_offset)
+            counters[COUNT_BUILDS] += 1
+        built = int(kept[KEPT_BUILT])
+        filter_pairs(p_m, k_m, c_order[:built], c_pairs[:built], c_count[:built],
+                     current[:built], radius, order[:m], pairs[:m], count[:m])
+        chunk_len[0] = chunk_length(int(kept[KEPT_OFFSET]), m, n_threads)
         cl = chunk_len[0]
         o_m, pr_m, c_m = order[:m], pairs[:m], count[:m]
         # the forces (FluidStepper.compute_forces)
@@ -241,6 +267,9 @@ def advance_steps(
                                                      region_upper, boundary_h, rho0,
                                                      buffer_z_min, keep[:n])
             if removed:
+                if kept[KEPT_VALID] != 0.0:
+                    kept[KEPT_REMOVED] += remap_after_removal(current, int(kept[KEPT_BUILT]),
+                                                              keep[:n], n)
                 n = compact_rows(keep[:n], n, pos, vel, rho, mass, kind, ids, local)
                 m -= removed  # (only moving particles leave, and they lie in [0, active))
                 counters[COUNT_REMOVED] += removed
@@ -324,6 +353,11 @@ class CompiledSteps:
         self.moved[0] = stepper.moved
         if grid.room < n:
             grid.resize(n)  # (room for all n: the parking bins them all)
+        kept = stepper.kept_pairs
+        kept.resize(n)
+        grid.fit_capacity(kept.candidates.capacity)
+        cand = kept.candidates
+        cb, kb = cand.buffers, kept.buffers
         if board is not None:
             b = board.body
             # (copies: the body keeps value semantics, set_motion takes the results)
@@ -360,8 +394,13 @@ class CompiledSteps:
             grid.origin, grid.cell_size, grid.dims, grid.reach, grid.radius, gb["cell_of"],
             grid.cell_start, grid.fluid_before, gb["order"], gb["sorted_pos"],
             gb["sorted_kind"], grid.box, gb["pairs"], gb["count"], self.chunk_len,
+            kept.state, kept.skin, kb["kinds"], kb["current"], kb["built_pos"], cand.origin,
+            cand.cell_size, cand.dims, cand.reach, cand.radius, cb["cell_of"], cand.cell_start,
+            cand.fluid_before, cb["order"], cb["sorted_pos"], cb["sorted_kind"], cand.box,
+            cb["pairs"], cb["count"],
             *board_args, *boundary_args, *self._limits)
         why, whole = int(c[COUNT_EXIT]), int(c[COUNT_WHOLE_STEPS])
+        kept.builds += int(c[COUNT_BUILDS])
         self.calls += 1
         self.steps += whole
         updates = whole + (1 if why in (EXIT_AFTER_UPDATE, EXIT_LAYER_DUE) else 0)
