@@ -135,6 +135,17 @@ MUTATIONS = [
              "fluid_before[row + x_hi + 1] == fluid_before[row + x_lo]",
              "fluid_before[row + x_hi] == fluid_before[row + x_lo]",
              ("tests/test_neighbours.py",)),
+    Mutation("kept pair list: kept until the particles have moved three skins",
+             "surfview/physics/neighbours.py",
+             "return moved >= (1.0 - 1e-9) * skin or 2.0 * spread >= (1.0 - 1e-9) * skin",
+             "return moved >= 3.0 * skin",
+             ("tests/test_neighbours.py::test_the_pair_list_kept_over_steps_holds_every_pair_"
+              "of_a_fresh_search_at_every_step",)),
+    Mutation("kept pair list: the filter lets a wall pair with a wall",
+             "surfview/physics/neighbours.py",
+             "if j < 0 or (wall and kind[j] != FLUID):", "if j < 0:",
+             ("tests/test_neighbours.py::test_the_pair_list_kept_over_steps_holds_every_pair_"
+              "of_a_fresh_search_at_every_step",)),
     Mutation("compiled steps: the inflow buffer not advanced (no layer laid between calls)",
              "surfview/simulation/compiled_steps.py",
              "upstream[0] += inflow_speed * dt", "upstream[0] += 0.0 * dt",

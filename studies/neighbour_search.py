@@ -16,10 +16,19 @@ board released), the walls parked as the stepper parks them:
    the next steps. The step's cost of the list is then passes + build / steps lasted, against
    passes + build for a fresh list every step.
 
-The pairs within 2h are the same in every variant (the kernels give a pair beyond 2h exactly 0).
-Not counted for the Verlet list: ``surf`` removes outflow particles and converts ghosts to
-fluid nearly every step, each of which invalidates the list's indices or its kinds, so a kept
-list would need a remap of its indices per removal and the ghosts' pairs listed as well.
+3. **A kept list filtered every step** (what the stepper uses, ``VerletPairs``): the
+   candidates of radius 2h + skin (ghosts counted as fluid, since they turn to fluid) are built
+   again only when a pair may be missing, and each step they are filtered to the pairs within
+   2h, so that the three passes see no more pairs than a fresh search gives. Removals remap
+   the kept indices. For skins of 0.2h to 0.5h: the candidates, the time of their build, of the
+   filter and of the displacement check, and the builds per step measured over 200 steps of
+   the stepper with that skin (inflow layers and the walls' new choice build them too). The
+   step's cost of the list is then check + filter + build x builds per step.
+
+The pairs within 2h are the same in every variant (the kernels give a pair beyond 2h exactly 0;
+``tests/test_neighbours.py`` checks the kept list against a fresh search at every step).
+Variant 2 as measured there lists more pairs for every pass; variant 3 pays one filter pass
+instead.
 """
 
 from __future__ import annotations
@@ -31,7 +40,14 @@ import numba
 import numpy as np
 
 from surfview.physics import fluid
-from surfview.physics.neighbours import NeighbourGrid
+from surfview.physics import stepper as stepper_module
+from surfview.physics.neighbours import (
+    KEPT_BUILT,
+    NeighbourGrid,
+    displacement_bounds,
+    filter_pairs,
+)
+from surfview.physics.particles import FLUID, GHOST
 from surfview.scene.loader import load_scene
 from surfview.simulation.loop import Simulation, run
 
@@ -68,6 +84,8 @@ def main() -> None:
         ms = 1e3 * fastest(lambda g=grid: g.build(pos, kind), args.repeats)
         print(f"{per_support:>3} {int(np.prod(grid.box_dims)):>8} {int(grid.count.sum()):>8} "
               f"{ms:>9.3f}")
+        if per_support == 2:
+            fresh_search = ms  # the search every step, as without a kept list
 
     # the largest displacement per step, over the next 40 steps
     speeds = [sim.step().max_speed for _ in range(40)]
@@ -101,6 +119,56 @@ def main() -> None:
         fresh = cost if fresh is None else fresh
         print(f"{skin:>7.1f} {int(grid.count.sum()):>8} {build:>9.3f} {work:>10.3f} "
               f"{lasts:>6} {cost:>9.3f} ({cost / fresh:.2f}x)")
+
+    print("\n3. kept list filtered every step (builds counted over 200 steps of the stepper)")
+    print(f"{'skin/h':>7} {'candidates':>10} {'build ms':>9} {'filter ms':>10} {'check ms':>9} "
+          f"{'builds/step':>11} {'list ms/step':>13}")
+    for skin in (0.2, 0.3, 0.5):
+        candidates, build, filtering, check, builds = _kept_list(skin, h, args.repeats)
+        cost = check + filtering + build * builds
+        print(f"{skin:>7.1f} {candidates:>10} {build:>9.3f} {filtering:>10.3f} {check:>9.3f} "
+              f"{builds:>11.3f} {cost:>9.3f} ({cost / fresh_search:.2f}x of a fresh search, "
+              f"{fresh_search:.3f} ms)")
+
+
+def _kept_list(skin: float, h: float, repeats: int) -> tuple[int, float, float, float, float]:
+    """On ``surf`` with the stepper keeping its pairs with ``skin`` [h]: the candidates, the
+    times of their build, the filter and the displacement check [ms], and the builds per
+    step over 200 steps."""
+    sim = _surf_with_kept_skin(skin)
+    st, s = sim.stepper, sim.state
+    kept = st.kept_pairs
+    before = kept.builds
+    for _ in range(200):
+        sim.step()
+    builds = (kept.builds - before) / 200
+    m = st.active
+    pos, kind = s.pos[:m], s.kind[:m]
+    kept.refresh(pos, kind, st.grid)
+    kinds = np.where(kind == GHOST, FLUID, kind).astype(np.int8)
+    probe = NeighbourGrid(st.lower, st.upper, h + 0.5 * skin * h, m)
+    probe.build(pos, kinds)
+    build = 1e3 * fastest(lambda: probe.build(pos, kinds), repeats)
+    built = int(kept.state[KEPT_BUILT])
+    c, b = kept.candidates.buffers, kept.buffers
+    filtering = 1e3 * fastest(lambda: filter_pairs(
+        pos, kind, c["order"][:built], c["pairs"][:built], c["count"][:built],
+        b["current"][:built], 2.0 * h, st.grid.order, st.grid.pairs, st.grid.count), repeats)
+    check = 1e3 * fastest(lambda: displacement_bounds(pos, kind, b["current"], built,
+                                                      b["built_pos"]), repeats)
+    return int(probe.count.sum()), build, filtering, check, builds
+
+
+def _surf_with_kept_skin(skin: float) -> Simulation:
+    """``surf`` 0.05 s after its release, its stepper keeping its pair list with ``skin``."""
+    original = stepper_module.KEPT_SKIN
+    stepper_module.KEPT_SKIN = skin
+    try:
+        sim = Simulation(load_scene("surf", []))
+    finally:
+        stepper_module.KEPT_SKIN = original
+    run(sim, 0.05)
+    return sim
 
 
 if __name__ == "__main__":

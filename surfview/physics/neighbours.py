@@ -22,6 +22,12 @@ list capacity is not truncated silently: the capacity grows and the search runs 
 Particles outside the grid are clamped into its edge cells; clamping is monotone, so two
 particles within 2h are never more than k cells apart and no pair is lost (the watchdog stops a
 run whose particles leave the domain).
+
+The stepper keeps its list over several steps (:class:`VerletPairs`): a search of radius
+2h + 0.3h lists the candidates, and each step :func:`filter_pairs` keeps those within 2h, until
+the particles have moved far enough that a pair could be missing. On ``surf`` at the paper's h
+the candidates are built every fourth step or so, and the search, filter included, costs 1.2
+ms a step against 1.75 ms for a fresh search every step (``studies/neighbour_search.py``).
 """
 
 from __future__ import annotations

@@ -133,6 +133,11 @@ class FluidStepper:
     extrapolated pressure is computed afresh before it is used again, so the results are
     those of the full step to round-off (``tests/test_wall_parking.py``). Without parking the
     arrays are put in cell order every ``reorder_every`` steps.
+
+    With the walls parked the pair list is kept over several steps (``kept_pairs``, a
+    :class:`VerletPairs` of skin ``KEPT_SKIN`` h), its candidates searched again when they
+    may miss a pair or the walls are chosen again; without parking the pairs are searched
+    every step.
     """
 
     def __init__(self, state: ParticleState, params: FluidParameters, lower, upper,

@@ -4,7 +4,8 @@ One call of :func:`advance_steps` advances a run on the CPU backend by up to k s
 same sequence of the same kernels as :meth:`surfview.simulation.loop.Simulation.step`: the
 walls chosen again when the water may have reached new ones (the parking of
 :class:`surfview.physics.stepper.FluidStepper`, which puts the arrays in cell order), the
-board's particles placed from its pose, the neighbour search, the boundary pressure and the
+board's particles placed from its pose, the pair list (kept over steps and filtered,
+:class:`surfview.physics.neighbours.VerletPairs`), the boundary pressure and the
 momentum equation, the board's step (loads, contact, controller, weight shift, rigid body:
 :func:`surfview.simulation.board.advance_board`), the kick, the continuity equation and the
 drift, the open boundary's rules with the removal of the particles that leave, and the
@@ -14,7 +15,7 @@ watchdog's statistics. The results are those of the step-by-step loop bit for bi
 A call returns early, and Python takes over, whenever the step needs something only Python
 does, at a defined point of the step:
 
-* before a step: the pair list is full (its capacity grows);
+* before a step: the candidates of the pair list fill it (its capacity grows);
 * after the fluid's update (:data:`EXIT_AFTER_UPDATE`): a statistic that the watchdog acts on
   (a density outside the band, a particle outside the domain, a speed past the limit, a value
   not finite); Python does the rest of that step as it always does (removals, the open
