@@ -19,8 +19,8 @@ board released), the walls parked as the stepper parks them:
 3. **A kept list filtered every step** (what the stepper uses, ``VerletPairs``): the
    candidates of radius 2h + skin (ghosts counted as fluid, since they turn to fluid) are built
    again only when a pair may be missing, and each step they are filtered to the pairs within
-   2h, so that the three passes see no more pairs than a fresh search gives. Removals remap
-   the kept indices. For skins of 0.2h to 0.5h: the candidates, the time of their build, of the
+   2h, so that the three passes see no more pairs than a fresh search gives (the listed
+   particles found again by their ids, so removals keep the list). For skins of 0.2h to 0.5h: the candidates, the time of their build, of the
    filter and of the displacement check, and the builds per step measured over 200 steps of
    the stepper with that skin (inflow layers and the walls' new choice build them too). The
    step's cost of the list is then check + filter + build x builds per step.
@@ -144,7 +144,7 @@ def _kept_list(skin: float, h: float, repeats: int) -> tuple[int, float, float, 
     builds = (kept.builds - before) / 200
     m = st.active
     pos, kind = s.pos[:m], s.kind[:m]
-    kept.refresh(pos, kind, st.grid)
+    kept.refresh(pos, kind, s.ids[:m], st.grid)
     kinds = np.where(kind == GHOST, FLUID, kind).astype(np.int8)
     probe = NeighbourGrid(st.lower, st.upper, h + 0.5 * skin * h, m)
     probe.build(pos, kinds)

@@ -179,7 +179,7 @@ def test_the_pair_list_kept_over_steps_holds_every_pair_of_a_fresh_search_at_eve
         sim.step()  # (its forces used the kept list at the step's start)
         m = stepper.active
         s = sim.state
-        stepper.kept_pairs.refresh(s.pos[:m], s.kind[:m], stepper.grid)
+        stepper.kept_pairs.refresh(s.pos[:m], s.kind[:m], s.ids[:m], stepper.grid)
         fresh.build(s.pos[:m], s.kind[:m])
         kept, new = _pair_keys(stepper.grid, s.ids[:m]), _pair_keys(fresh, s.ids[:m])
         assert len(kept) == len(new) and np.array_equal(kept, new), sim.steps

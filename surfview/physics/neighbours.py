@@ -284,10 +284,10 @@ def displacement_bounds(pos, kind, current, built, built_pos):
 
 
 # the kept list's state (VerletPairs.state): whether it holds a build, the particles built
-# from, those removed since, the candidates' largest slot distance, and the last refresh's
-# displacement bounds (displacement_bounds)
-(KEPT_VALID, KEPT_BUILT, KEPT_REMOVED, KEPT_OFFSET, KEPT_MOVED, KEPT_SPREAD) = range(6)
-N_KEPT = 6
+# from, the candidates' largest slot distance, and the last refresh's displacement bounds
+# (displacement_bounds)
+(KEPT_VALID, KEPT_BUILT, KEPT_OFFSET, KEPT_MOVED, KEPT_SPREAD) = range(5)
+N_KEPT = 5
 
 
 @nb.njit(cache=True, nogil=True)
@@ -299,13 +299,35 @@ def candidate_kinds(kind, out):
 
 
 @nb.njit(cache=True, nogil=True)
-def list_is_stale(state, skin, pos, kind, current, built_pos):
-    """Whether the kept candidates may miss a pair within 2h at ``pos`` (see
-    :class:`VerletPairs`); the displacement bounds into ``state``."""
-    m = pos.shape[0]
-    if state[KEPT_VALID] == 0.0 or m != int(state[KEPT_BUILT]) - int(state[KEPT_REMOVED]):
+def locate_built(ids, built_ids, built, where, current):
+    """``current[b]``: the index now of the particle that was b at the build (by its id), -1
+    once it has gone; ``where`` [id bound] is scratch (id -> index, written for the present
+    particles, read only where it is confirmed). Returns how many of the built are present."""
+    m = ids.shape[0]
+    for i in range(m):
+        where[ids[i]] = i
+    live = 0
+    for b in range(built):
+        j = where[built_ids[b]]
+        if j < m and ids[j] == built_ids[b]:
+            current[b] = j
+            live += 1
+        else:
+            current[b] = -1
+    return live
+
+
+@nb.njit(cache=True, nogil=True)
+def list_is_stale(state, skin, pos, kind, ids, built_ids, where, current, built_pos):
+    """Whether the kept candidates may miss a pair within 2h of the particles ``pos`` (see
+    :class:`VerletPairs`), after finding where the built particles are now (``current``);
+    the displacement bounds into ``state``."""
+    if state[KEPT_VALID] == 0.0:
         return True
-    moved, spread = displacement_bounds(pos, kind, current, int(state[KEPT_BUILT]), built_pos)
+    built = int(state[KEPT_BUILT])
+    if locate_built(ids, built_ids, built, where, current) != pos.shape[0]:
+        return True  # a particle the list does not know takes part
+    moved, spread = displacement_bounds(pos, kind, current, built, built_pos)
     state[KEPT_MOVED] = moved
     state[KEPT_SPREAD] = spread
     # (a hair of round-off kept off the skin)
@@ -313,38 +335,19 @@ def list_is_stale(state, skin, pos, kind, current, built_pos):
 
 
 @nb.njit(cache=True, nogil=True)
-def start_list(state, pos, current, built_pos, max_offset):
-    """The kept list's state after a build from the m particles ``pos``."""
+def start_list(state, pos, ids, built_ids, current, built_pos, max_offset):
+    """The kept list's state after a build from the m particles ``pos`` (ids ``ids``)."""
     m = pos.shape[0]
     for b in range(m):
         current[b] = b
+        built_ids[b] = ids[b]
         for a in range(3):
             built_pos[b, a] = pos[b, a]
     state[KEPT_VALID] = 1.0
     state[KEPT_BUILT] = m
-    state[KEPT_REMOVED] = 0.0
     state[KEPT_OFFSET] = max_offset
     state[KEPT_MOVED] = 0.0
     state[KEPT_SPREAD] = 0.0
-
-
-@nb.njit(cache=True, nogil=True)
-def remap_after_removal(current, built, keep, n):
-    """``current[b]`` (b < built: the particle index a candidate list was built with -> its
-    index now, -1 once removed) after a compaction that kept ``keep[:n]`` in order."""
-    now = np.empty(n, dtype=np.int64)
-    kept = 0
-    for i in range(n):
-        if keep[i]:
-            now[i] = kept
-            kept += 1
-        else:
-            now[i] = -1
-    for b in range(built):
-        j = current[b]
-        if j >= 0:
-            current[b] = now[j]
-    return n - kept
 
 
 @nb.njit(cache=True, nogil=True, parallel=True, fastmath=True)
@@ -352,7 +355,7 @@ def filter_pairs(pos, kind, cand_order, cand, cand_count, current, radius, order
     """The pair list at the present positions from a kept list of candidates: slot by slot of
     the candidates' order (slots whose particle was removed dropped, the others keeping their
     order), each candidate pair that is still there, has a fluid particle and lies within 2h,
-    as particle indices of now (``current``, :func:`remap_after_removal`). Returns the slots."""
+    as particle indices of now (``current``, :func:`locate_built`). Returns the slots."""
     built = cand_order.shape[0]
     slot = np.empty(built, dtype=np.int64)
     live = 0
@@ -518,9 +521,10 @@ class VerletPairs:
     Sec. 5.3, about the displacements' common part: on ``surf`` the sheet's 2.5 m/s is
     shared, and it is the largest displacement that walls see). Both are measured on the
     positions at each refresh against those at the build (:func:`displacement_bounds`). The
-    list is also built again after particles were added or reordered (:meth:`invalidate`) and
-    whenever the particle count is not the one it tracked; a removal keeps it, its indices
-    remapped (:meth:`removed`).
+    built particles are found again by their ids at each refresh (:func:`locate_built`), so a
+    removal or a reordering anywhere keeps the list; it is built again when a particle it does
+    not know takes part (an inflow layer, a wall no longer parked) and after the walls' new
+    choice (:meth:`invalidate`).
     """
 
     def __init__(self, lower, upper, h: float, n: int, skin: float):
@@ -529,55 +533,59 @@ class VerletPairs:
         self.candidates = NeighbourGrid(lower, upper, h + 0.5 * skin, n)
         self.state = np.zeros(N_KEPT)
         self._room = 0
+        self._where = np.zeros(0, dtype=np.int64)
         self.builds = 0  # candidate lists built so far
         self.resize(n)
 
     @property
     def buffers(self) -> dict[str, np.ndarray]:
-        """The candidates' kinds, the build's indices now and its positions (``room`` rows)."""
-        return {"kinds": self._kinds, "current": self._current, "built_pos": self._built_pos}
+        """The candidates' kinds and, by build index, the ids, indices now and positions of
+        the built particles (``room`` rows); ``where`` (id -> index scratch)."""
+        return {"kinds": self._kinds, "built_ids": self._built_ids, "current": self._current,
+                "built_pos": self._built_pos, "where": self._where}
 
     @property
     def room(self) -> int:
         return self._room
 
-    def resize(self, n: int) -> None:
-        """Room for n particles (kept when larger, the build kept with it)."""
+    def resize(self, n: int, id_bound: int = 0) -> None:
+        """Room for n particles with ids below ``id_bound`` (kept when larger, the build kept
+        with it)."""
         if n > self._room:
             old = self._room
             self._room = max(n, int(1.5 * old) + 64)
-            current = np.zeros(self._room, dtype=np.int64)
-            built_pos = np.zeros((self._room, 3))
-            if old:
-                current[:old] = self._current
-                built_pos[:old] = self._built_pos
-            self._current, self._built_pos = current, built_pos
+            grown = {"_built_ids": np.zeros(self._room, dtype=np.int64),
+                     "_current": np.zeros(self._room, dtype=np.int64),
+                     "_built_pos": np.zeros((self._room, 3))}
+            for name, array in grown.items():
+                if old:
+                    array[:old] = getattr(self, name)
+                setattr(self, name, array)
             self._kinds = np.zeros(self._room, dtype=np.int8)
+        if id_bound > len(self._where):
+            self._where = np.zeros(max(id_bound, int(1.5 * len(self._where)) + 64),
+                                   dtype=np.int64)
         if self.candidates.room < n:
             self.candidates.resize(n)  # (new buffers: the candidates are gone)
             self.invalidate()
 
     def invalidate(self) -> None:
-        """The particles were added or reordered: the next refresh builds the list again."""
+        """The walls were chosen again: the next refresh builds the list again."""
         self.state[KEPT_VALID] = 0.0
 
-    def removed(self, keep: np.ndarray, n: int) -> None:
-        """The particles were compacted to those ``keep[:n]`` flags, in order."""
-        if self.state[KEPT_VALID] != 0.0:
-            self.state[KEPT_REMOVED] += remap_after_removal(
-                self._current, int(self.state[KEPT_BUILT]), keep, n)
-
-    def refresh(self, pos: np.ndarray, kind: np.ndarray, grid: NeighbourGrid) -> None:
+    def refresh(self, pos: np.ndarray, kind: np.ndarray, ids: np.ndarray,
+                grid: NeighbourGrid) -> None:
         """The step's pair list into ``grid`` (order, pairs, count, chunk_len) for the
-        particles ``pos``/``kind`` (the stepped ones), building the candidates if they may
-        miss a pair."""
+        particles ``pos``/``kind``/``ids`` (the stepped ones), building the candidates if
+        they may miss a pair."""
         m = pos.shape[0]
-        self.resize(m)  # (the stepper makes room for all its particles as they change)
-        if list_is_stale(self.state, self.skin, pos, kind, self._current, self._built_pos):
+        self.resize(m, int(ids.max()) + 1 if m else 0)
+        if list_is_stale(self.state, self.skin, pos, kind, ids, self._built_ids, self._where,
+                         self._current, self._built_pos):
             kinds = self._kinds[:m]
             candidate_kinds(kind, kinds)
             self.candidates.build(pos, kinds)
-            start_list(self.state, pos, self._current, self._built_pos,
+            start_list(self.state, pos, ids, self._built_ids, self._current, self._built_pos,
                        self.candidates.max_offset)
             self.builds += 1
         built = int(self.state[KEPT_BUILT])

@@ -159,6 +159,11 @@ class ParticleState:
             self._buffers[name] = grown
         self.reallocations += 1
 
+    @property
+    def id_bound(self) -> int:
+        """Every id given so far is below this (ids are never given twice)."""
+        return self._next_id
+
     def new_ids(self, k: int) -> np.ndarray:
         """Ids for k particles about to enter (counted as appended)."""
         ids = np.arange(self._next_id, self._next_id + k, dtype=np.int64)

@@ -190,11 +190,11 @@ class FluidStepper:
         elif s.appended != self._appended_seen:
             self.active = n  # new particles lie after the parked walls: choose again
             self.moved = math.inf
-            self.kept_pairs.invalidate()
         else:
             self.active -= self._n_seen - n  # only moving particles are removed
         self._appended_seen, self._n_seen = s.appended, n
-        self.kept_pairs.resize(n)  # (room for all, so that neither path grows it alone)
+        # room for all, so that neither path grows it alone
+        self.kept_pairs.resize(n, s.id_bound)
         m = self.active
         buffers = getattr(self, "_work", None)
         if buffers is None or len(buffers["acc"]) < s.capacity:
@@ -281,7 +281,7 @@ class FluidStepper:
         m = self.active
         pos, vel, rho, mass, kind = s.pos[:m], s.vel[:m], s.rho[:m], s.mass[:m], s.kind[:m]
         if self.park_far_walls:
-            self.kept_pairs.refresh(pos, kind, self.grid)
+            self.kept_pairs.refresh(pos, kind, s.ids[:m], self.grid)
         else:
             self.grid.build(pos, kind)
         self._lap("neighbours")
@@ -355,7 +355,7 @@ class FluidStepper:
         out = (s.kind == FLUID) & ((s.rho < lo) | (s.rho > hi))
         count = int(out.sum())
         if count:
-            self._keep(~out)
+            s.keep(~out)
         return count
 
     def remove_fluid_outside_domain(self, lower, upper) -> int:
@@ -365,23 +365,12 @@ class FluidStepper:
         out = outside & (s.kind == FLUID)
         count = int(out.sum())
         if count:
-            self._keep(~out)
+            s.keep(~out)
         return count
-
-    def _keep(self, keep: np.ndarray) -> None:
-        """Keep the particles ``keep`` flags (the pair list kept follows)."""
-        n = self.state.n
-        self.state.keep(keep)
-        self.kept_pairs.removed(keep, n)
 
     def update_open_boundary(self, boundary, dt: float) -> bool:
         """The open boundary's rules and inflow (OpenBoundary.update) on the particles."""
-        s = self.state
-        n, appended = s.n, s.appended
-        changed = boundary.update(s, dt)
-        if s.appended == appended and s.n < n:
-            self.kept_pairs.removed(boundary.keep_buffer(n), n)  # (an addition rebuilds it)
-        return changed
+        return boundary.update(self.state, dt)
 
     def lay_due_layers(self, boundary) -> bool:
         """The inflow layers due (OpenBoundary.lay_due_layers) after the particles."""

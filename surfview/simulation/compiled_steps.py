@@ -37,7 +37,6 @@ from ..physics import fluid
 from ..physics.neighbours import (
     KEPT_BUILT,
     KEPT_OFFSET,
-    KEPT_REMOVED,
     KEPT_VALID,
     bin_particles,
     candidate_kinds,
@@ -47,7 +46,6 @@ from ..physics.neighbours import (
     list_is_stale,
     list_pairs,
     mark_needed,
-    remap_after_removal,
     start_list,
 )
 from ..physics.open_boundary import apply_free_boundary
@@ -138,7 +136,8 @@ def advance_steps(
         origin, cell_size, dims, reach, radius, cell_of, cell_start, fluid_before, order,
         sorted_pos, sorted_kind, box, pairs, count, chunk_len,
         # the pair list kept over steps (VerletPairs) and its candidates' grid
-        kept, skin, kept_kinds, current, built_pos, c_origin, c_cell_size, c_dims, c_reach,
+        kept, skin, kept_kinds, built_ids, where, current, built_pos, c_origin, c_cell_size,
+        c_dims, c_reach,
         c_radius, c_cell_of, c_cell_start, c_fluid_before, c_order, c_sorted_pos,
         c_sorted_kind, c_box, c_pairs, c_count,
         # the board (has_board False: the rest of this group is not read)
@@ -196,7 +195,7 @@ def advance_steps(
         # the pair list (VerletPairs.refresh): the candidates built again when they may miss
         # a pair (NeighbourGrid.build of radius 2h + skin), then filtered to the pairs within 2h
         p_m, k_m = pos[:m], kind[:m]
-        if list_is_stale(kept, skin, p_m, k_m, current, built_pos):
+        if list_is_stale(kept, skin, p_m, k_m, ids[:m], built_ids, where, current, built_pos):
             ck = kept_kinds[:m]
             candidate_kinds(k_m, ck)
             cell_indices(p_m, c_origin, c_cell_size, c_dims, c_cell_of[:m])
@@ -211,7 +210,7 @@ def advance_steps(
                 kept[KEPT_VALID] = 0.0  # (the build is incomplete)
                 counters[COUNT_EXIT] = EXIT_CAPACITY
                 break
-            start_list(kept, p_m, current, built_pos, max_offset)
+            start_list(kept, p_m, ids[:m], built_ids, current, built_pos, max_offset)
             counters[COUNT_BUILDS] += 1
         built = int(kept[KEPT_BUILT])
         filter_pairs(p_m, k_m, c_order[:built], c_pairs[:built], c_count[:built],
@@ -268,9 +267,6 @@ def advance_steps(
                                                      region_upper, boundary_h, rho0,
                                                      buffer_z_min, keep[:n])
             if removed:
-                if kept[KEPT_VALID] != 0.0:
-                    kept[KEPT_REMOVED] += remap_after_removal(current, int(kept[KEPT_BUILT]),
-                                                              keep[:n], n)
                 n = compact_rows(keep[:n], n, pos, vel, rho, mass, kind, ids, local)
                 m -= removed  # (only moving particles leave, and they lie in [0, active))
                 counters[COUNT_REMOVED] += removed
@@ -355,7 +351,7 @@ class CompiledSteps:
         if grid.room < n:
             grid.resize(n)  # (room for all n: the parking bins them all)
         kept = stepper.kept_pairs
-        kept.resize(n)
+        kept.resize(n, state.id_bound)
         grid.fit_capacity(kept.candidates.capacity)
         cand = kept.candidates
         cb, kb = cand.buffers, kept.buffers
@@ -395,7 +391,8 @@ class CompiledSteps:
             grid.origin, grid.cell_size, grid.dims, grid.reach, grid.radius, gb["cell_of"],
             grid.cell_start, grid.fluid_before, gb["order"], gb["sorted_pos"],
             gb["sorted_kind"], grid.box, gb["pairs"], gb["count"], self.chunk_len,
-            kept.state, kept.skin, kb["kinds"], kb["current"], kb["built_pos"], cand.origin,
+            kept.state, kept.skin, kb["kinds"], kb["built_ids"], kb["where"], kb["current"],
+            kb["built_pos"], cand.origin,
             cand.cell_size, cand.dims, cand.reach, cand.radius, cb["cell_of"], cand.cell_start,
             cand.fluid_before, cb["order"], cb["sorted_pos"], cb["sorted_kind"], cand.box,
             cb["pairs"], cb["count"],
