@@ -20,10 +20,11 @@ board released), the walls parked as the stepper parks them:
    candidates of radius 2h + skin (ghosts counted as fluid, since they turn to fluid) are built
    again only when a pair may be missing, and each step they are filtered to the pairs within
    2h, so that the three passes see no more pairs than a fresh search gives (the listed
-   particles found again by their ids, so removals keep the list). For skins of 0.2h to 0.5h: the candidates, the time of their build, of the
-   filter and of the displacement check, and the builds per step measured over 200 steps of
-   the stepper with that skin (inflow layers and the walls' new choice build them too). The
-   step's cost of the list is then check + filter + build x builds per step.
+   particles found again by their ids, so removals keep the list). For skins of 0.2h to
+   0.5h: the candidates, the time of their build, of the filter and of the displacement
+   check, and the builds per step measured over 200 steps of the stepper with that skin
+   (inflow layers and the walls' new choice build them too). The step's cost of the list is
+   then check + filter + build x builds per step.
 
 The pairs within 2h are the same in every variant (the kernels give a pair beyond 2h exactly 0;
 ``tests/test_neighbours.py`` checks the kept list against a fresh search at every step).
