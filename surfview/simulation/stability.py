@@ -47,12 +47,18 @@ MEMORY_SHARE = 0.8
 #   state  pos 24, vel 24, rho 8, mass 8, kind 1, ids 8, local 24                      = 97
 #   step   acc 24, body_pressure 24, drho 8, p/rho^2 8, volume 8, three sums 24          = 96
 #   grid   cell_of 8, order 8, sorted_pos 24, sorted_kind 1, count 4                    = 45
-#   pairs  4 per listed pair slot: capacity ~ 1.25 x the most pairs of a particle
+#   kept   the candidates' grid 45; the built particles' ids 8, indices now 8,
+#          positions 24, kinds 1; the id -> index scratch 8 (VerletPairs)             = 94
+#   pairs  4 per pair slot, two lists (the step's and the candidates') at the candidates'
+#          capacity, 1.25 x the most candidates of a slot within 2h + 0.3h
 #   reorder and resize briefly hold a second copy of state and step arrays            = 193
-BYTES_PER_PARTICLE = 97 + 96 + 45 + 193
+BYTES_PER_PARTICLE = 97 + 96 + 45 + 94 + 193
 BYTES_PER_PAIR_SLOT = 4
-PAIR_CAPACITY = 24  # the initial capacity; it grows to 1.25 x the most pairs of a slot
-BYTES_PER_CELL = 8 + 4
+PAIR_LISTS = 2
+PAIR_CAPACITY = 48  # what the candidates' capacity grows to in a block of water
+# the grid's cell starts and fluid counts, and the candidates' grid's (cells of 1.15 h: 0.66
+# as many)
+BYTES_PER_CELL = 16 + 0.66 * 16
 # The interpreter, numpy and numba's compiled kernels: a run of the 11,000-particle dam break
 # peaks at 173 MB resident (/usr/bin/time -v surfview run dambreak --duration 0.05). The
 # per-particle part is checked against the traced peak of the arrays in tests/test_stiff.py.
@@ -114,7 +120,8 @@ def memory_estimate(config: SceneConfig, n_particles: int) -> float:
     h = config.physics.h
     extent = np.asarray(config.domain.max) - np.asarray(config.domain.min) + 4.0 * h
     cells = float(np.prod(np.maximum(np.ceil(extent / h), 1)))
-    return (BASE_BYTES + n_particles * (BYTES_PER_PARTICLE + BYTES_PER_PAIR_SLOT * PAIR_CAPACITY)
+    return (BASE_BYTES + n_particles * (BYTES_PER_PARTICLE
+                                        + PAIR_LISTS * BYTES_PER_PAIR_SLOT * PAIR_CAPACITY)
             + cells * BYTES_PER_CELL)
 
 
