@@ -249,12 +249,10 @@ def mark_needed(cell_of, kind, dims, reach, marks, work, needed):
 
 
 @nb.njit(cache=True, nogil=True)
-def displacement_bounds(pos, kind, current, built, built_pos):
-    """Since a candidate list was built from ``built_pos``: the largest displacement of a
-    moving particle (anything but a wall) and the largest distance of one's displacement from
-    the centre of the displacements' bounding box (``current``: build index -> index now)."""
-    lo = np.full(3, np.inf)
-    hi = np.full(3, -np.inf)
+def _largest_offset(pos, kind, current, built, built_pos, centre, lo, hi):
+    """The largest |d - centre|^2 over the moving particles' displacements d since the build
+    (anything but a wall; ``current``: build index -> index now, -1 gone), each component of d
+    widening ``lo``..``hi``."""
     most = 0.0
     for b in range(built):
         i = current[b]
@@ -265,21 +263,23 @@ def displacement_bounds(pos, kind, current, built, built_pos):
             d = pos[i, a] - built_pos[b, a]
             lo[a] = min(lo[a], d)
             hi[a] = max(hi[a], d)
-            d2 += d * d
+            d2 += (d - centre[a]) ** 2
         most = max(most, d2)
+    return most
+
+
+@nb.njit(cache=True, nogil=True)
+def displacement_bounds(pos, kind, current, built, built_pos):
+    """Since a candidate list was built from ``built_pos``: the largest displacement of a
+    moving particle (anything but a wall) and the largest distance of one's displacement from
+    the centre of the displacements' bounding box (``current``: build index -> index now)."""
+    lo = np.full(3, np.inf)
+    hi = np.full(3, -np.inf)
+    most = _largest_offset(pos, kind, current, built, built_pos, np.zeros(3), lo, hi)
     if lo[0] > hi[0]:
         return 0.0, 0.0
-    centre = 0.5 * (lo + hi)
-    spread = 0.0
-    for b in range(built):
-        i = current[b]
-        if i < 0 or kind[i] == WALL:
-            continue
-        d2 = 0.0
-        for a in range(3):
-            d = pos[i, a] - built_pos[b, a] - centre[a]
-            d2 += d * d
-        spread = max(spread, d2)
+    spread = _largest_offset(pos, kind, current, built, built_pos, 0.5 * (lo + hi),
+                             np.full(3, np.inf), np.full(3, -np.inf))
     return math.sqrt(most), math.sqrt(spread)
 
 
