@@ -757,12 +757,23 @@ def fluid_constants(p) -> tuple:
             float(p.wall_viscosity), float(p.diffusion), float(p.delta))
 
 
+def stats_vectors(raw: np.ndarray) -> np.ndarray:
+    """Rows of the device's raw statistics [..., N_STATS] as :func:`reduce_stats`' six values
+    [..., 6], in the order of :class:`StepStats` (speeds and accelerations, not their
+    squares)."""
+    out = np.empty((*raw.shape[:-1], 6))
+    out[..., 0] = np.sqrt(raw[..., STAT_MAX_SPEED2])
+    out[..., 1] = np.sqrt(raw[..., STAT_MAX_ACC2])
+    out[..., 2] = raw[..., STAT_MIN_RHO]
+    out[..., 3] = raw[..., STAT_MAX_RHO]
+    out[..., 4] = raw[..., STAT_NOT_FINITE]
+    out[..., 5] = raw[..., STAT_OUTSIDE]
+    return out
+
+
 def stats_of(raw: np.ndarray) -> StepStats:
     """A run's :class:`StepStats` from its row of the device's raw statistics."""
-    return StepStats(max_speed=float(np.sqrt(raw[STAT_MAX_SPEED2])),
-                     max_acceleration=float(np.sqrt(raw[STAT_MAX_ACC2])),
-                     min_density=float(raw[STAT_MIN_RHO]), max_density=float(raw[STAT_MAX_RHO]),
-                     not_finite=int(raw[STAT_NOT_FINITE]), outside=int(raw[STAT_OUTSIDE]))
+    return StepStats.from_vector(stats_vectors(raw))
 
 
 class BatchError(RuntimeError):

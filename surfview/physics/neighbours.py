@@ -26,8 +26,8 @@ run whose particles leave the domain).
 The stepper keeps its list over several steps (:class:`VerletPairs`): a search of radius
 2h + 0.3h lists the candidates, and each step :func:`filter_pairs` keeps those within 2h, until
 the particles have moved far enough that a pair could be missing. On ``surf`` at the paper's h
-the candidates are built every fourth step or so, and the search, filter included, costs 1.2
-ms a step against 1.75 ms for a fresh search every step (``studies/neighbour_search.py``).
+the candidates are built every fourth step or so, and the list, filter included, costs 1.15 ms
+a step against 1.56 ms for a fresh search every step (``studies/neighbour_search.py``).
 """
 
 from __future__ import annotations
@@ -284,10 +284,9 @@ def displacement_bounds(pos, kind, current, built, built_pos):
 
 
 # the kept list's state (VerletPairs.state): whether it holds a build, the particles built
-# from, the candidates' largest slot distance, and the last refresh's displacement bounds
-# (displacement_bounds)
-(KEPT_VALID, KEPT_BUILT, KEPT_OFFSET, KEPT_MOVED, KEPT_SPREAD) = range(5)
-N_KEPT = 5
+# from, and the candidates' largest slot distance
+(KEPT_VALID, KEPT_BUILT, KEPT_OFFSET) = range(3)
+N_KEPT = 3
 
 
 @nb.njit(cache=True, nogil=True)
@@ -320,16 +319,13 @@ def locate_built(ids, built_ids, built, where, current):
 @nb.njit(cache=True, nogil=True)
 def list_is_stale(state, skin, pos, kind, ids, built_ids, where, current, built_pos):
     """Whether the kept candidates may miss a pair within 2h of the particles ``pos`` (see
-    :class:`VerletPairs`), after finding where the built particles are now (``current``);
-    the displacement bounds into ``state``."""
+    :class:`VerletPairs`), after finding where the built particles are now (``current``)."""
     if state[KEPT_VALID] == 0.0:
         return True
     built = int(state[KEPT_BUILT])
     if locate_built(ids, built_ids, built, where, current) != pos.shape[0]:
         return True  # a particle the list does not know takes part
     moved, spread = displacement_bounds(pos, kind, current, built, built_pos)
-    state[KEPT_MOVED] = moved
-    state[KEPT_SPREAD] = spread
     # (a hair of round-off kept off the skin)
     return moved >= (1.0 - 1e-9) * skin or 2.0 * spread >= (1.0 - 1e-9) * skin
 
@@ -346,8 +342,6 @@ def start_list(state, pos, ids, built_ids, current, built_pos, max_offset):
     state[KEPT_VALID] = 1.0
     state[KEPT_BUILT] = m
     state[KEPT_OFFSET] = max_offset
-    state[KEPT_MOVED] = 0.0
-    state[KEPT_SPREAD] = 0.0
 
 
 @nb.njit(cache=True, nogil=True, parallel=True, fastmath=True)
@@ -543,10 +537,6 @@ class VerletPairs:
         the built particles (``room`` rows); ``where`` (id -> index scratch)."""
         return {"kinds": self._kinds, "built_ids": self._built_ids, "current": self._current,
                 "built_pos": self._built_pos, "where": self._where}
-
-    @property
-    def room(self) -> int:
-        return self._room
 
     def resize(self, n: int, id_bound: int = 0) -> None:
         """Room for n particles with ids below ``id_bound`` (kept when larger, the build kept

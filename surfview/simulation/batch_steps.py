@@ -30,21 +30,16 @@ import numba as nb
 import numpy as np
 from numba.typed import List
 
-from ..physics.cuda_stepper import FRAME, MOTION_AT, BatchError
-from ..physics.fluid import (
-    STAT_MAX_ACC2,
-    STAT_MAX_RHO,
-    STAT_MAX_SPEED2,
-    STAT_MIN_RHO,
-    STAT_NOT_FINITE,
-    STAT_OUTSIDE,
-)
+from ..physics.cuda_stepper import FRAME, MOTION_AT, BatchError, stats_vectors
 from ..physics.rigid_body import HOLD_CODES, Hold, matvec, place_points, quat_to_matrix
 from . import watchdog
 from .board import advance_board
 from .compiled_steps import EXIT_AFTER_UPDATE, EXIT_BOARD_OUTSIDE, EXIT_DONE
 
 assert FRAME == MOTION_AT + 12  # a frame: the pose (21 numbers), then the body motion (12)
+# where a board's tuple (BatchedSteps.board_tuple) holds the centre of mass in the body frame
+# (the first of BoardSystem.step_arrays) and the stepper's body motion (the last)
+BOARD_COM_LOCAL, BOARD_MOTION = 7, 31
 
 
 @nb.njit(cache=True, nogil=True)
@@ -56,8 +51,8 @@ def place_frames(active, com, com_velocity, omega_body, orientation, boards, fra
     for r in range(active.shape[0]):
         if not active[r]:
             continue
-        com_local = boards[r][7]
-        motion = boards[r][31]
+        com_local = boards[r][BOARD_COM_LOCAL]
+        motion = boards[r][BOARD_MOTION]
         rotation = quat_to_matrix(orientation[r])
         position = com[r] - matvec(rotation, com_local)
         omega = matvec(rotation, omega_body[r])
@@ -162,6 +157,8 @@ class BatchedSteps:
                                  np.arange(count, dtype=np.int64), b.planar,
                                  HOLD_CODES[board.relaxation_hold], float(board.fluid_scale),
                                  *board.step_arrays(), self.stepper.body_motion)
+            assert self._board_tuple[BOARD_COM_LOCAL] is b.com_local
+            assert len(self._board_tuple) == BOARD_MOTION + 1
             self._board_stamp = stamp
         return self._board_tuple
 
@@ -170,7 +167,7 @@ class BatchedSteps:
         take fewest asks for); returns (why it stopped, whole steps, fluid updates done)."""
         stepper = self.stepper
         batch = stepper.batch
-        stepper.batch.meet(self.run, "steps", (_BatchDriver.of(batch), self, int(max_steps)))
+        batch.meet(self.run, "steps", (_BatchDriver.of(batch), self, int(max_steps)))
         why, whole, updates, stats, removed, upstream, touching, loads, particle_steps = \
             self.result
         sim = self.sim
@@ -290,7 +287,7 @@ class _BatchDriver:
         outside = np.zeros(k, dtype=np.bool_)
         removed = np.zeros(k, dtype=np.int64)
         particle_steps = np.zeros(k, dtype=np.int64)
-        why, whole, raw, loads = EXIT_DONE, 0, None, None
+        why, whole, stats, loads = EXIT_DONE, 0, None, None
         for j in range(steps_asked):
             released = start + (done + j) * dt >= -1e-12
             if has_board:
@@ -302,18 +299,17 @@ class _BatchDriver:
                 advance_boards(dt, released, active, loads, com, com_velocity, omega_body,
                                orientation, board_list, touching, outside, domain_min,
                                domain_max)
-            raw = batch.device_advance()
+            stats = stats_vectors(batch.device_advance())  # (in StepStats' order)
             batch.count_phase("advance")
-            if (active & ((raw[:, STAT_NOT_FINITE] > 0) | (raw[:, STAT_OUTSIDE] > 0)
-                          | (raw[:, STAT_MIN_RHO] < low) | (raw[:, STAT_MAX_RHO] > high)
-                          | (np.sqrt(raw[:, STAT_MAX_SPEED2]) > speed_limit))).any():
+            if (active & ((stats[:, 4] > 0) | (stats[:, 5] > 0) | (stats[:, 2] < low)
+                          | (stats[:, 3] > high) | (stats[:, 0] > speed_limit))).any():
                 why = EXIT_AFTER_UPDATE  # every run finishes this step in Python
                 break
             if has_boundary:
                 counts = batch.device_boundary()
                 batch.count_phase("boundary")
                 removed += counts[:, 1]
-                upstream += np.where(with_inflow, inflow_speed * dt, 0.0)
+                upstream += inflow_speed * dt  # (0 without an inflow)
                 due = with_inflow & (upstream - inflow_dx >= upstream_start - 1e-12)
                 for r in np.flatnonzero(due):
                     # the run's inflow lays its layer here (OpenBoundary.lay_due_layers, on the
@@ -329,12 +325,8 @@ class _BatchDriver:
                 break
         updates = whole + (1 if why == EXIT_AFTER_UPDATE else 0)
         for r, part in parts.items():
-            row = raw[r] if raw is not None else None
-            stats = (np.zeros(6) if row is None else
-                     np.array([np.sqrt(row[STAT_MAX_SPEED2]), np.sqrt(row[STAT_MAX_ACC2]),
-                               row[STAT_MIN_RHO], row[STAT_MAX_RHO], row[STAT_NOT_FINITE],
-                               row[STAT_OUTSIDE]]))
-            part.result = (why, whole, updates, stats, int(removed[r]),
+            part.result = (why, whole, updates,
+                           np.zeros(6) if stats is None else stats[r].copy(), int(removed[r]),
                            float(upstream[r]) if with_inflow[r] else None, int(touching[r]),
                            None if loads is None else (paper, loads[r].copy()),
                            int(particle_steps[r]))

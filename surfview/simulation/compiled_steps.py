@@ -135,7 +135,8 @@ def advance_steps(
         # the neighbour grid (the step's pair list: order, pairs, count)
         origin, cell_size, dims, reach, radius, cell_of, cell_start, fluid_before, order,
         sorted_pos, sorted_kind, box, pairs, count, chunk_len,
-        # the pair list kept over steps (VerletPairs) and its candidates' grid
+        # the pair list kept over steps (VerletPairs: its state, its buffers) and its
+        # candidates' grid
         kept, skin, kept_kinds, built_ids, where, current, built_pos, c_origin, c_cell_size,
         c_dims, c_reach,
         c_radius, c_cell_of, c_cell_start, c_fluid_before, c_order, c_sorted_pos,

@@ -138,14 +138,12 @@ class Observables:
         }
         if self.board is not None:
             out.update(self.board.sample())
-        with_positions = (self.board is not None and self.floating
-                          or self.config.observe.surge_front or self.pressure_names
-                          or self.height_names)
-        if not with_positions:
+        if not (self.floating or self.config.observe.surge_front or self.pressure_names
+                or self.height_names):
             return out  # (on the cuda backend: no whole host copy of the particles)
         s = stepper.state
         fluid = s.kind == FLUID
-        if self.board is not None and self.floating:
+        if self.floating:
             out.update(self._draft(s.pos[fluid]))
         if self.config.observe.surge_front:
             out.update(self._surge_front(s.pos[fluid]))
