@@ -10,8 +10,9 @@ steps per second over the first and the last minute, this process's resident mem
 first minute and at the end, its threads and open sockets before the first tab, after the
 first minute and at the end (once the tabs are closed), whether the run kept stepping, how
 many tabs were open on average in the first and the last minute (each tab renders on the same
-cores as the stepper), and how many slider moves the page did not take. Not a test (it takes
-minutes); README quotes its figures.
+cores as the stepper), how many slider moves the page did not take within 10 s, how long the
+ones it took needed, and the frames a second the newest tab rendered before each move. Not a
+test (it takes minutes); README quotes its figures.
 """
 
 from __future__ import annotations
@@ -21,8 +22,21 @@ import json
 import pathlib
 import random
 import socket
+import statistics
 import sys
 import time
+
+# the frames a tab renders a second, counted over 2 s of requestAnimationFrame callbacks
+FRAMES_PER_SECOND = """() => new Promise(done => {
+    let frames = 0;
+    const start = performance.now();
+    function tick() {
+        frames++;
+        if (performance.now() - start < 2000) requestAnimationFrame(tick);
+        else done(frames / ((performance.now() - start) / 1000));
+    }
+    requestAnimationFrame(tick);
+})"""
 
 
 def free_port() -> int:
@@ -62,6 +76,8 @@ def main() -> None:
             browser = p.chromium.launch(executable_path=args.chromium)
             pages: list = []
             opened = closed = moved = refused = 0
+            fills: list[float] = []  # seconds a slider move took the page to take
+            frames: list[float] = []  # the newest tab's frames rendered a second, before a move
             figures["particles_at_start"] = app.live.sim.state.n
             while time.monotonic() < end:
                 now = time.monotonic()
@@ -86,8 +102,11 @@ def main() -> None:
                         "/ancestor::div[contains(@class,'mantine-Flex-root')][1]"
                         "//input[contains(@class,'NumberInput-input')]").first
                     try:
+                        frames.append(pages[-1].evaluate(FRAMES_PER_SECOND))
+                        began = time.perf_counter()
                         box.fill(f"{rng.uniform(8, 12):.2f}", timeout=10_000)
                         box.press("Enter")
+                        fills.append(time.perf_counter() - began)
                         moved += 1
                     except Exception as err:  # a slider that did not answer is a finding
                         refused += 1
@@ -111,6 +130,9 @@ def main() -> None:
         figures.update(
             minutes=args.minutes, tabs_opened=opened, tabs_closed=closed, slider_moves=moved,
             slider_moves_not_taken=refused,
+            slider_move_seconds_median=statistics.median(fills) if fills else None,
+            slider_move_seconds_max=max(fills) if fills else None,
+            page_frames_per_s_median=statistics.median(frames) if frames else None,
             steps_per_s_first_minute=rate(first), steps_per_s_last_minute=rate(last),
             tabs_open_first_minute=tabs(first), tabs_open_last_minute=tabs(last[:-1] or last),
             particles_at_end=app.live.sim.state.n if app.live.sim is not None else None,

@@ -1,12 +1,13 @@
 """The live viewer's cost: frames delivered to a browser, and stepping speed beside headless.
 
     python benchmarks/viewer.py [--scene surf] [--seconds 20] [--set KEY=VALUE ...]
-                                [--chromium /usr/bin/chromium] [--json FILE]
+                                [--threads N] [--chromium /usr/bin/chromium] [--json FILE]
 
 Three measurements on the same scene, one after the other, each over ``--seconds`` of wall
 time after the first steps (JIT compile excluded):
 
-1. headless: the run loop alone (what ``surfview run`` does), particle-steps per second;
+1. headless: the run loop alone (what ``surfview run`` does: several steps to a compiled
+   call), particle-steps per second;
 2. viewer, no client: the viewer's publisher running, nobody connected;
 3. viewer, one client: a headless Chromium (Debian's, driven by Playwright) on the page.
    Frames delivered are the point-cloud updates the page received over its websocket, per
@@ -18,7 +19,10 @@ thread, then the viewer's stepper thread) slows both by about a quarter on two c
 serve` steps only in its stepper thread.
 
 Chromium renders in software here (no GPU) on the same two cores as the stepper, so case 3
-measures the worst case of a browser on the simulating machine.
+measures the worst case of a browser on the simulating machine. ``--threads N`` steps every
+case on N numba threads; without it the viewer chooses (a core left to a browser on this
+machine while one is connected, ``surfview.viewer.app.threads_for_clients``), and each case
+reports the threads it stepped with.
 """
 
 from __future__ import annotations
@@ -33,7 +37,9 @@ import sys
 import time
 
 from surfview.scene.loader import load_scene
+from surfview.simulation import loop
 from surfview.simulation.loop import Simulation, run
+from surfview.simulation.threads import use_numba_threads
 
 
 def free_port() -> int:
@@ -49,8 +55,12 @@ class Timer:
         self.warmup_steps, self.seconds = warmup_steps, seconds
         self.start = None
 
+    def steps_until_due(self, sim: Simulation) -> int:
+        # compiled calls as long as a headless run's (`surfview run` has no control)
+        return loop.MAX_STEPS_PER_CALL
+
     def between_steps(self, sim: Simulation) -> bool:
-        if sim.steps == self.warmup_steps:
+        if self.start is None and sim.steps >= self.warmup_steps:
             self.start = (time.perf_counter(), sim.particle_steps, sim.time)
         if self.start is not None and time.perf_counter() - self.start[0] >= self.seconds:
             self.end = (time.perf_counter(), sim.particle_steps, sim.time)
@@ -62,7 +72,8 @@ class Timer:
         return (p1 - p0) / (w1 - w0), (t1 - t0) / (w1 - w0)
 
 
-def headless(scene: str, overrides: list[str], seconds: float) -> dict:
+def headless(scene: str, overrides: list[str], seconds: float, threads: int | None) -> dict:
+    use_numba_threads(threads)
     sim = Simulation(load_scene(scene, overrides))
     timer = Timer(20, seconds)
     run(sim, float("inf"), [], control=timer)
@@ -126,10 +137,11 @@ def count_websocket_frames(page) -> list[float]:
     return arrivals
 
 
-def viewer(scene: str, overrides: list[str], seconds: float, chromium: str | None) -> dict:
+def viewer(scene: str, overrides: list[str], seconds: float, chromium: str | None,
+           threads: int | None) -> dict:
     from surfview.viewer.app import ViewerApp
 
-    app = ViewerApp(scene, overrides, port=free_port(), record=False,
+    app = ViewerApp(scene, overrides, port=free_port(), record=False, threads=threads,
                     out_root=__import__("pathlib").Path("/tmp/surfview-bench-runs"))
     try:
         while app.live.sim is None or app.live.steps < 20:
@@ -137,6 +149,7 @@ def viewer(scene: str, overrides: list[str], seconds: float, chromium: str | Non
         sent0 = app.frames_sent  # nobody connected: the publisher idles
         rate, rtf = windowed(app.live, seconds)
         out = {"no_client": {"particle_steps_per_s": rate, "real_time_factor": rtf,
+                             "threads": app.live.numba_threads,
                              "frames_published_per_s": (app.frames_sent - sent0) / seconds}}
         if chromium:
             from playwright.sync_api import sync_playwright
@@ -153,12 +166,14 @@ def viewer(scene: str, overrides: list[str], seconds: float, chromium: str | Non
                 w0, p0, t0 = time.perf_counter(), app.live.sim.particle_steps, app.live.sim.time
                 page.wait_for_timeout(seconds * 1000)  # Playwright delivers events meanwhile
                 w1, p1, t1 = time.perf_counter(), app.live.sim.particle_steps, app.live.sim.time
+                threads = app.live.numba_threads  # (with the page still connected)
                 frames = sum(1 for t in received if w0 <= t <= w1)
                 page.close()
                 browser.close()
             out["one_client"] = {"particle_steps_per_s": (p1 - p0) / (w1 - w0),
                                  "real_time_factor": (t1 - t0) / (w1 - w0),
-                                 "frames_delivered_per_s": frames / (w1 - w0)}
+                                 "frames_delivered_per_s": frames / (w1 - w0),
+                                 "threads": threads}
         return out
     finally:
         app.stop()
@@ -167,6 +182,8 @@ def viewer(scene: str, overrides: list[str], seconds: float, chromium: str | Non
 def in_subprocess(case: str, args) -> dict:
     command = [sys.executable, __file__, "--case", case, "--scene", args.scene,
                "--seconds", str(args.seconds), "--chromium", args.chromium]
+    if args.threads:
+        command += ["--threads", str(args.threads)]
     for item in args.overrides:
         command += ["--set", item]
     out = subprocess.run(command, capture_output=True, text=True, check=True)
@@ -180,15 +197,18 @@ def main() -> None:
     parser.add_argument("--set", dest="overrides", action="append", default=[])
     parser.add_argument("--chromium", default="/usr/bin/chromium",
                         help="browser for the one-client case ('' to skip it)")
+    parser.add_argument("--threads", type=int,
+                        help="numba threads of the stepper in every case (default: all cores)")
     parser.add_argument("--json", metavar="FILE")
     parser.add_argument("--case", choices=("headless", "viewer"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.case == "headless":
-        print(json.dumps(headless(args.scene, args.overrides, args.seconds)))
+        print(json.dumps(headless(args.scene, args.overrides, args.seconds, args.threads)))
         return
     if args.case == "viewer":
         with contextlib.redirect_stdout(sys.stderr):  # viser's banner
-            out = viewer(args.scene, args.overrides, args.seconds, args.chromium or None)
+            out = viewer(args.scene, args.overrides, args.seconds, args.chromium or None,
+                         args.threads)
         print(json.dumps(out))
         return
     result = {"scene": args.scene, "overrides": args.overrides,
@@ -196,7 +216,7 @@ def main() -> None:
     result.update(in_subprocess("viewer", args))
     base = result["headless"]["particle_steps_per_s"]
     print(f"scene {args.scene} {' '.join(args.overrides)}, {result['headless']['particles']} "
-          f"particles, {args.seconds:g} s windows")
+          f"particles, {args.seconds:g} s windows, {args.threads or 'all'} threads")
     print(f"  headless            {base / 1e6:6.2f} M particle-steps/s, real-time factor "
           f"{result['headless']['real_time_factor']:.3f}")
     for case in ("no_client", "one_client"):
@@ -207,7 +227,8 @@ def main() -> None:
         what = "delivered" if "frames_delivered_per_s" in r else "published"
         print(f"  viewer, {case.replace('_', ' '):10s} {r['particle_steps_per_s'] / 1e6:6.2f} M "
               f"particle-steps/s ({100 * r['particle_steps_per_s'] / base:.0f} % of headless), "
-              f"{fps:.1f} frames/s {what}")
+              f"real-time factor {r['real_time_factor']:.3f}, {fps:.1f} frames/s {what}, "
+              f"{r['threads']} threads")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(result, f, indent=2)

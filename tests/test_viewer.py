@@ -385,6 +385,13 @@ def test_serve_preset_live_steps_the_preview_resolution(browser, tmp_path):
         # the scene's fixed step follows the preview's h (the same Courant number)
         page.get_by_text("0.001 s: the scene's 0.0005 s at h = 0.02 m, scaled with h",
                          exact=True).first.wait_for(timeout=10_000)
+        # no --threads: with this page connected the stepper leaves a core to the browser
+        import numba
+
+        cores = numba.config.NUMBA_NUM_THREADS
+        threads = (f"{cores - 1} of {cores} (a core left to the browser on this machine)"
+                   if cores > 1 else "1 of 1")
+        page.get_by_text(threads, exact=True).first.wait_for(timeout=30_000)
         page.close()
         server.send_signal(signal.SIGTERM)
         assert server.wait(60) == 0
@@ -396,6 +403,36 @@ def test_serve_preset_live_steps_the_preview_resolution(browser, tmp_path):
     finally:
         if server.poll() is None:
             server.kill()
+
+
+def test_the_stepper_leaves_a_core_to_a_browser_on_this_machine_unless_told_its_threads():
+    from surfview.viewer.app import threads_for_clients
+
+    assert threads_for_clients(cores=2, clients=0, local=True, asked=None) == 2
+    assert threads_for_clients(cores=2, clients=1, local=True, asked=None) == 1
+    assert threads_for_clients(cores=8, clients=3, local=True, asked=None) == 7
+    assert threads_for_clients(cores=1, clients=1, local=True, asked=None) == 1
+    # bound beyond this machine, the browsers may be elsewhere
+    assert threads_for_clients(cores=2, clients=1, local=False, asked=None) == 2
+    # --threads N is what the user asked for, browsers or not
+    assert threads_for_clients(cores=2, clients=1, local=True, asked=2) == 2
+
+
+def test_a_live_run_takes_a_new_thread_count_between_two_compiled_calls(tmp_path):
+    from surfview.scene.loader import load_scene
+    from surfview.viewer.live import LiveRun
+
+    config = load_scene("dambreak", ["physics.h=0.04", "run.record=false"])
+    live = LiveRun(config, threads=2).start()
+    try:
+        wait_for(lambda: live.steps > 5, 120, "the first steps of the run")
+        assert live.numba_threads == min(2, __import__("numba").config.NUMBA_NUM_THREADS)
+        live.use_threads(1)
+        wait_for(lambda: live.numba_threads == 1, 30, "the stepper on one thread")
+        steps = live.steps
+        wait_for(lambda: live.steps > steps + 5, 60, "steps on one thread")
+    finally:
+        live.stop()
 
 
 def test_serve_warns_when_bound_beyond_this_machine(tmp_path):

@@ -38,6 +38,9 @@ from .walls import wall_mesh
 log = logging.getLogger(__name__)
 
 FRAME_RATE = 30.0
+# A browser on this machine renders the scene on the cores the stepper uses: while one is
+# connected, the stepper leaves it this many (``threads_for_clients``)
+CORES_LEFT_TO_A_LOCAL_BROWSER = 1
 SERVE_RECORDING_LIMIT_MB = 500.0  # a serve's recording stops taking fluid frames past this
 WALL_OPACITY = 0.18  # side walls: the water shows through them
 RAMP_OPACITY = 0.55  # the bed: seen, and the sheet on it stands out
@@ -89,6 +92,20 @@ def is_loopback(host: str) -> bool:
         return False
 
 
+def threads_for_clients(cores: int, clients: int, local: bool, asked: int | None) -> int:
+    """The stepper's numba threads: ``asked`` if the user named a count, else every core but
+    :data:`CORES_LEFT_TO_A_LOCAL_BROWSER` while a browser is connected to a server bound to
+    this machine's loopback (so the browser runs here too), else every core. A browser that
+    renders in software takes about a core whatever the frame rate, and a parallel loop whose
+    threads it preempts waits at every barrier: on two cores with one such tab the live preview
+    steps faster on one thread than on two (``benchmarks/viewer.py --threads``)."""
+    if asked:
+        return asked
+    if clients and local:
+        return max(1, cores - CORES_LEFT_TO_A_LOCAL_BROWSER)
+    return cores
+
+
 class ViewerApp:
     """The viser server, its widgets and scene objects, and the live run they show."""
 
@@ -102,7 +119,7 @@ class ViewerApp:
 
         self.cli_scene = scene
         self.cli_overrides = list(overrides)
-        self.threads = threads  # numba threads of every run's stepping thread (None: all)
+        self.threads = threads  # numba threads of every run's stepping thread (None: fitted)
         self.recording_limit_mb = recording_limit_mb
         self.record = record
         self.out_root = Path(out_root)
@@ -120,6 +137,12 @@ class ViewerApp:
             raise PortInUse(f"--port {port}: {host}:{port} is already in use")
         self.host, self.port = host, port
         self.server.scene.set_up_direction("+y")
+        # A browser without a GPU renders in software on the cores the stepper uses: on two
+        # cores, viser's shadows, its environment map and round points leave it 2 frames a
+        # second and the page seconds late on every input; without them 8
+        # (the page's frames in benchmarks/soak_viewer.py)
+        self.server.scene.configure_default_lights(enabled=True, cast_shadow=False)
+        self.server.scene.configure_environment_map(None)
         self.server.gui.configure_theme(control_width="large")
         self._lock = threading.RLock()
         self._stopping = threading.Event()
@@ -171,8 +194,15 @@ class ViewerApp:
             self.recorder = RerunRecorder(self.recording, overrides, limit_mb=limit)
             # opened before the first summary.json names it
             observers.insert(0, self.recorder)
-        self.live = LiveRun(config, observers, initial_changes, self.threads).start()
+        self.live = LiveRun(config, observers, initial_changes, self._threads_now()).start()
         self.output_dir = out
+
+    def _threads_now(self) -> int:
+        """The stepper's threads for the browsers connected now (:func:`threads_for_clients`)."""
+        import numba
+
+        return threads_for_clients(numba.config.NUMBA_NUM_THREADS, len(self.server.get_clients()),
+                                   is_loopback(self.host), self.threads)
 
     def reset(self, scene: str | None = None, resolution: str | None = None) -> None:
         """End the current run (its outputs are closed) and start a new one. On the same scene
@@ -392,7 +422,7 @@ class ViewerApp:
             point_shape="square", visible=self.wall_particles_box.value)
         self.fluid_cloud = scene.add_point_cloud(
             "/fluid", frame.fluid_positions, speed_colors(frame.fluid_speeds),
-            point_size=0.9 * h, point_shape="circle", precision="float32")
+            point_size=0.9 * h, point_shape="square", precision="float32")
         board = frame.board
         if board is not None:
             self.board_box = scene.add_box("/board", (235, 130, 40), tuple(board.extent),
@@ -469,6 +499,7 @@ class ViewerApp:
             started = time.perf_counter()
             try:
                 live = self.live
+                live.use_threads(self._threads_now())
                 if not self.server.get_clients():
                     # nobody watches: no frames to copy or send (a new tab gets the next one)
                     self._stopping.wait(period)
@@ -507,6 +538,7 @@ class ViewerApp:
                 ("real-time factor", "—" if not np.isfinite(rtf) else f"{rtf:.3f}"),
                 ("particle-steps/s", "—" if not np.isfinite(rate) else f"{rate / 1e6:.2f} M"),
                 ("particles", f"{n}"), ("h", f"{live.config.physics.h:g} m"),
+                ("threads", self._threads_text(live)),
                 ("time step", step_text(live.config, self.scaled_step)),
                 ("output", f"`{self.output_dir}`"),
                 ("recording", f"`{self.recording}`" if self.recording else "off")]
@@ -516,6 +548,16 @@ class ViewerApp:
         self.readout_md.content = "\n".join(["| | |", "|---|---|"]
                                             + [f"| {k} | {v} |" for k, v in rows])
         self.pause_button.label = "Resume" if live.paused else "Pause"
+
+    def _threads_text(self, live: LiveRun) -> str:
+        import numba
+
+        used, cores = live.numba_threads, numba.config.NUMBA_NUM_THREADS
+        if used is None:
+            return "—"
+        if self.threads is None and used < cores:
+            return f"{used} of {cores} (a core left to the browser on this machine)"
+        return f"{used} of {cores}"
 
     def _update_plots(self, live: LiveRun) -> None:
         hist = live.history()

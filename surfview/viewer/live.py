@@ -87,7 +87,8 @@ class LiveRun:
     """One scene, stepped continuously in a background thread until stopped.
 
     ``observers`` (output files, a recorder) receive the run's samples and its end like those of
-    a headless run; ``threads`` is how many numba threads step it (None: every core).
+    a headless run; ``threads`` is how many numba threads step it (None: every core), and
+    :meth:`use_threads` changes that count between two compiled calls.
     ``set_parameter`` may be called from any thread; the change is checked at once (a
     ConfigError names what is allowed) and applied between two steps.
     """
@@ -98,6 +99,7 @@ class LiveRun:
         # numba's thread count is per thread: the stepping thread sets its own (None: all)
         self.threads = threads
         self.numba_threads: int | None = None  # as the stepping thread found it
+        self._threads_wanted: int | None = None  # a new count for the stepping thread to take
         self.observers = list(observers)
         self.sim: Simulation | None = None
         self.status = "starting"
@@ -160,6 +162,12 @@ class LiveRun:
         section, name = key.split(".")
         return float(getattr(getattr(self.config, section), name))
 
+    def use_threads(self, threads: int) -> None:
+        """Step with ``threads`` numba threads from the next compiled call on (at most the
+        pool's size). The pairs and sums stay the same; only how the slots are cut into chunks
+        for the threads, and so the round-off of the sums, may change."""
+        self._threads_wanted = int(threads)
+
     def request_frame(self) -> None:
         self._frame_wanted.set()
 
@@ -221,6 +229,10 @@ class LiveRun:
                 changes, self._pending = self._pending, []
             for key, value, source in changes:
                 sim.set_parameter(key, value, source)
+        wanted = self._threads_wanted
+        if wanted is not None and wanted != self.numba_threads:
+            self.numba_threads = use_numba_threads(wanted)
+            self._rates.reset()  # a rate of the old count is not one of the new
         if sim.steps - self._last_mark >= 20:
             self._last_mark = sim.steps
             self._rates.add(time.perf_counter(), sim.time, sim.particle_steps)
