@@ -431,6 +431,13 @@ def test_a_live_run_takes_a_new_thread_count_between_two_compiled_calls(tmp_path
         wait_for(lambda: live.numba_threads == 1, 30, "the stepper on one thread")
         steps = live.steps
         wait_for(lambda: live.steps > steps + 5, 60, "steps on one thread")
+        # a count beyond the pool is clamped to it and asked again and again (as the viewer's
+        # publisher does) it leaves the rate readout alone
+        for _ in range(40):
+            live.use_threads(1_000)
+            time.sleep(0.05)
+        assert live.numba_threads == __import__("numba").config.NUMBA_NUM_THREADS
+        assert np.isfinite(live.rates()[0])
     finally:
         live.stop()
 

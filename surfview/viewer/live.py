@@ -99,7 +99,7 @@ class LiveRun:
         # numba's thread count is per thread: the stepping thread sets its own (None: all)
         self.threads = threads
         self.numba_threads: int | None = None  # as the stepping thread found it
-        self._threads_wanted: int | None = None  # a new count for the stepping thread to take
+        self._threads_wanted: int | None = None  # a count for the stepping thread to take
         self.observers = list(observers)
         self.sim: Simulation | None = None
         self.status = "starting"
@@ -229,10 +229,12 @@ class LiveRun:
                 changes, self._pending = self._pending, []
             for key, value, source in changes:
                 sim.set_parameter(key, value, source)
-        wanted = self._threads_wanted
-        if wanted is not None and wanted != self.numba_threads:
-            self.numba_threads = use_numba_threads(wanted)
-            self._rates.reset()  # a rate of the old count is not one of the new
+        wanted, self._threads_wanted = self._threads_wanted, None
+        if wanted is not None:
+            taken = use_numba_threads(wanted)  # (clamped to the pool)
+            if taken != self.numba_threads:
+                self.numba_threads = taken
+                self._rates.reset()  # a rate of the old count is not one of the new
         if sim.steps - self._last_mark >= 20:
             self._last_mark = sim.steps
             self._rates.add(time.perf_counter(), sim.time, sim.particle_steps)
