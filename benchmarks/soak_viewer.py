@@ -26,6 +26,10 @@ import statistics
 import sys
 import time
 
+# the number box of the sigma slider
+SIGMA_BOX = ("xpath=//label[normalize-space(.)='σ (weight shift gain)']"
+             "/ancestor::div[contains(@class,'mantine-Flex-root')][1]"
+             "//input[contains(@class,'NumberInput-input')]")
 # the frames a tab renders a second, counted over 2 s of requestAnimationFrame callbacks
 FRAMES_PER_SECOND = """() => new Promise(done => {
     let frames = 0;
@@ -96,11 +100,7 @@ def main() -> None:
                     pages.pop(0).close()
                     closed += 1
                 if pages:
-                    label = "σ (weight shift gain)"
-                    box = pages[-1].locator(
-                        f"xpath=//label[normalize-space(.)='{label}']"
-                        "/ancestor::div[contains(@class,'mantine-Flex-root')][1]"
-                        "//input[contains(@class,'NumberInput-input')]").first
+                    box = pages[-1].locator(SIGMA_BOX).first
                     try:
                         frames.append(pages[-1].evaluate(FRAMES_PER_SECOND))
                         began = time.perf_counter()

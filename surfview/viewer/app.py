@@ -138,9 +138,9 @@ class ViewerApp:
         self.host, self.port = host, port
         self.server.scene.set_up_direction("+y")
         # A browser without a GPU renders in software on the cores the stepper uses: on two
-        # cores, viser's shadows, its environment map and round points leave it 2 frames a
-        # second and the page seconds late on every input; without them 8
-        # (the page's frames in benchmarks/soak_viewer.py)
+        # cores, viser's shadows and environment map leave it 2-3 frames a second and the page
+        # 5-7 s late on an input; without them 4.5-6.4 and 1.9-2.7 s
+        # (studies/viewer_render_cost.py)
         self.server.scene.configure_default_lights(enabled=True, cast_shadow=False)
         self.server.scene.configure_environment_map(None)
         self.server.gui.configure_theme(control_width="large")
@@ -422,7 +422,7 @@ class ViewerApp:
             point_shape="square", visible=self.wall_particles_box.value)
         self.fluid_cloud = scene.add_point_cloud(
             "/fluid", frame.fluid_positions, speed_colors(frame.fluid_speeds),
-            point_size=0.9 * h, point_shape="square", precision="float32")
+            point_size=0.9 * h, point_shape="circle", precision="float32")
         board = frame.board
         if board is not None:
             self.board_box = scene.add_box("/board", (235, 130, 40), tuple(board.extent),
