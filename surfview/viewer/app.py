@@ -139,7 +139,7 @@ class ViewerApp:
         self.server.scene.set_up_direction("+y")
         # A browser without a GPU renders in software on the cores the stepper uses: on two
         # cores, viser's shadows and environment map leave it 2-3 frames a second and the page
-        # 5-7 s late on an input; without them 4.5-6.4 and 1.9-2.7 s
+        # 3.5-6 s late on an input; without them 4.5-7 and 1.6-2.5 s
         # (studies/viewer_render_cost.py)
         self.server.scene.configure_default_lights(enabled=True, cast_shadow=False)
         self.server.scene.configure_environment_map(None)
