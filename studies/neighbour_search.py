@@ -97,10 +97,11 @@ def main() -> None:
 
     def passes(grid: NeighbourGrid) -> None:
         fluid.boundary_pressure(pos, rho.copy(), kind, grid.order, grid.pairs, grid.count,
-                                grid.chunk_len, k, st.body_motion, st._weight, st._p_sum,
-                                st._g_sum, st.p_over_rho2, st.volume, mass)
+                                grid.solid_from, grid.chunk_len, k, st.body_motion,
+                                st._weight, st._p_sum, st._g_sum, st.p_over_rho2, st.volume,
+                                mass)
         fluid.momentum(pos, vel, rho, mass, kind, st.p_over_rho2, grid.order, grid.pairs,
-                       grid.count, grid.chunk_len, k, st.acc)
+                       grid.count, grid.solid_from, grid.chunk_len, k, st.acc)
         fluid.continuity(pos, vel, rho, st.volume, kind, grid.order, grid.pairs, grid.count,
                          grid.chunk_len, k, st.drho)
 
@@ -154,7 +155,8 @@ def _kept_list(skin: float, h: float, repeats: int) -> tuple[int, float, float, 
     c, b = kept.candidates.buffers, kept.buffers
     filtering = 1e3 * fastest(lambda: filter_pairs(
         pos, kind, c["order"][:built], c["pairs"][:built], c["count"][:built],
-        b["current"][:built], 2.0 * h, st.grid.order, st.grid.pairs, st.grid.count), repeats)
+        c["solid_from"][:built], b["current"][:built], 2.0 * h, st.grid.order, st.grid.pairs,
+        st.grid.count, st.grid.solid_from), repeats)
     check = 1e3 * fastest(lambda: displacement_bounds(pos, kind, b["current"], built,
                                                       b["built_pos"]), repeats)
     return int(probe.count.sum()), build, filtering, check, builds

@@ -165,10 +165,10 @@ def kernel_momentum(pos, vel, rho, mass, kind, paper_coupling=True):
     fluid.pressure_terms(rho, mass, RHO0, B, GAMMA, P, volume)
     acc, body_pressure = np.zeros_like(pos), np.zeros_like(pos)
     fluid.momentum(pos, vel, rho, mass, kind, P, grid.order, grid.pairs, grid.count,
-                   grid.chunk_len, constants(), acc)
+                   grid.solid_from, grid.chunk_len, constants(), acc)
     if paper_coupling:
         fluid.paper_body_pressure(pos, mass, kind, P, grid.order, grid.pairs, grid.count,
-                                  grid.chunk_len, H, body_pressure)
+                                  grid.solid_from, grid.chunk_len, H, body_pressure)
     return acc, body_pressure
 
 
@@ -206,7 +206,7 @@ def test_momentum_feels_the_wall_friction(particles):
     for friction in (0.0, 1.0):
         acc = np.zeros_like(pos)
         fluid.momentum(pos, vel, rho, mass, kind, P, grid.order, grid.pairs, grid.count,
-                       grid.chunk_len, constants(wall_viscosity=friction), acc)
+                       grid.solid_from, grid.chunk_len, constants(wall_viscosity=friction), acc)
         out.append(acc)
     solid = (kind == WALL) | (kind == BODY)
     dist = np.sqrt(((pos[:, None, :] - pos[None, solid, :]) ** 2).sum(axis=2)).min(axis=1)
@@ -269,7 +269,7 @@ def test_boundary_pressure_matches_naive(particles):
     rho_out = rho.copy()
     P, volume = np.zeros(n), np.zeros(n)
     fluid.boundary_pressure(pos, rho_out, kind, grid.order, grid.pairs, grid.count,
-                            grid.chunk_len, constants(), BODY_MOTION, np.zeros(n),
+                            grid.solid_from, grid.chunk_len, constants(), BODY_MOTION, np.zeros(n),
                             np.zeros(n), np.zeros(n), P, volume, mass)
     expected = naive_boundary_pressure(pos, rho, kind)
     solid = (kind == WALL) | (kind == BODY)
@@ -301,9 +301,10 @@ def test_boundary_pressure_of_a_wall_under_water_at_rest_is_hydrostatic():
     grid = grid_of(pos, kind)
     n = len(pos)
     out = rho.copy()
-    fluid.boundary_pressure(pos, out, kind, grid.order, grid.pairs, grid.count, grid.chunk_len,
-                            constants(), np.zeros(12), np.zeros(n), np.zeros(n),
-                            np.zeros(n), np.zeros(n), np.zeros(n), np.full(n, RHO0 * H**3))
+    fluid.boundary_pressure(pos, out, kind, grid.order, grid.pairs, grid.count,
+                            grid.solid_from, grid.chunk_len, constants(), np.zeros(12),
+                            np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n),
+                            np.full(n, RHO0 * H**3))
     centre = (kind == WALL) & (np.abs(pos[:, 0]) < 1e-9) & (np.abs(pos[:, 2]) < 1e-9)
     p_wall = tait(out[centre])[0]
     assert p_wall == pytest.approx(RHO0 * 9.81 * depth, rel=2e-3)

@@ -3,7 +3,7 @@
 import numpy as np
 
 from surfview.physics.neighbours import NeighbourGrid, brute_force_neighbours
-from surfview.physics.particles import FLUID, WALL
+from surfview.physics.particles import BODY, FLUID, GHOST, WALL
 
 H = 0.02
 
@@ -48,6 +48,40 @@ def test_walls_pair_only_with_fluid():
         assert listed(grid, i) == expected
 
 
+def assert_solid_pairs_last(grid: NeighbourGrid, kind: np.ndarray) -> int:
+    """Each slot lists its pairs of fluid (ghosts counted as fluid) before those with a solid
+    end (a wall or board particle), which begin at ``solid_from``; returns how many of the
+    latter there are."""
+    n = len(grid.order)
+    slot = np.arange(grid.pairs.shape[1])[None, :]
+    listed_ = slot < grid.count[:n, None]
+    owner = np.broadcast_to(kind[grid.order][:, None], listed_.shape)
+    partner = kind[np.where(listed_, grid.pairs[:n], 0)]  # (unlisted places hold anything)
+    solid = lambda k: (k == WALL) | (k == BODY)  # noqa: E731
+    with_solid = listed_ & (solid(owner) | solid(partner))
+    assert np.array_equal(with_solid, listed_ & (slot >= grid.solid_from[:n, None]))
+    assert not (listed_ & solid(owner) & solid(partner)).any()
+    return int(with_solid.sum())
+
+
+def test_pairs_with_a_solid_end_come_last_in_each_slot():
+    """Fluid, ghosts, walls and board particles mixed: every pair is found, and the pairs with
+    a wall or board particle are listed after the others, where the boundary pressure reads
+    them (``solid_from``)."""
+    rng = np.random.default_rng(8)
+    pos = rng.uniform(0.0, 0.2, size=(900, 3))
+    kind = rng.choice(np.array([FLUID, WALL, BODY, GHOST], dtype=np.int8), size=len(pos),
+                      p=[0.55, 0.25, 0.1, 0.1])
+    grid = NeighbourGrid([0, 0, 0], [0.2, 0.2, 0.2], H, len(pos))
+    grid.build(pos, kind)
+    assert assert_solid_pairs_last(grid, kind) > 500
+    reference = brute_force_neighbours(pos, 2 * H)
+    for i in range(len(pos)):
+        expected = (reference[i] if kind[i] == FLUID
+                    else {j for j in reference[i] if kind[j] == FLUID})
+        assert listed(grid, i) == expected
+
+
 def test_capacity_grows_instead_of_dropping_neighbours():
     """A cluster denser than the list capacity makes the list grow, not truncate."""
     rng = np.random.default_rng(4)
@@ -61,17 +95,18 @@ def test_capacity_grows_instead_of_dropping_neighbours():
 
 
 def test_a_list_filled_to_its_capacity_keeps_every_pair():
-    """A slot with exactly ``capacity`` partners, and candidates after its last partner, keeps
-    them all (the list grows only past its capacity, and truncates nothing at it)."""
+    """A slot with ``capacity`` - 1 partners (one place is kept free for the writes without a
+    branch), and candidates after its last partner, keeps them all (the list grows only past
+    that, and truncates nothing at it)."""
     rng = np.random.default_rng(6)
     pos = rng.uniform(0.0, 0.15, size=(600, 3))
     kind = np.where(rng.random(len(pos)) < 0.7, FLUID, WALL).astype(np.int8)
     roomy = NeighbourGrid([0, 0, 0], [0.15, 0.15, 0.15], H, len(pos), capacity=200)
     roomy.build(pos, kind)
     full = int(roomy.count.max())
-    grid = NeighbourGrid([0, 0, 0], [0.15, 0.15, 0.15], H, len(pos), capacity=full)
+    grid = NeighbourGrid([0, 0, 0], [0.15, 0.15, 0.15], H, len(pos), capacity=full + 1)
     grid.build(pos, kind)
-    assert grid.capacity == full and int(grid.count.max()) == full  # filled, not grown
+    assert grid.capacity == full + 1 and int(grid.count.max()) == full  # filled, not grown
     reference = brute_force_neighbours(pos, 2 * H)
     for i in range(len(pos)):
         expected = (reference[i] if kind[i] == FLUID
@@ -183,6 +218,8 @@ def test_the_pair_list_kept_over_steps_holds_every_pair_of_a_fresh_search_at_eve
         fresh.build(s.pos[:m], s.kind[:m])
         kept, new = _pair_keys(stepper.grid, s.ids[:m]), _pair_keys(fresh, s.ids[:m])
         assert len(kept) == len(new) and np.array_equal(kept, new), sim.steps
+        assert (assert_solid_pairs_last(stepper.grid, s.kind[:m])
+                == assert_solid_pairs_last(fresh, s.kind[:m]) > 0)
         compared += 1
     assert compared == steps
     assert sim.open_boundary.removed > 0 and sim.open_boundary.added > 0

@@ -68,7 +68,7 @@ from .fluid import (
     STAT_MIN_RHO,
     STAT_NOT_FINITE,
     STAT_OUTSIDE,
-    boundary_density,
+    boundary_state,
     diffusion_pair,
     hydrostatic_diffusion_factor,
     momentum_pair,
@@ -320,8 +320,7 @@ def _boundary_pressure(order, n, cap, ncell, start, fluid_count, grid, spos, srh
                     weight += wk
                     p_sum += tait_pressure(rf, rho0, b, gamma) * wk
                     g_sum += rf * wk * ((gx - ax) * dx + (gy - ay) * dy + (gz - az) * dz)
-        rw = boundary_density(weight, p_sum, g_sum, rho0, b, inv_gamma)
-        p = tait_pressure(rw, rho0, b, gamma) / (rw * rw)
+        rw, p = boundary_state(weight, p_sum, g_sum, rho0, b, inv_gamma)
         v = smass[s] / rw
         rho[i] = rw
         p_over_rho2[i] = p

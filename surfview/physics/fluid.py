@@ -156,17 +156,20 @@ def diffusion_pair(rho_i, rho_j, g_dot_r, f, r2, eta2):
 
 
 @nb.njit(inline="always", cache=True, fastmath=True)
-def boundary_density(weight, p_sum, g_sum, rho0, b, inv_gamma):
-    """The density a wall or board particle takes from its extrapolated pressure (clamped at
-    0: walls push, never pull); rho0 with no fluid within 2h."""
+def boundary_state(weight, p_sum, g_sum, rho0, b, inv_gamma):
+    """The density a wall or board particle takes from its extrapolated pressure p (clamped at
+    0: walls push, never pull), and p/rho^2; rho0 and 0 with no fluid within 2h. (p is the
+    pressure the Tait EOS gives for that density, so it is not computed again from it.)"""
     if weight > 0.0:
         p = max((p_sum + g_sum) / weight, 0.0)
-        return rho0 * (p / b + 1.0) ** inv_gamma
-    return rho0
+        rho = rho0 * (p / b + 1.0) ** inv_gamma
+        return rho, p / (rho * rho)
+    return rho0, 0.0
 
 
 @nb.njit(cache=True, nogil=True, parallel=True, fastmath=True)
-def momentum(pos, vel, rho, mass, kind, p_over_rho2, order, pairs, count, chunk_len, k, acc):
+def momentum(pos, vel, rho, mass, kind, p_over_rho2, order, pairs, count, solid_from, chunk_len,
+             k, acc):
     """Acceleration of every fluid particle (paper Eq. 11 plus artificial viscosity).
 
     Each listed pair (i, j) is evaluated once: with S_ij = p_i/rho_i^2 + p_j/rho_j^2 + Pi_ij,
@@ -174,7 +177,8 @@ def momentum(pos, vel, rho, mass, kind, p_over_rho2, order, pairs, count, chunk_
     -m_j S_ij grad_i W_ij and j receives +m_i S_ij grad_i W_ij. Walls and ghosts receive nothing;
     board particles receive the same SPH term (without gravity), so that the force on the board,
     mass times that acceleration, is exactly the reaction of what the fluid receives from it.
-    ``k`` is the :class:`FluidConstants`. Slots run in coloured chunks (:func:`coloured_chunks`).
+    ``k`` is the :class:`FluidConstants`. Slots run in coloured chunks (:func:`coloured_chunks`);
+    a slot's pairs with a solid end are those from ``solid_from`` on (:mod:`neighbours`).
     """
     n = pos.shape[0]
     h, c, alpha, beta, wall_viscosity = k.h, k.c, k.alpha, k.beta, k.wall_viscosity
@@ -194,29 +198,31 @@ def momentum(pos, vel, rho, mass, kind, p_over_rho2, order, pairs, count, chunk_
                 rho_i = rho[i]
                 pi = p_over_rho2[i]
                 m_i = mass[i]
-                solid_i = _is_solid(kind[i])
                 ax = 0.0
                 ay = 0.0
                 az = 0.0
-                for slot in range(count[s]):
-                    j = pairs[s, slot]
-                    dx = xi - pos[j, 0]
-                    dy = yi - pos[j, 1]
-                    dz = zi - pos[j, 2]
-                    r2 = dx * dx + dy * dy + dz * dz
-                    vr = (ui - vel[j, 0]) * dx + (vi - vel[j, 1]) * dy + (wi - vel[j, 2]) * dz
-                    sij = momentum_pair(r2, vr, rho_i, rho[j], pi, p_over_rho2[j],
-                                        solid_i or _is_solid(kind[j]), h, c, alpha, beta,
-                                        wall_viscosity, eta2)
-                    sj = mass[j] * sij
-                    ax -= sj * dx
-                    ay -= sj * dy
-                    az -= sj * dz
-                    if _feels_force(kind[j]):
-                        si = m_i * sij
-                        acc[j, 0] += si * dx
-                        acc[j, 1] += si * dy
-                        acc[j, 2] += si * dz
+                ends = (solid_from[s], count[s])  # pairs of fluid, then with a solid end
+                for part in range(2):
+                    solid = part == 1
+                    for slot in range(0 if part == 0 else ends[0], ends[part]):
+                        j = pairs[s, slot]
+                        dx = xi - pos[j, 0]
+                        dy = yi - pos[j, 1]
+                        dz = zi - pos[j, 2]
+                        r2 = dx * dx + dy * dy + dz * dz
+                        vr = ((ui - vel[j, 0]) * dx + (vi - vel[j, 1]) * dy
+                              + (wi - vel[j, 2]) * dz)
+                        sij = momentum_pair(r2, vr, rho_i, rho[j], pi, p_over_rho2[j], solid, h,
+                                            c, alpha, beta, wall_viscosity, eta2)
+                        sj = mass[j] * sij
+                        ax -= sj * dx
+                        ay -= sj * dy
+                        az -= sj * dz
+                        if _feels_force(kind[j]):
+                            si = m_i * sij
+                            acc[j, 0] += si * dx
+                            acc[j, 1] += si * dy
+                            acc[j, 2] += si * dz
                 if _feels_force(kind[i]):
                     acc[i, 0] += ax
                     acc[i, 1] += ay
@@ -224,8 +230,8 @@ def momentum(pos, vel, rho, mass, kind, p_over_rho2, order, pairs, count, chunk_
 
 
 @nb.njit(cache=True, nogil=True, parallel=True, fastmath=True)
-def paper_body_pressure(pos, mass, kind, p_over_rho2, order, pairs, count, chunk_len, h,
-                        body_pressure):
+def paper_body_pressure(pos, mass, kind, p_over_rho2, order, pairs, count, solid_from, chunk_len,
+                        h, body_pressure):
     """The pressure sum of paper Eq. 20 on every board particle, from its fluid neighbours:
 
         body_pressure_i = - sum_j m_j p_j / rho_j^2 grad_i W_ij
@@ -242,7 +248,7 @@ def paper_body_pressure(pos, mass, kind, p_over_rho2, order, pairs, count, chunk
         for q in nb.prange(coloured_chunks(n, chunk_len, colour)):
             for s in range(*chunk_slots(q, colour, chunk_len, n)):
                 i = order[s]
-                for slot in range(count[s]):
+                for slot in range(solid_from[s], count[s]):  # (the pairs with a solid end)
                     j = pairs[s, slot]
                     if kind[i] == BODY:
                         b, f = i, j
@@ -331,8 +337,8 @@ def rigid_acceleration(motion, x, y, z):
 
 
 @nb.njit(cache=True, nogil=True, parallel=True, fastmath=True)
-def boundary_pressure(pos, rho, kind, order, pairs, count, chunk_len, k, body_motion, weight,
-                      p_sum, g_sum, p_over_rho2, volume, mass):
+def boundary_pressure(pos, rho, kind, order, pairs, count, solid_from, chunk_len, k, body_motion,
+                      weight, p_sum, g_sum, p_over_rho2, volume, mass):
     """Pressure of wall and board particles extrapolated from the fluid (Adami et al. 2012):
 
         p_w = [sum_f p_f W_wf + (g - a_w) . sum_f rho_f (r_w - r_f) W_wf] / sum_f W_wf
@@ -371,14 +377,9 @@ def boundary_pressure(pos, rho, kind, order, pairs, count, chunk_len, k, body_mo
             for s in range(*chunk_slots(q, colour, chunk_len, n)):
                 i = order[s]
                 ki = kind[i]
-                if ki == GHOST:
-                    continue
-                for slot in range(count[s]):
+                # only the pairs of fluid and a wall or board particle (a ghost's none)
+                for slot in range(solid_from[s], count[s]):
                     j = pairs[s, slot]
-                    kj = kind[j]
-                    if ki == FLUID and (kj == FLUID or kj == GHOST):
-                        continue
-                    # one end is fluid, the other a wall or board particle
                     if ki == FLUID:
                         w, f = j, i
                     else:
@@ -393,15 +394,16 @@ def boundary_pressure(pos, rho, kind, order, pairs, count, chunk_len, k, body_mo
                                                          pos[w, 2])
                     rf = rho[f]
                     weight[w] += wk
-                    p_sum[w] += tait_pressure(rf, rho0, b, gamma) * wk
+                    # (the fluid's p/rho^2, set above: no power per pair)
+                    p_sum[w] += p_over_rho2[f] * rf * rf * wk
                     g_sum[w] += rf * wk * ((gravity[0] - ax) * dx + (gravity[1] - ay) * dy
                                            + (gravity[2] - az) * dz)
     inv_gamma = 1.0 / gamma
     for i in nb.prange(n):
         if kind[i] == WALL or kind[i] == BODY:
-            r = boundary_density(weight[i], p_sum[i], g_sum[i], rho0, b, inv_gamma)
+            r, p_r2 = boundary_state(weight[i], p_sum[i], g_sum[i], rho0, b, inv_gamma)
             rho[i] = r
-            p_over_rho2[i] = tait_pressure(r, rho0, b, gamma) / (r * r)
+            p_over_rho2[i] = p_r2
             volume[i] = mass[i] / r
 
 

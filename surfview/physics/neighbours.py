@@ -135,19 +135,24 @@ def _gap(value, low_edge, cell_size, j, i):
 
 @nb.njit(cache=True, nogil=True, parallel=True, fastmath=True)
 def list_pairs(cell_of, cell_start, fluid_before, order, sorted_pos, sorted_kind, box_origin,
-                box_dims, cell_size, reach, radius, pairs, count):
-    """Fill ``pairs[s]`` with the partners of slot s found in the forward half-stencil.
+                box_dims, cell_size, reach, radius, pairs, count, solid_from):
+    """Fill ``pairs[s]`` with the partners of slot s found in the forward half-stencil: the
+    pairs of two fluid particles (ghosts counted as fluid) first, then those with a solid end
+    (a wall or board particle) from ``solid_from[s]`` on (0 when s itself is solid), so that
+    the boundary pressure, which sums only the latter, reads no other pair.
 
     A row (jy, jz) of the stencil whose nearest point lies farther than 2h is skipped (an
     eighth of the rows). Narrowing each row to the cells the sphere crosses as well would
     drop a further fifth of the candidates, but on ``surf`` (fewer than two particles a cell)
     the arithmetic per row cost more than the candidates it saved: 2.2 ms against 1.6 ms.
 
-    Returns (largest count seen, which may exceed the capacity; largest slot distance t - s of a
-    listed pair).
+    Returns (largest count seen: the list holds a slot's partners only while it is below the
+    capacity, one place being kept free for the writes without a branch; largest slot
+    distance t - s of a listed pair).
     """
     n = order.shape[0]
     capacity = pairs.shape[1]
+    last = capacity - 1
     nx, ny, nz = box_dims[0], box_dims[1], box_dims[2]
     r2max = radius * radius
     most = np.zeros(n, dtype=np.int64)
@@ -161,9 +166,11 @@ def list_pairs(cell_of, cell_start, fluid_before, order, sorted_pos, sorted_kind
         y0 = sorted_pos[s, 1]
         z0 = sorted_pos[s, 2]
         wall = sorted_kind[s] != FLUID  # pairs only with fluid
+        any_kind = not wall
         x_lo = max(ix - reach, 0)
         x_hi = min(ix + reach, nx - 1)
-        k = 0
+        k = 0  # fluid partners, from the row's start
+        k_solid = 0  # solid ones, from its end, moved after the others once all are found
         far = 0
         for jz in range(iz, min(iz + reach + 1, nz)):
             gz = _gap(z0, box_origin[2], cell_size, jz, iz)
@@ -180,15 +187,27 @@ def list_pairs(cell_of, cell_start, fluid_before, order, sorted_pos, sorted_kind
                     dx = sorted_pos[t, 0] - x0
                     dy = sorted_pos[t, 1] - y0
                     dz = sorted_pos[t, 2] - z0
-                    if dx * dx + dy * dy + dz * dz < r2max:
-                        if wall and sorted_kind[t] != FLUID:
-                            continue
-                        if k < capacity:
-                            pairs[s, k] = order[t]
-                        k += 1
-                        far = max(far, t - s)
-        count[s] = min(k, capacity)
-        most[s] = k
+                    # without a branch: every candidate is written at both next free
+                    # places and only a partner advances one (a test passed by one candidate
+                    # in four mispredicts too often to branch on)
+                    kt = sorted_kind[t]
+                    inside = ((dx * dx + dy * dy + dz * dz < r2max)
+                              & (any_kind | (kt == FLUID)))
+                    o = order[t]
+                    pairs[s, min(k, last)] = o
+                    pairs[s, max(last - k_solid, 0)] = o
+                    partner_fluid = inside & ((kt == FLUID) | (kt == GHOST))
+                    k += partner_fluid
+                    k_solid += inside ^ partner_fluid
+                    far = max(far, (t - s) * inside)
+        found = k + k_solid
+        if found < capacity:
+            for a in range(k_solid):  # (a shift to lower places: no source is overwritten)
+                pairs[s, k + a] = pairs[s, capacity - k_solid + a]
+        owner = sorted_kind[s]
+        solid_from[s] = 0 if (owner == WALL or owner == BODY) else k
+        count[s] = min(found, last)
+        most[s] = found
         offset[s] = far
     if n == 0:
         return 0, 0
@@ -345,11 +364,14 @@ def start_list(state, pos, ids, built_ids, current, built_pos, max_offset):
 
 
 @nb.njit(cache=True, nogil=True, parallel=True, fastmath=True)
-def filter_pairs(pos, kind, cand_order, cand, cand_count, current, radius, order, pairs, count):
+def filter_pairs(pos, kind, cand_order, cand, cand_count, cand_solid_from, current, radius,
+                 order, pairs, count, solid_from):
     """The pair list at the present positions from a kept list of candidates: slot by slot of
     the candidates' order (slots whose particle was removed dropped, the others keeping their
     order), each candidate pair that is still there, has a fluid particle and lies within 2h,
-    as particle indices of now (``current``, :func:`locate_built`). Returns the slots."""
+    as particle indices of now (``current``, :func:`locate_built`), the pairs with a solid end
+    last, from ``solid_from`` (as :func:`list_pairs` lists them: a candidate of a solid kind
+    stays solid, a ghost counted as fluid is fluid or a ghost). Returns the slots."""
     built = cand_order.shape[0]
     slot = np.empty(built, dtype=np.int64)
     live = 0
@@ -367,18 +389,23 @@ def filter_pairs(pos, kind, cand_order, cand, cand_count, current, radius, order
         i = current[cand_order[s]]
         order[o] = i
         x0, y0, z0 = pos[i, 0], pos[i, 1], pos[i, 2]
-        wall = kind[i] != FLUID  # pairs only with fluid
+        owner = kind[i]
+        any_kind = owner == FLUID  # else it pairs only with fluid
         k = 0
-        for q in range(cand_count[s]):
-            j = current[cand[s, q]]
-            if j < 0 or (wall and kind[j] != FLUID):
-                continue
-            dx = pos[j, 0] - x0
-            dy = pos[j, 1] - y0
-            dz = pos[j, 2] - z0
-            if dx * dx + dy * dy + dz * dz < r2max:
+        ends = (cand_solid_from[s], cand_count[s])  # the fluid candidates, then the solid
+        for part in range(2):
+            for q in range(0 if part == 0 else ends[0], ends[part]):
+                # without a branch, as in list_pairs (a gone partner, j = -1, reads the last
+                # row and is not kept)
+                j = current[cand[s, q]]
+                dx = pos[j, 0] - x0
+                dy = pos[j, 1] - y0
+                dz = pos[j, 2] - z0
                 pairs[o, k] = j
-                k += 1
+                k += ((j >= 0) & (any_kind | (kind[j] == FLUID))
+                      & (dx * dx + dy * dy + dz * dz < r2max))
+            if part == 0:
+                solid_from[o] = 0 if (owner == WALL or owner == BODY) else k
         count[o] = k
     return live
 
@@ -387,8 +414,9 @@ class NeighbourGrid:
     """Cell grid over a box and the pair list it produces.
 
     Arrays: ``order`` [n] (slot -> particle index), ``pairs`` [n, capacity] int32 (particle
-    indices of the partners of each slot), ``count`` [n] int32 per slot; ``chunk_len`` is the
-    slot chunk length that makes the coloured force loops race-free.
+    indices of the partners of each slot), ``count`` [n] int32 per slot and ``solid_from`` [n]
+    int32, where a slot's pairs with a solid end begin (:func:`list_pairs`); ``chunk_len`` is
+    the slot chunk length that makes the coloured force loops race-free.
     """
 
     def __init__(self, lower, upper, h: float, n: int, capacity: int = 24,
@@ -444,7 +472,8 @@ class NeighbourGrid:
                                  order=np.zeros(room, dtype=np.int64),
                                  sorted_pos=np.zeros((room, 3), dtype=np.float64),
                                  sorted_kind=np.zeros(room, dtype=np.int8),
-                                 count=np.zeros(room, dtype=np.int32))
+                                 count=np.zeros(room, dtype=np.int32),
+                                 solid_from=np.zeros(room, dtype=np.int32))
             self._pairs_buffer = np.zeros((room, self.capacity), dtype=np.int32)
         for name, buf in self._buffers.items():
             setattr(self, name, buf[:n])
@@ -468,11 +497,12 @@ class NeighbourGrid:
             most, max_offset = list_pairs(self.cell_of, self.cell_start, self.fluid_before,
                                            self.order, self.sorted_pos, self.sorted_kind,
                                            box_origin, box_dims, self.cell_size, self.reach,
-                                           self.radius, self.pairs, self.count)
-            if most <= self.capacity:
+                                           self.radius, self.pairs, self.count,
+                                           self.solid_from)
+            if most < self.capacity:
                 break
             # A compressed region has more pairs than the list holds: grow and search again.
-            self.capacity = int(most * 1.25) + 1
+            self.capacity = int(most * 1.25) + 2
             self._pairs_buffer = np.zeros((self._room, self.capacity), dtype=np.int32)
             self.pairs = self._pairs_buffer[:n]
         # Many chunks balance the threads; none may be shorter than the longest pair.
@@ -584,7 +614,8 @@ class VerletPairs:
         grid.fit_capacity(self.candidates.capacity)
         c = self.candidates.buffers
         filter_pairs(pos, kind, c["order"][:built], c["pairs"][:built], c["count"][:built],
-                     self._current[:built], 2.0 * self.h, grid.order, grid.pairs, grid.count)
+                     c["solid_from"][:built], self._current[:built], 2.0 * self.h, grid.order,
+                     grid.pairs, grid.count, grid.solid_from)
         grid.chunk_len = int(chunk_length(int(self.state[KEPT_OFFSET]), m,
                                           nb.get_num_threads()))
 

@@ -286,15 +286,17 @@ class FluidStepper:
             self.grid.build(pos, kind)
         self._lap("neighbours")
         g, k = self.grid, self.constants
-        fluid.boundary_pressure(pos, rho, kind, g.order, g.pairs, g.count, g.chunk_len, k,
+        fluid.boundary_pressure(pos, rho, kind, g.order, g.pairs, g.count, g.solid_from,
+                                g.chunk_len, k,
                                 self.body_motion, self._weight, self._p_sum, self._g_sum,
                                 self.p_over_rho2, self.volume, mass)
         self._lap("boundary")
         fluid.momentum(pos, vel, rho, mass, kind, self.p_over_rho2, g.order, g.pairs,
-                       g.count, g.chunk_len, k, self.acc)
+                       g.count, g.solid_from, g.chunk_len, k, self.acc)
         if self.paper_coupling:
             fluid.paper_body_pressure(pos, mass, kind, self.p_over_rho2, g.order, g.pairs,
-                                      g.count, g.chunk_len, p.h, self.body_pressure)
+                                      g.count, g.solid_from, g.chunk_len, p.h,
+                                      self.body_pressure)
         self._lap("momentum")
 
     def advance(self, dt: float) -> StepStats:

@@ -134,13 +134,13 @@ def advance_steps(
         body_index, constants, lower, upper, paper_coupling,
         # the neighbour grid (the step's pair list: order, pairs, count)
         origin, cell_size, dims, reach, radius, cell_of, cell_start, fluid_before, order,
-        sorted_pos, sorted_kind, box, pairs, count, chunk_len,
+        sorted_pos, sorted_kind, box, pairs, count, solid_from, chunk_len,
         # the pair list kept over steps (VerletPairs: its state, its buffers) and its
         # candidates' grid
         kept, skin, kept_kinds, built_ids, where, current, built_pos, c_origin, c_cell_size,
         c_dims, c_reach,
         c_radius, c_cell_of, c_cell_start, c_fluid_before, c_order, c_sorted_pos,
-        c_sorted_kind, c_box, c_pairs, c_count,
+        c_sorted_kind, c_box, c_pairs, c_count, c_solid_from,
         # the board (has_board False: the rest of this group is not read)
         has_board, hold_relaxing, planar, paper_scale, com, com_velocity, omega_body,
         orientation, com_local, body_mass, inertia, inertia_inv, board_mass, gravity, down,
@@ -206,8 +206,9 @@ def advance_steps(
             most, max_offset = list_pairs(c_cell_of[:m], c_cell_start, c_fluid_before,
                                            c_order[:m], c_sorted_pos[:m], c_sorted_kind[:m],
                                            box_origin, c_box[3:6], c_cell_size, c_reach,
-                                           c_radius, c_pairs[:m], c_count[:m])
-            if most > c_pairs.shape[1]:
+                                           c_radius, c_pairs[:m], c_count[:m],
+                                           c_solid_from[:m])
+            if most >= c_pairs.shape[1]:
                 kept[KEPT_VALID] = 0.0  # (the build is incomplete)
                 counters[COUNT_EXIT] = EXIT_CAPACITY
                 break
@@ -215,19 +216,20 @@ def advance_steps(
             counters[COUNT_BUILDS] += 1
         built = int(kept[KEPT_BUILT])
         filter_pairs(p_m, k_m, c_order[:built], c_pairs[:built], c_count[:built],
-                     current[:built], radius, order[:m], pairs[:m], count[:m])
+                     c_solid_from[:built], current[:built], radius, order[:m], pairs[:m],
+                     count[:m], solid_from[:m])
         chunk_len[0] = chunk_length(int(kept[KEPT_OFFSET]), m, n_threads)
         cl = chunk_len[0]
-        o_m, pr_m, c_m = order[:m], pairs[:m], count[:m]
+        o_m, pr_m, c_m, s_m = order[:m], pairs[:m], count[:m], solid_from[:m]
         # the forces (FluidStepper.compute_forces)
-        fluid.boundary_pressure(p_m, rho[:m], k_m, o_m, pr_m, c_m, cl, constants, body_motion,
-                                weight[:m], p_sum[:m], g_sum[:m], p_over_rho2[:m], volume[:m],
-                                mass[:m])
+        fluid.boundary_pressure(p_m, rho[:m], k_m, o_m, pr_m, c_m, s_m, cl, constants,
+                                body_motion, weight[:m], p_sum[:m], g_sum[:m], p_over_rho2[:m],
+                                volume[:m], mass[:m])
         fluid.momentum(p_m, vel[:m], rho[:m], mass[:m], k_m, p_over_rho2[:m], o_m, pr_m, c_m,
-                       cl, constants, acc[:m])
+                       s_m, cl, constants, acc[:m])
         if paper_coupling:
-            fluid.paper_body_pressure(p_m, mass[:m], k_m, p_over_rho2[:m], o_m, pr_m, c_m, cl,
-                                      constants.h, body_pressure[:m])
+            fluid.paper_body_pressure(p_m, mass[:m], k_m, p_over_rho2[:m], o_m, pr_m, c_m, s_m,
+                                      cl, constants.h, body_pressure[:m])
         # the board's step (BoardSystem.advance)
         if has_board:
             if paper_coupling:
@@ -391,12 +393,13 @@ class CompiledSteps:
             stepper.paper_coupling,
             grid.origin, grid.cell_size, grid.dims, grid.reach, grid.radius, gb["cell_of"],
             grid.cell_start, grid.fluid_before, gb["order"], gb["sorted_pos"],
-            gb["sorted_kind"], grid.box, gb["pairs"], gb["count"], self.chunk_len,
+            gb["sorted_kind"], grid.box, gb["pairs"], gb["count"], gb["solid_from"],
+            self.chunk_len,
             kept.state, kept.skin, kb["kinds"], kb["built_ids"], kb["where"], kb["current"],
             kb["built_pos"], cand.origin,
             cand.cell_size, cand.dims, cand.reach, cand.radius, cb["cell_of"], cand.cell_start,
             cand.fluid_before, cb["order"], cb["sorted_pos"], cb["sorted_kind"], cand.box,
-            cb["pairs"], cb["count"],
+            cb["pairs"], cb["count"], cb["solid_from"],
             *board_args, *boundary_args, *self._limits)
         why, whole = int(c[COUNT_EXIT]), int(c[COUNT_WHOLE_STEPS])
         kept.builds += int(c[COUNT_BUILDS])
