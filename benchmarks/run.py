@@ -5,7 +5,10 @@
 
 Each case is built from a bundled scene with overrides, stepped a few times to compile (JIT time
 is excluded), then timed over ``--repeats`` blocks of ``--steps`` steps at the paper's fixed
-dt = 0.0005 s in float64; the fastest block is reported.
+dt = 0.0005 s in float64; the fastest block is reported. All cases (and thread counts) are
+built first and their blocks alternate, one block of each in turn, so that on a machine whose
+speed drifts within minutes the cases' ratios (printed for ``surf`` against ``block50k``) are
+of the same moments.
 ``block24k`` is the 29^3 = 24,389-particle collapsing block of SPlisHSPlasH's peer benchmark
 (``../shared/tools/peer-splash/run.sh``); ``block50k`` the same with 37^3 = 50,653 particles.
 Particle-steps count fluid particles (the peer has no boundary particles); the wall particles'
@@ -111,78 +114,108 @@ def _scene_block(sim: Simulation, steps: int, sampling: Schedule) -> None:
             check_every=sim.config.watchdog.every)
 
 
-def measure(case: str, threads: int, steps: int, repeats: int = 8, warmup: int = 5,
-            backend: str = "cpu", extra: list[str] = ()) -> dict:
-    """Time ``repeats`` blocks of ``steps`` steps and keep the fastest block: on a shared machine
-    the other blocks measure the neighbours' load, not the code.
+class CaseTimer:
+    """One case, built and warmed (JIT excluded), timed one block at a time (:meth:`block`) so
+    that the blocks of several cases can alternate in one process: on a shared machine whose
+    speed drifts within minutes, cases timed in turn meet the same load, and the ratio of their
+    fastest blocks is what the code makes of them, not when each ran.
 
-    A scene case is timed as the run loop steps it, compiled calls included; its phases are
-    then timed over as many blocks one step at a time (the phases cannot be timed inside a
-    compiled call), so ``ms_per_step_one_at_a_time`` is the step-by-step loop's time measured
-    in the same process, alternating block by block with the other."""
-    scene, overrides = CASES[case]
-    numba.set_num_threads(threads)
-    sim = Simulation(load_scene(scene, [*overrides, *extra, f"physics.backend={backend}"]))
-    if case in SCENE_CASES:
-        run(sim, 0.05)  # the relaxation, the release and 0.05 s: compiled and established
-    for _ in range(warmup):
-        sim.step()
-    next_sample = [sim.time]
-    sampling = Schedule(sim.config.observe.sample_interval, lambda s: s.sample(), sim.time)
-    elapsed, one_by_one, phases, fluid = float("inf"), float("inf"), {}, 0
-    if case in SCENE_CASES:
-        _scene_block(sim, steps, sampling)  # (compiles the compiled steps)
-    for _ in range(repeats):
+    A scene case is timed as the run loop steps it, compiled calls included; each of its blocks
+    is followed by as many steps one at a time with each phase timed (the phases cannot be
+    timed inside a compiled call), so ``ms_per_step_one_at_a_time`` is the step-by-step loop's
+    time measured in the same process, alternating block by block with the other."""
+
+    def __init__(self, case: str, threads: int, steps: int, warmup: int = 5,
+                 backend: str = "cpu", extra: list[str] = ()):
+        scene, overrides = CASES[case]
+        self.case, self.threads, self.steps, self.backend = case, threads, steps, backend
+        numba.set_num_threads(threads)
+        sim = self.sim = Simulation(load_scene(scene, [*overrides, *extra,
+                                                       f"physics.backend={backend}"]))
+        if case in SCENE_CASES:
+            run(sim, 0.05)  # the relaxation, the release and 0.05 s: compiled and established
+        for _ in range(warmup):
+            sim.step()
+        self.next_sample = [sim.time]
+        self.sampling = Schedule(sim.config.observe.sample_interval, lambda s: s.sample(),
+                                 sim.time)
+        self.elapsed, self.one_by_one, self.phases, self.fluid = float("inf"), float("inf"), {}, 0
+        if case in SCENE_CASES:
+            _scene_block(sim, steps, self.sampling)  # (compiles the compiled steps)
+
+    def block(self) -> None:
+        """One timed block of ``steps`` steps (and, for a scene, its phases one at a time)."""
+        sim, steps, case = self.sim, self.steps, self.case
+        numba.set_num_threads(self.threads)
         sim.stepper.profile = None
         fluid_before = int((sim.state.kind == 0).sum())
         start = time.perf_counter()
         if case in SCENE_CASES:
-            _scene_block(sim, steps, sampling)
+            _scene_block(sim, steps, self.sampling)
         else:
             for _ in range(steps):
                 sim.step()
-        if backend == "cuda":
+        if self.backend == "cuda":
             from numba import cuda
 
             cuda.synchronize()
         block = time.perf_counter() - start
-        if block < elapsed:
-            elapsed = block
-            fluid = 0.5 * (fluid_before + int((sim.state.kind == 0).sum()))
+        if block < self.elapsed:
+            self.elapsed = block
+            self.fluid = 0.5 * (fluid_before + int((sim.state.kind == 0).sum()))
             if case not in SCENE_CASES:
-                phases = dict(sim.stepper.profile or {})
+                self.phases = dict(sim.stepper.profile or {})
         if case in SCENE_CASES:  # the same steps one at a time, each phase timed
             sim.stepper.profile = {}
-            next_sample[0] = sampling.next_time
+            self.next_sample[0] = self.sampling.next_time
             start = time.perf_counter()
             for _ in range(steps):
-                _scene_step(sim, sim.stepper.profile, next_sample)
+                _scene_step(sim, sim.stepper.profile, self.next_sample)
             block = time.perf_counter() - start
-            sampling.next_time = next_sample[0]
-            if block < one_by_one:
-                one_by_one = block
-                phases = dict(sim.stepper.profile)
-                phases["remainder"] = block - sum(phases.values())
-    sim.stepper.profile = None
-    if case not in SCENE_CASES:
-        fluid = sim.counts["fluid"]
-        if phases:
-            phases["remainder"] = elapsed - sum(phases.values())
-    timed = one_by_one if case in SCENE_CASES else elapsed
-    driver = sim.compiled_steps
-    return dict(
-        case=case, backend=backend, device=_device(backend), threads=threads,
-        particles=int(fluid), wall_particles=sim.counts["wall"],
-        steps=steps, ms_per_step=1e3 * elapsed / steps,
-        ms_per_step_one_at_a_time=1e3 * one_by_one / steps if case in SCENE_CASES else None,
-        compiled_calls_per_step=(driver.calls / max(driver.steps, 1)
-                                 if case in SCENE_CASES and driver is not None else None),
-        particle_steps_per_s=fluid * steps / elapsed,
-        all_particle_steps_per_s=sim.state.n * steps / elapsed,
-        real_time_factor=sim.config.time.dt * steps / elapsed, precision="float64",
-        percent_of_step={k: round(100 * v / timed, 1) for k, v in phases.items()},
-        ms_per_phase={k: round(1e3 * v / steps, 3) for k, v in phases.items()},
-    )
+            self.sampling.next_time = self.next_sample[0]
+            if block < self.one_by_one:
+                self.one_by_one = block
+                self.phases = dict(sim.stepper.profile)
+                self.phases["remainder"] = block - sum(self.phases.values())
+        sim.stepper.profile = None
+
+    def record(self) -> dict:
+        """The fastest blocks' figures."""
+        sim, case, steps, elapsed, phases = (self.sim, self.case, self.steps, self.elapsed,
+                                             dict(self.phases))
+        fluid = self.fluid
+        if case not in SCENE_CASES:
+            fluid = sim.counts["fluid"]
+            if phases:
+                phases["remainder"] = elapsed - sum(phases.values())
+        timed = self.one_by_one if case in SCENE_CASES else elapsed
+        driver = sim.compiled_steps
+        return dict(
+            case=case, backend=self.backend, device=_device(self.backend),
+            threads=self.threads, particles=int(fluid), wall_particles=sim.counts["wall"],
+            steps=steps, ms_per_step=1e3 * elapsed / steps,
+            ms_per_step_one_at_a_time=(1e3 * self.one_by_one / steps if case in SCENE_CASES
+                                       else None),
+            compiled_calls_per_step=(driver.calls / max(driver.steps, 1)
+                                     if case in SCENE_CASES and driver is not None else None),
+            particle_steps_per_s=fluid * steps / elapsed,
+            all_particle_steps_per_s=sim.state.n * steps / elapsed,
+            real_time_factor=sim.config.time.dt * steps / elapsed, precision="float64",
+            percent_of_step={k: round(100 * v / timed, 1) for k, v in phases.items()},
+            ms_per_phase={k: round(1e3 * v / steps, 3) for k, v in phases.items()},
+        )
+
+
+def measure_interleaved(cases: list[tuple[str, int]], steps: int, repeats: int = 8,
+                        backend: str = "cpu", extra: list[str] = ()) -> list[dict]:
+    """Every (case, threads) built first, then ``repeats`` rounds of one block of each in turn;
+    the fastest block of each counts (:class:`CaseTimer`)."""
+    timers = [CaseTimer(case, threads, steps, backend=backend, extra=extra)
+              for case, threads in cases]
+    for _ in range(repeats):
+        for timer in timers:
+            timer.block()
+    return [timer.record() for timer in timers]
 
 
 TABLE1_SWEEP = "sweeps/table1.yaml"
@@ -335,20 +368,30 @@ def main() -> None:
               f"{'M p-steps/s':>11s} {'(all)':>7s} {'RT factor':>9s}")
     print(header)
     print("-" * len(header))
-    for case in args.cases.split(","):
-        for threads in (int(t) for t in args.threads.split(",")):
-            if case in ("table1", "table1-stepwise"):
-                r = measure_batch(args.runs, args.steps, args.repeats, args.backend, args.extra,
-                                  host_only=args.host_only,
-                                  one_at_a_time=case == "table1-stepwise")
-            else:
-                r = measure(case, threads, args.steps, args.repeats, backend=args.backend,
-                            extra=args.extra)
-            records.append(r)
-            print(f"{r['case']:10s} {r['threads']:7d} {r['particles']:7d} {r['wall_particles']:7d} "
-                  f"{r['ms_per_step']:8.2f} {r['particle_steps_per_s'] / 1e6:11.2f} "
-                  f"{r['all_particle_steps_per_s'] / 1e6:7.2f} {r['real_time_factor']:9.3f}",
-                  flush=True)
+    cases = args.cases.split(",")
+    thread_counts = [int(t) for t in args.threads.split(",")]
+    batches = [c for c in cases if c in ("table1", "table1-stepwise")]
+    # the single runs' blocks alternate (CaseTimer), so that their ratios are of one moment
+    singles = [(c, t) for c in cases if c not in batches for t in thread_counts]
+    if singles:
+        records += measure_interleaved(singles, args.steps, args.repeats, args.backend,
+                                       args.extra)
+    for case in batches:
+        records.append(measure_batch(args.runs, args.steps, args.repeats, args.backend,
+                                     args.extra, host_only=args.host_only,
+                                     one_at_a_time=case == "table1-stepwise"))
+    for r in records:
+        print(f"{r['case']:10s} {r['threads']:7d} {r['particles']:7d} {r['wall_particles']:7d} "
+              f"{r['ms_per_step']:8.2f} {r['particle_steps_per_s'] / 1e6:11.2f} "
+              f"{r['all_particle_steps_per_s'] / 1e6:7.2f} {r['real_time_factor']:9.3f}",
+              flush=True)
+    by_case = {(r["case"], r["threads"]): r for r in records}
+    for t in thread_counts:
+        if ("surf", t) in by_case and ("block50k", t) in by_case:
+            surf, block = by_case["surf", t], by_case["block50k", t]
+            print(f"\nsurf's fluid particle-steps/s on {t} threads: "
+                  f"{surf['particle_steps_per_s'] / block['particle_steps_per_s']:.2f} of "
+                  f"block50k's (blocks alternating)")
     for r in records:
         if r["case"].startswith("table1"):
             print(f"\n{r['case']}: {r['runs']} runs in one batch, {r['ms_per_step']:.2f} ms per "

@@ -95,18 +95,17 @@ def test_capacity_grows_instead_of_dropping_neighbours():
 
 
 def test_a_list_filled_to_its_capacity_keeps_every_pair():
-    """A slot with ``capacity`` - 1 partners (one place is kept free for the writes without a
-    branch), and candidates after its last partner, keeps them all (the list grows only past
-    that, and truncates nothing at it)."""
+    """A slot with exactly ``capacity`` partners, and candidates after its last partner, keeps
+    them all (the list grows only past its capacity, and truncates nothing at it)."""
     rng = np.random.default_rng(6)
     pos = rng.uniform(0.0, 0.15, size=(600, 3))
     kind = np.where(rng.random(len(pos)) < 0.7, FLUID, WALL).astype(np.int8)
     roomy = NeighbourGrid([0, 0, 0], [0.15, 0.15, 0.15], H, len(pos), capacity=200)
     roomy.build(pos, kind)
     full = int(roomy.count.max())
-    grid = NeighbourGrid([0, 0, 0], [0.15, 0.15, 0.15], H, len(pos), capacity=full + 1)
+    grid = NeighbourGrid([0, 0, 0], [0.15, 0.15, 0.15], H, len(pos), capacity=full)
     grid.build(pos, kind)
-    assert grid.capacity == full + 1 and int(grid.count.max()) == full  # filled, not grown
+    assert grid.capacity == full and int(grid.count.max()) == full  # filled, not grown
     reference = brute_force_neighbours(pos, 2 * H)
     for i in range(len(pos)):
         expected = (reference[i] if kind[i] == FLUID

@@ -146,9 +146,8 @@ def list_pairs(cell_of, cell_start, fluid_before, order, sorted_pos, sorted_kind
     drop a further fifth of the candidates, but on ``surf`` (fewer than two particles a cell)
     the arithmetic per row cost more than the candidates it saved: 2.2 ms against 1.6 ms.
 
-    Returns (largest count seen: the list holds a slot's partners only while it is below the
-    capacity, one place being kept free for the writes without a branch; largest slot
-    distance t - s of a listed pair).
+    Returns (largest count seen, which may exceed the capacity; largest slot distance t - s of a
+    listed pair).
     """
     n = order.shape[0]
     capacity = pairs.shape[1]
@@ -187,26 +186,26 @@ def list_pairs(cell_of, cell_start, fluid_before, order, sorted_pos, sorted_kind
                     dx = sorted_pos[t, 0] - x0
                     dy = sorted_pos[t, 1] - y0
                     dz = sorted_pos[t, 2] - z0
-                    # without a branch: every candidate is written at both next free
-                    # places and only a partner advances one (a test passed by one candidate
-                    # in four mispredicts too often to branch on)
-                    kt = sorted_kind[t]
-                    inside = ((dx * dx + dy * dy + dz * dz < r2max)
-                              & (any_kind | (kt == FLUID)))
-                    o = order[t]
-                    pairs[s, min(k, last)] = o
-                    pairs[s, max(last - k_solid, 0)] = o
-                    partner_fluid = inside & ((kt == FLUID) | (kt == GHOST))
-                    k += partner_fluid
-                    k_solid += inside ^ partner_fluid
-                    far = max(far, (t - s) * inside)
+                    if dx * dx + dy * dy + dz * dz < r2max:
+                        kt = sorted_kind[t]
+                        if kt == FLUID or (any_kind and kt == GHOST):
+                            if k + k_solid < capacity:
+                                pairs[s, k] = order[t]
+                            k += 1
+                        elif any_kind:  # a solid partner, from the row's end
+                            if k + k_solid < capacity:
+                                pairs[s, last - k_solid] = order[t]
+                            k_solid += 1
+                        else:
+                            continue  # a wall pairs only with fluid
+                        far = max(far, t - s)
         found = k + k_solid
-        if found < capacity:
+        if found <= capacity:
             for a in range(k_solid):  # (a shift to lower places: no source is overwritten)
                 pairs[s, k + a] = pairs[s, capacity - k_solid + a]
         owner = sorted_kind[s]
         solid_from[s] = 0 if (owner == WALL or owner == BODY) else k
-        count[s] = min(found, last)
+        count[s] = min(found, capacity)
         most[s] = found
         offset[s] = far
     if n == 0:
@@ -391,21 +390,31 @@ def filter_pairs(pos, kind, cand_order, cand, cand_count, cand_solid_from, curre
         x0, y0, z0 = pos[i, 0], pos[i, 1], pos[i, 2]
         owner = kind[i]
         any_kind = owner == FLUID  # else it pairs only with fluid
+        # each candidate's index now where it is kept, -1 where not, at its own place; then
+        # those kept moved up in order. (Writing each kept one straight to the next free place
+        # makes every store's address wait on the test before it: 1.5-2x slower than these two
+        # passes, whether the test is a branch or not.)
+        cc = cand_count[s]
+        for q in range(cc):
+            j = current[cand[s, q]]  # (-1 once gone: it reads the last row, and is not kept)
+            dx = pos[j, 0] - x0
+            dy = pos[j, 1] - y0
+            dz = pos[j, 2] - z0
+            kept = ((j >= 0) & (any_kind | (kind[j] == FLUID))
+                    & (dx * dx + dy * dy + dz * dz < r2max))
+            pairs[o, q] = j if kept else -1
         k = 0
-        ends = (cand_solid_from[s], cand_count[s])  # the fluid candidates, then the solid
-        for part in range(2):
-            for q in range(0 if part == 0 else ends[0], ends[part]):
-                # without a branch, as in list_pairs (a gone partner, j = -1, reads the last
-                # row and is not kept)
-                j = current[cand[s, q]]
-                dx = pos[j, 0] - x0
-                dy = pos[j, 1] - y0
-                dz = pos[j, 2] - z0
-                pairs[o, k] = j
-                k += ((j >= 0) & (any_kind | (kind[j] == FLUID))
-                      & (dx * dx + dy * dy + dz * dz < r2max))
-            if part == 0:
-                solid_from[o] = 0 if (owner == WALL or owner == BODY) else k
+        first_solid = cand_solid_from[s]  # the fluid candidates, then the solid
+        for q in range(cc):
+            if q == first_solid:
+                solid_from[o] = k
+            j = pairs[o, q]
+            pairs[o, k] = j
+            k += j >= 0
+        if first_solid >= cc:
+            solid_from[o] = k
+        if owner == WALL or owner == BODY:
+            solid_from[o] = 0
         count[o] = k
     return live
 
@@ -499,10 +508,10 @@ class NeighbourGrid:
                                            box_origin, box_dims, self.cell_size, self.reach,
                                            self.radius, self.pairs, self.count,
                                            self.solid_from)
-            if most < self.capacity:
+            if most <= self.capacity:
                 break
             # A compressed region has more pairs than the list holds: grow and search again.
-            self.capacity = int(most * 1.25) + 2
+            self.capacity = int(most * 1.25) + 1
             self._pairs_buffer = np.zeros((self._room, self.capacity), dtype=np.int32)
             self.pairs = self._pairs_buffer[:n]
         # Many chunks balance the threads; none may be shorter than the longest pair.

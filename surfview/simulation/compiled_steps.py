@@ -208,7 +208,7 @@ def advance_steps(
                                            box_origin, c_box[3:6], c_cell_size, c_reach,
                                            c_radius, c_pairs[:m], c_count[:m],
                                            c_solid_from[:m])
-            if most >= c_pairs.shape[1]:
+            if most > c_pairs.shape[1]:
                 kept[KEPT_VALID] = 0.0  # (the build is incomplete)
                 counters[COUNT_EXIT] = EXIT_CAPACITY
                 break
