@@ -26,8 +26,12 @@ run whose particles leave the domain).
 The stepper keeps its list over several steps (:class:`VerletPairs`): a search of radius
 2h + 0.3h lists the candidates, and each step :func:`filter_pairs` keeps those within 2h, until
 the particles have moved far enough that a pair could be missing. On ``surf`` at the paper's h
-the candidates are built every fourth step or so, and the list, filter included, costs 1.15 ms
+the candidates are built every fourth step or so, and the list, filter included, costs 1.0 ms
 a step against 1.56 ms for a fresh search every step (``studies/neighbour_search.py``).
+
+Each slot lists its pairs of two fluid particles (ghosts counted as fluid) first and its pairs
+with a solid end (a wall or board particle) after them, from ``solid_from[s]``: the boundary
+pressure sums only those, and the momentum equation knows a pair's kind from its place.
 """
 
 from __future__ import annotations

@@ -46,13 +46,13 @@ MEMORY_SHARE = 0.8
 # Bytes per particle of the arrays a run holds (surfview/physics/stepper.py, neighbours.py):
 #   state  pos 24, vel 24, rho 8, mass 8, kind 1, ids 8, local 24                      = 97
 #   step   acc 24, body_pressure 24, drho 8, p/rho^2 8, volume 8, three sums 24          = 96
-#   grid   cell_of 8, order 8, sorted_pos 24, sorted_kind 1, count 4                    = 45
-#   kept   the candidates' grid 45; the built particles' ids 8, indices now 8,
-#          positions 24, kinds 1; the id -> index scratch 8 (VerletPairs)             = 94
+#   grid   cell_of 8, order 8, sorted_pos 24, sorted_kind 1, count 4, solid_from 4      = 49
+#   kept   the candidates' grid 49; the built particles' ids 8, indices now 8,
+#          positions 24, kinds 1; the id -> index scratch 8 (VerletPairs)             = 98
 #   pairs  4 per pair slot, two lists (the step's and the candidates') at the candidates'
 #          capacity, 1.25 x the most candidates of a slot within 2h + 0.3h
 #   reorder and resize briefly hold a second copy of state and step arrays            = 193
-BYTES_PER_PARTICLE = 97 + 96 + 45 + 94 + 193
+BYTES_PER_PARTICLE = 97 + 96 + 49 + 98 + 193
 BYTES_PER_PAIR_SLOT = 4
 PAIR_LISTS = 2
 PAIR_CAPACITY = 48  # what the candidates' capacity grows to in a block of water
