@@ -304,10 +304,11 @@ def warm_numba_cache(command: list[str]) -> None:
 
 def board_state(sim):
     """A run's board and controller as one vector: centre of mass, its velocity, body-frame
-    angular velocity, orientation, theta, T and the mean abs(Z - Z~), for comparing two runs."""
+    angular velocity, orientation, theta, J, T and the mean abs(Z - Z~), for comparing two
+    runs."""
     import numpy as np
 
     b = sim.board
     return np.concatenate([b.body.center_of_mass, b.body.com_velocity, b.body.omega_body,
-                           b.body.orientation, [b.controller.theta, b.weight_ratio,
-                                                b.mean_abs_error]])
+                           b.body.orientation, [b.controller.theta, b.controller.integral,
+                                                b.weight_ratio, b.mean_abs_error]])

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 from conftest import board_state
 
+from surfview.control.weight_shift import unclipped_ratio
 from surfview.physics.rigid_body import Hold, cross3, matvec
 from surfview.scene.loader import load_scene
 from surfview.scene.schema import HoldMode
@@ -43,9 +44,11 @@ def reference_advance(board, dt: float, released: bool) -> None:
     w = board.gains.weight
     if board.controller is not None and released:
         z, v = float(position[2]), float(b.velocity[2])
-        board.controller.step(z, v, dt)
-        board.weight_ratio = board.weight_shift.ratio(board.gains, b.pitch(),
-                                                      board.controller.theta, dt)
+        theta = board.controller.step(z, v, dt)
+        board.weight_ratio = board.weight_shift.ratio(board.gains, b.pitch(), theta, dt)
+        shift = board.weight_shift
+        board.controller.integrate(z, dt, unclipped_ratio(shift.law, shift.state,
+                                                          board.gains.values, b.pitch(), theta))
     for name, local, share in (("nose", board.nose_local, board.weight_ratio),
                                ("tail", board.tail_local, 1.0 - board.weight_ratio)):
         f = share * w * board.down
@@ -78,9 +81,13 @@ def pair(extra=()):
     return compiled, plain
 
 
-@pytest.mark.parametrize("law", ["proportional", "pid"])
+LAWS = {"proportional": [], "pid": ["controller.law=pid", "controller.ki=20", "controller.kd=0.05"],
+        "integral": ["controller.integral=2"]}
+
+
+@pytest.mark.parametrize("law", sorted(LAWS))
 def test_the_compiled_board_step_follows_the_python_one_over_2000_steps(law):
-    extra = ["controller.law=pid", "controller.ki=20", "controller.kd=0.05"] if law == "pid" else []
+    extra = LAWS[law]
     compiled, plain = pair(extra)
     for sim in (compiled, plain):
         for step in range(STEPS):
@@ -96,3 +103,5 @@ def test_the_compiled_board_step_follows_the_python_one_over_2000_steps(law):
     # the controller did act: theta left its trim, T left 0.5
     assert compiled.board.controller.theta != pytest.approx(-0.07, abs=1e-4)
     assert compiled.board.weight_ratio != 0.5
+    if law == "integral":  # the outer integral moved the target
+        assert compiled.board.controller.integral != 0.0

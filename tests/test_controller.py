@@ -5,7 +5,13 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from surfview.control.ode_controller import OdeController, closed_loop_matrix
+from surfview.control.ode_controller import (
+    OdeController,
+    closed_loop_matrix,
+    integral_gain_limit,
+    integral_loop_matrix,
+    integral_step,
+)
 from surfview.control.weight_shift import weight_ratio
 
 
@@ -82,3 +88,109 @@ def test_theta_m_caps_only_the_nose_down_target_in_both_laws():
     for law in WEIGHT_SHIFT_LAWS.values():
         assert law().ratio(gains, 0.0, 0.3, 5e-4) == pytest.approx(0.55)
         assert law().ratio(gains, 0.0, -0.3, 5e-4) == pytest.approx(0.2)
+
+
+# -- the outer integral (controller.integral) ------------------------------------------------
+
+def integral_loop(mu: float, k: float, k_i: float) -> np.ndarray:
+    """d/dt (J, Z - Z~, V, theta - theta_trim) read off the controller itself (its rate's and
+    its integral's derivatives, exact: both are linear away from saturation) on the plant
+    dZ/dt = V, dV/dt = -k (theta - theta_trim)."""
+    gains = SimpleNamespace(z_target=-0.4, theta_target=-0.07, mu=mu, integral=k_i,
+                            theta_max=1.0)
+    ctrl = OdeController(gains, theta=-0.07)
+    base = ctrl.rate(z=-0.4, v=0.0)
+    d_z = ctrl.rate(z=-0.4 + 1.0, v=0.0) - base
+    d_v = ctrl.rate(z=-0.4, v=1.0) - base
+    ctrl.theta += 1.0
+    d_theta = ctrl.rate(z=-0.4, v=0.0) - base
+    ctrl.theta -= 1.0
+    ctrl.state[1] = 1.0
+    d_j = ctrl.rate(z=-0.4, v=0.0) - base
+    ctrl.state[1] = 0.0
+    j_rate = ctrl.integrate(z=-0.4 + 1.0, dt=1.0, ratio_unclipped=0.5)  # dJ/dt per unit error
+    assert base == 0.0
+    return np.array([[0.0, j_rate, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, -k],
+                     [d_j, d_z, d_v, d_theta]])
+
+
+@pytest.mark.parametrize("mu, k", [(5.0, 5.0), (5.0, 6.0), (5.0, 12.6), (1.0, 3.0)])
+def test_the_integral_loop_is_stable_exactly_below_41_k_over_12_mu(mu, k):
+    """The controller's own rates on dV/dt = -k theta: characteristic polynomial
+    s^4 + 12 s^3 + 46 r s^2 + 60 r s + 60 r k_I (r = k / mu), stable for 0 < k_I < 41 r / 12
+    (Routh-Hurwitz), with a pair of roots crossing the imaginary axis at the bound."""
+    limit = integral_gain_limit(mu, k)
+    assert limit == pytest.approx(41 / 12 * k / mu)
+    r = k / mu
+    for k_i in (0.05 * limit, 0.5 * limit, 0.97 * limit, 1.03 * limit, 2.0 * limit):
+        A = integral_loop(mu, k, k_i)
+        assert np.allclose(A, integral_loop_matrix(mu, k, k_i), rtol=1e-12)
+        eig = np.linalg.eigvals(A)
+        expected = np.roots([1.0, 12.0, 46.0 * r, 60.0 * r, 60.0 * r * k_i])
+        assert np.allclose(np.sort_complex(eig), np.sort_complex(expected), atol=1e-8)
+        assert (eig.real.max() < 0) == (k_i < limit), (k_i, limit, eig)
+    at_limit = np.linalg.eigvals(integral_loop(mu, k, limit))
+    assert np.abs(at_limit.real).min() < 1e-6  # the pair on the axis
+    # k_I = 0 is the paper's loop with a root at the origin for the integral
+    paper = np.sort_complex(np.linalg.eigvals(integral_loop(mu, mu, 0.0)))
+    assert np.allclose(paper, np.sort_complex(np.array([-6, -3 - 1j, -3 + 1j, 0])), atol=1e-6)
+
+
+def test_the_integral_removes_the_steady_offset_of_a_plant_trimmed_elsewhere():
+    """On dV/dt = -k (theta - theta_trim) with theta_trim != theta~, Eq. 22 settles at
+    Z - Z~ = 12 (theta_trim - theta~) / a = (mu / 5)(theta_trim - theta~); with k_I > 0 the
+    board ends on Z~ and J at that offset (the inner loop steered to Z~ - J)."""
+    mu, k, trim, theta_target, z_target = 5.0, 8.0, -0.03, -0.07, -0.4
+    ends = {}
+    for k_i in (0.0, 1.0):
+        gains = SimpleNamespace(z_target=z_target, theta_target=theta_target, mu=mu,
+                                integral=k_i, theta_max=1.0)
+        ctrl = OdeController(gains, theta=theta_target)
+        z, v, dt = -0.2, 0.0, 1e-3
+        for _ in range(60_000):
+            theta = ctrl.step(z, v, dt)
+            ctrl.integrate(z, dt, ratio_unclipped=0.5)
+            v += dt * (-k * (theta - trim))
+            z += dt * v
+        ends[k_i] = (z - z_target, ctrl.integral)
+    offset = (mu / 5.0) * (trim - theta_target)
+    assert ends[0.0][0] == pytest.approx(offset, rel=1e-3)
+    assert ends[0.0][1] == 0.0  # no integral: J stays 0, the paper's loop bit for bit
+    assert abs(ends[1.0][0]) < 1e-4 * offset
+    assert ends[1.0][1] == pytest.approx(offset, rel=1e-3)  # the target moved by J
+
+
+def test_the_integral_holds_while_the_weight_shift_is_saturated_or_theta_capped():
+    """Conditional integration: J does not grow while T >= 1 or theta >= theta_m (a larger J
+    raises theta, hence T), nor shrink while T <= 0; otherwise it takes the whole step."""
+    assert integral_step(0.1, 0.01, 0.0, 0.2, 0.5) == pytest.approx(0.11)
+    assert integral_step(0.1, -0.01, 0.0, 0.2, 0.5) == pytest.approx(0.09)
+    assert integral_step(0.1, 0.01, 0.0, 0.2, 1.2) == 0.1  # T saturated high
+    assert integral_step(0.1, -0.01, 0.0, 0.2, 1.2) == pytest.approx(0.09)  # unwinds
+    assert integral_step(0.1, -0.01, 0.0, 0.2, -0.3) == 0.1  # T saturated low
+    assert integral_step(0.1, 0.01, 0.0, 0.2, -0.3) == pytest.approx(0.11)
+    assert integral_step(0.1, 0.01, 0.25, 0.2, 0.5) == 0.1  # theta past theta_m
+    assert integral_step(0.1, -0.01, 0.25, 0.2, 0.5) == pytest.approx(0.09)
+
+
+def test_the_integral_gain_is_a_live_slider_that_reaches_the_board_step_s_values():
+    """Declared live in the schema like sigma, Z~ and mu: the viewer builds its slider from
+    it, a change is checked, and LiveGains carries it to the array the compiled step reads."""
+    from surfview.control import gains as live
+    from surfview.control.gains import LiveGains
+    from surfview.scene.live import check_live_value, live_parameters
+    from surfview.scene.loader import ConfigError, load_scene
+
+    config = load_scene("surf")
+    assert config.controller.integral == 0.0  # off: the paper's controller
+    slider = {p.key: p for p in live_parameters(config)}["controller.integral"]
+    assert slider.label == "k_I (position integral gain)" and slider.unit == "1/s"
+    assert slider.minimum == 0.0 and slider.maximum > integral_gain_limit(5.0, 6.0)
+    assert check_live_value(config, "controller.integral", 1.5) == 1.5
+    for bad in (-0.1, 1e3):
+        with pytest.raises(ConfigError, match="controller.integral"):
+            check_live_value(config, "controller.integral", bad)
+    gains = LiveGains(config.controller, config.surfer)
+    gains.set("controller.integral", 1.5)
+    assert gains.values[live.INTEGRAL] == 1.5 and gains.integral == 1.5
+    assert gains.values[live.WEIGHT] == config.surfer.weight  # the others where they were

@@ -71,7 +71,8 @@ def test_surf_recording_holds_the_scene_entities_and_no_others(surf_run):
                     "fluid_particles", "y", "v")}
     expected = {"/world/boundary", "/world/fluid", "/world/board", "/world/board/shape",
                 "/world/contacts", "/metrics/position/Z", "/metrics/position/Z_target",
-                "/metrics/error/abs_error", "/metrics/inclination/theta",
+                "/metrics/error/abs_error", "/metrics/error/integral",
+                "/metrics/inclination/theta",
                 "/metrics/inclination/theta_observed", "/metrics/weight_ratio/T",
                 "/metrics/gains/sigma", "/metrics/gains/mu", "/metrics/speed/real_time_factor",
                 "/params", "/status", *observables}

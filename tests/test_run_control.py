@@ -266,6 +266,7 @@ WARNING_CASES = {
     "board.size": (["board.size=[0.12, 0.02, 0.24]"], "thinner than 2 spacings"),
     "controller.mu": (["controller.mu=0.05"], "much faster or slower than designed"),
     "controller.theta_max": (["controller.theta_max=-0.2"], "capped before it can reach"),
+    "controller.integral": (["controller.integral=5"], "unstable on dV/dt = -k theta"),
 }
 
 
@@ -289,6 +290,12 @@ def test_each_fragile_setting_draws_its_warning_and_only_then(key):
         assert key not in warnings_for([])
     else:  # the paper's c = 20 m/s is 8 x the inflow; 30 m/s is past the 10 x the check asks
         assert key not in warnings_for(["physics.sound_speed=30", "time.dt=0.0003"])
+
+
+def test_an_integral_gain_within_its_stable_range_draws_no_warning():
+    """41 k / (12 mu) at the smallest plant gain surf shows (k = 6 1/s^2, mu = 5) is 4.1 1/s."""
+    assert "controller.integral" not in warnings_for(["controller.integral=4"])
+    assert "4.1 1/s" in warnings_for(["controller.integral=4.2"])["controller.integral"]
 
 
 # -- the watchdog's speed stop and the exit codes of a failed run ----------------------------

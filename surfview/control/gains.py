@@ -2,8 +2,8 @@
 
 The viewer's sliders, the run control and the Python API change a live parameter through
 :meth:`surfview.simulation.loop.Simulation.set_parameter` only, which checks the value and
-writes it here; the controller (Eq. 22), the weight shift (Eq. 25 or the PID law) and the
-surfer's weight in the board's step read it from here, compiled or not. The scene's
+writes it here; the controller (Eq. 22 and its integral), the weight shift (Eq. 25 or the PID
+law) and the surfer's weight in the board's step read it from here, compiled or not. The scene's
 configuration is updated beside it so that what a run reports (summary, recording) shows the
 values in force.
 """
@@ -13,9 +13,9 @@ from __future__ import annotations
 import numpy as np
 
 FIELDS = ("sigma", "z_target", "mu", "theta_target", "theta_max", "ki", "kd",
-          "derivative_filter", "weight")
-SIGMA, Z_TARGET, MU, THETA_TARGET, THETA_MAX, KI, KD, DERIVATIVE_FILTER, WEIGHT = range(
-    len(FIELDS))
+          "derivative_filter", "integral", "weight")
+(SIGMA, Z_TARGET, MU, THETA_TARGET, THETA_MAX, KI, KD, DERIVATIVE_FILTER, INTEGRAL,
+ WEIGHT) = range(len(FIELDS))
 _SECTION = dict.fromkeys(FIELDS[:-1], "controller") | {"weight": "surfer"}
 
 

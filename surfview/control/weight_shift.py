@@ -92,6 +92,18 @@ def shift_ratio(law, state, gains, pitch_observed, theta, dt) -> float:
                      theta, dt)
 
 
+@nb.njit(cache=True, nogil=True)
+def unclipped_ratio(law, state, gains, pitch_observed, theta) -> float:
+    """T of the law of code ``law`` before its clip to [0, 1], from the state its last step
+    left (what the controller's integral reads to know whether the weight shift is
+    saturated, :func:`surfview.control.ode_controller.integral_step`)."""
+    error = pitch_observed - bounded_target(theta, gains[live.THETA_MAX])
+    if law == 0:
+        return 0.5 - gains[live.SIGMA] * error
+    return 0.5 - (gains[live.SIGMA] * error + state[PID_INTEGRAL]
+                  + gains[live.KD] * state[PID_DERIVATIVE])
+
+
 class WeightShift(Protocol):
     """One weight-shift law: T from the observed pitch and the controller's target, each step.
 

@@ -50,7 +50,8 @@ log = logging.getLogger(__name__)
 # sampled series -> metrics entity names
 METRIC_NAMES = {"z": "metrics/position/Z", "abs_error": "metrics/error/abs_error",
                 "theta_target": "metrics/inclination/theta", "theta_observed":
-                "metrics/inclination/theta_observed", "T": "metrics/weight_ratio/T"}
+                "metrics/inclination/theta_observed", "T": "metrics/weight_ratio/T",
+                "integral": "metrics/error/integral"}
 
 
 def recording_path(folder: Path, scene: str) -> Path:

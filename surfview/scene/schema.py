@@ -364,6 +364,16 @@ class ControllerConfig:
         doc="largest target inclination passed to the weight shift, min(theta, theta_m): "
         "the most nose-down the surfer steers to, so that the nose does not dig in",
     )
+    integral: float = param(
+        0.0, unit="1/s", ge=0.0, le=100.0, label="k_I (position integral gain)",
+        live=(0.0, 5.0, 0.05),
+        doc="gain k_I of an integral of Z - Z~ added to Eq. 22's position error, "
+        "dtheta/dt = a (Z - Z~ + J) + b V + c (theta - theta~), dJ/dt = k_I (Z - Z~), held while "
+        "the weight shift is saturated or theta is capped by theta_m; it removes the steady "
+        "offset a (Z - Z~) = 12 (theta_trim - theta~) of the paper's loop. 0 (the default): the "
+        "paper's controller. Stable on dV/dt = -k theta for k_I < 41 k / (12 mu) "
+        "(surfview/control/ode_controller.py)",
+    )
     law: str = param(
         "proportional", choices=("proportional", "pid"),
         doc="weight-shift law: proportional is the paper's Eq. 25 with gain sigma; pid adds an "

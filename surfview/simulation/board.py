@@ -29,8 +29,8 @@ import numpy as np
 
 from ..control import gains as live
 from ..control.gains import LiveGains
-from ..control.ode_controller import OdeController, theta_rate
-from ..control.weight_shift import make_weight_shift, shift_ratio
+from ..control.ode_controller import OdeController, integral_step, theta_rate
+from ..control.weight_shift import make_weight_shift, shift_ratio, unclipped_ratio
 from ..physics.contact import WallContact, contact_resultant
 from ..physics.particles import WALL
 from ..physics.rigid_body import (
@@ -247,12 +247,13 @@ class BoardSystem:
             out["theta_target"] = float(self.controller.theta)
             out["T"] = float(self.weight_ratio)
             out["abs_error"] = abs(out["z"] - self.controller.z_target)
+            out["integral"] = self.controller.integral  # J: the target's shift (0 without)
         return out
 
     def columns(self) -> list[str]:
         cols = ["z", "y", "v", "theta_observed"]
         if self.controller is not None:
-            cols += ["theta_target", "T", "abs_error"]
+            cols += ["theta_target", "T", "abs_error", "integral"]
         return cols
 
 
@@ -277,7 +278,8 @@ def advance_board(dt, released, hold, planar, fluid_load, pos, vel, index, com, 
     the particles' centroid, the bed's penalty contact (:mod:`surfview.physics.contact`) on
     the board particles ``index`` of ``pos``/``vel``, and with a surfer T W at the nose and
     (1 - T) W at the tail along gravity. Released, the controller advances theta by Eq. 22
-    from the observed Z and V (``controller_state[0]``), and the weight shift of code ``law``
+    from the observed Z and V (``controller_state[0]``; its integral J, ``controller_state[1]``,
+    after the weight shift), and the weight shift of code ``law``
     sets T (``tracking[TRACK_RATIO]``) from the observed pitch, with the live values
     ``gains`` (:mod:`surfview.control.gains`). Then the rigid body steps
     (:func:`advance_rigid`, ``hold`` one of its codes); ``motion`` gets the board's
@@ -306,11 +308,17 @@ def advance_board(dt, released, hold, planar, fluid_load, pos, vel, index, com, 
         if has_controller and released:
             v = com_velocity + cross3(omega, arm)  # of the frame origin
             theta = controller_state[0]
-            theta += dt * theta_rate(position[2], v[2], theta, gains[live.Z_TARGET],
+            integral = controller_state[1]
+            theta += dt * theta_rate(position[2], v[2], theta, integral, gains[live.Z_TARGET],
                                      gains[live.THETA_TARGET], gains[live.MU])
             controller_state[0] = theta
-            tracking[TRACK_RATIO] = shift_ratio(law, law_state, gains, pitch_of(rotation), theta,
-                                                dt)
+            pitch = pitch_of(rotation)
+            tracking[TRACK_RATIO] = shift_ratio(law, law_state, gains, pitch, theta, dt)
+            # the outer integral after the weight shift, which says whether it is saturated
+            controller_state[1] = integral_step(
+                integral, gains[live.INTEGRAL] * (position[2] - gains[live.Z_TARGET]) * dt,
+                theta, gains[live.THETA_MAX],
+                unclipped_ratio(law, law_state, gains, pitch, theta))
         ratio = tracking[TRACK_RATIO]
         w = gains[live.WEIGHT]
         nose = ratio * w * down

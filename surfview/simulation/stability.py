@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..control.ode_controller import integral_gain_limit
 from ..physics.particles import FLUID
 from ..scene import validate
 from ..scene.loader import ConfigError
@@ -38,6 +39,10 @@ BANG_BANG_PITCH_ERROR = 0.01
 # The paper's plant gain and the range of |mu| around it whose loop is not far off the design.
 PAPER_MU = 5.0
 MU_RANGE = (0.1, 1000.0)
+# The plant gain k of dV/dt = -k (theta - theta_trim) that surf shows [1/s^2]: the least-squares
+# slope of dV/dt against the observed pitch in each run of Table 1's sigma = 10 row, over means
+# of 0.1 s (python studies/plant_gain.py); it bounds the outer integral's stable gains.
+PLANT_GAIN_RANGE = (6.0, 12.6)
 # A fixed step below this fraction of the binding limit costs steps for nothing.
 SMALL_STEP_FRACTION = 0.1
 # A run may take at most this share of the memory the machine has available.
@@ -274,6 +279,22 @@ def plant_gain_far_from_the_paper(ctx: StepContext) -> Finding | None:
     return None
 
 
+def integral_gain_past_the_limit(ctx: StepContext) -> Finding | None:
+    c = ctx.config.controller
+    if c is None or c.integral <= 0.0:
+        return None
+    k_low, k_high = PLANT_GAIN_RANGE
+    limit = integral_gain_limit(c.mu, k_low)
+    if c.integral < limit:
+        return None
+    return Finding(WARNING, "controller.integral",
+                   f"controller.integral = {c.integral:g} 1/s: with mu = {c.mu:g} the loop with "
+                   f"the integral is unstable on dV/dt = -k theta for k_I >= 41 k / (12 mu) = "
+                   f"{limit:.3g} 1/s at k = {k_low:g} 1/s^2 "
+                   f"({integral_gain_limit(c.mu, k_high):.3g} at k = {k_high:g}, the plant gains "
+                   f"surf shows); keep it below {limit:.3g}")
+
+
 def target_outside_the_water(ctx: StepContext) -> Finding | None:
     config = ctx.config
     c = config.controller
@@ -326,8 +347,8 @@ def kernel_at_the_spacing(ctx: StepContext) -> Finding | None:
 
 CHECKS = (fixed_step_past_the_limit, short_of_memory, sound_speed_too_low, unstable_step_allowed,
           cfl_past_the_edge, step_far_below_the_limit, board_too_light, board_too_thin,
-          weight_shift_bang_bang, plant_gain_far_from_the_paper, target_outside_the_water,
-          cap_below_the_trim, kernel_at_the_spacing)
+          weight_shift_bang_bang, plant_gain_far_from_the_paper, integral_gain_past_the_limit,
+          target_outside_the_water, cap_below_the_trim, kernel_at_the_spacing)
 
 
 def stability_report(config: SceneConfig, pos: np.ndarray, vel: np.ndarray, kind: np.ndarray,
