@@ -97,7 +97,7 @@ def integral_loop(mu: float, k: float, k_i: float) -> np.ndarray:
     its integral's derivatives, exact: both are linear away from saturation) on the plant
     dZ/dt = V, dV/dt = -k (theta - theta_trim)."""
     gains = SimpleNamespace(z_target=-0.4, theta_target=-0.07, mu=mu, integral=k_i,
-                            theta_max=1.0)
+                            integral_band=10.0, theta_max=1.0)
     ctrl = OdeController(gains, theta=-0.07)
     base = ctrl.rate(z=-0.4, v=0.0)
     d_z = ctrl.rate(z=-0.4 + 1.0, v=0.0) - base
@@ -144,7 +144,7 @@ def test_the_integral_removes_the_steady_offset_of_a_plant_trimmed_elsewhere():
     ends = {}
     for k_i in (0.0, 1.0):
         gains = SimpleNamespace(z_target=z_target, theta_target=theta_target, mu=mu,
-                                integral=k_i, theta_max=1.0)
+                                integral=k_i, integral_band=0.05, theta_max=1.0)
         ctrl = OdeController(gains, theta=theta_target)
         z, v, dt = -0.2, 0.0, 1e-3
         for _ in range(60_000):
@@ -162,15 +162,22 @@ def test_the_integral_removes_the_steady_offset_of_a_plant_trimmed_elsewhere():
 
 def test_the_integral_holds_while_the_weight_shift_is_saturated_or_theta_capped():
     """Conditional integration: J does not grow while T >= 1 or theta >= theta_m (a larger J
-    raises theta, hence T), nor shrink while T <= 0; otherwise it takes the whole step."""
-    assert integral_step(0.1, 0.01, 0.0, 0.2, 0.5) == pytest.approx(0.11)
-    assert integral_step(0.1, -0.01, 0.0, 0.2, 0.5) == pytest.approx(0.09)
-    assert integral_step(0.1, 0.01, 0.0, 0.2, 1.2) == 0.1  # T saturated high
-    assert integral_step(0.1, -0.01, 0.0, 0.2, 1.2) == pytest.approx(0.09)  # unwinds
-    assert integral_step(0.1, -0.01, 0.0, 0.2, -0.3) == 0.1  # T saturated low
-    assert integral_step(0.1, 0.01, 0.0, 0.2, -0.3) == pytest.approx(0.11)
-    assert integral_step(0.1, 0.01, 0.25, 0.2, 0.5) == 0.1  # theta past theta_m
-    assert integral_step(0.1, -0.01, 0.25, 0.2, 0.5) == pytest.approx(0.09)
+    raises theta, hence T), nor shrink while T <= 0, nor move at all while the board is
+    farther than the band from its target; otherwise it takes the whole step."""
+    def step(error, theta=0.0, ratio=0.5, band=0.05):
+        # J = 0.1, k_I = 2 1/s, dt = 0.5 s: a whole step adds error
+        return integral_step(0.1, error, 2.0, band, 0.5, theta, 0.2, ratio)
+
+    assert step(0.01) == pytest.approx(0.11)
+    assert step(-0.01) == pytest.approx(0.09)
+    assert step(0.01, ratio=1.2) == 0.1  # T saturated high
+    assert step(-0.01, ratio=1.2) == pytest.approx(0.09)  # unwinds
+    assert step(-0.01, ratio=-0.3) == 0.1  # T saturated low
+    assert step(0.01, ratio=-0.3) == pytest.approx(0.11)
+    assert step(0.01, theta=0.25) == 0.1  # theta past theta_m
+    assert step(-0.01, theta=0.25) == pytest.approx(0.09)
+    assert step(0.06) == 0.1 and step(-0.06) == 0.1  # beyond the band: the approach
+    assert step(0.06, band=0.1) == pytest.approx(0.16)
 
 
 def test_the_integral_gain_is_a_live_slider_that_reaches_the_board_step_s_values():

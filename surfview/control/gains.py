@@ -13,9 +13,9 @@ from __future__ import annotations
 import numpy as np
 
 FIELDS = ("sigma", "z_target", "mu", "theta_target", "theta_max", "ki", "kd",
-          "derivative_filter", "integral", "weight")
+          "derivative_filter", "integral", "integral_band", "weight")
 (SIGMA, Z_TARGET, MU, THETA_TARGET, THETA_MAX, KI, KD, DERIVATIVE_FILTER, INTEGRAL,
- WEIGHT) = range(len(FIELDS))
+ INTEGRAL_BAND, WEIGHT) = range(len(FIELDS))
 _SECTION = dict.fromkeys(FIELDS[:-1], "controller") | {"weight": "surfer"}
 
 

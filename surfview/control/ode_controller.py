@@ -28,7 +28,10 @@ is then independent of mu (a = 60/mu multiplies both), and J, in metres, reads a
 shift. J is integrated as k_I (Z - Z~) dt, so that a live change of k_I changes its rate, not
 its value. Anti-windup by conditional integration (as :mod:`surfview.control.weight_shift`'s
 PID): J is held while the weight shift is saturated (T outside [0, 1]) or theta is capped by
-theta_m and the step would push it further that way (:func:`integral_step`).
+theta_m and the step would push it further that way, and while the board is farther than
+``controller.integral_band`` (0.05 m) from its target: the approach from a release 0.2 m away
+is the proportional loop's, and an integral wound up over it overshoots the target
+(:func:`integral_step`).
 
 **Stability.** States (J, e = Z - Z~, V, phi = theta - theta_trim) on the plant dZ/dt = V,
 dV/dt = -k phi, with r = k / mu (1 on the paper's plant):
@@ -68,12 +71,16 @@ def theta_rate(z: float, v: float, theta: float, integral: float, z_target: floa
 
 
 @nb.njit(cache=True, nogil=True)
-def integral_step(integral: float, increment: float, theta: float, theta_max: float,
-                  ratio_unclipped: float) -> float:
-    """J after one step, J + ``increment`` (k_I (Z - Z~) dt), or J where that would wind up: a
-    larger J raises theta and so T (Eq. 25), so J does not grow while T >= 1 or theta is
-    capped (theta >= theta_m, which the weight shift does not follow), nor shrink while
-    T <= 0 (``ratio_unclipped``: T before its clip to [0, 1])."""
+def integral_step(integral: float, error: float, gain: float, band: float, dt: float,
+                  theta: float, theta_max: float, ratio_unclipped: float) -> float:
+    """J after one step, J + k_I (Z - Z~) dt (``gain`` k_I, ``error`` Z - Z~), or J where that
+    would wind up: J integrates only while abs(Z - Z~) < ``band`` (the approach from afar is
+    the proportional loop's); a larger J raises theta and so T (Eq. 25), so J does not grow
+    while T >= 1 or theta is capped (theta >= theta_m, which the weight shift does not
+    follow), nor shrink while T <= 0 (``ratio_unclipped``: T before its clip to [0, 1])."""
+    if not abs(error) < band:
+        return integral
+    increment = gain * error * dt
     if increment > 0.0 and (ratio_unclipped >= 1.0 or theta >= theta_max):
         return integral
     if increment < 0.0 and ratio_unclipped <= 0.0:
@@ -90,7 +97,8 @@ def integral_gain_limit(mu: float, plant_gain: float) -> float:
 class OdeController:
     """The states theta [rad] and J [m], advanced by Eq. 22 and its integral with the gains of
     ``gains``: any object with ``z_target`` Z~ [m], ``theta_target`` theta~ [rad] and ``mu``
-    [1/s^2 per rad] (and, for :meth:`integrate`, ``integral`` k_I [1/s] and ``theta_max``), read
+    [1/s^2 per rad] (and, for :meth:`integrate`, ``integral`` k_I [1/s], ``integral_band`` [m]
+    and ``theta_max``), read
     at every step. In a run it is the scene's live controller section, which the weight shift
     reads too, so a slider's change reaches both from one place."""
 
@@ -145,8 +153,9 @@ class OdeController:
         """Advance J by k_I (Z - Z~) dt, held where it would wind up (:func:`integral_step`;
         ``ratio_unclipped``: the weight shift's T of this step before its clip); returns J."""
         g = self.gains
-        self.state[1] = integral_step(self.integral, g.integral * (z - g.z_target) * dt,
-                                      self.theta, g.theta_max, ratio_unclipped)
+        self.state[1] = integral_step(self.integral, z - g.z_target, g.integral,
+                                      g.integral_band, dt, self.theta, g.theta_max,
+                                      ratio_unclipped)
         return self.integral
 
 

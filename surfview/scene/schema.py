@@ -374,6 +374,13 @@ class ControllerConfig:
         "paper's controller. Stable on dV/dt = -k theta for k_I < 41 k / (12 mu) "
         "(surfview/control/ode_controller.py)",
     )
+    integral_band: float = param(
+        0.05, unit="m", gt=0.0, le=10.0,
+        doc="the outer integral J integrates only while abs(Z - Z~) is below this band: the "
+        "approach from a distant release is the proportional loop's, and an integral wound up "
+        "over it overshoots (sigma = 10, Z~ = -0.6, k_I = 0.5 1/s without a band: overshoot "
+        "0.085 m against 0.036 without the integral)",
+    )
     law: str = param(
         "proportional", choices=("proportional", "pid"),
         doc="weight-shift law: proportional is the paper's Eq. 25 with gain sigma; pid adds an "

@@ -316,8 +316,8 @@ def advance_board(dt, released, hold, planar, fluid_load, pos, vel, index, com, 
             tracking[TRACK_RATIO] = shift_ratio(law, law_state, gains, pitch, theta, dt)
             # the outer integral after the weight shift, which says whether it is saturated
             controller_state[1] = integral_step(
-                integral, gains[live.INTEGRAL] * (position[2] - gains[live.Z_TARGET]) * dt,
-                theta, gains[live.THETA_MAX],
+                integral, position[2] - gains[live.Z_TARGET], gains[live.INTEGRAL],
+                gains[live.INTEGRAL_BAND], dt, theta, gains[live.THETA_MAX],
                 unclipped_ratio(law, law_state, gains, pitch, theta))
         ratio = tracking[TRACK_RATIO]
         w = gains[live.WEIGHT]
