@@ -169,7 +169,6 @@ def list_pairs(cell_of, cell_start, fluid_before, order, sorted_pos, sorted_kind
         y0 = sorted_pos[s, 1]
         z0 = sorted_pos[s, 2]
         wall = sorted_kind[s] != FLUID  # pairs only with fluid
-        any_kind = not wall
         x_lo = max(ix - reach, 0)
         x_hi = min(ix + reach, nx - 1)
         k = 0  # fluid partners, from the row's start
@@ -192,11 +191,11 @@ def list_pairs(cell_of, cell_start, fluid_before, order, sorted_pos, sorted_kind
                     dz = sorted_pos[t, 2] - z0
                     if dx * dx + dy * dy + dz * dz < r2max:
                         kt = sorted_kind[t]
-                        if kt == FLUID or (any_kind and kt == GHOST):
+                        if kt == FLUID or (not wall and kt == GHOST):
                             if k + k_solid < capacity:
                                 pairs[s, k] = order[t]
                             k += 1
-                        elif any_kind:  # a solid partner, from the row's end
+                        elif not wall:  # a solid partner, from the row's end
                             if k + k_solid < capacity:
                                 pairs[s, last - k_solid] = order[t]
                             k_solid += 1
@@ -408,17 +407,14 @@ def filter_pairs(pos, kind, cand_order, cand, cand_count, cand_solid_from, curre
                     & (dx * dx + dy * dy + dz * dz < r2max))
             pairs[o, q] = j if kept else -1
         k = 0
-        first_solid = cand_solid_from[s]  # the fluid candidates, then the solid
-        for q in range(cc):
-            if q == first_solid:
-                solid_from[o] = k
-            j = pairs[o, q]
-            pairs[o, k] = j
-            k += j >= 0
-        if first_solid >= cc:
-            solid_from[o] = k
-        if owner == WALL or owner == BODY:
-            solid_from[o] = 0
+        ends = (min(cand_solid_from[s], cc), cc)  # the fluid candidates, then the solid
+        for part in range(2):
+            if part == 1:
+                solid_from[o] = 0 if (owner == WALL or owner == BODY) else k
+            for q in range(0 if part == 0 else ends[0], ends[part]):
+                j = pairs[o, q]
+                pairs[o, k] = j
+                k += j >= 0
         count[o] = k
     return live
 
