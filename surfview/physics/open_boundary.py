@@ -15,6 +15,7 @@ the region holds.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numba as nb
@@ -93,7 +94,14 @@ class InflowSpec:
     y_range: tuple[float, float]
     speed: float
     density: object  # callable: y [n] -> rho [n]
-    layers: int = 3
+    layers: int = 3  # inflow_layers(h/dx)
+
+
+def inflow_layers(smoothing_ratio: float) -> int:
+    """Buffer layers upstream of the inlet: the kernel's support 2h = 2 smoothing_ratio dx and
+    one more, so that the first fluid layer past the inlet sees a full kernel of buffer
+    particles even while the newest layer is still being laid (3 at the paper's h = dx)."""
+    return int(math.ceil(2.0 * smoothing_ratio - 1e-9)) + 1
 
 
 class OpenBoundary:

@@ -3,9 +3,9 @@
 Kinds: only pairs with at least one fluid particle interact (the neighbour search lists no
 others), so walls, the board and ghosts never act on each other.
 
-The lattice: particles sit at the centres of a cubic grid of spacing dx = h (the paper's
-h/dx = 1), so a block from ``lo`` to ``hi`` holds round((hi - lo)/dx) particles along each axis
-and its faces lie half a spacing outside the outermost particles.
+The lattice: particles sit at the centres of a cubic grid of spacing dx = h / smoothing_ratio
+(the paper's dx = h), so a block from ``lo`` to ``hi`` holds round((hi - lo)/dx) particles along
+each axis and its faces lie half a spacing outside the outermost particles.
 """
 
 from __future__ import annotations

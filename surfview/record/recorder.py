@@ -106,7 +106,7 @@ class RerunRecorder:
         self._time(sim)
         s = sim.state
         self.rec.log("world/boundary", rr.Points3D(s.pos[s.kind == WALL].astype(np.float32),
-                                                   radii=0.35 * sim.config.physics.h,
+                                                   radii=0.35 * sim.config.physics.dx,
                                                    colors=(150, 150, 160)), static=True)
         if sim.board is not None:
             self.rec.log("world/board/shape", rr.Boxes3D(half_sizes=[0.5 * sim.board.extent],
@@ -274,7 +274,7 @@ class RerunRecorder:
         speed = np.linalg.norm(s.vel[fluid], axis=1)
         self.rec.log("world/fluid", rr.Points3D(s.pos[fluid].astype(np.float32),
                                                 colors=speed_colors(speed),
-                                                radii=0.4 * sim.config.physics.h))
+                                                radii=0.4 * sim.config.physics.dx))
 
     def _log_board(self, sim) -> None:
         import rerun as rr

@@ -1,9 +1,9 @@
 """Build the particle arrays that a scene names, and nothing else.
 
-Particles sit at the centres of a cubic grid of spacing dx = h (the paper's h/dx = 1), so a block
-from ``min`` to ``max`` holds round((max - min)/dx) particles along each axis and its faces lie
-half a spacing outside the outermost particles. Every particle has the mass m = rho0 dx^3
-(0.008 kg at the paper's h = 0.02 m).
+Particles sit at the centres of a cubic grid of spacing dx = h / ``physics.smoothing_ratio``
+(the paper's dx = h), so a block from ``min`` to ``max`` holds round((max - min)/dx) particles
+along each axis and its faces lie half a spacing outside the outermost particles. Every particle
+has the mass m = rho0 dx^3 (0.008 kg at the paper's h = dx = 0.02 m).
 """
 
 from __future__ import annotations
@@ -45,11 +45,19 @@ def ramp_surface(wall: Wall, z: np.ndarray) -> np.ndarray:
     return wall.max[1] + np.tan(wall.slope) * run
 
 
-def wall_points(wall: Wall, dx: float) -> np.ndarray:
-    """Boundary particles of one wall: ``layers`` layers outside the inner box, a full slab or
-    solid, or a ramp bed ``layers`` thick under its surface. Grid points are those of the fluid
-    lattice (centres at (k + 1/2) dx), so flat beds sit exactly one spacing below the first fluid
-    layer."""
+def wall_layers(wall: Wall, smoothing_ratio: float) -> int:
+    """Layers of boundary particles a wall gets: its ``layers``, and at least enough to fill
+    the kernel's support 2h = 2 smoothing_ratio dx below the fluid (a fluid particle at the
+    wall then sees a full kernel of wall particles, which the boundary pressure needs)."""
+    return max(wall.layers, int(np.ceil(2.0 * smoothing_ratio - 1e-9)))
+
+
+def wall_points(wall: Wall, dx: float, smoothing_ratio: float = 1.0) -> np.ndarray:
+    """Boundary particles of one wall: :func:`wall_layers` layers outside the inner box, a full
+    slab or solid, or a ramp bed that many layers thick under its surface. Grid points are those
+    of the fluid lattice (centres at (k + 1/2) dx), so flat beds sit exactly one spacing below
+    the first fluid layer."""
+    layers = wall_layers(wall, smoothing_ratio)
     lo = np.asarray(wall.min, dtype=np.float64)
     hi = np.asarray(wall.max, dtype=np.float64)
     if wall.kind == "slab":
@@ -63,10 +71,10 @@ def wall_points(wall: Wall, dx: float) -> np.ndarray:
         # surface would make a staircase of dx-high steps, one every dx / tan(slope) along the
         # flow, and each step costs the sheet running over it head.)
         xs, zs = lattice_axis(lo[0], hi[0], dx), lattice_axis(lo[2], hi[2], dx)
-        depths = (np.arange(wall.layers) + 0.5) * dx
+        depths = (np.arange(layers) + 0.5) * dx
         x, z, depth = (a.ravel() for a in np.meshgrid(xs, zs, depths, indexing="ij"))
         return np.stack([x, ramp_surface(wall, z) - depth, z], axis=1)
-    pad = wall.layers * dx
+    pad = layers * dx
     outer_hi = hi + pad
     if wall.kind == "tank":
         outer_hi[1] = hi[1]  # open top: the side walls end at the rim
@@ -88,7 +96,7 @@ def board_points(config: SceneConfig) -> np.ndarray:
     """Body-frame positions of the board's particles: a box of the board's size on the grid,
     bent by its rocker (:func:`rocker_lift`), centred on the particles' centroid."""
     size = np.asarray(config.board.size, dtype=np.float64)
-    points = lattice(-0.5 * size, 0.5 * size, config.physics.h)
+    points = lattice(-0.5 * size, 0.5 * size, config.physics.dx)
     if config.board.rocker > 0:
         lift = rocker_lift(config, points[:, 2])
         points[:, 1] += lift - lift.mean()
@@ -112,7 +120,7 @@ def board_orientation(config: SceneConfig) -> np.ndarray:
 def build_particles(config: SceneConfig) -> ParticleState:
     """Fluid blocks, walls and the board, as one :class:`ParticleState`; fluid particles that
     overlap a wall or the board (closer than 3/4 of a spacing) are left out."""
-    dx = config.physics.h
+    dx = config.physics.dx
     rho0 = config.physics.rho0
     pos_parts, vel_parts, rho_parts, kind_parts = [], [], [], []
     for block in config.fluid:
@@ -125,7 +133,7 @@ def build_particles(config: SceneConfig) -> ParticleState:
             rho_parts.append(np.full(len(pts), rho0))
         kind_parts.append(np.full(len(pts), FLUID, dtype=np.int8))
     for wall in config.walls:
-        pts = wall_points(wall, dx)
+        pts = wall_points(wall, dx, config.physics.smoothing_ratio)
         pos_parts.append(pts)
         vel_parts.append(np.zeros_like(pts))
         # walls take their pressure from the fluid every step (boundary_pressure)

@@ -139,7 +139,13 @@ class PhysicsConfig:
     h: float = param(
         0.02, unit="m", gt=0.0, le=1.0,
         doc="smoothing length of the cubic spline (support 2h); particles sit on a grid of "
-        "spacing h, as in the paper (h/dx = 1)",
+        "spacing dx = h / smoothing_ratio (the paper's dx = h)",
+    )
+    smoothing_ratio: float = param(
+        1.0, ge=1.0, le=2.5,
+        doc="h / dx, the smoothing length over the particle spacing: 1 is the paper's (about 33 "
+        "neighbours in 3-D); most SPH codes use 1.2-2 (74 at 1.3, 137 at 1.6). At a given h a "
+        "larger ratio puts ratio^3 more particles of mass rho0 dx^3 in the same kernel",
     )
     rho0: float = param(1000.0, unit="kg/m^3", gt=0.0,
                         doc="reference density of the fluid (Tait EOS)")
@@ -173,6 +179,11 @@ class PhysicsConfig:
         doc="where the fluid step runs: cpu (numba, every core) or cuda (an NVIDIA GPU through "
         "numba-cuda: pip install -e '.[cuda]'); the same equations and outputs",
     )
+
+    @property
+    def dx(self) -> float:
+        """The particle spacing dx = h / smoothing_ratio [m]."""
+        return self.h / self.smoothing_ratio
 
     @property
     def weight_gravity(self) -> float:
@@ -281,7 +292,9 @@ class Wall:
     min: Vec3 = param([0.0, 0.0, 0.0], unit="m", doc="lower corner of the inner (wetted) space")
     max: Vec3 = param([1.0, 1.0, 1.0], unit="m", doc="upper corner of the inner (wetted) space")
     layers: int = param(
-        2, ge=1, le=6, doc="boundary particle layers; two cover the kernel support 2h"
+        2, ge=1, le=6,
+        doc="boundary particle layers; two cover the kernel support 2h at h/dx = 1, and a wall "
+        "gets at least ceil(2 h/dx) whatever this says (physics.smoothing_ratio)"
     )
     rise_start: float = param(0.0, unit="m", doc="ramp: z where the surface starts to rise")
     rise_end: float = param(

@@ -42,12 +42,14 @@ def _controller_without_surfer(config: SceneConfig) -> str | None:
 
 
 def _empty_board(config: SceneConfig) -> str | None:
-    # counted from the lattice's rule (round(side/h) particles a side), not built: a scene too
+    # counted from the lattice's rule (round(side/dx) particles a side), not built: a scene too
     # large for the machine must be refused before anything of its size exists
-    if config.board is not None and any(int(round(side / config.physics.h)) < 1
+    dx = config.physics.dx
+    if config.board is not None and any(int(round(side / dx)) < 1
                                         for side in config.board.size):
-        return (f"board.size = {list(config.board.size)}: the board has no particles at "
-                f"physics.h = {config.physics.h:g} m; make each side at least physics.h")
+        return (f"board.size = {list(config.board.size)}: the board has no particles at the "
+                f"spacing dx = physics.h / physics.smoothing_ratio = {dx:g} m; make each side "
+                f"at least {dx:g} m")
     return None
 
 

@@ -55,7 +55,7 @@ TRACK_RATIO, TRACK_ERROR_SUM, TRACK_ERROR_STEPS = range(3)
 
 def board_extent(config: SceneConfig) -> np.ndarray:
     """The box the board's particles fill: whole spacings, as the lattice rounds the size."""
-    dx = config.physics.h
+    dx = config.physics.dx
     return np.round(np.asarray(config.board.size) / dx) * dx
 
 
@@ -88,7 +88,7 @@ class BoardSystem:
         self.down = self.gravity / g if g > 0 else np.array([0.0, -1.0, 0.0])
         self.paper = config.board.coupling == "paper"
         stepper.paper_coupling = self.paper
-        dx = config.physics.h
+        dx = config.physics.dx
         self.paper_mass = config.board.density * dx**3  # m_k c_V of Eq. 20
         self.extent = board_extent(config)
         self.nose_local, self.tail_local = contact_points(config)

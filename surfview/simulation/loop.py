@@ -19,7 +19,7 @@ from typing import Protocol
 
 import numpy as np
 
-from ..physics.open_boundary import InflowSpec, OpenBoundary
+from ..physics.open_boundary import InflowSpec, OpenBoundary, inflow_layers
 from ..physics.particles import FLUID, ParticleState
 from ..physics.rigid_body import RigidBody
 from ..physics.stepper import FluidStepper, StepStats
@@ -167,8 +167,9 @@ class Simulation:
             top = c.inflow.y[1]
             inflow = InflowSpec(z=c.inflow.z, x_range=c.inflow.x, y_range=c.inflow.y,
                                 speed=c.inflow.speed,
-                                density=lambda y: hydrostatic_density(top - y, c))
-        dx = c.physics.h
+                                density=lambda y: hydrostatic_density(top - y, c),
+                                layers=inflow_layers(c.physics.smoothing_ratio))
+        dx = c.physics.dx
         return OpenBoundary(c.free_boundary.min, c.free_boundary.max, c.physics.h, dx,
                             c.physics.rho0, c.physics.rho0 * dx**3, inflow)
 
@@ -176,7 +177,7 @@ class Simulation:
         c = self.config
         if c.board is None:
             return None
-        dx = c.physics.h
+        dx = c.physics.dx
         feet = surfer_point_masses(c)
         points = board_points(c)
         body = RigidBody(points, c.board.density * dx**3, c.board.center,

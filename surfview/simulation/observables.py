@@ -181,7 +181,7 @@ class Observables:
     def _draft(self, pos: np.ndarray) -> dict[str, float]:
         """Depth of the board's bottom below the free surface, the surface taken as the mean
         top of the fluid columns more than 3h beyond the board's footprint."""
-        dx = self.config.physics.h
+        dx = self.config.physics.dx
         body = self.board.body
         size = np.asarray(self.config.board.size)
         reach = 0.5 * max(size[0], size[2]) + 3 * dx
@@ -197,7 +197,7 @@ class Observables:
         return {"surface_y": surface, "draft": surface - bottom}
 
     def _surge_front(self, pos: np.ndarray) -> dict[str, float]:
-        dx = self.config.physics.h
+        dx = self.config.physics.dx
         wall_x = self.config.fluid[0].min[0]
         if not len(pos):
             return {"front_x": float("nan"), "column_height": float("nan")}

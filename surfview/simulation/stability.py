@@ -31,8 +31,8 @@ MEASURED_COURANT_EDGE = 1.5
 # rho0/rho_b g: an explicit partitioned coupling (fluid force of the last step on the body)
 # becomes unstable when the added mass exceeds the body's own by a large factor.
 LIGHT_BODY_RATIO = 0.05
-# A board thinner than this many spacings lets the fluid's kernel (2h) reach through it.
-THIN_BOARD_SPACINGS = 2.0
+# A board thinner than this many smoothing lengths lets the kernel (2h) reach through it.
+THIN_BOARD_H = 2.0
 # A weight shift that saturates T within this pitch error [rad] acts as on/off on the SPH
 # pitch's step-to-step jitter.
 BANG_BANG_PITCH_ERROR = 0.01
@@ -125,18 +125,20 @@ def memory_estimate(config: SceneConfig, n_particles: int) -> float:
     h = config.physics.h
     extent = np.asarray(config.domain.max) - np.asarray(config.domain.min) + 4.0 * h
     cells = float(np.prod(np.maximum(np.ceil(extent / h), 1)))
+    # the pair lists' capacity follows the neighbours in the support: (h/dx)^3
+    capacity = PAIR_CAPACITY * config.physics.smoothing_ratio**3
     return (BASE_BYTES + n_particles * (BYTES_PER_PARTICLE
-                                        + PAIR_LISTS * BYTES_PER_PAIR_SLOT * PAIR_CAPACITY)
+                                        + PAIR_LISTS * BYTES_PER_PAIR_SLOT * capacity)
             + cells * BYTES_PER_CELL)
 
 
 def fluid_count_estimate(config: SceneConfig) -> int:
     """Fluid particles the scene's blocks will hold, from their extents alone (before building)."""
-    h = config.physics.h
+    dx = config.physics.dx
     n = 0
     for block in config.fluid:
         extent = np.asarray(block.max) - np.asarray(block.min)
-        n += int(np.prod(np.maximum(np.floor(extent / h + 1e-9), 0)))
+        n += int(np.prod(np.maximum(np.floor(extent / dx + 1e-9), 0)))
     return n
 
 
@@ -239,7 +241,7 @@ def cfl_past_the_edge(ctx: StepContext) -> Finding | None:
 
 def board_too_light(ctx: StepContext) -> Finding | None:
     config, ph = ctx.config, ctx.config.physics
-    volume = ctx.counts.get("board", 0) * ph.h**3
+    volume = ctx.counts.get("board", 0) * ph.dx**3
     if config.board is None or volume == 0:
         return None
     carried = (config.surfer.weight / config.physics.weight_gravity
@@ -260,11 +262,11 @@ def board_too_thin(ctx: StepContext) -> Finding | None:
     if board is None or ctx.counts.get("board", 0) == 0:
         return None
     thinnest = min(board.size)
-    if thinnest < THIN_BOARD_SPACINGS * h:
+    if thinnest < THIN_BOARD_H * h:
         return Finding(WARNING, "board.size",
                        f"board.size = {list(board.size)}: {thinnest:g} m is thinner than "
-                       f"{THIN_BOARD_SPACINGS:g} spacings ({THIN_BOARD_SPACINGS:g} x physics.h = "
-                       f"{THIN_BOARD_SPACINGS * h:g} m); the fluid's kernel reaches through it")
+                       f"{THIN_BOARD_H:g} x physics.h = {THIN_BOARD_H * h:g} m; "
+                       f"the fluid's kernel reaches through it")
     return None
 
 
@@ -340,9 +342,24 @@ def weight_shift_bang_bang(ctx: StepContext) -> Finding | None:
     return None
 
 
+def lattice_neighbours(smoothing_ratio: float) -> int:
+    """Neighbours of a particle inside a full lattice of spacing dx that its kernel reaches:
+    lattice points (other than its own) closer than 2h = 2 smoothing_ratio dx. (The cubic
+    spline is zero at 2h, so points exactly there count for nothing.)"""
+    reach = 2.0 * smoothing_ratio
+    k = np.arange(-int(np.floor(reach)), int(np.floor(reach)) + 1)
+    i, j, m = np.meshgrid(k, k, k, indexing="ij")
+    return int((i * i + j * j + m * m < reach * reach - 1e-9).sum()) - 1
+
+
 def kernel_at_the_spacing(ctx: StepContext) -> Finding | None:
-    return Finding(NOTE, "physics.h", "h/dx = 1: physics.h is the particle spacing (the paper's "
-                   "choice); the kernel reaches 2h, about 33 neighbours in 3-D")
+    ph = ctx.config.physics
+    ratio = ph.smoothing_ratio
+    which = "the paper's choice" if ratio == 1.0 else "the paper's is 1"
+    return Finding(NOTE, "physics.smoothing_ratio",
+                   f"h/dx = {ratio:g} ({which}): h = {ph.h:g} m, particles {ph.dx:.4g} m apart; "
+                   f"the kernel reaches 2h, {lattice_neighbours(ratio)} neighbours inside the "
+                   f"water")
 
 
 CHECKS = (fixed_step_past_the_limit, short_of_memory, sound_speed_too_low, unstable_step_allowed,

@@ -409,7 +409,7 @@ class ViewerApp:
 
     def _build_run_scene(self, live: LiveRun, frame: Frame) -> None:
         scene = self.server.scene
-        h = live.config.physics.h
+        dx = live.config.physics.dx  # the particles drawn about as large as their spacing
         for k, wall in enumerate(live.config.walls):
             vertices, triangles = wall_mesh(wall)
             if len(triangles):
@@ -418,11 +418,11 @@ class ViewerApp:
                                       opacity=RAMP_OPACITY if wall.kind == "ramp"
                                       else WALL_OPACITY, cast_shadow=False)
         self.wall_cloud = scene.add_point_cloud(
-            "/wall_particles", live.wall_points(), (150, 150, 160), point_size=0.7 * h,
+            "/wall_particles", live.wall_points(), (150, 150, 160), point_size=0.7 * dx,
             point_shape="square", visible=self.wall_particles_box.value)
         self.fluid_cloud = scene.add_point_cloud(
             "/fluid", frame.fluid_positions, speed_colors(frame.fluid_speeds),
-            point_size=0.9 * h, point_shape="circle", precision="float32")
+            point_size=0.9 * dx, point_shape="circle", precision="float32")
         board = frame.board
         if board is not None:
             self.board_box = scene.add_box("/board", (235, 130, 40), tuple(board.extent),
@@ -538,6 +538,7 @@ class ViewerApp:
                 ("real-time factor", "—" if not np.isfinite(rtf) else f"{rtf:.3f}"),
                 ("particle-steps/s", "—" if not np.isfinite(rate) else f"{rate / 1e6:.2f} M"),
                 ("particles", f"{n}"), ("h", f"{live.config.physics.h:g} m"),
+                ("h/dx", f"{live.config.physics.smoothing_ratio:g}"),
                 ("threads", self._threads_text(live)),
                 ("time step", step_text(live.config, self.scaled_step)),
                 ("output", f"`{self.output_dir}`"),
