@@ -14,8 +14,6 @@ from pathlib import Path
 from ..simulation import spheric2
 from ..simulation.outputs import read_timeseries, write_text_atomic
 
-COLUMN_HEIGHT = 0.55  # m: the benchmark's water column, over which the resolution is counted
-
 
 def is_spheric2(summary: dict | None) -> bool:
     params = (summary or {}).get("parameters") or {}
@@ -35,15 +33,28 @@ def run_figures(run: dict) -> dict | None:
     return dict(times=t, series=series, figures=spheric2.spheric2_figures(t, series))
 
 
+def _physics(run: dict) -> dict:
+    return ((run["summary"] or {}).get("parameters") or {}).get("physics", {})
+
+
 def _h(run: dict) -> float:
-    return float(((run["summary"] or {}).get("parameters") or {}).get("physics", {}).get("h",
-                                                                                  math.nan))
+    return float(_physics(run).get("h", math.nan))
+
+
+def _ratio(run: dict) -> float:
+    """h/dx (1 for a run from before physics.smoothing_ratio existed)."""
+    return float(_physics(run).get("smoothing_ratio", 1.0))
+
+
+def _particles_over_the_column(run: dict) -> float:
+    return spheric2.COLUMN_HEIGHT * _ratio(run) / _h(run)  # H / dx
 
 
 def write_spheric2(out: Path, runs: list[dict]) -> list[Path]:
     """spheric2.md and the probe plots, for the runs of the SPHERIC scene; [] if there are none."""
     chosen = [r for r in runs if is_spheric2(r["summary"])]
-    measured = [(r, run_figures(r)) for r in sorted(chosen, key=_h, reverse=True)]
+    measured = [(r, run_figures(r)) for r in sorted(
+        chosen, key=lambda r: (_particles_over_the_column(r), _ratio(r)))]
     measured = [(r, m) for r, m in measured if m is not None]
     if not measured:
         return []
@@ -57,19 +68,22 @@ def write_spheric2(out: Path, runs: list[dict]) -> list[Path]:
         "# SPHERIC Test 2 against Kleefsman et al. (2005)", "",
         "P1: the time its pressure first passes 2 kPa, the peak of its 5-ms running mean and its "
         "mean over 0.5-2.0 s; H1-H4: the mean |H - H_exp| over 0-6 s (over the part a run "
-        "reached). Relative errors in brackets.", "",
-        "| particles over the column | h [m] | status | simulated [s] | wall time [min] "
+        "reached); the surge front X = d/H at T' = t sqrt(g/H) = 0.85. Relative errors in "
+        "brackets.", "",
+        "| particles over the column | h/dx | h [m] | status | simulated [s] | wall time [min] "
         "| P1 arrival [s] | P1 5-ms peak [kPa] | P1 mean 0.5-2 s [kPa] "
-        "| H1 [m] | H2 [m] | H3 [m] | H4 [m] |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
-        f"| experiment | | | | | {ref['arrival_s']:.3f} | {ref['peak_5ms_pa'] / 1e3:.2f} "
-        f"| {ref['mean_pa'] / 1e3:.2f} | | | | |",
+        "| H1 [m] | H2 [m] | H3 [m] | H4 [m] | front X at T' = 0.85 |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        f"| experiment | | | | | | {ref['arrival_s']:.3f} | {ref['peak_5ms_pa'] / 1e3:.2f} "
+        f"| {ref['mean_pa'] / 1e3:.2f} | | | | "
+        f"| {(spheric2.DOOR_X - spheric2.H3_X) / spheric2.COLUMN_HEIGHT:.2f} |",
     ]
     for run, m in measured:
         s, f = run["summary"], m["figures"]
         h = _h(run)
         lines.append(
-            f"| {COLUMN_HEIGHT / h:.0f} | {h:.4g} | {s.get('status', '')} "
+            f"| {_particles_over_the_column(run):.0f} | {_ratio(run):g} | {h:.4g} "
+            f"| {s.get('status', '')} "
             f"| {m['times'][-1]:.2f} | {s.get('wall_time_s', math.nan) / 60:.1f} "
             f"| {num(f.get('P1_arrival_s'), '{:.3f}')} "
             f"({num(f.get('P1_arrival_error_s'), '{:+.3f}')}) "
@@ -78,10 +92,12 @@ def write_spheric2(out: Path, runs: list[dict]) -> list[Path]:
             f"| {num(f.get('P1_mean_pa', math.nan) / 1e3, '{:.2f}')} "
             f"({num(f.get('P1_mean_relative_error'), '{:+.0%}')}) "
             + " ".join(f"| {num(f.get(f'{n}_mean_abs_error_m'), '{:.4f}')}"
-                       for n in spheric2.HEIGHTS) + " |")
+                       for n in spheric2.HEIGHTS)
+            + f" | {num(f.get('front_X_at_T085'), '{:.2f}')} |")
     written = [out / "spheric2.md"]
     write_text_atomic(written[0], "\n".join(lines) + "\n")
-    curves = [(f"{COLUMN_HEIGHT / _h(r):.0f} particles", m["times"], m["series"])
+    curves = [(f"{_particles_over_the_column(r):.0f} particles"
+               + (f", h/dx = {_ratio(r):g}" if _ratio(r) != 1.0 else ""), m["times"], m["series"])
               for r, m in measured]
     written += [Path(p) for p in spheric2.plot_probes(curves, out / "spheric2-")]
     return written

@@ -22,7 +22,9 @@ Only what the scene asks for (``observe`` section) is measured:
   line's bottom where the fluid fraction sum_j W_j V_j first drops below 1/2 going up (sampled
   every h/4);
 * ``observe.experiment: spheric2``: the figures compare P1 and H1-H4 with Kleefsman et al.
-  (2005) (:mod:`surfview.simulation.spheric2`).
+  (2005) (:mod:`surfview.simulation.spheric2`), and ``surge_run`` [m] is how far the surge
+  front has run from the door (the first fluid block's -x face): the 21st-smallest x of the
+  fluid, so that single spray particles ahead of the tongue do not count.
 """
 
 from __future__ import annotations
@@ -41,6 +43,7 @@ from ..scene.loader import ConfigError
 from ..scene.schema import SceneConfig
 
 HEIGHT_SAMPLES_PER_H = 4  # a height probe samples the fluid fraction every h/4
+SURGE_SPRAY_PARTICLES = 20  # fluid particles ahead of the surge's front that may be spray
 
 
 def martin_moyce() -> np.ndarray:
@@ -68,6 +71,10 @@ class Observables:
             if not config.fluid:
                 raise ValueError("observe.surge_front needs at least one fluid block")
             self.columns += ["front_x", "column_height"]
+        if obs.experiment == "spheric2":
+            if not config.fluid:
+                raise ValueError("observe.experiment: spheric2 needs the column as a fluid block")
+            self.columns += ["surge_run"]
         self.pressure_names = [p.name or f"p_probe{k}" for k, p in enumerate(obs.pressure_probes)]
         self.height_names = [p.name or f"h_probe{k}" for k, p in enumerate(obs.height_probes)]
         self._check_probe_names()
@@ -138,8 +145,9 @@ class Observables:
         }
         if self.board is not None:
             out.update(self.board.sample())
+        spheric2 = self.config.observe.experiment == "spheric2"
         if not (self.floating or self.config.observe.surge_front or self.pressure_names
-                or self.height_names):
+                or self.height_names or spheric2):
             return out  # (on the cuda backend: no whole host copy of the particles)
         s = stepper.state
         fluid = s.kind == FLUID
@@ -147,6 +155,8 @@ class Observables:
             out.update(self._draft(s.pos[fluid]))
         if self.config.observe.surge_front:
             out.update(self._surge_front(s.pos[fluid]))
+        if spheric2:
+            out["surge_run"] = self._surge_run(s.pos[fluid])
         if self.pressure_names or self.height_names:
             out.update(self._probes(stepper, fluid))
         return out
@@ -195,6 +205,14 @@ class Observables:
         surface = float(tops.mean() + 0.5 * dx)
         bottom = float(body.world(self.board.bottom_local())[:, 1].min())
         return {"surface_y": surface, "draft": surface - bottom}
+
+    def _surge_run(self, pos: np.ndarray) -> float:
+        """How far the surge has run from the door at the first block's -x face (SPHERIC
+        Test 2's column), the front taken as the 21st-smallest x of the fluid."""
+        if len(pos) == 0:
+            return float("nan")
+        k = min(SURGE_SPRAY_PARTICLES, len(pos) - 1)
+        return float(self.config.fluid[0].min[0] - np.partition(pos[:, 0], k)[k])
 
     def _surge_front(self, pos: np.ndarray) -> dict[str, float]:
         dx = self.config.physics.dx

@@ -8,7 +8,10 @@ H1-H4; t = 0 is the door's release. The figures of merit:
   5-ms running mean (the impact, with the single-sample spikes of both the sensor and the weakly
   compressible fluid averaged out), and its mean over 0.5-2.0 s (the water piled against the box
   after the impact);
-* H1-H4: the mean |H - H_exp| over 0-6 s, the simulation taken at the experiment's times.
+* H1-H4: the mean |H - H_exp| over 0-6 s, the simulation taken at the experiment's times;
+* the surge front in the column's units: X = d / H, d how far it has run from the door, at
+  T' = t sqrt(g / H) = 0.85 (t = 0.20 s), when the experiment's front reaches H3 (x = 1.488 m,
+  d = 0.504 m: X = 0.92, the time H3 first gets water in the record).
 
 A sample where the probe's kernel reach holds no water (NaN in timeseries.csv) counts as 0 Pa:
 the gauge pressure of the air.
@@ -22,10 +25,15 @@ from pathlib import Path
 
 import numpy as np
 
+from ..scene.schema import STANDARD_GRAVITY
+
 ARRIVAL_PA = 2000.0          # P1's first passage of this pressure is the impact's arrival
 RUNNING_MEAN_S = 0.005       # window of the running mean whose peak is compared
 PLATEAU_S = (0.5, 2.0)       # P1's mean is compared over this interval
 HEIGHTS_S = (0.0, 6.0)       # H1-H4 are compared over this interval
+FRONT_T_SCALED = 0.85        # T' = t sqrt(g/H) at which the surge front is compared
+COLUMN_HEIGHT = 0.55         # m: H, the water column at the release
+DOOR_X, H3_X = 1.992, 1.488  # m: the column's face at the release, and the probe H3
 PRESSURES = tuple(f"P{k}" for k in range(1, 9))
 HEIGHTS = ("H1", "H2", "H3", "H4")
 
@@ -96,6 +104,12 @@ def spheric2_figures(times: np.ndarray, series: dict[str, np.ndarray]) -> dict:
             P1_mean_pa=sim["mean_pa"], P1_mean_experiment_pa=ref["mean_pa"],
             P1_mean_relative_error=(sim["mean_pa"] - ref["mean_pa"]) / ref["mean_pa"],
         )
+    if "surge_run" in series and len(times):
+        t_front = FRONT_T_SCALED * np.sqrt(COLUMN_HEIGHT / STANDARD_GRAVITY)  # the lab's g
+        if times[-1] >= t_front:
+            figures["front_X_at_T085"] = float(np.interp(t_front, times, series["surge_run"])
+                                               / COLUMN_HEIGHT)
+            figures["front_X_at_T085_experiment"] = (DOOR_X - H3_X) / COLUMN_HEIGHT
     end = min(HEIGHTS_S[1], float(times[-1])) if len(times) else HEIGHTS_S[0]
     for name in HEIGHTS:
         if name not in series:
