@@ -1,6 +1,6 @@
 """SPHERIC Test 2 at a coarse resolution, through the CLI: the first 0.6 s, up to the first
-impact on the box (15 particles over the column; the spec's 30 are in
-sweeps/spheric2-resolution.yaml and README)."""
+impact on the box (15 particles over the column at the scene's h = 1.6 dx; the spec's 30 are
+in sweeps/spheric2-resolution.yaml and README)."""
 
 import json
 
@@ -10,14 +10,15 @@ import pytest
 from surfview.simulation import spheric2
 from surfview.simulation.outputs import read_timeseries
 
-COARSE_H = 0.55 / 15
+COARSE_DX = 0.55 / 15
+COARSE_H = 1.6 * COARSE_DX  # the scene's smoothing ratio
 
 
 # the run starts in the background when the tests are collected (conftest.py)
 FIRST_IMPACT = pytest.mark.background(
     "spheric2-coarse-0.6s", "surfview", "run", "spheric2", "--set", f"physics.h={COARSE_H}",
     "--duration", "0.6", "--out", "{out}", "--no-record", "--quiet", "--threads", "1",
-    cost=25)
+    cost=60)
 
 
 @pytest.fixture
@@ -51,7 +52,7 @@ def test_at_the_release_the_heights_are_the_column_s_and_the_dry_bed_s(first_imp
 @FIRST_IMPACT
 def test_the_first_impact_on_p1(first_impact):
     """The front reaches the box and P1 passes 2 kPa within 60 ms of the experiment's 0.394 s
-    (about 40 ms late at this resolution, README); before that the box is dry, and the
+    (44 ms late at this resolution, docs/smoothing-ratio.md); before that the box is dry, and the
     reservoir has drained as the experiment's H4 says."""
     summary, t, series, _ = first_impact
     figures = summary["scene_figures"]

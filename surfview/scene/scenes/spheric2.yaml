@@ -11,9 +11,14 @@
 # 2.638 (H4 inside the column).
 #
 # Choices:
-# - h = 0.55/30 m: the spec's discretisation, 30 particles over the column's height (67 x 30 x
-#   55 = 110,550 fluid particles here). Coarser: --set physics.h=0.036667 (15 particles) or
-#   0.0275 (20); sweeps/spheric2-resolution.yaml runs all three.
+# - dx = 0.55/30 m: the spec's discretisation, 30 particles over the column's height (67 x 30 x
+#   55 = 110,550 fluid particles here), and h = 1.6 dx (smoothing_ratio; the paper's surfing
+#   scenes keep h = dx). At h = dx the first impact rings acoustically and P1's 5-ms peak is
+#   +55 % (15 particles over the column) to +108 % (30) over the experiment's; at h = 1.6 dx,
+#   20 particles over the column, it is +10 % and P1's 0.5-2 s mean -2 % (+8 % at h = dx),
+#   at 2.3 x the wall time (docs/smoothing-ratio.md). 1.3 does not damp the ringing, 2.0 overdamps
+#   it (-39 % at 15). Coarser: --set physics.h=0.058667 (15 particles) or 0.044 (20), h = 1.6 x
+#   0.55/n; sweeps/spheric2-resolution.yaml runs 15, 20 and 30 at h = dx.
 # - sound_speed = 45 m/s: the fastest water is the surge front, about 2 sqrt(g H) = 4.6 m/s, and
 #   c >= 10 u_max keeps the density within about 1 % (Mach^2); each step costs in proportion to c.
 # - wall_viscosity = 0 (free slip): at the flow's Reynolds number (3 m/s over 0.1 m in water,
@@ -36,7 +41,8 @@ scene:
   name: spheric2
   description: "SPHERIC Test 2: dam break onto a box, P1-P8 and H1-H4 against Kleefsman et al. (2005)"
 physics:
-  h: 0.0183333333
+  h: 0.0293333333
+  smoothing_ratio: 1.6
   sound_speed: 45.0
   viscosity_alpha: 0.05
   wall_viscosity: 0.0
