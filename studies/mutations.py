@@ -60,6 +60,7 @@ FAST_TESTS = [
     "tests/test_run_control.py",
     "tests/test_open_boundary.py",
     "tests/test_wall_parking.py",
+    "tests/test_smoothing_ratio.py",
 ]
 
 FLUID_TESTS = ("tests/test_fluid_equations.py",)
@@ -164,8 +165,17 @@ MUTATIONS = [
              "if kind == GHOST and outside > 1e9 * h:", ("tests/test_open_boundary.py",)),
     Mutation("inflow buffer densities from the height, not the depth below the inflow's top",
              "surfview/simulation/loop.py",
-             "density=lambda y: hydrostatic_density(top - y, c))",
-             "density=lambda y: hydrostatic_density(y, c))", ("tests/test_open_boundary.py",)),
+             "density=lambda y: hydrostatic_density(top - y, c),",
+             "density=lambda y: hydrostatic_density(y, c),", ("tests/test_open_boundary.py",)),
+    Mutation("the lattice at spacing h whatever the smoothing ratio",
+             "surfview/scene/build.py",
+             'are left out."""\n    dx = config.physics.dx',
+             'are left out."""\n    dx = config.physics.h',
+             ("tests/test_smoothing_ratio.py",)),
+    Mutation("walls keep their layers when the support 2h reaches past them",
+             "surfview/scene/build.py",
+             "return max(wall.layers, int(np.ceil(2.0 * smoothing_ratio - 1e-9)))",
+             "return wall.layers", ("tests/test_smoothing_ratio.py",)),
     Mutation("pressure probe: dry threshold 0 instead of the free surface's fraction",
              "surfview/simulation/observables.py",
              "wet_fraction=interpolation.SURFACE_FRACTION)", "wet_fraction=0.0)",

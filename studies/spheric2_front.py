@@ -7,9 +7,11 @@ Runs the `spheric2` scene (its probes off) and prints, every 0.05 s, the front's
 run from the door at x = 1.992 m, and that distance in the column's height, X = d/H at
 T' = t sqrt(g/H). README's "SPHERIC Test 2" quotes it: the experiment's front reaches H3
 (x = 1.488 m, d = 0.504 m) at about 0.20 s, which this prints beside the run's. Settings tried
-there (at 15 particles over the column, `--set physics.h=0.036667`): `physics.wall_viscosity=1`,
-`physics.viscosity_alpha=0.01`, `physics.sound_speed=20` or `30`,
-`physics.density_diffusion=none`.
+there (at 15 particles over the column and h = dx, `--set physics.h=0.036667 --set
+physics.smoothing_ratio=1`): `physics.wall_viscosity=1`, `physics.viscosity_alpha=0.01`,
+`physics.sound_speed=20` or `30`, `physics.density_diffusion=none`. The scene's own h is 1.6 dx
+(`--set physics.h=0.058667` for 15 particles); the sweeps' runs report the same front as
+``front_X_at_T085`` (docs/smoothing-ratio.md).
 """
 
 from __future__ import annotations
