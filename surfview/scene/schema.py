@@ -143,9 +143,10 @@ class PhysicsConfig:
     )
     smoothing_ratio: float = param(
         1.0, ge=1.0, le=2.5,
-        doc="h / dx, the smoothing length over the particle spacing: 1 is the paper's (about 33 "
-        "neighbours in 3-D); most SPH codes use 1.2-2 (74 at 1.3, 137 at 1.6). At a given h a "
-        "larger ratio puts ratio^3 more particles of mass rho0 dx^3 in the same kernel",
+        doc="h / dx, the smoothing length over the particle spacing: 1 is the paper's (26 "
+        "lattice neighbours within 2h); most SPH codes use 1.2-2 (80 at 1.3, 146 at 1.6). At a "
+        "given h a larger ratio puts ratio^3 more particles of mass rho0 dx^3 in the same "
+        "kernel; spheric2 runs at 1.6 (docs/smoothing-ratio.md)",
     )
     rho0: float = param(1000.0, unit="kg/m^3", gt=0.0,
                         doc="reference density of the fluid (Tait EOS)")
