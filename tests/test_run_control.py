@@ -263,7 +263,7 @@ WARNING_CASES = {
     "time.dt": (["time.dt=0.0008", "time.allow_unstable=true"], "time.allow_unstable is set"),
     "time.cfl": (["time.cfl=1.6"], "past the measured edge"),
     "board.density": (["board.density=1", "surfer.weight=0"], "lighter than the water"),
-    "board.size": (["board.size=[0.12, 0.02, 0.24]"], "thinner than 2 spacings"),
+    "board.size": (["board.size=[0.12, 0.02, 0.24]"], "thinner than 2 x physics.h"),
     "controller.mu": (["controller.mu=0.05"], "much faster or slower than designed"),
     "controller.theta_max": (["controller.theta_max=-0.2"], "capped before it can reach"),
     "controller.integral": (["controller.integral=5"], "unstable on dV/dt = -k theta"),
