@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from surfview.physics.kernel import kernel_values
+from surfview.physics.neighbours import NeighbourGrid
 from surfview.physics.particles import BODY, FLUID, GHOST, WALL
-from surfview.scene.build import build_particles
+from surfview.scene.build import build_particles, fluid_parameters
 from surfview.scene.loader import load_scene
 from surfview.simulation.loop import Simulation
 from surfview.simulation.stability import lattice_neighbours
@@ -58,8 +59,38 @@ def test_water_and_walls_sit_on_the_spacing_h_over_ratio(ratio):
     wall = state.pos[state.kind == WALL]
     under = np.unique(np.round(wall[wall[:, 1] < floor_y, 1], 9))
     assert len(under) == max(config.walls[0].layers, int(np.ceil(2 * ratio - 1e-9)))
+    assert np.allclose(np.diff(under), dx)  # the walls on the fluid's lattice
+    assert floor_y - under.max() == pytest.approx(0.5 * dx)
     lowest_fluid = column[:, 1].min()
     assert lowest_fluid - under.min() >= 2 * H - 1e-9  # the whole support is wall
+
+
+def test_the_kernel_and_the_step_keep_h():
+    """The ratio moves the particles, not the kernel: the fluid's constants carry h, the
+    neighbour search lists the lattice's neighbours within 2h for a particle inside the
+    column, and the scene's fixed step stays (its Courant limit is h's)."""
+    ratio = 1.6
+    config = load_scene("dambreak", [f"physics.smoothing_ratio={ratio}"])
+    assert fluid_parameters(config).h == H
+    assert config.time.dt == load_scene("dambreak").time.dt
+    state = build_particles(config)
+    fluid = state.kind == FLUID
+    grid = NeighbourGrid(state.pos.min(axis=0), state.pos.max(axis=0), H, state.n)
+    grid.build(state.pos, state.kind)
+    centre = np.asarray(config.fluid[0].min) + 0.5 * (np.asarray(config.fluid[0].max)
+                                                      - np.asarray(config.fluid[0].min))
+    inner = np.flatnonzero(fluid)[np.argmin(((state.pos[fluid] - centre) ** 2).sum(axis=1))]
+    slot = int(np.flatnonzero(grid.order == inner)[0])
+    partners = grid.pairs[slot, :grid.count[slot]]
+    # the slot lists each pair once (half the pairs), so count from both ends
+    listed = set(partners.tolist())
+    for other in range(state.n):
+        row = grid.pairs[other, :grid.count[other]]
+        if inner in row:
+            listed.add(int(grid.order[other]))
+    close = np.flatnonzero(((state.pos - state.pos[inner]) ** 2).sum(axis=1) < (2 * H) ** 2)
+    assert listed == set(close.tolist()) - {inner}
+    assert len(listed) == lattice_neighbours(ratio)
 
 
 def test_the_inflow_buffer_and_the_board_follow_the_ratio():

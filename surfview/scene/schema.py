@@ -309,7 +309,7 @@ class BoardConfig:
         [0.12, 0.04, 0.30], unit="m", gt=0.0,
         doc="width (x), thickness (y) and length (z; the nose is the upstream, -z end) of the "
         "board, filled with "
-        "particles on the grid of spacing h",
+        "particles on the grid of spacing dx = h / physics.smoothing_ratio",
     )
     rocker: float = param(
         0.0, unit="m", ge=0.0, le=1.0,
@@ -327,8 +327,8 @@ class BoardConfig:
     coupling: str = param(
         "momentum", choices=("momentum", "paper"),
         doc="fluid -> board force: momentum (the board receives exactly what the fluid gives "
-        "up: Archimedes' buoyancy) or paper (Eq. 20 taken literally, c_V = h^3/V(E_i), which "
-        "gives one tenth of the pressure force)",
+        "up: Archimedes' buoyancy) or paper (Eq. 20 taken literally, c_V = h^3/V(E_i) with the "
+        "particle volume dx^3 for the paper's h^3, which gives one tenth of the pressure force)",
     )
     motion: str = param(
         "planar", choices=("planar", "free"),

@@ -14,7 +14,8 @@ Fluid -> board force on a board particle k (``board.coupling``):
   exactly the opposite of what the fluid receives from it and a submerged body feels
   Archimedes' buoyancy.
 * ``paper``: Eq. 20 read literally, F_k = -m_k c_V sum_j m_j (p_j/rho_j^2) grad W_kj with
-  m_k = 0.008 kg and c_V = h^3/V(E_k), V(E_k) = m_k/rho_b, i.e. m_k c_V = rho_b h^3: only the
+  m_k = 0.008 kg and c_V = h^3/V(E_k), V(E_k) = m_k/rho_b, i.e. m_k c_V = rho_b h^3 (rho_b dx^3
+  at h/dx other than the paper's 1, the volume of one particle): only the
   fluid's own pressure terms, scaled to the board's density, one tenth of the reaction at
   rho_b = 100.
 

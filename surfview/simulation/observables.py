@@ -194,7 +194,7 @@ class Observables:
         dx = self.config.physics.dx
         body = self.board.body
         size = np.asarray(self.config.board.size)
-        reach = 0.5 * max(size[0], size[2]) + 3 * dx
+        reach = 0.5 * max(size[0], size[2]) + 3 * self.config.physics.h  # past the board's kernel
         far = np.hypot(pos[:, 0] - body.position[0], pos[:, 2] - body.position[2]) > reach
         if not far.any():
             return {"surface_y": float("nan"), "draft": float("nan")}

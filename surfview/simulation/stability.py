@@ -162,7 +162,8 @@ def _memory_message(config: SceneConfig, need: float, available: float) -> str:
     scale = (need / (0.5 * available)) ** (1.0 / 3.0)
     return (f"physics.h = {config.physics.h:g} m: the run needs about {need / 1e9:.1f} GB and "
             f"the machine has {available / 1e9:.1f} GB available; use physics.h="
-            f"{config.physics.h * scale:.2g} or more (particles scale as 1/h^3)")
+            f"{config.physics.h * scale:.2g} or more (particles scale as 1/h^3 at a given "
+            f"physics.smoothing_ratio, {config.physics.smoothing_ratio:g} here)")
 
 
 @dataclass

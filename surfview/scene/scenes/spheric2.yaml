@@ -25,8 +25,9 @@
 #   about 3e5) the walls' boundary layer is far thinner than a spacing, and the artificial
 #   viscosity acting as wall friction held the surge front back: P1's arrival moved 23 ms later
 #   with it at 15 particles over the column.
-# - time.stepping = adaptive at the project's Courant coefficient: about 2.2e-4 s a step at the
-#   spec's h.
+# - time.stepping = adaptive at the project's Courant coefficient: the acoustic limit follows h,
+#   about 3.5e-4 s a step at the spec's dx and h = 1.6 dx (2.2e-4 s at h = dx; 5.4e-4 s at 20
+#   particles over the column).
 # - sample_interval = 1 ms, the experiment's rate: P1's 5-ms running mean then averages five
 #   samples, as it does on the experiment's record.
 # - watchdog.out_of_band = remove: at the impacts single splash particles are thrown off at
@@ -35,8 +36,8 @@
 #   and falling back stays inside it (the tank's roof is open); out_of_domain = remove takes
 #   out the odd particle that still leaves it (at 20 particles over the column one did at
 #   t = 1.2 s and, with stop, ended the run). Both count against max_removed_fraction (1 %).
-# - the recording keeps a fluid frame every 250 steps (about 18 frames a second): the full
-#   fluid is 1.3 MB a frame.
+# - the recording keeps a fluid frame every 250 steps (about 11 frames a second at h = 1.6 dx):
+#   the full fluid is 1.3 MB a frame.
 scene:
   name: spheric2
   description: "SPHERIC Test 2: dam break onto a box, P1-P8 and H1-H4 against Kleefsman et al. (2005)"
