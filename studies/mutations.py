@@ -174,7 +174,7 @@ MUTATIONS = [
              ("tests/test_smoothing_ratio.py",)),
     Mutation("walls keep their layers when the support 2h reaches past them",
              "surfview/scene/build.py",
-             "return max(wall.layers, int(np.ceil(2.0 * smoothing_ratio - 1e-9)))",
+             "return max(wall.layers, support_layers(smoothing_ratio))",
              "return wall.layers", ("tests/test_smoothing_ratio.py",)),
     Mutation("pressure probe: dry threshold 0 instead of the free surface's fraction",
              "surfview/simulation/observables.py",

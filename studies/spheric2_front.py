@@ -24,9 +24,8 @@ import numpy as np
 from surfview.physics.particles import FLUID
 from surfview.scene.loader import load_scene
 from surfview.simulation.loop import Simulation
-
-DOOR_X = 1.992   # m: the column's face at the release
-COLUMN_H = 0.55  # m
+from surfview.simulation.spheric2 import COLUMN_HEIGHT as COLUMN_H
+from surfview.simulation.spheric2 import DOOR_X, H3_X
 
 
 def main() -> None:
@@ -49,7 +48,7 @@ def main() -> None:
             print(f"{sim.time:5.3f}   {front:11.3f}   {run:9.3f}   {run / COLUMN_H:7.2f}   "
                   f"{sim.time * math.sqrt(g / COLUMN_H):6.2f}")
             next_print += 0.05
-    print(f"experiment: d = {DOOR_X - 1.488:.3f} m (X = {(DOOR_X - 1.488) / COLUMN_H:.2f}) "
+    print(f"experiment: d = {DOOR_X - H3_X:.3f} m (X = {(DOOR_X - H3_X) / COLUMN_H:.2f}) "
           f"at t = 0.20 s (T' = {0.20 * math.sqrt(g / COLUMN_H):.2f}), when H3 first gets water")
 
 

@@ -15,13 +15,12 @@ the region holds.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numba as nb
 import numpy as np
 
-from .particles import FLUID, GHOST, ParticleState, lattice_axis
+from .particles import FLUID, GHOST, ParticleState, lattice_axis, support_layers
 
 
 @nb.njit(inline="always", cache=True)
@@ -101,7 +100,7 @@ def inflow_layers(smoothing_ratio: float) -> int:
     """Buffer layers upstream of the inlet: the kernel's support 2h = 2 smoothing_ratio dx and
     one more, so that the first fluid layer past the inlet sees a full kernel of buffer
     particles even while the newest layer is still being laid (3 at the paper's h = dx)."""
-    return int(math.ceil(2.0 * smoothing_ratio - 1e-9)) + 1
+    return support_layers(smoothing_ratio) + 1
 
 
 class OpenBoundary:

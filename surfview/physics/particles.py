@@ -22,6 +22,12 @@ GHOST = 3  # outside the open boundary: fixed density and velocity, drifts, stil
 KIND_NAMES = {FLUID: "fluid", WALL: "wall", BODY: "board", GHOST: "ghost"}
 
 
+def support_layers(smoothing_ratio: float) -> int:
+    """Lattice layers that span the kernel's support 2h = 2 smoothing_ratio dx: ceil(2 h/dx)
+    (2 at the paper's h = dx)."""
+    return int(math.ceil(2.0 * smoothing_ratio - 1e-9))
+
+
 def lattice_axis(lo: float, hi: float, dx: float) -> np.ndarray:
     n = max(int(round((hi - lo) / dx)), 0)
     return lo + (np.arange(n) + 0.5) * dx

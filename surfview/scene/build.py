@@ -21,6 +21,7 @@ from ..physics.particles import (
     face_axis,
     lattice,
     lattice_axis,
+    support_layers,
 )
 from ..physics.rigid_body import quat_from_axis_angle, quat_to_matrix
 from ..physics.stepper import FluidParameters
@@ -49,7 +50,7 @@ def wall_layers(wall: Wall, smoothing_ratio: float) -> int:
     """Layers of boundary particles a wall gets: its ``layers``, and at least enough to fill
     the kernel's support 2h = 2 smoothing_ratio dx below the fluid (a fluid particle at the
     wall then sees a full kernel of wall particles, which the boundary pressure needs)."""
-    return max(wall.layers, int(np.ceil(2.0 * smoothing_ratio - 1e-9)))
+    return max(wall.layers, support_layers(smoothing_ratio))
 
 
 def wall_points(wall: Wall, dx: float, smoothing_ratio: float = 1.0) -> np.ndarray:

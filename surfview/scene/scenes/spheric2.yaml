@@ -18,8 +18,8 @@
 #   20 particles over the column, it is +10 % and P1's 0.5-2 s mean -2 % (+8 % at h = dx),
 #   at 2.3 x the wall time; the ringing still sharpens with resolution, +34 % at 25 and +85 %
 #   at the spec's 30 (+108 % at h = dx), so 1.6 is better at every resolution measured and in
-#   the benchmark's band only up to 20 (docs/smoothing-ratio.md). 1.3 does not damp the ringing, 2.0 overdamps
-#   it (-39 % at 15). Coarser: --set physics.h=0.058667 (15 particles) or 0.044 (20), h = 1.6 x
+#   the benchmark's band only up to 20 (docs/smoothing-ratio.md). 1.3 does not damp the
+#   ringing, 2.0 overdamps it (-39 % at 15). Coarser: --set physics.h=0.058667 (15 particles) or 0.044 (20), h = 1.6 x
 #   0.55/n; sweeps/spheric2-resolution.yaml runs 15, 20 and 30 at h = dx.
 # - sound_speed = 45 m/s: the fastest water is the surge front, about 2 sqrt(g H) = 4.6 m/s, and
 #   c >= 10 u_max keeps the density within about 1 % (Mach^2); each step costs in proportion to c.
