@@ -32,8 +32,8 @@ def main() -> None:
         # the density rate from the old velocities, *then* the kick: forward Euler
         m = fs.active  # the particles in the step (far walls are parked after them)
         pos, vel, rho, kind = s.pos[:m], s.vel[:m], s.rho[:m], s.kind[:m]
-        fluid.continuity(pos, vel, rho, fs.volume, kind, g.order, g.pairs, g.count,
-                         g.chunk_len, fs.constants, fs.drho)
+        fluid.continuity(pos, vel, rho, fs.volume, fs.density_gradient, kind, g.order, g.pairs,
+                         g.count, g.chunk_len, fs.constants, fs.drho)
         fluid.kick(vel, fs.acc, kind, dt)
         raw = fluid.drift_and_update(pos, vel, fs.acc, rho, fs.drho, kind, dt, fs.lower,
                                      fs.upper, 8)

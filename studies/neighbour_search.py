@@ -102,8 +102,8 @@ def main() -> None:
                                 mass)
         fluid.momentum(pos, vel, rho, mass, kind, st.p_over_rho2, grid.order, grid.pairs,
                        grid.count, grid.solid_from, grid.chunk_len, k, st.acc)
-        fluid.continuity(pos, vel, rho, st.volume, kind, grid.order, grid.pairs, grid.count,
-                         grid.chunk_len, k, st.drho)
+        fluid.continuity(pos, vel, rho, st.volume, st.density_gradient, kind, grid.order,
+                         grid.pairs, grid.count, grid.chunk_len, k, st.drho)
 
     print(f"\n2. Verlet list (largest displacement {1e3 * per_step:.2f} mm per step, "
           f"largest speed {max(speeds):.2f} m/s, dt = {dt:g} s)")

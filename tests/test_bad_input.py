@@ -286,11 +286,16 @@ def test_a_full_disk_mid_run_ends_it_with_one_error_line(tmp_path):
     ("still-tank", "fluid=[]", "the scene has no fluid"),
     ("still-tank", "fluid=[{min: [-0.04, 0.0, 0.0], max: [0.0, 0.1, 0.2]}]",
      "every block of fluid lies inside a wall"),
+    ("still-tank", "physics.backend=cuda\nphysics.density_diffusion=antuono",
+     "physics.density_diffusion = antuono runs on the cpu backend only"),
+    ("still-tank", "physics.backend=cuda\nphysics.shifting=2",
+     "physics.shifting = 2 runs on the cpu backend only"),
 ])
 def test_a_scene_that_cannot_be_built_is_refused_alike_by_run_and_check(scene, override, said):
     """One refusal (surfview/scene/validate.py), the same words from the run and from check."""
+    overrides = override.split("\n")
     with pytest.raises(ConfigError, match=said):
-        Simulation(load_scene(scene, [override]))
-    checked = run_cli("check", scene, "--set", override)
+        Simulation(load_scene(scene, overrides))
+    checked = run_cli("check", scene, *(a for o in overrides for a in ("--set", o)))
     assert checked.returncode == 2 and "not runnable: " in checked.stderr
     assert said in checked.stderr and "Traceback" not in checked.stderr

@@ -101,3 +101,18 @@ def test_removals_by_the_watchdog_cut_a_compiled_call_and_run_the_same(monkeypat
     assert a.removed_out_of_band > 0
     assert a.removed_out_of_band == b.removed_out_of_band
     assert_same_particles(a, b)
+
+
+def test_antuono_diffusion_and_shifting_run_the_same_compiled(monkeypatch):
+    """The pass of renormalised gradients and shifts (``density_diffusion: antuono``,
+    ``shifting: 2``) inside the compiled steps as in the step-by-step loop; the shifts did move
+    the particles (against the same run without them)."""
+    overrides = ["physics.density_diffusion=antuono", "physics.shifting=2", "run.record=false"]
+    a, b = both_ways(monkeypatch, "dambreak", overrides, 0.1)
+    assert_same_particles(a, b)
+    plain = Simulation(load_scene("dambreak", ["physics.density_diffusion=antuono",
+                                               "run.record=false"]))
+    assert run(plain, 0.1).status == "completed"
+    order_a, order_p = np.argsort(a.state.ids), np.argsort(plain.state.ids)
+    apart = np.abs(a.state.pos[order_a] - plain.state.pos[order_p]).max()
+    assert apart > 1e-4  # (m: a tenth of a millimetre; the spacing is 2 cm)

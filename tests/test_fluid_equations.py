@@ -172,11 +172,14 @@ def kernel_momentum(pos, vel, rho, mass, kind, paper_coupling=True):
     return acc, body_pressure
 
 
+NO_GRADIENT = np.zeros((1, 3))  # (read only with Antuono's diffusion)
+
+
 def kernel_continuity(pos, vel, rho, mass, kind, diffusion):
     grid = grid_of(pos, kind)
     drho = np.zeros(len(pos))
-    fluid.continuity(pos, vel, rho, mass / rho, kind, grid.order, grid.pairs, grid.count,
-                     grid.chunk_len, constants(diffusion), drho)
+    fluid.continuity(pos, vel, rho, mass / rho, NO_GRADIENT, kind, grid.order, grid.pairs,
+                     grid.count, grid.chunk_len, constants(diffusion), drho)
     return drho
 
 

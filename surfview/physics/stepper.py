@@ -44,6 +44,8 @@ class FluidParameters:
     wall_viscosity: float
     diffusion: int  # fluid.DIFFUSION_* code
     delta: float
+    shifting: float = 0.0  # particle shifting coefficient A (0: none)
+    shift_limit: float = 0.0  # the largest shift of a step [m]
 
     @property
     def tait_b(self) -> float:
@@ -57,7 +59,8 @@ class FluidParameters:
             b=float(self.tait_b), gamma=float(self.gamma),
             gravity=tuple(float(g) for g in self.gravity), alpha=float(self.viscosity_alpha),
             beta=float(self.viscosity_beta), wall_viscosity=float(self.wall_viscosity),
-            diffusion=int(self.diffusion), delta=float(self.delta))
+            diffusion=int(self.diffusion), delta=float(self.delta),
+            shifting=float(self.shifting), shift_limit=float(self.shift_limit))
 
 
 @dataclass
@@ -175,7 +178,11 @@ class FluidStepper:
 
     # work arrays, one row per particle: views of buffers as large as the state's
     WORK = {"acc": 3, "body_pressure": 3, "drho": 0, "p_over_rho2": 0, "volume": 0,
-            "_weight": 0, "_p_sum": 0, "_g_sum": 0}
+            "_weight": 0, "_p_sum": 0, "_g_sum": 0, "moments": fluid.N_MOMENTS,
+            "density_gradient": 3, "shift": 3}
+    # read only with Antuono's diffusion or shifting (FluidConstants.needs_moments); otherwise
+    # a row each, which the kernels take and do not read
+    MOMENT_WORK = ("moments", "density_gradient", "shift")
 
     def particles_changed(self) -> None:
         """Fit the work arrays to the particles after particles were added, removed, reordered
@@ -199,8 +206,11 @@ class FluidStepper:
         buffers = getattr(self, "_work", None)
         if buffers is None or len(buffers["acc"]) < s.capacity:
             size = s.capacity
-            buffers = self._work = {name: np.zeros((size, width) if width else size)
-                                    for name, width in self.WORK.items()}
+            moment_rows = size if self.constants.needs_moments else 1
+            buffers = self._work = {
+                name: np.zeros(((moment_rows if name in self.MOMENT_WORK else size), width)
+                               if width else size)
+                for name, width in self.WORK.items()}
         for name in self.WORK:
             # no clearing: every step's kernels write these before anything reads them
             setattr(self, name, buffers[name][:m])
@@ -306,15 +316,24 @@ class FluidStepper:
         m = self.active
         pos, vel, rho, kind = s.pos[:m], s.vel[:m], s.rho[:m], s.kind[:m]
         fluid.kick(vel, self.acc, kind, dt)
-        g = self.grid
-        fluid.continuity(pos, vel, rho, self.volume, kind, g.order, g.pairs, g.count,
-                         g.chunk_len, self.constants, self.drho)
+        g, k = self.grid, self.constants
+        shifted = 0.0
+        if k.needs_moments:
+            fluid.particle_moments(pos, rho, self.volume, kind, g.order, g.pairs, g.count,
+                                   g.solid_from, g.chunk_len, k.h, self.moments)
+            shifted = fluid.finish_moments(self.moments, vel, kind, k, dt,
+                                           self.density_gradient, self.shift)
+            self._lap("moments")
+        fluid.continuity(pos, vel, rho, self.volume, self.density_gradient, kind, g.order,
+                         g.pairs, g.count, g.chunk_len, k, self.drho)
         self._lap("continuity")
+        if k.shifting > 0.0:
+            fluid.apply_shift(pos, self.shift, kind)
         chunks = 4 * nb.get_num_threads()
         raw = fluid.drift_and_update(pos, vel, self.acc, rho, self.drho, kind, dt, self.lower,
                                      self.upper, chunks)
         if self.park_far_walls:
-            self.moved += dt * largest_moving_speed(vel, kind)
+            self.moved += dt * largest_moving_speed(vel, kind) + shifted
         self._lap("update")
         self.steps += 1
         reduce_stats(raw, self._stats)

@@ -36,7 +36,11 @@ def fluid_parameters(config: SceneConfig) -> FluidParameters:
         viscosity_alpha=ph.viscosity_alpha, viscosity_beta=ph.viscosity_beta,
         wall_viscosity=ph.wall_viscosity,
         diffusion=fluid_eqs.DIFFUSION_CODES[ph.density_diffusion], delta=ph.delta,
+        shifting=ph.shifting, shift_limit=SHIFT_LIMIT * ph.dx,
     )
+
+
+SHIFT_LIMIT = 0.1  # the largest particle shift of a step, in dx (DualSPHysics' recommendation)
 
 
 def ramp_surface(wall: Wall, z: np.ndarray) -> np.ndarray:

@@ -170,11 +170,20 @@ class PhysicsConfig:
         0.0, ge=0.0, le=2.0, doc="Monaghan artificial viscosity beta (quadratic term, for shocks)"
     )
     density_diffusion: str = param(
-        "fourtakas", choices=("none", "molteni", "fourtakas"),
+        "fourtakas", choices=("none", "molteni", "fourtakas", "antuono"),
         doc="delta-SPH density diffusion in the continuity equation: none, Molteni & Colagrossi "
-        "(2009), or Fourtakas et al. (2019), which leaves a hydrostatic column untouched",
+        "(2009), Fourtakas et al. (2019), which leaves a hydrostatic column untouched, or "
+        "Antuono et al. (2010), which leaves any linear density field untouched through "
+        "renormalised density gradients (a pass more a step; cpu backend only)",
     )
     delta: float = param(0.1, ge=0.0, le=1.0, doc="delta-SPH coefficient")
+    shifting: float = param(
+        0.0, ge=0.0, le=10.0,
+        doc="particle shifting coefficient A (Lind et al. 2012; DualSPHysics' ShiftCoef is -A, "
+        "2 by default): each step moves a fluid particle by -A h |u| dt grad C toward where the "
+        "particles are sparser, not out of a free surface; 0: none (a pass more a step; cpu "
+        "backend only)",
+    )
     backend: str = param(
         Backend.CPU.value, choices=tuple(m.value for m in Backend),
         doc="where the fluid step runs: cpu (numba, every core) or cuda (an NVIDIA GPU through "

@@ -53,8 +53,22 @@ def _empty_board(config: SceneConfig) -> str | None:
     return None
 
 
+def _cpu_only_on_cuda(config: SceneConfig) -> str | None:
+    ph = config.physics
+    if ph.backend != "cuda":
+        return None
+    if ph.density_diffusion == "antuono":
+        return ("physics.density_diffusion = antuono runs on the cpu backend only (its "
+                "renormalised density gradient is a pass the cuda step does not have); use "
+                "physics.density_diffusion = fourtakas, or physics.backend = cpu")
+    if ph.shifting > 0.0:
+        return (f"physics.shifting = {ph.shifting:g} runs on the cpu backend only (the cuda "
+                "step has no shifting pass); set physics.shifting = 0, or physics.backend = cpu")
+    return None
+
+
 SCENE_CHECKS = (_no_fluid, _inflow_without_outlet, _board_parts_without_board,
-                _controller_without_surfer, _empty_board)
+                _controller_without_surfer, _empty_board, _cpu_only_on_cuda)
 
 
 def scene_problems(config: SceneConfig) -> list[str]:

@@ -130,7 +130,8 @@ def advance_steps(
         # the particles (whole buffers; rows [0, n) live, [0, active) stepped)
         pos, vel, rho, mass, kind, ids, local,
         # the stepper's work buffers
-        acc, body_pressure, drho, p_over_rho2, volume, weight, p_sum, g_sum, body_motion,
+        acc, body_pressure, drho, p_over_rho2, volume, weight, p_sum, g_sum, moments,
+        density_gradient, shift, body_motion,
         body_index, constants, lower, upper, paper_coupling,
         # the neighbour grid (the step's pair list: order, pairs, count)
         origin, cell_size, dims, reach, radius, cell_of, cell_start, fluid_before, order,
@@ -172,6 +173,8 @@ def advance_steps(
     counters[COUNT_PARKED] = 0
     counters[COUNT_BUILDS] = 0
     rotation = quat_to_matrix(orientation)
+    needs_moments = (constants.diffusion == fluid.DIFFUSION_ANTUONO
+                     or constants.shifting > 0.0)  # (FluidConstants.needs_moments)
     no_weights = np.zeros(0)
     fluid_load = np.zeros(6)
     for j in range(max_steps):
@@ -254,11 +257,19 @@ def advance_steps(
         # the update (FluidStepper.advance)
         v_m = vel[:m]
         fluid.kick(v_m, acc[:m], k_m, dt)
-        fluid.continuity(p_m, v_m, rho[:m], volume[:m], k_m, o_m, pr_m, c_m, cl, constants,
-                         drho[:m])
+        shifted = 0.0
+        if needs_moments:
+            fluid.particle_moments(p_m, rho[:m], volume[:m], k_m, o_m, pr_m, c_m, s_m, cl,
+                                   constants.h, moments[:m])
+            shifted = fluid.finish_moments(moments[:m], v_m, k_m, constants, dt,
+                                           density_gradient[:m], shift[:m])
+        fluid.continuity(p_m, v_m, rho[:m], volume[:m], density_gradient, k_m, o_m, pr_m, c_m,
+                         cl, constants, drho[:m])
+        if constants.shifting > 0.0:
+            fluid.apply_shift(p_m, shift[:m], k_m)
         raw = fluid.drift_and_update(p_m, v_m, acc[:m], rho[:m], drho[:m], k_m, dt, lower,
                                      upper, 4 * n_threads)
-        moved[0] += dt * largest_moving_speed(v_m, k_m)
+        moved[0] += dt * largest_moving_speed(v_m, k_m) + shifted
         reduce_stats(raw, stats)
         if (stats[4] > 0 or stats[5] > 0 or stats[2] < rho_low or stats[3] > rho_high
                 or stats[0] > speed_limit):
@@ -388,7 +399,8 @@ class CompiledSteps:
             buffers["pos"], buffers["vel"], buffers["rho"], buffers["mass"], buffers["kind"],
             buffers["ids"], buffers["local"],
             work["acc"], work["body_pressure"], work["drho"], work["p_over_rho2"],
-            work["volume"], work["_weight"], work["_p_sum"], work["_g_sum"],
+            work["volume"], work["_weight"], work["_p_sum"], work["_g_sum"], work["moments"],
+            work["density_gradient"], work["shift"],
             stepper.body_motion, body_index, stepper.constants, stepper.lower, stepper.upper,
             stepper.paper_coupling,
             grid.origin, grid.cell_size, grid.dims, grid.reach, grid.radius, gb["cell_of"],

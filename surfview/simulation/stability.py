@@ -58,6 +58,9 @@ MEMORY_SHARE = 0.8
 #          capacity, 1.25 x the most candidates of a slot within 2h + 0.3h
 #   reorder and resize briefly hold a second copy of state and step arrays            = 193
 BYTES_PER_PARTICLE = 97 + 96 + 49 + 98 + 193
+# with Antuono's diffusion or shifting: the kernel sums (13), the density gradient and the
+# shift (3 each), 8 bytes each
+MOMENT_BYTES_PER_PARTICLE = 19 * 8
 BYTES_PER_PAIR_SLOT = 4
 PAIR_LISTS = 2
 PAIR_CAPACITY = 48  # what the candidates' capacity grows to in a block of water
@@ -127,7 +130,9 @@ def memory_estimate(config: SceneConfig, n_particles: int) -> float:
     cells = float(np.prod(np.maximum(np.ceil(extent / h), 1)))
     # the pair lists' capacity follows the neighbours in the support: (h/dx)^3
     capacity = PAIR_CAPACITY * config.physics.smoothing_ratio**3
-    return (BASE_BYTES + n_particles * (BYTES_PER_PARTICLE
+    moments = (MOMENT_BYTES_PER_PARTICLE if config.physics.density_diffusion == "antuono"
+               or config.physics.shifting > 0.0 else 0)
+    return (BASE_BYTES + n_particles * (BYTES_PER_PARTICLE + moments
                                         + PAIR_LISTS * BYTES_PER_PAIR_SLOT * capacity)
             + cells * BYTES_PER_CELL)
 
