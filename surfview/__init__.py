@@ -3,6 +3,7 @@ and scriptable. From Python, :func:`run` and :func:`sweep` (:mod:`surfview.api`)
 ``surfview run`` and ``surfview sweep`` commands do."""
 
 from .api import RunOutput, SweepOutput, run, sweep
-from .scene.loader import ConfigError, load_scene
+from .errors import ConfigError
+from .scene.loader import load_scene
 
 __all__ = ["ConfigError", "RunOutput", "SweepOutput", "load_scene", "run", "sweep"]

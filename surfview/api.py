@@ -8,7 +8,7 @@
     table = surfview.sweep("sweeps/convergence.yaml", out="sweeps-out/convergence").table
 
 Both go through what ``surfview run`` and ``surfview sweep`` do: the same validated scene (a bad
-key or value raises :class:`~surfview.scene.loader.ConfigError` naming it), the same outputs on
+key or value raises :class:`~surfview.errors.ConfigError` naming it), the same outputs on
 disk, the same resumable sweep.
 """
 
@@ -62,9 +62,9 @@ def run(scene: str = "surf", *, set: Mapping[str, Any] | None = None,
     ``run.duration``; ``out`` the run's folder (default ``runs/<scene>-<UTC time>``); ``record``
     false writes no rerun recording (default: as the scene says, which records).
     """
+    from .record.headless import default_run_folder, run_headless
+    from .record.outputs import read_timeseries
     from .scene.loader import load_scene
-    from .simulation.headless import default_run_folder, run_headless
-    from .simulation.outputs import read_timeseries
 
     overrides = _overrides(set)
     if duration is not None:

@@ -71,8 +71,9 @@ def cmd_config(args) -> int:
 def cmd_check(args) -> int:
     """The scene's stability report (surfview/simulation/stability.py); exit 2 if it cannot run."""
     config, scaled = _resolve(args)  # bad input is refused before the engine is imported
+    from .errors import ConfigError
     from .scene import validate
-    from .scene.loader import ConfigError, load_scene
+    from .scene.loader import load_scene
     from .scene.schema import Stepping
     from .simulation import stability
     from .simulation.loop import Simulation
@@ -111,8 +112,8 @@ def cmd_run(args) -> int:
     config, scaled = _resolve(args)  # bad input is refused before the engine is imported
     if scaled is not None and not args.quiet:
         print(f"note: {scaled.describe()}", file=sys.stderr)
+    from .record.headless import default_run_folder, run_headless
     from .simulation import watchdog
-    from .simulation.headless import default_run_folder, run_headless
     from .simulation.progress import ProgressBar
     from .simulation.threads import use_numba_threads
 
@@ -261,7 +262,7 @@ def cmd_report(args) -> int:
 def _report_one_run(folder: Path) -> int:
     """The report of one run's folder: its comparison with an experiment, where it has one."""
     from .batch.spheric2_report import is_spheric2, write_spheric2
-    from .simulation.outputs import read_summary
+    from .record.outputs import read_summary
 
     summary = read_summary(folder / "summary.json")
     if not is_spheric2(summary):
@@ -421,7 +422,7 @@ def main(argv: list[str] | None = None) -> int:
         args.overrides.append(f"physics.backend={args.backend}")
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
-    from .scene.loader import ConfigError
+    from .errors import ConfigError
     from .simulation.timestep import UnstableTimeStep
 
     try:

@@ -9,7 +9,8 @@ import math
 import pytest
 from conftest import limit_file_size, run_cli, warm_numba_cache
 
-from surfview.scene.loader import ConfigError, load_scene
+from surfview.errors import ConfigError
+from surfview.scene.loader import load_scene
 from surfview.simulation.loop import Simulation
 
 SCENE_FILES = {

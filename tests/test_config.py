@@ -3,7 +3,8 @@
 import pytest
 import yaml
 
-from surfview.scene.loader import ConfigError, dump_yaml, load_scene, parameter_table, to_plain
+from surfview.errors import ConfigError
+from surfview.scene.loader import dump_yaml, load_scene, parameter_table, to_plain
 
 
 def write(tmp_path, text, name="scene.yaml"):

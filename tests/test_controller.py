@@ -185,8 +185,9 @@ def test_the_integral_gain_is_a_live_slider_that_reaches_the_board_step_s_values
     it, a change is checked, and LiveGains carries it to the array the compiled step reads."""
     from surfview.control import gains as live
     from surfview.control.gains import LiveGains
+    from surfview.errors import ConfigError
     from surfview.scene.live import check_live_value, live_parameters
-    from surfview.scene.loader import ConfigError, load_scene
+    from surfview.scene.loader import load_scene
 
     config = load_scene("surf")
     assert config.controller.integral == 0.0  # off: the paper's controller

@@ -376,7 +376,8 @@ def test_the_cuda_backend_without_a_gpu_says_so(tmp_path):
 
 
 def test_an_unknown_backend_is_refused():
-    from surfview.scene.loader import ConfigError, load_scene
+    from surfview.errors import ConfigError
+    from surfview.scene.loader import load_scene
 
     with pytest.raises(ConfigError, match="physics.backend.*gpu.*cpu.*cuda"):
         load_scene("dambreak", ["physics.backend=gpu"])

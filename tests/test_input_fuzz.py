@@ -10,7 +10,8 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from surfview.batch.sweep import load_sweep
-from surfview.scene.loader import ConfigError, load_scene, parse_override, safe_load
+from surfview.errors import ConfigError
+from surfview.scene.loader import load_scene, parse_override, safe_load
 from surfview.scene.schema import SceneConfig
 
 FUZZ = settings(max_examples=150, deadline=None, database=None,  # nothing written

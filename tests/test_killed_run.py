@@ -17,7 +17,8 @@ from pathlib import Path
 import pytest
 from conftest import REPO, StepObserver, rrd_verify, run_cli
 
-from surfview.simulation.outputs import KILLED, RUNNING, _process_start, effective_status
+from surfview.files import process_start
+from surfview.record.outputs import KILLED, RUNNING, effective_status
 
 # three moments after the run's first summary appears, drawn anew each time (printed on
 # failure), bounded so that the test stays short: early, in the middle, late in a 10-s run that
@@ -90,7 +91,7 @@ def test_a_running_summary_is_running_while_its_process_lives_and_killed_after(t
     # a pid the kernel has given to another process since (a restarted container, whose
     # hostname is the same): not the run, whose process started at another moment
     reused = {"status": RUNNING, "progress": {"pid": os.getpid(), "host": socket.gethostname(),
-                                              "pid_started": _process_start(os.getpid()) + 1}}
+                                              "pid_started": process_start(os.getpid()) + 1}}
     assert effective_status(reused) == KILLED
 
 
@@ -114,7 +115,7 @@ def test_a_zombie_is_not_a_running_run():
 def test_a_long_relaxation_still_writes_its_progress(tmp_path, monkeypatch):
     """The relaxation samples nothing, yet its summary is rewritten as often as the run's, so
     a reader on another host does not take a long relaxation for a killed run."""
-    import surfview.simulation.outputs as outputs
+    import surfview.record.outputs as outputs
     from surfview.scene.loader import load_scene
     from surfview.simulation.loop import Simulation, run
 

@@ -14,8 +14,9 @@ from surfview.control.weight_shift import (
     make_weight_shift,
     weight_ratio,
 )
+from surfview.errors import ConfigError
 from surfview.scene.live import check_live_value, live_parameters
-from surfview.scene.loader import ConfigError, load_scene
+from surfview.scene.loader import load_scene
 from surfview.simulation.loop import Simulation, run
 
 

@@ -5,10 +5,11 @@ wall and height probes against hydrostatics are in test_validation.py."""
 import numpy as np
 import pytest
 
+from surfview.errors import ConfigError
 from surfview.physics import interpolation
 from surfview.physics.kernel import kernel_values
-from surfview.scene.loader import ConfigError, load_scene
-from surfview.simulation import spheric2
+from surfview.scene.loader import load_scene
+from surfview.validation import spheric2
 
 
 def naive_shepard(points, pos, values, volume, h):

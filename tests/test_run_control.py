@@ -7,11 +7,12 @@ import math
 import numpy as np
 import pytest
 
+from surfview.errors import ConfigError
 from surfview.physics.stepper import StepStats
-from surfview.scene.loader import ConfigError, load_scene
+from surfview.record.outputs import RunDirectory
+from surfview.scene.loader import load_scene
 from surfview.simulation import timestep, watchdog
 from surfview.simulation.loop import Simulation, run
-from surfview.simulation.outputs import RunDirectory
 
 
 def test_courant_limit_formula():

@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from surfview.simulation import spheric2
-from surfview.simulation.outputs import read_timeseries
+from surfview.record.outputs import read_timeseries
+from surfview.validation import spheric2
 
 COARSE_DX = 0.55 / 15
 COARSE_H = 1.6 * COARSE_DX  # the scene's smoothing ratio

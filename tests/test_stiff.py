@@ -16,11 +16,11 @@ import pytest
 from conftest import rrd_verify, run_cli
 
 from surfview.physics.particles import FLUID
+from surfview.record.outputs import RunDirectory
 from surfview.record.recorder import RerunRecorder
 from surfview.scene.loader import load_scene
 from surfview.simulation import stability, watchdog
 from surfview.simulation.loop import Simulation, run
-from surfview.simulation.outputs import RunDirectory
 
 STATUSES = {watchdog.COMPLETED, watchdog.DIVERGED, watchdog.BODY_LEFT_DOMAIN}
 # the surf scene, coarse and short: about 1,500 particles, 0.1 s held, then released

@@ -306,7 +306,8 @@ def test_a_run_another_process_is_running_is_left_alone_and_a_torn_summary_is_re
     import socket
 
     from surfview.batch.sweep import run_id
-    from surfview.simulation.outputs import RUNNING, _process_start
+    from surfview.files import process_start
+    from surfview.record.outputs import RUNNING
 
     sweep = write(tmp_path, TINY.format(duration=0.05))
     out = tmp_path / "out"
@@ -319,7 +320,7 @@ def test_a_run_another_process_is_running_is_left_alone_and_a_torn_summary_is_re
     assert "runs: 1 not run, 3 completed" in report.stdout
     live = out / "runs" / run_id(points[1]) / "summary.json"
     live.write_text(json.dumps({"status": RUNNING, "progress": {
-        "pid": os.getpid(), "pid_started": _process_start(os.getpid()),
+        "pid": os.getpid(), "pid_started": process_start(os.getpid()),
         "host": socket.gethostname(), "written_unix": time.time()}}))
     again = run_cli("sweep", str(sweep), "--out", str(out), "--no-record")
     assert again.returncode == 2

@@ -25,7 +25,7 @@ from conftest import REPO, restore_sigint, rrd_verify, running_under_ci
 from PIL import Image
 
 from surfview.control.weight_shift import PidShift
-from surfview.scene.loader import ConfigError
+from surfview.errors import ConfigError
 
 CHROMIUM = os.environ.get("SURFVIEW_CHROMIUM", "/usr/bin/chromium")
 

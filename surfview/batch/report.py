@@ -23,15 +23,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..simulation.observables import SETTLING_BAND, step_response
-from ..simulation.outputs import (
-    KILLED,
-    effective_status,
-    read_summary,
-    write_text_atomic,
-    written_whole,
-)
+from ..files import write_text_atomic, written_whole
+from ..record.outputs import KILLED, effective_status, read_summary
 from ..simulation.watchdog import COMPLETED
+from ..validation.figures import SETTLING_BAND, step_response
 from .spheric2_report import is_spheric2, write_spheric2
 from .sweep import run_id
 

@@ -2,7 +2,7 @@
 
 ``spheric2.md``: one row per run (the resolution, how far it ran, its wall time, P1's arrival,
 5-ms peak and 0.5-2.0 s mean, H1-H4's mean |H - H_exp|), each figure worked out afresh from the
-run's ``timeseries.csv`` (:mod:`surfview.simulation.spheric2`); ``spheric2-pressure.png`` and
+run's ``timeseries.csv`` (:mod:`surfview.validation.spheric2`); ``spheric2-pressure.png`` and
 ``spheric2-heights.png``, every run's probes against the experiment.
 """
 
@@ -11,8 +11,9 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from ..simulation import spheric2
-from ..simulation.outputs import read_timeseries, write_text_atomic
+from ..files import write_text_atomic
+from ..record.outputs import read_timeseries
+from ..validation import spheric2
 
 
 def is_spheric2(summary: dict | None) -> bool:

@@ -45,6 +45,8 @@ from typing import Any
 
 import yaml
 
+from ..files import write_json_atomic
+from ..record.outputs import RUNNING, effective_status, read_summary
 from ..scene.loader import (
     ConfigError,
     check_file_path,
@@ -54,7 +56,6 @@ from ..scene.loader import (
     yaml_error_message,
 )
 from ..scene.schema import Backend
-from ..simulation.outputs import RUNNING, effective_status, read_summary, write_json_atomic
 from ..simulation.threads import use_numba_threads
 from ..simulation.watchdog import ERROR, INTERRUPTED, OUTPUT_FAILED, output_failure
 
@@ -177,12 +178,12 @@ def run_batch(jobs: list[tuple]) -> list[dict]:
     (its observers, its watchdog, its outputs as when it runs alone), every step's device work
     done once for all of them. A run that fails or ends leaves the batch and the others go on.
     Their summaries, in the jobs' order."""
-    from ..physics.cuda_stepper import CudaBatch
+    from ..simulation.loop import new_batch
 
     if len(jobs) == 1:
         return [run_one(*jobs[0])]
     use_numba_threads(jobs[0][5])
-    batch = CudaBatch()
+    batch = new_batch()
     runs = [SweepRun(*job[:5]) for job in jobs]
     for run in runs:  # one after the other: building a scene uses every core
         run.prepare(batch)
@@ -260,9 +261,8 @@ class SweepRun:
         self.summary: dict | None = None
 
     def prepare(self, batch=None) -> None:
-        from ..record.recorder import RerunRecorder, recording_path
+        from ..record.observers import observers_for
         from ..simulation.loop import Simulation
-        from ..simulation.outputs import RunDirectory
 
         self.started = time.perf_counter()
         if self.out.exists():
@@ -270,14 +270,10 @@ class SweepRun:
         try:
             self.config = config = load_scene(self.scene, self.overrides)
             self.sim = Simulation(config, batch=batch)
-            self.observers = []
-            recording = None
-            if self.record and config.run.record:
-                recording = recording_path(self.out / "recording", config.scene.name)
-                self.observers.append(RerunRecorder(recording, self.overrides))
-            self.extra["recording"] = str(recording) if recording else None
-            # the recorder first: its file exists before the first summary.json names it
-            self.observers.append(RunDirectory(self.out, self.extra))
+            made = observers_for(config, self.out, self.overrides, self.extra, self.record,
+                                 self.out / "recording")
+            self.extra = made.writer.extra
+            self.observers = made.observers  # (the writer last)
         except Exception as err:
             if self.sim is not None:
                 self.sim.leave_batch()

@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import Protocol
 
 import numba as nb
 import numpy as np
@@ -105,6 +106,67 @@ def reduce_stats(raw, out):
     out[3] = rmax
     out[4] = bad
     out[5] = outside
+
+
+class Stepper(Protocol):
+    """What the run loop, the board and the observables ask of a fluid stepper: the CPU's
+    :class:`FluidStepper` and the GPU's :class:`surfview.physics.cuda_stepper.CudaFluidStepper`
+    both are one, with the same equations."""
+
+    params: FluidParameters
+    paper_coupling: bool  # collect paper Eq. 20's pressure sum on board particles
+    body_motion: np.ndarray  # the board's motion for its boundary pressure (12 numbers)
+    profile: dict[str, float] | None  # {} to time each phase
+
+    @property
+    def state(self) -> ParticleState:
+        """The particles (on the device: a host copy brought up to date when read)."""
+
+    @property
+    def n(self) -> int:
+        """Particles in the run."""
+
+    def particles_changed(self) -> None:
+        """Take particles added, removed, reordered or with their density set."""
+
+    def compute_forces(self) -> None:
+        """Neighbour search and accelerations at the current state."""
+
+    def advance(self, dt: float) -> StepStats:
+        """Kick, continuity with the new velocities, drift."""
+
+    def step(self, dt: float) -> StepStats:
+        """:meth:`compute_forces`, then :meth:`advance`."""
+
+    def fluid_summary(self) -> tuple[float, float, float, float, int]:
+        """The fluid's kinetic energy, largest squared speed, density range and count."""
+
+    def pressure(self) -> np.ndarray:
+        """Pressure of every particle from the Tait EOS [Pa]."""
+
+    def place_body(self, body) -> None:
+        """Board particles where the body's pose says, with its rigid-body velocity."""
+
+    def body_resultant(self, paper: bool, scale: float, center) -> np.ndarray:
+        """Force and torque about ``center`` on the board."""
+
+    def body_points(self, body) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The board particles' positions and velocities, and their indices into them."""
+
+    def remove_fluid_outside_band(self, lo: float, hi: float) -> int:
+        """Remove the fluid particles whose density is outside [lo, hi]; how many."""
+
+    def remove_fluid_outside_domain(self, lower, upper) -> int:
+        """Remove the fluid particles outside lower..upper; how many."""
+
+    def update_open_boundary(self, boundary, dt: float) -> bool:
+        """The open boundary's rules and inflow on the particles."""
+
+    def lay_due_layers(self, boundary) -> bool:
+        """The inflow layers due after the particles."""
+
+    def leave(self) -> None:
+        """End this stepper's part in a batch of runs (nothing where it has none)."""
 
 
 KEPT_SKIN = 0.3  # the kept pair list's skin, in h (studies/neighbour_search.py)
@@ -347,6 +409,9 @@ class FluidStepper:
     def n(self) -> int:
         """Particles in the run."""
         return self.state.n
+
+    def leave(self) -> None:
+        """Nothing: a CPU run steps alone (:class:`Stepper`)."""
 
     # -- the board (the GPU stepper has the same methods, on its device arrays) -------------
 

@@ -11,8 +11,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from ..errors import ConfigError
 from . import schema
-from .loader import ConfigError
 from .schema import SceneConfig, field_types, in_range, is_section, section_type
 
 

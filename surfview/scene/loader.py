@@ -19,6 +19,7 @@ from typing import Any
 
 import yaml
 
+from ..errors import ConfigError
 from . import schema
 from .schema import (
     SceneConfig,
@@ -29,20 +30,6 @@ from .schema import (
     list_item_type,
     section_type,
 )
-
-
-class ConfigError(ValueError):
-    """A scene file or override that cannot be used; the message says why and what would do.
-
-    The message is one line whatever the input held: control characters that came in with a
-    key or a value (a newline in a ``--set``) are shown escaped."""
-
-    def __init__(self, message: str = ""):
-        message = str(message)
-        if any(ord(ch) < 32 or ord(ch) == 127 for ch in message):
-            message = "".join(ch if 32 <= ord(ch) != 127 else repr(ch)[1:-1] for ch in message)
-        super().__init__(message)
-
 
 SCENES_PACKAGE = "surfview.scene.scenes"
 

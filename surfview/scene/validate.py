@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import ConfigError
 from ..physics.particles import FLUID, ParticleState
-from .loader import ConfigError
 from .schema import SceneConfig
 
 

@@ -44,7 +44,7 @@ from ..physics.rigid_body import (
     pitch_of,
     quat_to_matrix,
 )
-from ..physics.stepper import FluidStepper
+from ..physics.stepper import Stepper
 from ..scene.schema import HoldMode, SceneConfig
 
 # rows of the loads array, each a force and a torque about the centre of mass
@@ -80,7 +80,7 @@ def contact_points(config: SceneConfig) -> tuple[np.ndarray, np.ndarray]:
 class BoardSystem:
     """The rigid board, the surfer on it and, if the scene has one, the controller."""
 
-    def __init__(self, config: SceneConfig, stepper: FluidStepper, body: RigidBody):
+    def __init__(self, config: SceneConfig, stepper: Stepper, body: RigidBody):
         self.config = config
         self.stepper = stepper
         self.body = body

@@ -19,10 +19,11 @@ from typing import Protocol
 
 import numpy as np
 
+from ..errors import ConfigError
 from ..physics.open_boundary import InflowSpec, OpenBoundary, inflow_layers
 from ..physics.particles import FLUID, ParticleState
 from ..physics.rigid_body import RigidBody
-from ..physics.stepper import FluidStepper, StepStats
+from ..physics.stepper import FluidStepper, Stepper, StepStats
 from ..scene import validate
 from ..scene.build import (
     board_orientation,
@@ -33,7 +34,6 @@ from ..scene.build import (
     hydrostatic_density,
 )
 from ..scene.live import check_live_value
-from ..scene.loader import ConfigError
 from ..scene.schema import Backend, SceneConfig, Stepping
 from . import stability, timestep, watchdog
 from .board import BoardSystem, contact_points
@@ -42,7 +42,7 @@ from .observables import Observables
 log = logging.getLogger(__name__)
 
 
-def make_stepper(config: SceneConfig, state: ParticleState, batch=None):
+def make_stepper(config: SceneConfig, state: ParticleState, batch=None) -> Stepper:
     """The fluid stepper that ``physics.backend`` names, over ``state``: the CPU's
     :class:`FluidStepper`, or the GPU's :class:`surfview.physics.cuda_stepper.CudaFluidStepper`
     (ConfigError naming the key and the fix when numba-cuda or a GPU is missing), as one run of
@@ -57,6 +57,14 @@ def make_stepper(config: SceneConfig, state: ParticleState, batch=None):
     from ..physics.cuda_stepper import CudaFluidStepper
 
     return CudaFluidStepper(state, params, config.domain.min, config.domain.max, batch=batch)
+
+
+def new_batch():
+    """An empty :class:`surfview.physics.cuda_stepper.CudaBatch`: runs of one scene made with
+    it (``Simulation(config, batch=...)``) step together on the GPU once it is sealed."""
+    from ..physics.cuda_stepper import CudaBatch
+
+    return CudaBatch()
 
 
 def check_cuda_backend() -> None:
@@ -139,9 +147,7 @@ class Simulation:
     def leave_batch(self) -> None:
         """End this run's part in its batch (nothing without one): the batch's other runs go
         on without it, and its particles stay readable on the host."""
-        leave = getattr(self.stepper, "leave", None)
-        if leave is not None:
-            leave()
+        self.stepper.leave()
 
     def set_parameter(self, key: str, value, source: str) -> float:
         """Change a live parameter (:mod:`surfview.scene.live`) between steps; ConfigError if

@@ -15,9 +15,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..control.ode_controller import integral_gain_limit
+from ..errors import ConfigError
 from ..physics.particles import FLUID
 from ..scene import validate
-from ..scene.loader import ConfigError
 from ..scene.schema import SceneConfig, Stepping
 from . import timestep
 

@@ -27,11 +27,11 @@ from pathlib import Path
 import numpy as np
 
 from ..colors import SPEED_SCALE_MAX, speed_colors, speed_scale_html
-from ..record.recorder import RerunRecorder, recording_path
+from ..errors import ConfigError
+from ..record.observers import observers_for
 from ..scene.live import LiveParameter, live_parameters
-from ..scene.loader import ConfigError, bundled_scenes, resolve_scene
+from ..scene.loader import bundled_scenes, resolve_scene
 from ..scene.schema import SceneConfig, Stepping
-from ..simulation.outputs import RunDirectory
 from .live import Frame, LiveRun, default_output
 from .walls import wall_mesh
 
@@ -181,20 +181,13 @@ class ViewerApp:
 
     def _start(self, config: SceneConfig, initial_changes=()) -> None:
         out = default_output(config, self.out_root)
-        self.recording = None
-        if config.run.record:
-            self.recording = recording_path(Path(config.run.recordings), config.scene.name)
-        observers = [RunDirectory(out, extra_summary={
-            "mode": "serve", "recording": str(self.recording) if self.recording else None})]
-        self.recorder = None
-        if self.recording is not None:
-            overrides = self.cli_overrides if self.scene_name == self.cli_scene else []
-            # a viewer left running records without end: the scene's own limit, else serve's
-            limit = config.run.recording_limit_mb or self.recording_limit_mb
-            self.recorder = RerunRecorder(self.recording, overrides, limit_mb=limit)
-            # opened before the first summary.json names it
-            observers.insert(0, self.recorder)
-        self.live = LiveRun(config, observers, initial_changes, self._threads_now()).start()
+        overrides = self.cli_overrides if self.scene_name == self.cli_scene else []
+        # a viewer left running records without end: the scene's own limit, else serve's
+        made = observers_for(config, out, overrides, {"mode": "serve"},
+                             limit_mb=config.run.recording_limit_mb or self.recording_limit_mb)
+        self.recording, self.recorder = made.recording, made.recorder
+        self.live = LiveRun(config, made.observers, initial_changes,
+                            self._threads_now()).start()
         self.output_dir = out
 
     def _threads_now(self) -> int:

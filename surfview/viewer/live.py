@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import ConfigError
 from ..physics.particles import FLUID, WALL
 from ..scene.live import check_live_value
-from ..scene.loader import ConfigError
 from ..scene.schema import SceneConfig
 from ..simulation import loop
 from ..simulation.loop import RunResult, Simulation, run

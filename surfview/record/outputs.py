@@ -12,7 +12,6 @@ killed (SIGKILL, the OOM killer, a power cut) and how far it got: :func:`effecti
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import io
 import json
@@ -24,61 +23,11 @@ from pathlib import Path
 
 import numpy as np
 
+from ..files import process_alive, process_start, write_json_atomic
 from ..scene.build import count_particles
 from ..scene.loader import to_plain
-from .loop import RunResult, Simulation
-from .observables import scene_figures
-
-
-@contextlib.contextmanager
-def written_whole(path: Path):
-    """Yield a temporary path beside ``path`` to write to; on success it replaces ``path`` in
-    one rename, so a reader (or a run killed half-way) never sees half a file. On failure (a
-    full disk) the temporary file is removed, ``path`` is left as it was, and the error names
-    ``path``. The temporary name keeps the suffix, so matplotlib still knows a ``.png``."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.stem}.partial{path.suffix}")
-    try:
-        yield tmp
-        os.replace(tmp, path)
-    except OSError as err:
-        tmp.unlink(missing_ok=True)
-        raise OSError(err.errno, err.strerror, str(path)) from err
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-
-
-def write_text_atomic(path: Path, text: str) -> None:
-    with written_whole(path) as tmp:
-        tmp.write_text(text, encoding="utf-8")
-
-
-def write_json_atomic(path: Path, data: dict) -> None:
-    """Write ``data`` as strict JSON (NaN and infinities become null), whole or not at all."""
-    write_text_atomic(path, json.dumps(_finite(data), indent=2, default=_jsonable,
-                                       allow_nan=False) + "\n")
-
-
-def _finite(value):
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_finite(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _finite(value.tolist())
-    if isinstance(value, (float, np.floating)):
-        return float(value) if math.isfinite(value) else None
-    return value
-
-
-def _jsonable(value):
-    if isinstance(value, (np.floating, np.integer)):
-        return value.item()
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    raise TypeError(f"cannot write {type(value).__name__} to JSON")
-
+from ..simulation.loop import RunResult, Simulation
+from ..validation.figures import scene_figures
 
 RUNNING = "running"  # the status a summary has until the run ends
 KILLED = "killed"  # what effective_status calls a "running" summary whose process is gone
@@ -87,46 +36,12 @@ PROGRESS_INTERVAL_S = 5.0  # wall time between two rewrites of a running run's s
 STALE_AFTER_S = 20 * PROGRESS_INTERVAL_S
 
 
-def _proc_stat(pid: int) -> list[str] | None:
-    """/proc/PID/stat's fields from the third on (after the command name, which may hold
-    spaces); None without /proc (not Linux) or once the process is gone."""
-    try:
-        with open(f"/proc/{pid}/stat", encoding="ascii", errors="replace") as fh:
-            return fh.read().rsplit(")", 1)[1].split()
-    except (OSError, IndexError):
-        return None
-
-
-def _process_alive(pid: int) -> bool:
-    """Whether a process ``pid`` runs here; a zombie (killed, not yet reaped by a parent that
-    died with it, as under a container's init) does not."""
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # someone else's process: alive
-        return True
-    fields = _proc_stat(pid)
-    return fields is None or fields[0] not in ("Z", "X")  # no /proc: the signal's answer
-
-
 def read_summary(path: Path) -> dict | None:
     """A run's summary.json; None when there is none or it is not whole JSON (a power cut
     between the write and the disk's own flush can leave it empty): a run to do again."""
     try:
         return json.loads(Path(path).read_text())
     except (OSError, ValueError):  # JSONDecodeError and UnicodeDecodeError are ValueErrors
-        return None
-
-
-def _process_start(pid: int) -> int | None:
-    """When process ``pid`` started (clock ticks after boot, /proc/PID/stat's 22nd field), so
-    that a pid the kernel gave to another process since is not taken for the run; None
-    without /proc."""
-    fields = _proc_stat(pid)
-    try:
-        return int(fields[19]) if fields else None
-    except (IndexError, ValueError):
         return None
 
 
@@ -143,8 +58,8 @@ def effective_status(summary: dict | None) -> str | None:
     pid, host = progress.get("pid"), progress.get("host")
     if isinstance(pid, int) and host == socket.gethostname():
         started = progress.get("pid_started")
-        same = not isinstance(started, int) or _process_start(pid) in (None, started)
-        return RUNNING if _process_alive(pid) and same else KILLED
+        same = not isinstance(started, int) or process_start(pid) in (None, started)
+        return RUNNING if process_alive(pid) and same else KILLED
     written = progress.get("written_unix")
     if isinstance(written, (int, float)) and time.time() - written > STALE_AFTER_S:
         return KILLED
@@ -169,7 +84,7 @@ class RunDirectory:
         self._append_row(None)
         self.started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
         self._wall_start = time.perf_counter()
-        self._process = {"pid": os.getpid(), "pid_started": _process_start(os.getpid()),
+        self._process = {"pid": os.getpid(), "pid_started": process_start(os.getpid()),
                          "host": socket.gethostname()}
         self._write_progress(sim)
 

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..files import written_whole
 from ..scene.schema import STANDARD_GRAVITY
 
 ARRIVAL_PA = 2000.0          # P1's first passage of this pressure is the impact's arrival
@@ -168,8 +169,6 @@ def plot_probes(runs: list[tuple[str, np.ndarray, dict[str, np.ndarray]]], out_p
 def _finish(fig, axes, title: str, path: Path) -> Path:
     """Legend, time axis and title on a grid of probe plots; written whole to ``path``."""
     import matplotlib.pyplot as plt
-
-    from .outputs import written_whole
 
     axes[0][0].legend(fontsize=7)
     for ax in axes[-1]:

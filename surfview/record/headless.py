@@ -9,8 +9,8 @@ from pathlib import Path
 
 from ..scene.loader import check_output_folder
 from ..scene.schema import SceneConfig
-from .loop import RunResult, Simulation, run
-from .outputs import RunDirectory
+from ..simulation.loop import RunResult, Simulation, run
+from .observers import observers_for
 
 
 def default_run_folder(config: SceneConfig) -> Path:
@@ -31,14 +31,6 @@ def run_headless(config: SceneConfig, out: Path, overrides: list[str] | tuple[st
     if config.run.record:
         check_output_folder(Path(config.run.recordings), "run.recordings")
     sim = Simulation(config)
-    recording = None
-    if config.run.record:
-        from ..record.recorder import RerunRecorder, recording_path
-
-        recording = recording_path(Path(config.run.recordings), config.scene.name)
-    writer = RunDirectory(out, {"recording": str(recording) if recording else None})
-    # the recorder opens its file before the first summary.json names it: a run killed at
-    # any moment leaves no summary pointing at a recording that does not exist
-    first = [writer] if recording is None else [RerunRecorder(recording, list(overrides)), writer]
-    result = run(sim, config.run.duration, [*first, *observers])
-    return result, writer.summary, recording
+    made = observers_for(config, out, overrides)
+    result = run(sim, config.run.duration, [*made.observers, *observers])
+    return result, made.writer.summary, made.recording

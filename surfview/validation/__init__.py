@@ -1,0 +1,1 @@
+"""The run against experiments and the paper: figures of merit and comparison plots."""

@@ -1,0 +1,111 @@
+"""The package's layers: every import, function-local ones included, goes to the same floor or
+down, and no module reaches itself through its imports.
+
+Floors, lowest first: the ground's helpers (errors, files, colors, the bundled data), the
+physics kernels, the controllers, the scene's configuration and build, the simulation loop, the
+validation against experiments, the records of a run (run folder, rerun), the viewer and the
+batch sweeps beside each other, the Python API, the CLI. A kernel knows nothing of a scene, a
+scene nothing of a run, a run nothing of how it is recorded or shown.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+PACKAGE = Path(__file__).resolve().parents[1] / "surfview"
+
+FLOORS = [
+    {"errors", "files", "colors", "data"},
+    {"physics"},
+    {"control"},
+    {"scene"},
+    {"simulation"},
+    {"validation"},
+    {"record"},
+    {"viewer", "batch"},
+    {"api"},
+    {"cli", "__main__", "__init__"},
+]
+
+
+def module_name(path: Path) -> str:
+    parts = list(path.relative_to(PACKAGE.parent).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def imports_of(path: Path) -> set[str]:
+    """Every surfview module ``path`` imports, at any depth of its code."""
+    name = module_name(path)
+    package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")[: len(package.split(".")) - node.level + 1]
+                target = ".".join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module or ""
+            targets = [target] + [f"{target}.{a.name}" for a in node.names]
+        elif isinstance(node, ast.Import):
+            targets = [a.name for a in node.names]
+        else:
+            continue
+        found.update(t for t in targets if t.split(".")[0] == "surfview")
+    return found
+
+
+def graph() -> dict[str, set[str]]:
+    modules = {module_name(p): p for p in PACKAGE.rglob("*.py")}
+    edges = {}
+    for name, path in modules.items():
+        # "from .x import y" names a module x.y or a name y in x: keep what is a module
+        edges[name] = {t if t in modules else t.rsplit(".", 1)[0]
+                       for t in imports_of(path)} & set(modules) - {name}
+    return edges
+
+
+def floor(module: str) -> int:
+    room = module.split(".")[1] if "." in module else "__init__"
+    for level, rooms in enumerate(FLOORS):
+        if room in rooms:
+            return level
+    raise AssertionError(f"{module}: on no floor; add its package to FLOORS")
+
+
+def test_every_module_is_on_a_floor_and_imports_only_its_own_or_lower():
+    upward = sorted(f"{a} -> {b}" for a, targets in graph().items() for b in targets
+                    if floor(b) > floor(a))
+    assert not upward, "imports to a higher floor:\n" + "\n".join(upward)
+
+
+def test_no_module_reaches_itself_through_its_imports():
+    edges = graph()
+    state: dict[str, int] = {}  # 1: on the path, 2: done
+    cycles = []
+
+    def visit(node, path):
+        state[node] = 1
+        for nxt in sorted(edges[node]):
+            if state.get(nxt) == 1:
+                cycles.append(" -> ".join(path[path.index(nxt):] + [nxt]))
+            elif nxt not in state:
+                visit(nxt, path + [nxt])
+        state[node] = 2
+
+    for node in sorted(edges):
+        if node not in state:
+            visit(node, [node])
+    assert not cycles, "import cycles:\n" + "\n".join(cycles)
+
+
+def test_the_check_sees_function_local_imports_and_the_floors():
+    """What the two tests rest on: a function-local import is found (the CLI imports the
+    viewer inside a function), and an import from a higher floor would be reported."""
+    cli = imports_of(PACKAGE / "cli.py")
+    assert any(t.startswith("surfview.viewer") for t in cli)
+    assert floor("surfview.physics.fluid") < floor("surfview.scene.build")
+    assert floor("surfview.simulation.loop") < floor("surfview.record.outputs")
+    assert floor("surfview.viewer.app") == floor("surfview.batch.sweep")
