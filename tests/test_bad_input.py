@@ -7,7 +7,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from conftest import limit_file_size, run_cli, warm_numba_cache
+from helpers import limit_file_size, run_cli, warm_numba_cache
 
 from surfview.errors import ConfigError
 from surfview.scene.loader import load_scene
@@ -209,7 +209,7 @@ def test_a_cold_numba_cache_that_cannot_be_written_is_named_in_one_line(tmp_path
     import subprocess
     import sys
 
-    from conftest import REPO
+    from helpers import REPO
 
     result = subprocess.run(
         [sys.executable, "-m", "surfview", "run", "dambreak", "--duration", "0.01", "--no-record",
@@ -233,7 +233,7 @@ def test_outputs_that_cannot_grow_mid_run_end_it_with_one_line_and_whole_files(t
     import subprocess
     import sys
 
-    from conftest import REPO
+    from helpers import REPO
 
     out = tmp_path / "run"
     command = [sys.executable, "-m", "surfview", "run", "dambreak", "--duration", "1",
@@ -258,7 +258,7 @@ def test_a_full_disk_mid_run_ends_it_with_one_error_line(tmp_path):
     import subprocess
     import sys
 
-    from conftest import REPO
+    from helpers import REPO
 
     disk = tmp_path / "disk"
     disk.mkdir()

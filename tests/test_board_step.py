@@ -16,7 +16,7 @@ import types
 
 import numpy as np
 import pytest
-from conftest import board_state
+from helpers import board_state
 
 from surfview.control.weight_shift import unclipped_ratio
 from surfview.physics.rigid_body import Hold, cross3, matvec

@@ -96,7 +96,7 @@ def test_ctrl_c_ends_the_run_as_interrupted_with_outputs_kept(tmp_path):
     import sys
     import time
 
-    from conftest import REPO, restore_sigint
+    from helpers import REPO, restore_sigint
 
     out = tmp_path / "stopped"
     proc = subprocess.Popen([sys.executable, "-m", "surfview", "run", "dambreak", "--duration",
@@ -130,7 +130,7 @@ def test_a_run_whose_terminal_went_away_still_completes(tmp_path):
     import subprocess
     import sys
 
-    from conftest import REPO
+    from helpers import REPO
 
     read_end, write_end = os.pipe()
     os.close(read_end)  # every write to stderr now fails with EPIPE

@@ -11,7 +11,7 @@ tests allow 1e-9 relative for another compiler's round-off.
 
 import numpy as np
 import pytest
-from conftest import board_state
+from helpers import board_state
 
 from surfview.scene.loader import load_scene
 from surfview.simulation import loop

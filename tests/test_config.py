@@ -2,9 +2,10 @@
 
 import pytest
 import yaml
+from helpers.reference import parameter_table
 
 from surfview.errors import ConfigError
-from surfview.scene.loader import dump_yaml, load_scene, parameter_table, to_plain
+from surfview.scene.loader import dump_yaml, load_scene, to_plain
 
 
 def write(tmp_path, text, name="scene.yaml"):

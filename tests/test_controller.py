@@ -4,14 +4,9 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from helpers.reference import closed_loop_matrix, integral_loop_matrix
 
-from surfview.control.ode_controller import (
-    OdeController,
-    closed_loop_matrix,
-    integral_gain_limit,
-    integral_loop_matrix,
-    integral_step,
-)
+from surfview.control.ode_controller import OdeController, integral_gain_limit, integral_step
 from surfview.control.weight_shift import weight_ratio
 
 

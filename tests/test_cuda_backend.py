@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import REPO, run_cli
+from helpers import REPO, run_cli
 
 HERE = Path(__file__).resolve().parent
 IN_CI = os.environ.get("CI") == "true"
@@ -317,7 +317,7 @@ def test_ctrl_c_ends_a_batched_sweep_with_every_run_interrupted(tmp_path):
     as interrupted, which a resumed sweep runs again, and the sweep exits 130."""
     import signal
 
-    from conftest import restore_sigint
+    from helpers import restore_sigint
 
     _need_numba_cuda()
     path = _tiny_surf_sweep(tmp_path, duration=1.0, diverging=False)

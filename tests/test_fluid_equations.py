@@ -9,9 +9,9 @@ far above round-off. Each transcription is written from the formulas in
 
 import numpy as np
 import pytest
+from helpers.reference import kernel_gradients, kernel_values
 
 from surfview.physics import fluid
-from surfview.physics.kernel import kernel_gradients, kernel_values
 from surfview.physics.neighbours import NeighbourGrid
 from surfview.physics.particles import BODY, FLUID, GHOST, WALL
 

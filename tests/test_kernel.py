@@ -4,8 +4,7 @@ import math
 
 import numpy as np
 import pytest
-
-from surfview.physics.kernel import kernel_gradients, kernel_values
+from helpers.reference import kernel_gradients, kernel_values
 
 H = 0.02
 

@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import REPO, StepObserver, rrd_verify, run_cli
+from helpers import REPO, StepsOnly, rrd_verify, run_cli
 
 from surfview.files import process_start
 from surfview.record.outputs import KILLED, RUNNING, effective_status
@@ -124,7 +124,7 @@ def test_a_long_relaxation_still_writes_its_progress(tmp_path, monkeypatch):
     sim = Simulation(config)
     seen = []
 
-    class Reader(StepObserver):
+    class Reader(StepsOnly):
         def on_step(self, sim):
             seen.append(json.loads((tmp_path / "summary.json").read_text())["progress"]["steps"])
 

@@ -1,8 +1,9 @@
 """The cell-list neighbour search against an O(N^2) search."""
 
 import numpy as np
+from helpers.reference import brute_force_neighbours
 
-from surfview.physics.neighbours import NeighbourGrid, brute_force_neighbours
+from surfview.physics.neighbours import NeighbourGrid
 from surfview.physics.particles import BODY, FLUID, GHOST, WALL
 
 H = 0.02

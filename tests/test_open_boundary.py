@@ -5,7 +5,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import run_cli
+from helpers import run_cli
 
 from surfview.physics.contact import WallContact
 from surfview.physics.open_boundary import InflowSpec, OpenBoundary

@@ -4,10 +4,10 @@ wall and height probes against hydrostatics are in test_validation.py."""
 
 import numpy as np
 import pytest
+from helpers.reference import kernel_values
 
 from surfview.errors import ConfigError
 from surfview.physics import interpolation
-from surfview.physics.kernel import kernel_values
 from surfview.scene.loader import load_scene
 from surfview.validation import spheric2
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import REPO, StepObserver, restore_sigint, rrd_verify, run_cli
+from helpers import REPO, StepsOnly, restore_sigint, rrd_verify, run_cli
 from rerun.chunk import RrdReader
 
 from surfview.record.recorder import RerunRecorder
@@ -238,7 +238,7 @@ def test_replay_leaves_a_recording_that_a_run_is_writing_alone(tmp_path):
     path = tmp_path / "live.rrd"
     said = []
 
-    class ReplayMidRun(StepObserver):
+    class ReplayMidRun(StepsOnly):
         def on_step(self, sim):
             if sim.steps == 5:
                 before = path.stat().st_ino

@@ -12,9 +12,9 @@ leaves a free surface's particles where they are.
 
 import numpy as np
 import pytest
+from helpers.reference import kernel_gradients
 
 from surfview.physics import fluid
-from surfview.physics.kernel import kernel_gradients
 from surfview.physics.neighbours import NeighbourGrid
 from surfview.physics.particles import BODY, FLUID, GHOST, WALL
 

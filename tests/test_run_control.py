@@ -92,8 +92,18 @@ def test_fixed_step_above_courant_limit_is_refused():
 
 
 def test_larger_sound_speed_tightens_the_limit():
-    with pytest.raises(timestep.UnstableTimeStep):
+    """At c = 40 m/s the Courant limit 0.6 h/(c + u_max) falls below the paper's dt = 0.0005 s
+    that c = 20 admits; the refusal names that limit and suggests a step below it."""
+    admitted = Simulation(load_scene("dambreak"))
+    u_max = admitted.limits.u_max
+    with pytest.raises(timestep.UnstableTimeStep) as err:
         Simulation(load_scene("dambreak", ["physics.sound_speed=40"]))
+    message = str(err.value)
+    limit = float(message.split("courant limit of ")[1].split()[0])
+    suggested = float(message.split("use time.dt=")[1].split()[0])
+    stiffer = 0.6 * 0.02 / (40 + u_max)
+    assert limit == pytest.approx(stiffer, rel=0.02)
+    assert suggested <= stiffer < 0.0005 < admitted.limits.binding[1]
 
 
 def test_override_runs_an_unstable_step():
@@ -226,7 +236,7 @@ def test_particles_leaving_the_domain(tmp_path):
     # the top layer (y = 0.09 m) crosses y = 0.15 m after 0.06 s
     assert result.failed_at["time"] == pytest.approx(0.06, abs=0.002)
     # and from the command line: exit 3, the status in summary.json
-    from conftest import run_cli
+    from helpers import run_cli
 
     proc = run_cli("run", str(scene), "--duration", "0.2", "--out", str(tmp_path / "cli"),
                    "--no-record", "--quiet")
@@ -304,7 +314,7 @@ def test_an_integral_gain_within_its_stable_range_draws_no_warning():
 def test_a_particle_faster_than_half_the_sound_speed_stops_the_run_with_exit_3(tmp_path):
     """Weak compressibility needs u << c: the watchdog stops a run at the step where a fluid
     particle passes watchdog.max_speed_fraction (0.5) x c, as diverged, with the reason."""
-    from conftest import run_cli
+    from helpers import run_cli
 
     out = tmp_path / "fast"
     proc = run_cli("run", "dambreak", "--set", "fluid.0.velocity=[11, 0, 0]", "--set",
@@ -325,7 +335,7 @@ def test_a_particle_faster_than_half_the_sound_speed_stops_the_run_with_exit_3(t
 def test_a_board_that_leaves_the_domain_ends_the_run_with_exit_3(tmp_path):
     """A board beside the tank, over nothing, falls out of the domain's bottom: status
     body_left_domain at about t = sqrt(2 x 0.32 m / g) = 0.26 s, exit 3, outputs kept."""
-    from conftest import run_cli
+    from helpers import run_cli
 
     out = tmp_path / "gone"
     proc = run_cli("run", "floating-board", "--set", "board.center=[0.42, 0.22, 0.3]",
@@ -372,7 +382,7 @@ def test_a_change_from_another_thread_is_applied_between_two_steps_and_logged(tm
     source."""
     import time
 
-    from surfview.viewer.live import LiveRun
+    from surfview.viewer.session import LiveRun
 
     seen = []
 
@@ -416,7 +426,7 @@ def test_a_paused_live_run_serves_frames_for_as_long_as_it_is_paused():
     import time
 
     from surfview.simulation.loop import Simulation
-    from surfview.viewer.live import LiveRun
+    from surfview.viewer.session import LiveRun
 
     config = load_scene("dambreak", ["physics.h=0.04"])
     live = LiveRun(config)

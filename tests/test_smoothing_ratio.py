@@ -6,8 +6,8 @@ import json
 
 import numpy as np
 import pytest
+from helpers.reference import kernel_values
 
-from surfview.physics.kernel import kernel_values
 from surfview.physics.neighbours import NeighbourGrid
 from surfview.physics.particles import BODY, FLUID, GHOST, WALL
 from surfview.scene.build import build_particles, fluid_parameters

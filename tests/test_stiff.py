@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import rrd_verify, run_cli
+from helpers import rrd_verify, run_cli
 
 from surfview.physics.particles import FLUID
 from surfview.record.outputs import RunDirectory

@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import REPO, run_cli
+from helpers import REPO, run_cli
 
 from surfview.batch.sweep import execute, load_sweep
 from surfview.simulation.watchdog import RunStatus
@@ -273,7 +273,7 @@ def test_a_sweep_whose_outputs_cannot_be_written_stops_with_one_line(tmp_path):
     """The first run's time series outgrows a file-size limit mid-run, as on a full disk: the
     sweep stops there instead of failing every run after it, says so in one line, exit 2, and
     a second call resumes with that run."""
-    from conftest import limit_file_size, warm_numba_cache
+    from helpers import limit_file_size, warm_numba_cache
 
     sweep = write(tmp_path, TINY.format(duration=0.5))
     out = tmp_path / "out"

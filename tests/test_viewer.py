@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import REPO, restore_sigint, rrd_verify, running_under_ci
+from helpers import REPO, restore_sigint, rrd_verify, running_under_ci
 from PIL import Image
 
 from surfview.control.weight_shift import PidShift
@@ -420,7 +420,7 @@ def test_the_stepper_leaves_a_core_to_a_browser_on_this_machine_unless_told_its_
 
 def test_a_live_run_takes_a_new_thread_count_between_two_compiled_calls(tmp_path):
     from surfview.scene.loader import load_scene
-    from surfview.viewer.live import LiveRun
+    from surfview.viewer.session import LiveRun
 
     config = load_scene("dambreak", ["physics.h=0.04", "run.record=false"])
     live = LiveRun(config, threads=2).start()

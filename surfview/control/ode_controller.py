@@ -157,20 +157,3 @@ class OdeController:
                                       g.integral_band, dt, self.theta, g.theta_max,
                                       ratio_unclipped)
         return self.integral
-
-
-def closed_loop_matrix(mu: float) -> np.ndarray:
-    """d/dt (Z - Z~, V, theta - theta~) on the paper's linear plant dV/dt = -mu (theta - theta~)."""
-    return np.array([[0.0, 1.0, 0.0],
-                     [0.0, 0.0, -mu],
-                     [A_GAIN / mu, B_GAIN / mu, C_THETA]])
-
-
-def integral_loop_matrix(mu: float, plant_gain: float, integral_gain: float) -> np.ndarray:
-    """d/dt (J, Z - Z~, V, theta - theta_trim) with the integral, on dV/dt = -k (theta -
-    theta_trim), k = ``plant_gain``; its characteristic polynomial is the module docstring's."""
-    a, b = A_GAIN / mu, B_GAIN / mu
-    return np.array([[0.0, integral_gain, 0.0, 0.0],
-                     [0.0, 0.0, 1.0, 0.0],
-                     [0.0, 0.0, 0.0, -plant_gain],
-                     [a, a, b, C_THETA]])

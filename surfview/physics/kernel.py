@@ -16,7 +16,6 @@ from __future__ import annotations
 import math
 
 import numba as nb
-import numpy as np
 
 SUPPORT = 2.0  # kernel support radius in units of h
 
@@ -48,24 +47,3 @@ def cubic_dwdr_over_r(r: float, h: float) -> float:
     t1 = max(1.0 - q, 0.0)
     dw = (3.0 * t1 * t1 - 0.75 * t2 * t2) / (math.pi * h * h * h * h)
     return dw / max(r, 1e-30 * h) if r > 0.0 else 0.0
-
-
-@nb.njit(cache=True)
-def kernel_values(r: np.ndarray, h: float) -> np.ndarray:
-    """W at an array of distances (for tests and interpolation)."""
-    out = np.empty_like(r)
-    for i in range(r.size):
-        out[i] = cubic_w(r[i], h)
-    return out
-
-
-@nb.njit(cache=True)
-def kernel_gradients(rij: np.ndarray, h: float) -> np.ndarray:
-    """grad W for an [n, 3] array of separation vectors r_i - r_j."""
-    out = np.empty_like(rij)
-    for k in range(rij.shape[0]):
-        r = math.sqrt(rij[k, 0] ** 2 + rij[k, 1] ** 2 + rij[k, 2] ** 2)
-        f = cubic_dwdr_over_r(r, h)
-        for d in range(3):
-            out[k, d] = f * rij[k, d]
-    return out

@@ -627,11 +627,3 @@ class VerletPairs:
                      grid.pairs, grid.count, grid.solid_from)
         grid.chunk_len = int(chunk_length(int(self.state[KEPT_OFFSET]), m,
                                           nb.get_num_threads()))
-
-
-def brute_force_neighbours(pos: np.ndarray, radius: float) -> list[set[int]]:
-    """O(N^2) reference: for each particle the set of others closer than ``radius``."""
-    d2 = ((pos[:, None, :] - pos[None, :, :]) ** 2).sum(axis=2)
-    close = d2 < radius * radius
-    np.fill_diagonal(close, False)
-    return [set(np.flatnonzero(row).tolist()) for row in close]

@@ -467,24 +467,3 @@ def _dump_section(obj: Any, indent: int, describe: bool, lines: list[str]) -> No
         else:
             comment = _comment(f.metadata, value) if describe else ""
             lines.append(f"{pad}{f.name}: {_scalar(value)}{comment}")
-
-
-def parameter_table() -> list[dict]:
-    """Every declared parameter with its dotted key pattern, unit, range and meaning."""
-    rows: list[dict] = []
-
-    def walk(cls: type, prefix: str) -> None:
-        for name, tp in field_types(cls).items():
-            meta = schema.fields_of(cls)[name].metadata
-            key = prefix + name
-            item = list_item_type(tp)
-            if is_section(tp):
-                walk(section_type(tp), key + ".")
-            elif item is not None and is_section(item):
-                walk(item, key + ".N.")
-            else:
-                rows.append(dict(key=key, unit=meta.get("unit", ""), range=describe_range(meta),
-                                 doc=meta.get("doc", "")))
-
-    walk(SceneConfig, "")
-    return rows

@@ -1,4 +1,4 @@
-"""The browser viewer: a viser server that shows a :class:`~surfview.viewer.live.LiveRun` and
+"""The browser viewer: a viser server that shows a :class:`~surfview.viewer.session.LiveRun` and
 steers it.
 
 Two threads besides viser's own: the run's stepping thread, and a publisher that asks the run
@@ -32,7 +32,7 @@ from ..record.observers import observers_for
 from ..scene.live import LiveParameter, live_parameters
 from ..scene.loader import bundled_scenes, resolve_scene
 from ..scene.schema import SceneConfig, Stepping
-from .live import Frame, LiveRun, default_output
+from .session import Frame, LiveRun, default_output
 from .walls import wall_mesh
 
 log = logging.getLogger(__name__)

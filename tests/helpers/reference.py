@@ -1,0 +1,89 @@
+"""Reference computations only the tests use: O(N^2) neighbours, the kernel over arrays, the
+controller's closed-loop matrices from the paper's linearised equations, and the schema's
+parameters as a table."""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from surfview.control.ode_controller import A_GAIN, B_GAIN, C_THETA
+from surfview.physics.kernel import cubic_dwdr_over_r, cubic_w
+from surfview.scene import schema
+from surfview.scene.schema import (
+    SceneConfig,
+    describe_range,
+    field_types,
+    is_section,
+    list_item_type,
+    section_type,
+)
+
+
+def brute_force_neighbours(pos: np.ndarray, radius: float) -> list[set[int]]:
+    """O(N^2) reference: for each particle the set of others closer than ``radius``."""
+    d2 = ((pos[:, None, :] - pos[None, :, :]) ** 2).sum(axis=2)
+    close = d2 < radius * radius
+    np.fill_diagonal(close, False)
+    return [set(np.flatnonzero(row).tolist()) for row in close]
+
+
+@nb.njit(cache=True)
+def kernel_values(r: np.ndarray, h: float) -> np.ndarray:
+    """W at an array of distances."""
+    out = np.empty_like(r)
+    for i in range(r.size):
+        out[i] = cubic_w(r[i], h)
+    return out
+
+
+@nb.njit(cache=True)
+def kernel_gradients(rij: np.ndarray, h: float) -> np.ndarray:
+    """grad W for an [n, 3] array of separation vectors r_i - r_j."""
+    out = np.empty_like(rij)
+    for k in range(rij.shape[0]):
+        r = math.sqrt(rij[k, 0] ** 2 + rij[k, 1] ** 2 + rij[k, 2] ** 2)
+        f = cubic_dwdr_over_r(r, h)
+        for d in range(3):
+            out[k, d] = f * rij[k, d]
+    return out
+
+
+def closed_loop_matrix(mu: float) -> np.ndarray:
+    """d/dt (Z - Z~, V, theta - theta~) on the paper's linear plant dV/dt = -mu (theta - theta~)."""
+    return np.array([[0.0, 1.0, 0.0],
+                     [0.0, 0.0, -mu],
+                     [A_GAIN / mu, B_GAIN / mu, C_THETA]])
+
+
+def integral_loop_matrix(mu: float, plant_gain: float, integral_gain: float) -> np.ndarray:
+    """d/dt (J, Z - Z~, V, theta - theta_trim) with the integral, on dV/dt = -k (theta -
+    theta_trim), k = ``plant_gain``; its characteristic polynomial is the module docstring's."""
+    a, b = A_GAIN / mu, B_GAIN / mu
+    return np.array([[0.0, integral_gain, 0.0, 0.0],
+                     [0.0, 0.0, 1.0, 0.0],
+                     [0.0, 0.0, 0.0, -plant_gain],
+                     [a, a, b, C_THETA]])
+
+
+def parameter_table() -> list[dict]:
+    """Every declared parameter with its dotted key pattern, unit, range and meaning."""
+    rows: list[dict] = []
+
+    def walk(cls: type, prefix: str) -> None:
+        for name, tp in field_types(cls).items():
+            meta = schema.fields_of(cls)[name].metadata
+            key = prefix + name
+            item = list_item_type(tp)
+            if is_section(tp):
+                walk(section_type(tp), key + ".")
+            elif item is not None and is_section(item):
+                walk(item, key + ".N.")
+            else:
+                rows.append(dict(key=key, unit=meta.get("unit", ""), range=describe_range(meta),
+                                 doc=meta.get("doc", "")))
+
+    walk(SceneConfig, "")
+    return rows
