@@ -1,9 +1,9 @@
 """Antuono's density diffusion and particle shifting against naive O(N^2) transcriptions and
 against what each is for.
 
-The sums of :func:`surfview.physics.fluid.particle_moments` (the renormalisation matrix L_i,
-the raw density gradient, grad C, div r) and what :func:`fluid.finish_moments` makes of them are
-checked pair by pair on a jittered block with walls, a board and ghosts, written from the
+The sums of :func:`surfview.physics.regularisation.particle_moments` (the renormalisation
+matrix L_i, the raw density gradient, grad C, div r) and what ``finish_moments`` makes of them
+are checked pair by pair on a jittered block with walls, a board and ghosts, written from the
 formulas of :mod:`surfview.physics.fluid`'s docstring. Then the physics: the renormalised
 gradient is exact for a linear density field, so Antuono's term leaves any such field (water at
 rest among them) untouched where Molteni's does not; shifting evens out a disordered block and
@@ -15,6 +15,7 @@ import pytest
 from helpers.reference import kernel_gradients
 
 from surfview.physics import fluid
+from surfview.physics import regularisation as reg
 from surfview.physics.neighbours import NeighbourGrid
 from surfview.physics.particles import BODY, FLUID, GHOST, WALL
 
@@ -57,8 +58,8 @@ def grid_of(pos, kind):
 
 def kernel_moments(pos, rho, volume, kind):
     grid = grid_of(pos, kind)
-    moments = np.zeros((len(pos), fluid.N_MOMENTS))
-    fluid.particle_moments(pos, rho, volume, kind, grid.order, grid.pairs, grid.count,
+    moments = np.zeros((len(pos), reg.N_MOMENTS))
+    reg.particle_moments(pos, rho, volume, kind, grid.order, grid.pairs, grid.count,
                            grid.solid_from, grid.chunk_len, H, moments)
     return grid, moments
 
@@ -85,21 +86,21 @@ def test_moments_match_naive(particles):
     _, moments = kernel_moments(pos, rho, volume, kind)
     L, g, grad_c, div_r = naive_moments(pos, rho, volume, kind)
     f = kind == FLUID
-    cols = [fluid.M_XX, fluid.M_XY, fluid.M_XZ, fluid.M_YY, fluid.M_YZ, fluid.M_ZZ]
+    cols = [reg.M_XX, reg.M_XY, reg.M_XZ, reg.M_YY, reg.M_YZ, reg.M_ZZ]
     expected_l = np.stack([L[:, 0, 0], L[:, 0, 1], L[:, 0, 2], L[:, 1, 1], L[:, 1, 2],
                            L[:, 2, 2]], axis=1)
     assert np.allclose(moments[f][:, cols], expected_l[f], atol=1e-12)
     assert np.allclose(L, np.transpose(L, (0, 2, 1)), atol=1e-12)  # symmetric, as stored
-    g_cols = slice(fluid.M_GRAD_RHO, fluid.M_GRAD_RHO + 3)
+    g_cols = slice(reg.M_GRAD_RHO, reg.M_GRAD_RHO + 3)
     assert np.abs(g[f]).max() > 1.0  # the densities vary: there is a gradient to check
     assert np.allclose(moments[f][:, g_cols], g[f], rtol=1e-9, atol=1e-9)
-    c_cols = slice(fluid.M_GRAD_C, fluid.M_GRAD_C + 3)
+    c_cols = slice(reg.M_GRAD_C, reg.M_GRAD_C + 3)
     assert np.allclose(moments[f][:, c_cols], grad_c[f], atol=1e-9)
-    assert np.allclose(moments[f][:, fluid.M_DIV_R], div_r[f], atol=1e-9)
+    assert np.allclose(moments[f][:, reg.M_DIV_R], div_r[f], atol=1e-9)
     assert np.all(moments[~f] == 0.0)
     # inside the water (full support) div r is about 3; the top layers are a free surface
     top = f & (pos[:, 1] > 6.5 * H)
-    assert div_r[top].max() < fluid.FREE_SURFACE_DIV_R
+    assert div_r[top].max() < reg.FREE_SURFACE_DIV_R
 
 
 def test_renormalised_gradient_and_shift_match_naive(particles):
@@ -109,9 +110,9 @@ def test_renormalised_gradient_and_shift_match_naive(particles):
     L, g, grad_c, div_r = naive_moments(pos, rho, volume, kind)
     k = constants(shifting=2.0, shift_limit=1.0)  # (a limit that does not bind)
     gradient, shift = np.zeros_like(pos), np.zeros_like(pos)
-    largest = fluid.finish_moments(moments, vel, kind, k, DT, gradient, shift)
+    largest = reg.finish_moments(moments, vel, kind, k, DT, gradient, shift)
     f = kind == FLUID
-    valid = f & (np.linalg.det(L) > fluid.SINGULAR_L)
+    valid = f & (np.linalg.det(L) > reg.SINGULAR_L)
     assert valid.sum() > 0.8 * f.sum()
     expected = np.zeros_like(pos)
     expected[valid] = np.linalg.solve(L[valid], g[valid][:, :, None])[:, :, 0]
@@ -124,11 +125,11 @@ def test_renormalised_gradient_and_shift_match_naive(particles):
     assert np.allclose(shift, expected_shift, atol=1e-15)
     assert largest == pytest.approx(np.linalg.norm(expected_shift, axis=1).max())
     # the free surface's particles are not shifted
-    assert np.all(shift[f & (div_r < fluid.FREE_SURFACE_DIV_R)] == 0.0)
+    assert np.all(shift[f & (div_r < reg.FREE_SURFACE_DIV_R)] == 0.0)
     # and a binding limit caps each shift's length, not its direction
     capped = np.zeros_like(pos)
     limit = 0.3 * largest
-    fluid.finish_moments(moments, vel, kind, constants(shifting=2.0, shift_limit=limit), DT,
+    reg.finish_moments(moments, vel, kind, constants(shifting=2.0, shift_limit=limit), DT,
                          gradient, capped)
     size = np.linalg.norm(capped, axis=1)
     assert size.max() == pytest.approx(limit)
@@ -142,7 +143,7 @@ def continuity_rate(pos, rho, mass, kind, diffusion):
     volume = mass / rho
     grid, moments = kernel_moments(pos, rho, volume, kind)
     gradient, shift = np.zeros_like(pos), np.zeros_like(pos)
-    fluid.finish_moments(moments, np.zeros_like(pos), kind, constants(diffusion), DT, gradient,
+    reg.finish_moments(moments, np.zeros_like(pos), kind, constants(diffusion), DT, gradient,
                          shift)
     drho = np.zeros(len(pos))
     fluid.continuity(pos, np.zeros_like(pos), rho, volume, gradient, kind, grid.order,
@@ -243,8 +244,8 @@ def test_shifting_evens_out_a_disordered_block_and_keeps_its_free_surface():
     gradient, shift = np.zeros_like(pos), np.zeros_like(pos)
     for _ in range(60):
         _, moments = kernel_moments(pos, rho, mass / rho, kind)
-        fluid.finish_moments(moments, vel, kind, k, DT * 10, gradient, shift)
-        fluid.apply_shift(pos, shift, kind)
+        reg.finish_moments(moments, vel, kind, k, DT * 10, gradient, shift)
+        reg.apply_shift(pos, shift, kind)
     assert np.all(pos[~f] == before[~f])  # walls never move
     spread_after = nearest_spacing_spread(pos[interior])
     assert spread_after < 0.67 * spread_before, (spread_before, spread_after)

@@ -25,7 +25,7 @@ from typing import Protocol
 import numba as nb
 import numpy as np
 
-from . import fluid
+from . import fluid, regularisation
 from .neighbours import NeighbourGrid, VerletPairs, mark_needed
 from .particles import BODY, FLUID, WALL, ParticleState, fluid_summary
 from .rigid_body import place_points, resultant
@@ -240,7 +240,7 @@ class FluidStepper:
 
     # work arrays, one row per particle: views of buffers as large as the state's
     WORK = {"acc": 3, "body_pressure": 3, "drho": 0, "p_over_rho2": 0, "volume": 0,
-            "_weight": 0, "_p_sum": 0, "_g_sum": 0, "moments": fluid.N_MOMENTS,
+            "_weight": 0, "_p_sum": 0, "_g_sum": 0, "moments": regularisation.N_MOMENTS,
             "density_gradient": 3, "shift": 3}
     # read only with Antuono's diffusion or shifting (FluidConstants.needs_moments); otherwise
     # a row each, which the kernels take and do not read
@@ -381,16 +381,16 @@ class FluidStepper:
         g, k = self.grid, self.constants
         shifted = 0.0
         if k.needs_moments:
-            fluid.particle_moments(pos, rho, self.volume, kind, g.order, g.pairs, g.count,
+            regularisation.particle_moments(pos, rho, self.volume, kind, g.order, g.pairs, g.count,
                                    g.solid_from, g.chunk_len, k.h, self.moments)
-            shifted = fluid.finish_moments(self.moments, vel, kind, k, dt,
+            shifted = regularisation.finish_moments(self.moments, vel, kind, k, dt,
                                            self.density_gradient, self.shift)
             self._lap("moments")
         fluid.continuity(pos, vel, rho, self.volume, self.density_gradient, kind, g.order,
                          g.pairs, g.count, g.chunk_len, k, self.drho)
         self._lap("continuity")
         if k.shifting > 0.0:
-            fluid.apply_shift(pos, self.shift, kind)
+            regularisation.apply_shift(pos, self.shift, kind)
         chunks = 4 * nb.get_num_threads()
         raw = fluid.drift_and_update(pos, vel, self.acc, rho, self.drho, kind, dt, self.lower,
                                      self.upper, chunks)

@@ -33,7 +33,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from ..physics import fluid
+from ..physics import fluid, regularisation
 from ..physics.neighbours import (
     KEPT_BUILT,
     KEPT_OFFSET,
@@ -259,14 +259,14 @@ def advance_steps(
         fluid.kick(v_m, acc[:m], k_m, dt)
         shifted = 0.0
         if needs_moments:
-            fluid.particle_moments(p_m, rho[:m], volume[:m], k_m, o_m, pr_m, c_m, s_m, cl,
+            regularisation.particle_moments(p_m, rho[:m], volume[:m], k_m, o_m, pr_m, c_m, s_m, cl,
                                    constants.h, moments[:m])
-            shifted = fluid.finish_moments(moments[:m], v_m, k_m, constants, dt,
+            shifted = regularisation.finish_moments(moments[:m], v_m, k_m, constants, dt,
                                            density_gradient[:m], shift[:m])
         fluid.continuity(p_m, v_m, rho[:m], volume[:m], density_gradient, k_m, o_m, pr_m, c_m,
                          cl, constants, drho[:m])
         if constants.shifting > 0.0:
-            fluid.apply_shift(p_m, shift[:m], k_m)
+            regularisation.apply_shift(p_m, shift[:m], k_m)
         raw = fluid.drift_and_update(p_m, v_m, acc[:m], rho[:m], drho[:m], k_m, dt, lower,
                                      upper, 4 * n_threads)
         moved[0] += dt * largest_moving_speed(v_m, k_m) + shifted
