@@ -12,7 +12,7 @@ first minute and at the end (once the tabs are closed), whether the run kept ste
 many tabs were open on average in the first and the last minute (each tab renders on the same
 cores as the stepper), how many slider moves the page did not take within 10 s, how long the
 ones it took needed, and the frames a second the newest tab rendered before each move. Not a
-test (it takes minutes); README quotes its figures.
+test (it takes minutes); docs/performance.md quotes its figures.
 """
 
 from __future__ import annotations

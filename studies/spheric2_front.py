@@ -5,7 +5,7 @@
 Runs the `spheric2` scene (its probes off) and prints, every 0.05 s, the front's position (the
 21st-smallest x of the fluid, so that a single spray particle does not count), how far it has
 run from the door at x = 1.992 m, and that distance in the column's height, X = d/H at
-T' = t sqrt(g/H). README's "SPHERIC Test 2" quotes it: the experiment's front reaches H3
+T' = t sqrt(g/H). docs/validation.md's "SPHERIC Test 2" quotes it: the experiment's front reaches H3
 (x = 1.488 m, d = 0.504 m) at about 0.20 s, which this prints beside the run's. Settings tried
 there (at 15 particles over the column and h = dx, `--set physics.h=0.036667 --set
 physics.smoothing_ratio=1`): `physics.wall_viscosity=1`, `physics.viscosity_alpha=0.01`,

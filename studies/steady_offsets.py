@@ -6,8 +6,8 @@ shift's own error theta^ - theta, the controller's theta and how often T sits at
 DIR is a sweep's output folder (``surfview sweep ... --out DIR``). The paper's outer controller
 (Eq. 22) settles where dtheta/dt = 0, a (Z - Z~) + c (theta - theta~) = 0, so at mu = 5 the
 offset is theta - theta~; a weight shift that tracks theta exactly (theta^ = theta) leaves
-theta at the sheet's trim and the offset at theta_trim - theta~. README's PID section quotes
-this table for sweeps-out/table1 (the sigma = 10 row) and sweeps-out/pid-quick.
+theta at the sheet's trim and the offset at theta_trim - theta~. docs/surfing.md's PID section
+quotes this table for sweeps-out/table1 (the sigma = 10 row) and sweeps-out/pid-quick.
 """
 
 from __future__ import annotations

@@ -216,7 +216,7 @@ class TimeConfig:
     cfl: float = param(
         0.6, gt=0.0, le=2.0,
         doc="Courant coefficient C: the acoustic limit is C*h/(c + u_max). Its default comes from "
-        "the stability study in README",
+        "the stability study in docs/stability.md",
     )
     allow_unstable: bool = param(
         False, doc="run a fixed dt even when it exceeds a stability limit (for stiff tests)"
@@ -232,7 +232,8 @@ class RunConfig:
         "where surfview runs)")
     record_fluid_every: int = param(
         40, unit="steps", ge=1, le=1_000_000,
-        doc="steps between two recorded fluid frames: the file grows as 1/k (README, Recording)")
+        doc="steps between two recorded fluid frames: the file grows as 1/k (docs/viewer.md, "
+        "Recording)")
     recording_limit_mb: float = param(
         0.0, unit="MB", ge=0.0, le=1.0e7,
         doc="past this size the recording stops taking fluid frames and keeps the metrics, the "

@@ -25,7 +25,7 @@ from . import timestep
 # that WCSPH assumes (Monaghan 1994).
 SOUND_SPEED_FACTOR = 10.0
 # The measured edge of the semi-implicit Euler on the dam break: C = 1.49 ran, 1.60 diverged
-# (README, "Stability").
+# (docs/stability.md).
 MEASURED_COURANT_EDGE = 1.5
 # A body this much lighter than the water it displaces is accelerated by buoyancy at up to
 # rho0/rho_b g: an explicit partitioned coupling (fluid force of the last step on the body)

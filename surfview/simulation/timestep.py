@@ -14,7 +14,7 @@ The default C = 0.6 is above the 0.2-0.4 usually quoted because the paper's h is
 spacing (h/dx = 1), where most codes use h = 1.2-1.3 dx: in their units the paper's
 dt = 0.0005 s is a Courant number of about 0.4. C = 0.6 admits the paper's dt and keeps more than
 a factor 2 of margin below where the semi-implicit Euler of :mod:`surfview.physics.stepper` was
-measured to diverge on the dam break (README, "Stability", with the command that measures it).
+measured to diverge on the dam break (docs/stability.md, with the command that measures it).
 """
 
 from __future__ import annotations

@@ -23,7 +23,7 @@
 # mu = 5 as in the paper (a = 60/mu = 12, b = 9.2; the loop's polynomial s^3 + 12 s^2 + 46 r s
 # + 60 r is stable for any r = k/mu > 0). The controller settles where dtheta/dt = 0,
 # Z - Z~ = 12 (theta_trim - theta~)/a with theta_trim the pitch at which the sheet holds the
-# board; theta~ = -0.04 is the trim measured over the targets (README, "Where the surfing
+# board; theta~ = -0.04 is the trim measured over the targets (docs/surfing.md, "Where the surfing
 # scene stands", gives the figures and the command). More nose-down than about 0.1 the blunt
 # nose digs into the oncoming sheet (it pearls), the stagnation pressure on it pushes the board
 # downstream hard, and a controller that asks for more nose-down to brake loses it: the
@@ -32,7 +32,7 @@
 # surfing board becomes too inclined that can cause a surfing board sunk", is set to 0.05 so
 # that the surfer does not lean forward past it. The 0.3-m channel lets the water pass
 # beside the board; wall_viscosity = 0.2 lowers the channel's wall friction.
-# Measured at sigma = 10: README, "Where the surfing scene stands".
+# Measured at sigma = 10: docs/surfing.md, "Where the surfing scene stands".
 scene:
   name: surf
   description: "The surfing system: board on a sheet wave, ODE controller and weight shift"
