@@ -11,6 +11,7 @@ import socket
 import subprocess
 import sys
 import time
+from html.parser import HTMLParser
 from pathlib import Path
 
 import pytest
@@ -59,6 +60,56 @@ def test_a_tiny_sweep_writes_every_report_file(tmp_path):
     assert "| -0.4 |" in md and "| mean |" in md and "[0.0303]" in md  # beside the paper's
     again = run_cli("report", str(tmp_path / "out"))
     assert again.returncode == 0 and "table1.md" in again.stdout
+    assert "index.html" in again.stdout
+    assert_index_page(tmp_path / "out", table)
+
+
+class _Page(HTMLParser):
+    """The tags of a page, its open/close balance, its images and table cells."""
+
+    VOID = {"meta", "img", "br", "hr", "link", "input"}
+
+    def __init__(self):
+        super().__init__()
+        self.open: list[str] = []
+        self.unbalanced: list[str] = []
+        self.images: list[str] = []
+        self.cells: list[str] = []
+        self.style = ""
+        self._in = None
+
+    def handle_starttag(self, tag, attrs):
+        if tag == "img":
+            self.images.append(dict(attrs)["src"])
+        if tag not in self.VOID:
+            self.open.append(tag)
+        self._in = tag
+
+    def handle_endtag(self, tag):
+        if not self.open or self.open.pop() != tag:
+            self.unbalanced.append(tag)
+        self._in = None
+
+    def handle_data(self, data):
+        if self._in in ("td", "th", "strong", "code"):
+            self.cells.append(data.strip())
+        elif self._in == "style":
+            self.style += data
+
+
+def assert_index_page(out: Path, table: list[dict]) -> None:
+    """index.html: well formed, styled by static/report.css (inlined), every figure of the
+    folder shown by its file name and present, table1.md's and runs.csv's values in cells."""
+    page = _Page()
+    page.feed((out / "index.html").read_text(encoding="utf-8"))
+    assert not page.open and not page.unbalanced
+    css = (REPO / "static" / "report.css").read_text(encoding="utf-8")
+    assert css.strip() and css.strip() in page.style
+    pictures = sorted(p.name for p in out.glob("*.png"))
+    assert pictures and sorted(page.images) == pictures
+    assert all((out / name).is_file() for name in page.images)
+    assert "-0.4" in page.cells and "mean" in page.cells and "[0.0303]" in " ".join(page.cells)
+    assert {r["status"] for r in table} <= set(page.cells)
 
 
 def test_a_killed_sweep_resumes_without_redoing_finished_runs(tmp_path):

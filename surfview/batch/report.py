@@ -11,7 +11,9 @@ beside the paper's best sigma and, given a baseline sweep (``baseline:`` in the 
 ``error_vs_runtime.png`` and ``error_vs_runtime.csv``, every run's error against its wall time.
 With ``physics.sound_speed`` and ``time.dt`` varied: ``stability_map.png`` and ``.csv``, each run
 stable or diverged (and when) against the predicted Courant limit. Runs of the SPHERIC Test 2
-scene: ``spheric2.md`` and the probe plots (:mod:`surfview.batch.spheric2_report`).
+scene: ``spheric2.md`` and the probe plots (:mod:`surfview.batch.spheric2_report`). And
+``index.html``, all of it on one page that a browser opens offline
+(:mod:`surfview.batch.report_html`, styled by ``static/report.css``).
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from ..files import write_text_atomic, written_whole
 from ..record.outputs import KILLED, effective_status, read_summary
 from ..simulation.watchdog import COMPLETED
 from ..validation.figures import SETTLING_BAND, step_response
+from .report_html import write_index
 from .spheric2_report import is_spheric2, write_spheric2
 from .sweep import run_id
 
@@ -529,7 +532,9 @@ def build_report(out: Path, baseline: Path | None = None) -> list[Path]:
     write_stability_map(out, runs)
     write_figures(out, runs)
     spheric = write_spheric2(out, runs)
-    return [p for p in (out / n for n in ("runs.csv", "table1.md", "comparison.md", "fig5.png",
-                                          "error_vs_runtime.png", "error_vs_runtime.csv",
-                                          "stability_map.png", "stability_map.csv"))
-            if p.exists()] + spheric
+    files = [p for p in (out / n for n in ("runs.csv", "table1.md", "comparison.md", "fig5.png",
+                                           "error_vs_runtime.png", "error_vs_runtime.csv",
+                                           "stability_map.png", "stability_map.csv"))
+             if p.exists()] + spheric
+    name = spec.get("name") or out.name
+    return files + [write_index(out, f"Sweep {name}: {len(runs)} runs of {spec.get('scene', '?')}")]
