@@ -137,13 +137,13 @@ MUTATIONS = [
              "fluid_before[row + x_hi] == fluid_before[row + x_lo]",
              ("tests/test_neighbours.py",)),
     Mutation("kept pair list: kept until the particles have moved three skins",
-             "surfview/physics/neighbours.py",
+             "surfview/physics/kept_pairs.py",
              "return moved >= (1.0 - 1e-9) * skin or 2.0 * spread >= (1.0 - 1e-9) * skin",
              "return moved >= 3.0 * skin",
              ("tests/test_neighbours.py::test_the_pair_list_kept_over_steps_holds_every_pair_"
               "of_a_fresh_search_at_every_step",)),
     Mutation("kept pair list: the filter lets a wall pair with a wall",
-             "surfview/physics/neighbours.py",
+             "surfview/physics/kept_pairs.py",
              "kept = ((j >= 0) & (any_kind | (kind[j] == FLUID))", "kept = ((j >= 0)",
              ("tests/test_neighbours.py::test_the_pair_list_kept_over_steps_holds_every_pair_"
               "of_a_fresh_search_at_every_step",)),

@@ -42,12 +42,8 @@ import numpy as np
 
 from surfview.physics import fluid
 from surfview.physics import stepper as stepper_module
-from surfview.physics.neighbours import (
-    KEPT_BUILT,
-    NeighbourGrid,
-    displacement_bounds,
-    filter_pairs,
-)
+from surfview.physics.kept_pairs import KEPT_BUILT, displacement_bounds, filter_pairs
+from surfview.physics.neighbours import NeighbourGrid
 from surfview.physics.particles import FLUID, GHOST
 from surfview.scene.loader import load_scene
 from surfview.simulation.loop import Simulation, run

@@ -178,7 +178,7 @@ def run_batch(jobs: list[tuple]) -> list[dict]:
     (its observers, its watchdog, its outputs as when it runs alone), every step's device work
     done once for all of them. A run that fails or ends leaves the batch and the others go on.
     Their summaries, in the jobs' order."""
-    from ..simulation.loop import new_batch
+    from ..simulation.backends import new_batch
 
     if len(jobs) == 1:
         return [run_one(*jobs[0])]

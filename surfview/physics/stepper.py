@@ -26,7 +26,8 @@ import numba as nb
 import numpy as np
 
 from . import fluid, regularisation
-from .neighbours import NeighbourGrid, VerletPairs, mark_needed
+from .kept_pairs import VerletPairs
+from .neighbours import NeighbourGrid, mark_needed
 from .particles import BODY, FLUID, WALL, ParticleState, fluid_summary
 from .rigid_body import place_points, resultant
 

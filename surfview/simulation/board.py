@@ -345,3 +345,12 @@ def advance_board(dt, released, hold, planar, fluid_load, pos, vel, index, com, 
         tracking[TRACK_ERROR_SUM] += abs(z_now - gains[live.Z_TARGET])
         tracking[TRACK_ERROR_STEPS] += 1.0
     return new_com, new_velocity, new_omega_body, new_orientation, touching
+
+
+def surfer_point_masses(c: SceneConfig) -> list:
+    """The surfer's mass W/g carried on the board, half at each contact point
+    (``surfer.carried``); none without a surfer or with ``carried: false``."""
+    if c.surfer is None or not c.surfer.carried:
+        return []
+    g = c.physics.weight_gravity
+    return [(point, 0.5 * c.surfer.weight / g) for point in contact_points(c)]

@@ -5,7 +5,7 @@ same sequence of the same kernels as :meth:`surfview.simulation.loop.Simulation.
 walls chosen again when the water may have reached new ones (the parking of
 :class:`surfview.physics.stepper.FluidStepper`, which puts the arrays in cell order), the
 board's particles placed from its pose, the pair list (kept over steps and filtered,
-:class:`surfview.physics.neighbours.VerletPairs`), the boundary pressure and the
+:class:`surfview.physics.kept_pairs.VerletPairs`), the boundary pressure and the
 momentum equation, the board's step (loads, contact, controller, weight shift, rigid body:
 :func:`surfview.simulation.board.advance_board`), the kick, the continuity equation and the
 drift, the open boundary's rules with the removal of the particles that leave, and the
@@ -34,20 +34,16 @@ import numba as nb
 import numpy as np
 
 from ..physics import fluid, regularisation
-from ..physics.neighbours import (
+from ..physics.kept_pairs import (
     KEPT_BUILT,
     KEPT_OFFSET,
     KEPT_VALID,
-    bin_particles,
     candidate_kinds,
-    cell_indices,
-    chunk_length,
     filter_pairs,
     list_is_stale,
-    list_pairs,
-    mark_needed,
     start_list,
 )
+from ..physics.neighbours import bin_particles, cell_indices, chunk_length, list_pairs, mark_needed
 from ..physics.open_boundary import apply_free_boundary
 from ..physics.particles import BODY, compact_rows
 from ..physics.rigid_body import HOLD_CODES, Hold, matvec, place_points, quat_to_matrix, resultant

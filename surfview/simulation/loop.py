@@ -19,71 +19,26 @@ from typing import Protocol
 
 import numpy as np
 
-from ..errors import ConfigError
 from ..physics.open_boundary import InflowSpec, OpenBoundary, inflow_layers
 from ..physics.particles import FLUID, ParticleState
 from ..physics.rigid_body import RigidBody
-from ..physics.stepper import FluidStepper, Stepper, StepStats
+from ..physics.stepper import FluidStepper, StepStats
 from ..scene import validate
 from ..scene.build import (
     board_orientation,
     board_points,
     build_particles,
     count_particles,
-    fluid_parameters,
     hydrostatic_density,
 )
 from ..scene.live import check_live_value
 from ..scene.schema import Backend, SceneConfig, Stepping
 from . import stability, timestep, watchdog
-from .board import BoardSystem, contact_points
+from .backends import make_stepper
+from .board import BoardSystem, surfer_point_masses
 from .observables import Observables
 
 log = logging.getLogger(__name__)
-
-
-def make_stepper(config: SceneConfig, state: ParticleState, batch=None) -> Stepper:
-    """The fluid stepper that ``physics.backend`` names, over ``state``: the CPU's
-    :class:`FluidStepper`, or the GPU's :class:`surfview.physics.cuda_stepper.CudaFluidStepper`
-    (ConfigError naming the key and the fix when numba-cuda or a GPU is missing), as one run of
-    ``batch`` (a :class:`surfview.physics.cuda_stepper.CudaBatch`) when one is given."""
-    params = fluid_parameters(config)
-    if config.physics.backend == Backend.CPU:
-        if batch is not None:
-            raise ConfigError("a batch of runs needs physics.backend = cuda (it is cpu); "
-                              "run the runs one by one, or set physics.backend = cuda")
-        return FluidStepper(state, params, config.domain.min, config.domain.max)
-    check_cuda_backend()
-    from ..physics.cuda_stepper import CudaFluidStepper
-
-    return CudaFluidStepper(state, params, config.domain.min, config.domain.max, batch=batch)
-
-
-def new_batch():
-    """An empty :class:`surfview.physics.cuda_stepper.CudaBatch`: runs of one scene made with
-    it (``Simulation(config, batch=...)``) step together on the GPU once it is sealed."""
-    from ..physics.cuda_stepper import CudaBatch
-
-    return CudaBatch()
-
-
-def check_cuda_backend() -> None:
-    """ConfigError unless numba-cuda is installed and a GPU (or its simulator) is at hand."""
-    try:
-        from numba import cuda
-    except ImportError as err:  # pragma: no cover - numba always has a cuda module
-        raise ConfigError(f"physics.backend = cuda: {err}") from err
-    try:
-        import numba_cuda  # noqa: F401
-    except ImportError as err:
-        raise ConfigError(
-            "physics.backend = cuda needs numba-cuda, which is not installed: "
-            "pip install -e '.[cuda]' (or use physics.backend = cpu)") from err
-    if not cuda.is_available():
-        raise ConfigError(
-            "physics.backend = cuda: no CUDA GPU is available here (numba.cuda.is_available() "
-            "is False); use physics.backend = cpu, or set NUMBA_ENABLE_CUDASIM=1 to run the "
-            "kernels in numba-cuda's simulator (on the CPU, slowly)")
 
 
 class Simulation:
@@ -347,15 +302,6 @@ def _lap(profile: dict | None, phase: str, since: float) -> float:
     now = time.perf_counter()
     profile[phase] = profile.get(phase, 0.0) + now - since
     return now
-
-
-def surfer_point_masses(c: SceneConfig) -> list:
-    """The surfer's mass W/g carried on the board, half at each contact point
-    (``surfer.carried``); none without a surfer or with ``carried: false``."""
-    if c.surfer is None or not c.surfer.carried:
-        return []
-    g = c.physics.weight_gravity
-    return [(point, 0.5 * c.surfer.weight / g) for point in contact_points(c)]
 
 
 @dataclass
