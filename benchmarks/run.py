@@ -31,7 +31,7 @@ size at which a GPU is busy rather than waiting on launches:
 
 ``table1`` is a step of the paper's Table 1 as one batch on the GPU: the first ``--runs`` (40)
 points of ``sweeps/table1.yaml``, ``surf`` each, stepped together by one
-:class:`surfview.physics.cuda_stepper.CudaBatch`, each run in its thread as ``surfview sweep
+:class:`surfview.physics.cuda.CudaBatch`, each run in its thread as ``surfview sweep
 --backend cuda`` runs them, with its watchdog and samples. The steps are timed after the
 relaxation (untimed), with the boards free and the controllers working. It prints the batched
 step's time, the particle-steps per second of all runs together and the wall time that Table
@@ -252,7 +252,7 @@ def measure_batch(runs: int, steps: int, repeats: int, backend: str, extra: list
     from pathlib import Path
 
     from surfview.batch.sweep import load_sweep
-    from surfview.physics.cuda_stepper import CudaBatch
+    from surfview.physics.cuda import CudaBatch
 
     if backend != "cuda":
         raise SystemExit("the table1 case is a batch on the GPU: --backend cuda")

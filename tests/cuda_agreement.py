@@ -70,7 +70,7 @@ def _record_launches(signatures: dict):
     """Wrap CudaBatch's launches to note each kernel's argument types."""
     from numba import typeof
 
-    from surfview.physics import cuda_stepper
+    from surfview.physics.cuda import CudaBatch
 
     def types_of(args):
         out = []
@@ -79,14 +79,14 @@ def _record_launches(signatures: dict):
             out.append(typeof(ary if ary is not None else a))
         return tuple(out)
 
-    original = cuda_stepper.CudaBatch._run
+    original = CudaBatch._run
 
     def run(self, kernel, shape, *args):
         name = kernel.fn.__name__ if hasattr(kernel, "fn") else kernel.py_func.__name__
         signatures.setdefault(name, set()).add(types_of(args))
         return original(self, kernel, shape, *args)
 
-    cuda_stepper.CudaBatch._run = run
+    CudaBatch._run = run
 
 
 def compare(name: str) -> dict:
@@ -163,7 +163,7 @@ def compare_batch() -> dict:
     """The BATCH runs in one batch, each run's thread stepping it (lockstep at every phase)."""
     import threading
 
-    from surfview.physics.cuda_stepper import CudaBatch
+    from surfview.physics.cuda import CudaBatch
     from surfview.scene.loader import load_scene
     from surfview.simulation.loop import Simulation
 
@@ -234,7 +234,7 @@ def compare_batch_steps() -> dict:
     and in another batch one step at a time; every difference, which must be none."""
     import threading
 
-    from surfview.physics.cuda_stepper import CudaBatch
+    from surfview.physics.cuda import CudaBatch
     from surfview.scene.loader import load_scene
     from surfview.simulation.loop import Simulation, advance
 
@@ -294,11 +294,11 @@ def compile_kernels(signatures: dict, cc=(9, 0)) -> dict:
     needed): the check the simulator cannot make, that each kernel types on the CUDA target."""
     from numba import cuda
 
-    from surfview.physics import cuda_stepper
+    from surfview.physics.cuda import binning, kernels
 
     compiled = {}
     for name, variants in sorted(signatures.items()):
-        kernel = getattr(cuda_stepper, name)
+        kernel = getattr(kernels, name, None) or getattr(binning, name)
         for types in variants:
             ptx, _ = cuda.compile_ptx(kernel.py_func, types, cc=cc)
             compiled[name] = compiled.get(name, 0) + 1

@@ -151,7 +151,7 @@ def test_the_board_moves_as_on_the_cpu(simulated, case):
 def test_few_launches_per_step(simulated):
     """The fluid step is 13 launches (binning 8, boundary, momentum, kick, continuity, update);
     the board adds 2 and the open boundary 1; a removal 5 (6 with a board), and the density
-    band's flags 1 (cuda_stepper's docstring)."""
+    band's flags 1 (surfview.physics.cuda's docstring)."""
     assert set(simulated[0]["still_tank"]["launches"]) == {13}
     assert min(simulated[0]["dambreak"]["launches"]) == 13
     assert max(simulated[0]["dambreak"]["launches"]) == 13 + 1 + 5
@@ -227,8 +227,8 @@ def test_every_kernel_compiles_for_a_gpu(simulated, tmp_path):
         pytest.skip("NVVM (libnvvm) is not installed: pip install -e '.[cuda]' brings it")
     assert done.returncode == 0, done.stderr[-3000:]
     compiled = json.loads(out.read_text())
-    for name in ("_count_cells", "_boundary_pressure", "_momentum", "_continuity", "_update",
-                 "_place_body", "_body_resultant", "_free_boundary", "_compact"):
+    for name in ("count_cells", "boundary_pressure", "momentum", "continuity", "update",
+                 "place_body", "body_resultant", "free_boundary", "compact"):
         assert compiled.get(name, 0) >= 1, name
 
 

@@ -174,7 +174,7 @@ def run_one(scene: str, overrides: list[str], run_dir: str, point: dict, record:
 
 def run_batch(jobs: list[tuple]) -> list[dict]:
     """Runs of one scene stepped together on the GPU, in a worker process: one
-    :class:`surfview.physics.cuda_stepper.CudaBatch` for all, each run in a thread of its own
+    :class:`surfview.physics.cuda.CudaBatch` for all, each run in a thread of its own
     (its observers, its watchdog, its outputs as when it runs alone), every step's device work
     done once for all of them. A run that fails or ends leaves the batch and the others go on.
     Their summaries, in the jobs' order."""

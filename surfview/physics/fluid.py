@@ -137,7 +137,7 @@ def _is_solid(k) -> bool:
 
 # -- pair formulas ---------------------------------------------------------------------------
 # Scalars in, scalars out: the CPU kernels below (pairwise scatter over the neighbour list) and
-# the GPU kernels of :mod:`surfview.physics.cuda_stepper` (per-particle gather over cells) both
+# the GPU kernels of :mod:`surfview.physics.cuda` (per-particle gather over cells) both
 # call these, so each equation is written once.
 
 

@@ -111,7 +111,7 @@ def reduce_stats(raw, out):
 
 class Stepper(Protocol):
     """What the run loop, the board and the observables ask of a fluid stepper: the CPU's
-    :class:`FluidStepper` and the GPU's :class:`surfview.physics.cuda_stepper.CudaFluidStepper`
+    :class:`FluidStepper` and the GPU's :class:`surfview.physics.cuda.CudaFluidStepper`
     both are one, with the same equations."""
 
     params: FluidParameters

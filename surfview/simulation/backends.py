@@ -13,9 +13,9 @@ from ..scene.schema import Backend, SceneConfig
 
 def make_stepper(config: SceneConfig, state: ParticleState, batch=None) -> Stepper:
     """The fluid stepper that ``physics.backend`` names, over ``state``: the CPU's
-    :class:`FluidStepper`, or the GPU's :class:`surfview.physics.cuda_stepper.CudaFluidStepper`
+    :class:`FluidStepper`, or the GPU's :class:`surfview.physics.cuda.CudaFluidStepper`
     (ConfigError naming the key and the fix when numba-cuda or a GPU is missing), as one run of
-    ``batch`` (a :class:`surfview.physics.cuda_stepper.CudaBatch`) when one is given."""
+    ``batch`` (a :class:`surfview.physics.cuda.CudaBatch`) when one is given."""
     params = fluid_parameters(config)
     if config.physics.backend == Backend.CPU:
         if batch is not None:
@@ -23,15 +23,15 @@ def make_stepper(config: SceneConfig, state: ParticleState, batch=None) -> Stepp
                               "run the runs one by one, or set physics.backend = cuda")
         return FluidStepper(state, params, config.domain.min, config.domain.max)
     check_cuda_backend()
-    from ..physics.cuda_stepper import CudaFluidStepper
+    from ..physics.cuda import CudaFluidStepper
 
     return CudaFluidStepper(state, params, config.domain.min, config.domain.max, batch=batch)
 
 
 def new_batch():
-    """An empty :class:`surfview.physics.cuda_stepper.CudaBatch`: runs of one scene made with
+    """An empty :class:`surfview.physics.cuda.CudaBatch`: runs of one scene made with
     it (``Simulation(config, batch=...)``) step together on the GPU once it is sealed."""
-    from ..physics.cuda_stepper import CudaBatch
+    from ..physics.cuda import CudaBatch
 
     return CudaBatch()
 

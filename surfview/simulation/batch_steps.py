@@ -2,7 +2,7 @@
 without Python per run and step.
 
 On the cuda backend the fluid of K runs steps on the device, one set of launches per phase for
-all of them (:class:`surfview.physics.cuda_stepper.CudaBatch`), each run stepping in a thread of
+all of them (:class:`surfview.physics.cuda.CudaBatch`), each run stepping in a thread of
 its own. Taken one step at a time (:meth:`Simulation.step`), each run's thread meets the others
 three times a step and does in Python what is its own: its board's frame, its board's step
 (loads, contact, controller, weight shift, rigid body), the statistics' check, the inflow
@@ -30,7 +30,7 @@ import numba as nb
 import numpy as np
 from numba.typed import List
 
-from ..physics.cuda_stepper import FRAME, MOTION_AT, BatchError, stats_vectors
+from ..physics.cuda import FRAME, MOTION_AT, BatchError, stats_vectors
 from ..physics.rigid_body import HOLD_CODES, Hold, matvec, place_points, quat_to_matrix
 from . import watchdog
 from .board import advance_board

@@ -46,7 +46,7 @@ class Simulation:
 
     Time is negative during the scene's relaxation (the board held, the controller idle) and the
     board is released at t = 0. With ``batch`` (cuda backend) the run is one of a
-    :class:`surfview.physics.cuda_stepper.CudaBatch`: it steps with the batch's other runs once
+    :class:`surfview.physics.cuda.CudaBatch`: it steps with the batch's other runs once
     the batch is sealed, each run in a thread of its own, and leaves it when it ends
     (:meth:`leave_batch`).
     """
