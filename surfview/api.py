@@ -48,9 +48,9 @@ class SweepOutput:
 
 
 def _overrides(values: Mapping[str, Any] | None) -> list[str]:
-    from .batch.sweep import _as_override
+    from .scene.loader import as_override
 
-    return [_as_override(key, value) for key, value in (values or {}).items()]
+    return [as_override(key, value) for key, value in (values or {}).items()]
 
 
 def run(scene: str = "surf", *, set: Mapping[str, Any] | None = None,

@@ -291,7 +291,7 @@ def cmd_replay(args) -> int:
     if path.suffix != ".rrd":
         print(f"error: {path}: not a rerun recording (.rrd)", file=sys.stderr)
         return EXIT_BAD_INPUT
-    from .record.recorder import _rerun_command, repair_recording
+    from .record.recorder import repair_recording, rerun_command
 
     try:
         note = repair_recording(path)  # a recording of a run killed outright has no footer
@@ -307,7 +307,7 @@ def cmd_replay(args) -> int:
         if not note:
             print(f"{path} verifies; nothing to repair", flush=True)
         return EXIT_OK
-    command = _rerun_command()
+    command = rerun_command()
     if args.web:
         return subprocess.call([*command, "--web-viewer", str(path)])
     headless = sys.platform.startswith("linux") and not (os.environ.get("DISPLAY")

@@ -33,7 +33,6 @@ import dataclasses
 import hashlib
 import itertools
 import json
-import math
 import os
 import shutil
 import threading
@@ -45,10 +44,11 @@ from typing import Any
 
 import yaml
 
+from ..errors import ConfigError
 from ..files import write_json_atomic
 from ..record.outputs import RUNNING, effective_status, read_summary
 from ..scene.loader import (
-    ConfigError,
+    as_override,
     check_file_path,
     load_scene,
     read_text,
@@ -78,19 +78,7 @@ class Sweep:
         return keys
 
     def overrides(self, point: dict[str, Any]) -> list[str]:
-        return [*self.fixed, *(_as_override(k, v) for k, v in point.items())]
-
-
-def _yaml_value(value: Any) -> str:
-    """A value as YAML text for an override: JSON, except non-finite floats, which JSON writes
-    as NaN/Infinity (strings to YAML) and YAML as .nan/.inf."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return ".nan" if math.isnan(value) else (".inf" if value > 0 else "-.inf")
-    return json.dumps(value)
-
-
-def _as_override(key: str, value: Any) -> str:
-    return f"{key}={_yaml_value(value)}"
+        return [*self.fixed, *(as_override(k, v) for k, v in point.items())]
 
 
 def load_sweep(path: str | Path, extra: list[str] = ()) -> Sweep:
@@ -116,7 +104,7 @@ def load_sweep(path: str | Path, extra: list[str] = ()) -> Sweep:
         raise ConfigError(f"{path}: 'set' maps dotted keys to values")
     for key, value in (data.get("set") or {}).items():
         check_file_path(str(key), value, f"sweep file {path}")
-    fixed = [_as_override(k, v) for k, v in (data.get("set") or {}).items()]
+    fixed = [as_override(k, v) for k, v in (data.get("set") or {}).items()]
     fixed += list(extra)
     if ("grid" in data) == ("runs" in data):
         raise ConfigError(f"{path}: give either 'grid' (every combination) or 'runs' (a list)")

@@ -296,7 +296,7 @@ class RerunRecorder:
                                                        vectors=vectors, colors=(200, 30, 30)))
 
 
-def _rerun_command() -> list[str]:
+def rerun_command() -> list[str]:
     """The rerun CLI that ships in the rerun-sdk wheel."""
     import shutil
     import sys
@@ -335,7 +335,7 @@ def verify_recording(path: Path) -> tuple[bool, str]:
         what = "it is empty" if not head else "it does not start with rerun's RRF2 header"
         return False, f"not a rerun recording: {what}"
     try:
-        check = subprocess.run([*_rerun_command(), "rrd", "verify", str(path)],
+        check = subprocess.run([*rerun_command(), "rrd", "verify", str(path)],
                                capture_output=True, text=True, timeout=VERIFY_TIMEOUT_S)
     except subprocess.TimeoutExpired:
         raise RuntimeError(f"{path}: rerun rrd verify took longer than {VERIFY_TIMEOUT_S} s"
@@ -387,7 +387,7 @@ def repair_recording(path: Path) -> str | None:
     tmp = path.with_name(f".{path.stem}.repair.rrd")
     try:
         try:
-            merge = subprocess.run([*_rerun_command(), "rrd", "merge", "--continue-on-error",
+            merge = subprocess.run([*rerun_command(), "rrd", "merge", "--continue-on-error",
                                     str(path), "-o", str(tmp)], capture_output=True, text=True,
                                    timeout=REPAIR_TIMEOUT_S)
         except subprocess.TimeoutExpired:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import difflib
+import json
 import math
 import os
 import re
@@ -277,6 +278,19 @@ def parse_override(item: str) -> tuple[str, Any]:
     if value is None:
         raise ConfigError(f"override {key}: empty value; write {key}=VALUE")
     return key, value
+
+
+def _yaml_value(value: Any) -> str:
+    """A value as YAML text for an override: JSON, except non-finite floats, which JSON writes
+    as NaN/Infinity (strings to YAML) and YAML as .nan/.inf."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return ".nan" if math.isnan(value) else (".inf" if value > 0 else "-.inf")
+    return json.dumps(value)
+
+
+def as_override(key: str, value: Any) -> str:
+    """``key=value`` as ``--set`` takes it (the inverse of :func:`parse_override`)."""
+    return f"{key}={_yaml_value(value)}"
 
 
 def _unknown_key(key: str, name: str, allowed: list[str]) -> ConfigError:

@@ -147,10 +147,10 @@ class CudaBatch:
         self.regions_host = np.zeros((k, 8))
         self._regions = cuda.to_device(self.regions_host)
         self._totals = cuda.device_array(SCAN_WIDTH, dtype=np.int64)
-        self.counts = [v._host.n for v in self.views]
-        largest = max(max(v._host.capacity, v._host.n) for v in self.views)
+        self.counts = [v.host_state.n for v in self.views]
+        largest = max(max(v.host_state.capacity, v.host_state.n) for v in self.views)
         cap = largest if k == 1 else max(largest, int(1.25 * max(self.counts)) + 64)
-        self._layout(max(cap, 1), [v._host for v in self.views])
+        self._layout(max(cap, 1), [v.host_state for v in self.views])
         self._active = set(range(k))
         self.sealed = True
 

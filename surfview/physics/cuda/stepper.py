@@ -23,7 +23,7 @@ class CudaFluidStepper:
 
     def __init__(self, state: ParticleState, params, lower, upper,
                  batch: CudaBatch | None = None):
-        self._host = state
+        self.host_state = state
         self.params = params
         self.lower = np.asarray(lower, dtype=np.float64)
         self.upper = np.asarray(upper, dtype=np.float64)
@@ -48,7 +48,7 @@ class CudaFluidStepper:
     def n(self) -> int:
         if self.batch.sealed and not self._left:
             return self.batch.counts[self.run]
-        return self._host.n
+        return self.host_state.n
 
     @property
     def launches(self) -> int:
@@ -68,8 +68,8 @@ class CudaFluidStepper:
         """The host's ParticleState, copied from the device if a step changed it since."""
         batch = self.batch
         if batch.sealed and not self._left and self._seen != batch.version:
-            self._seen = batch.copy_to_host(self.run, self._host, self._seen)
-        return self._host
+            self._seen = batch.copy_to_host(self.run, self.host_state, self._seen)
+        return self.host_state
 
     def fluid_summary(self) -> tuple[float, float, float, float, int]:
         """The fluid's kinetic energy, largest squared speed, density range and count
@@ -79,7 +79,7 @@ class CudaFluidStepper:
         if batch.sealed and not self._left and self._seen != batch.version:
             vel, rho, mass, kind = batch.fields_of(self.run, ("vel", "rho", "mass", "kind"))
         else:
-            s = self._host
+            s = self.host_state
             vel, rho, mass, kind = s.vel, s.rho, s.mass, s.kind
         return fluid_summary(vel, rho, mass, kind)
 
@@ -217,7 +217,7 @@ class CudaFluidStepper:
         """Add particles (an inflow layer) after the live ones, with fresh ids."""
         k = len(pos)
         self.batch.append(self.run, dict(pos=pos, vel=vel, rho=rho, mass=mass, kind=kind,
-                                         ids=self._host.new_ids(k), local=np.zeros((k, 3))))
+                                         ids=self.host_state.new_ids(k), local=np.zeros((k, 3))))
 
 
 class _DeviceAppender:
