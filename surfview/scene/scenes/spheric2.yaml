@@ -19,8 +19,13 @@
 #   at 2.3 x the wall time; the ringing still sharpens with resolution, +34 % at 25 and +85 %
 #   at the spec's 30 (+108 % at h = dx), so 1.6 is better at every resolution measured and in
 #   the benchmark's band only up to 20 (docs/smoothing-ratio.md). 1.3 does not damp the
-#   ringing, 2.0 overdamps it (-39 % at 15). Coarser: --set physics.h=0.058667 (15 particles) or 0.044 (20), h = 1.6 x
-#   0.55/n; sweeps/spheric2-resolution.yaml runs 15, 20 and 30 at h = dx.
+#   ringing, 2.0 overdamps it (-39 % at 15). Coarser: --set physics.h=0.058667 (15 particles)
+#   or 0.044 (20), h = 1.6 x 0.55/n; sweeps/spheric2-resolution.yaml runs 15, 20 and 30 at
+#   h = dx.
+# - density_diffusion = fourtakas, shifting = 0 (the defaults): at 30 particles Antuono's
+#   delta-SPH makes the peak worse (+127 %) and particle shifting at A = 2 better (+54 %), still
+#   out of band, with its effect on P1's mean unmeasured, and neither runs on the cuda backend
+#   (docs/smoothing-ratio.md); --set physics.shifting=2 on the CPU.
 # - sound_speed = 45 m/s: the fastest water is the surge front, about 2 sqrt(g H) = 4.6 m/s, and
 #   c >= 10 u_max keeps the density within about 1 % (Mach^2); each step costs in proportion to c.
 # - wall_viscosity = 0 (free slip): at the flow's Reynolds number (3 m/s over 0.1 m in water,
