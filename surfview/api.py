@@ -92,7 +92,7 @@ def sweep(file: str | Path, *, set: Mapping[str, Any] | None = None,
     """
     from .batch.report import build_report
     from .batch.sweep import execute, load_sweep
-    from .scene.loader import check_output_folder
+    from .files import check_output_folder
 
     overrides = _overrides(set) + ([] if record else ["run.record=false"])
     spec = load_sweep(file, overrides)

@@ -150,7 +150,7 @@ def cmd_serve(args) -> int:
 
     done = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: done.set())
-    from .scene.loader import check_output_folder
+    from .files import check_output_folder
     from .viewer.origin import OriginGuard
 
     if not 0 <= args.port <= 65535:
@@ -203,7 +203,7 @@ def cmd_sweep(args) -> int:
         overrides.append("run.record=false")
     sweep = load_sweep(args.file, overrides)
     out = Path(args.out) if args.out else Path("sweeps-out") / sweep.name
-    from .scene.loader import check_output_folder
+    from .files import check_output_folder
 
     check_output_folder(out, "--out")
     print(f"sweep {sweep.name}: {len(sweep.points)} runs of {sweep.scene} into {out}/",

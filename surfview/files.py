@@ -1,5 +1,6 @@
-"""Files written whole or not at all, and whether a process still runs: what the run folder,
-the sweep, the reports and the figures all need, below every layer that writes.
+"""Files written whole or not at all, whether a process still runs, and whether an output
+folder can be made: what the run folder, the sweep, the reports and the figures all need, below
+every layer that writes.
 
 A file is written to a temporary name beside it and renamed over it (:func:`written_whole`),
 so a reader, or a run killed half-way, never sees half a file; JSON is written strict (NaN and
@@ -16,6 +17,8 @@ import os
 from pathlib import Path
 
 import numpy as np
+
+from .errors import ConfigError
 
 
 @contextlib.contextmanager
@@ -100,3 +103,20 @@ def process_start(pid: int) -> int | None:
         return int(fields[19]) if fields else None
     except (IndexError, ValueError):
         return None
+
+
+def check_output_folder(path: Path, what: str) -> None:
+    """Refuse, before anything is written, an output folder that is a file or cannot be
+    created: its nearest existing ancestor must be a writable folder."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise ConfigError(f"{what} {path}: a file of that name exists; give a folder name")
+    ancestor = path
+    while not ancestor.exists():
+        if ancestor.parent == ancestor:
+            break
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise ConfigError(f"{what} {path}: {ancestor} is a file, so the folder cannot be made")
+    if not os.access(ancestor, os.W_OK | os.X_OK):
+        raise ConfigError(f"{what} {path}: {ancestor} is not writable; choose another folder")

@@ -7,7 +7,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from ..scene.loader import check_output_folder
+from ..files import check_output_folder
 from ..scene.schema import SceneConfig
 from ..simulation.loop import RunResult, Simulation, run
 from .observers import observers_for

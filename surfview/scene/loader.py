@@ -11,7 +11,6 @@ import dataclasses
 import difflib
 import json
 import math
-import os
 import re
 import typing
 from importlib import resources
@@ -139,23 +138,6 @@ def read_text(path: Path, what: str) -> str:
                           f"at offset {err.start}): a scene or sweep file is YAML text") from None
     except OSError as err:
         raise ConfigError(f"cannot read {what} {path}: {err.strerror}") from None
-
-
-def check_output_folder(path: Path, what: str) -> None:
-    """Refuse, before anything is written, an output folder that is a file or cannot be
-    created: its nearest existing ancestor must be a writable folder."""
-    path = Path(path)
-    if path.exists() and not path.is_dir():
-        raise ConfigError(f"{what} {path}: a file of that name exists; give a folder name")
-    ancestor = path
-    while not ancestor.exists():
-        if ancestor.parent == ancestor:
-            break
-        ancestor = ancestor.parent
-    if not ancestor.is_dir():
-        raise ConfigError(f"{what} {path}: {ancestor} is a file, so the folder cannot be made")
-    if not os.access(ancestor, os.W_OK | os.X_OK):
-        raise ConfigError(f"{what} {path}: {ancestor} is not writable; choose another folder")
 
 
 def read_yaml(path: Path) -> dict:
