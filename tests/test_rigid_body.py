@@ -4,10 +4,17 @@ import numpy as np
 import pytest
 
 from surfview.physics.rigid_body import (
+    MOTION_SIZE,
+    BodyMotion,
     RigidBody,
+    body_motion_at,
     inertia_tensor,
+    place_points,
     quat_from_axis_angle,
     quat_to_matrix,
+    resultant,
+    rigid_acceleration,
+    store_body_motion,
 )
 from surfview.scene.build import lattice
 
@@ -119,3 +126,40 @@ def test_planar_rotation_follows_the_torque_as_the_full_equations_do():
     assert np.allclose(planar.omega_body, full.omega_body, rtol=1e-9, atol=1e-12)
     assert np.allclose(planar.orientation, full.orientation, atol=1e-12)
     assert planar.pitch() == pytest.approx(-0.5 * spin * 0.2, rel=0.01) and planar.pitch() < 0
+
+
+def test_the_stored_pose_places_the_particles_as_the_body_moves_them():
+    """place_points from RigidBody.pose (the rows both backends read): x = X + R r and
+    u = U + omega x (x - X_c), as the body's own world() and point_velocity() have them, with
+    the centre of mass off the particles' centroid (a carried point mass)."""
+    local = box(6, 2, 12)
+    body = RigidBody(local, 0.0008, [0.1, -0.2, 0.3], quat_from_axis_angle([1, 2, 3], 0.7),
+                     point_masses=[(np.array([0.0, 0.02, -0.05]), 0.5)])
+    body.com_velocity = np.array([0.4, -0.1, 0.2])
+    body.omega_body = np.array([1.5, -0.3, 0.8])
+    pos, vel = np.zeros_like(local), np.zeros_like(local)
+    place_points(local, np.arange(len(local)), body.pose(), pos, vel)
+    assert np.allclose(pos, body.world(local), atol=1e-14)
+    assert np.allclose(vel, body.point_velocity(pos), atol=1e-14)
+
+
+def test_a_stored_body_motion_reads_back_and_gives_the_rigid_acceleration():
+    """store_body_motion then body_motion_at give the BodyMotion back; rigid_acceleration of it
+    is A + alpha x r + omega x (omega x r), and the resultant of unit forces is their sum and
+    moment."""
+    a, alpha, omega, centre = ([1.0, -2.0, 0.5], [0.3, 0.1, -0.4], [2.0, -1.0, 0.5],
+                               [0.2, 0.1, -0.3])
+    values = np.zeros(MOTION_SIZE + 3)
+    store_body_motion(values, 3, np.array(a), np.array(alpha), np.array(omega), np.array(centre))
+    motion = body_motion_at(values, 3)
+    assert motion == BodyMotion(tuple(a), tuple(alpha), tuple(omega), tuple(centre))
+    point = np.array([0.7, -0.4, 0.9])
+    r = point - centre
+    expected = np.array(a) + np.cross(alpha, r) + np.cross(omega, np.cross(omega, r))
+    assert np.allclose(rigid_acceleration(motion, *point), expected, atol=1e-14)
+    pos = np.array([point, -point])
+    forces = np.array([[1.0, 0.0, 0.0], [0.0, 2.0, 0.0]])
+    out = np.zeros(6)
+    resultant(forces, np.empty(0), 1.5, np.arange(2), pos, np.array(centre), out)
+    moment = sum(np.cross(x - centre, 1.5 * f) for x, f in zip(pos, forces, strict=True))
+    assert np.allclose(out, np.concatenate([1.5 * forces.sum(axis=0), moment]), atol=1e-14)

@@ -55,6 +55,7 @@ import numpy as np
 
 from .kernel import cubic_dwdr_over_r, cubic_w
 from .particles import BODY, FLUID, GHOST, WALL
+from .rigid_body import body_motion_at, rigid_acceleration
 
 DIFFUSION_NONE = 0
 DIFFUSION_MOLTENI = 1
@@ -139,6 +140,15 @@ def _is_solid(k) -> bool:
 # Scalars in, scalars out: the CPU kernels below (pairwise scatter over the neighbour list) and
 # the GPU kernels of :mod:`surfview.physics.cuda` (per-particle gather over cells) both
 # call these, so each equation is written once.
+
+
+@nb.njit(inline="always", cache=True, fastmath=True)
+def offset_to(xi, yi, zi, pos, j):
+    """r_ij = r_i - r_j and |r_ij|^2 from particle i at (xi, yi, zi) to row j of ``pos``."""
+    dx = xi - pos[j, 0]
+    dy = yi - pos[j, 1]
+    dz = zi - pos[j, 2]
+    return dx, dy, dz, dx * dx + dy * dy + dz * dz
 
 
 @nb.njit(inline="always", cache=True, fastmath=True)
@@ -229,10 +239,7 @@ def momentum(pos, vel, rho, mass, kind, p_over_rho2, order, pairs, count, solid_
                     solid = part == 1
                     for slot in range(0 if part == 0 else ends[0], ends[part]):
                         j = pairs[s, slot]
-                        dx = xi - pos[j, 0]
-                        dy = yi - pos[j, 1]
-                        dz = zi - pos[j, 2]
-                        r2 = dx * dx + dy * dy + dz * dz
+                        dx, dy, dz, r2 = offset_to(xi, yi, zi, pos, j)
                         vr = ((ui - vel[j, 0]) * dx + (vi - vel[j, 1]) * dy
                               + (wi - vel[j, 2]) * dz)
                         sij = momentum_pair(r2, vr, rho_i, rho[j], pi, p_over_rho2[j], solid, h,
@@ -334,10 +341,7 @@ def continuity(pos, vel, rho, volume, density_gradient, kind, order, pairs, coun
                 diff_i = 0.0
                 for slot in range(count[s]):
                     j = pairs[s, slot]
-                    dx = xi - pos[j, 0]
-                    dy = yi - pos[j, 1]
-                    dz = zi - pos[j, 2]
-                    r2 = dx * dx + dy * dy + dz * dz
+                    dx, dy, dz, r2 = offset_to(xi, yi, zi, pos, j)
                     f = cubic_dwdr_over_r(math.sqrt(r2), h)
                     vrf = ((ui - vel[j, 0]) * dx + (vi - vel[j, 1]) * dy
                            + (wi - vel[j, 2]) * dz) * f
@@ -359,21 +363,6 @@ def continuity(pos, vel, rho, volume, density_gradient, kind, order, pairs, coun
                     drho[i] += rho_i * div_i + diff_coef * diff_i
 
 
-@nb.njit(inline="always", cache=True)
-def rigid_acceleration(motion, x, y, z):
-    """A + alpha x r + omega x (omega x r) at the point (x, y, z), r from the centre X_c;
-    ``motion`` = (A, alpha, omega, X_c), 12 numbers (an array or a tuple)."""
-    rx, ry, rz = x - motion[9], y - motion[10], z - motion[11]
-    al0, al1, al2 = motion[3], motion[4], motion[5]
-    om0, om1, om2 = motion[6], motion[7], motion[8]
-    wx = om1 * rz - om2 * ry  # omega x r
-    wy = om2 * rx - om0 * rz
-    wz = om0 * ry - om1 * rx
-    return (motion[0] + al1 * rz - al2 * ry + om1 * wz - om2 * wy,
-            motion[1] + al2 * rx - al0 * rz + om2 * wx - om0 * wz,
-            motion[2] + al0 * ry - al1 * rx + om0 * wy - om1 * wx)
-
-
 @nb.njit(cache=True, nogil=True, parallel=True, fastmath=True)
 def boundary_pressure(pos, rho, kind, order, pairs, count, solid_from, chunk_len, k, body_motion,
                       weight, p_sum, g_sum, p_over_rho2, volume, mass):
@@ -387,11 +376,11 @@ def boundary_pressure(pos, rho, kind, order, pairs, count, solid_from, chunk_len
 
         a_w = A + alpha x r + omega x (omega x r)
 
-    with ``body_motion`` = (A, alpha, omega, X_c), 12 numbers: the centre of mass's
-    acceleration and the angular acceleration over the last step, the angular velocity and the
-    centre now. (Using A alone for every particle misses the ends' alpha x r, as large as g when
-    the weight shift saturates.) A boundary particle with no fluid
-    within 2h keeps rho0. Unlike a density integrated by the continuity equation (dynamic
+    with ``body_motion`` the :class:`surfview.physics.rigid_body.BodyMotion` stored flat: the
+    centre of mass's acceleration A and the angular acceleration alpha over the last step, the
+    angular velocity omega and the centre X_c now. (Using A alone for every particle misses the
+    ends' alpha x r, as large as g when the weight shift saturates.) A boundary particle with no
+    fluid within 2h keeps rho0. Unlike a density integrated by the continuity equation (dynamic
     boundary particles), this leaves no gap between fluid and boundary, so a submerged body
     feels rho0 V g. ``k`` is the :class:`FluidConstants`.
 
@@ -422,14 +411,14 @@ def boundary_pressure(pos, rho, kind, order, pairs, count, solid_from, chunk_len
                         w, f = j, i
                     else:
                         w, f = i, j
-                    dx = pos[w, 0] - pos[f, 0]
-                    dy = pos[w, 1] - pos[f, 1]
-                    dz = pos[w, 2] - pos[f, 2]
-                    wk = cubic_w(math.sqrt(dx * dx + dy * dy + dz * dz), h)
+                    xw, yw, zw = pos[w, 0], pos[w, 1], pos[w, 2]
+                    dx, dy, dz, r2 = offset_to(xw, yw, zw, pos, f)
+                    wk = cubic_w(math.sqrt(r2), h)
                     ax, ay, az = 0.0, 0.0, 0.0
                     if kind[w] == BODY:
-                        ax, ay, az = rigid_acceleration(body_motion, pos[w, 0], pos[w, 1],
-                                                         pos[w, 2])
+                        # (read here: a parallel loop cannot take a tuple of tuples in)
+                        ax, ay, az = rigid_acceleration(body_motion_at(body_motion, 0), xw, yw,
+                                                        zw)
                     rf = rho[f]
                     weight[w] += wk
                     # (the fluid's p/rho^2, set above: no power per pair)
@@ -465,6 +454,45 @@ STAT_OUTSIDE = 5
 N_STATS = 6
 
 
+@nb.njit(inline="always", cache=True)
+def no_stats():
+    """The statistics of no particle, in the STAT_* order: what :func:`fluid_step` folds into."""
+    return 0.0, 0.0, math.inf, -math.inf, 0.0, 0.0
+
+
+@nb.njit(inline="always", cache=True)
+def drift(i, pos, vel, dt):
+    """x_i <- x_i + dt u_i (a ghost: fixed density and velocity; it drifts and stays a
+    neighbour)."""
+    for d in range(3):
+        pos[i, d] += dt * vel[i, d]
+
+
+@nb.njit(inline="always", cache=True)
+def fluid_step(i, pos, vel, acc, rho, drho, dt, lower, upper, stats):
+    """rho_i <- rho_i + dt drho_i and x_i <- x_i + dt u_i of fluid particle i; ``stats``
+    (STAT_* order) with it folded in: |u|^2 and |a|^2 into their maxima, rho into
+    the min and max, a non-finite value and each coordinate outside lower..upper counted. Both
+    backends' updates call it; only how they reduce the statistics differs (the CPU per chunk
+    of particles, the GPU per block in shared memory)."""
+    r = rho[i] + dt * drho[i]
+    rho[i] = r
+    s2 = 0.0
+    a2 = 0.0
+    outside = 0.0
+    for d in range(3):
+        x = pos[i, d] + dt * vel[i, d]
+        pos[i, d] = x
+        s2 += vel[i, d] * vel[i, d]
+        a2 += acc[i, d] * acc[i, d]
+        if x < lower[d] or x > upper[d]:
+            outside += 1.0
+    bad = 0.0 if math.isfinite(s2) and math.isfinite(a2) and math.isfinite(r) else 1.0
+    return (max(stats[STAT_MAX_SPEED2], s2), max(stats[STAT_MAX_ACC2], a2),
+            min(stats[STAT_MIN_RHO], r), max(stats[STAT_MAX_RHO], r),
+            stats[STAT_NOT_FINITE] + bad, stats[STAT_OUTSIDE] + outside)
+
+
 @nb.njit(cache=True, nogil=True, parallel=True, fastmath=False)
 def drift_and_update(pos, vel, acc, rho, drho, kind, dt, lower, upper, n_chunks):
     """rho <- rho + dt drho for fluid, x <- x + dt u for fluid and ghosts (ghosts keep their
@@ -480,42 +508,13 @@ def drift_and_update(pos, vel, acc, rho, drho, kind, dt, lower, upper, n_chunks)
     stats = np.zeros((n_chunks, N_STATS))
     chunk = (n + n_chunks - 1) // n_chunks
     for ch in nb.prange(n_chunks):
-        vmax2 = 0.0
-        amax2 = 0.0
-        rmin = np.inf
-        rmax = -np.inf
-        bad = 0.0
-        outside = 0.0
+        folded = no_stats()
         for i in range(ch * chunk, min(n, (ch + 1) * chunk)):
             kd = kind[i]
             if kd == GHOST:
-                # fixed density and velocity; it drifts and stays a neighbour
-                for d in range(3):
-                    pos[i, d] += dt * vel[i, d]
-                continue
-            if kd != FLUID:
-                continue  # walls and board: density from boundary_pressure, placed elsewhere
-            r = rho[i] + dt * drho[i]
-            rho[i] = r
-            s2 = 0.0
-            a2 = 0.0
-            for d in range(3):
-                x = pos[i, d] + dt * vel[i, d]
-                pos[i, d] = x
-                s2 += vel[i, d] * vel[i, d]
-                a2 += acc[i, d] * acc[i, d]
-                if x < lower[d] or x > upper[d]:
-                    outside += 1.0
-            if not (math.isfinite(s2) and math.isfinite(a2) and math.isfinite(r)):
-                bad += 1.0
-            vmax2 = max(vmax2, s2)
-            amax2 = max(amax2, a2)
-            rmin = min(rmin, r)
-            rmax = max(rmax, r)
-        stats[ch, STAT_MAX_SPEED2] = vmax2
-        stats[ch, STAT_MAX_ACC2] = amax2
-        stats[ch, STAT_MIN_RHO] = rmin
-        stats[ch, STAT_MAX_RHO] = rmax
-        stats[ch, STAT_NOT_FINITE] = bad
-        stats[ch, STAT_OUTSIDE] = outside
+                drift(i, pos, vel, dt)
+            elif kd == FLUID:  # (walls and the board: boundary_pressure and the rigid body)
+                folded = fluid_step(i, pos, vel, acc, rho, drho, dt, lower, upper, folded)
+        for q in range(N_STATS):
+            stats[ch, q] = folded[q]
     return stats

@@ -77,6 +77,20 @@ def fluid_summary(vel, rho, mass, kind):
     return energy, speed2, low, high, count
 
 
+@nb.njit(inline="always", cache=True)
+def move_row(i, k, pos, vel, rho, mass, kind, ids, local, pos2, vel2, rho2, mass2, kind2, ids2,
+             local2):
+    """Row i of every field to row k of the second set (which may be the first)."""
+    for d in range(3):
+        pos2[k, d] = pos[i, d]
+        vel2[k, d] = vel[i, d]
+        local2[k, d] = local[i, d]
+    rho2[k] = rho[i]
+    mass2[k] = mass[i]
+    kind2[k] = kind[i]
+    ids2[k] = ids[i]
+
+
 @nb.njit(cache=True, nogil=True)
 def compact_rows(keep, n, pos, vel, rho, mass, kind, ids, local):
     """Move the rows i < n with keep[i] to the front of every field, in order, in place; their
@@ -87,14 +101,8 @@ def compact_rows(keep, n, pos, vel, rho, mass, kind, ids, local):
         j += 1
     for i in range(j + 1, n):
         if keep[i]:
-            for d in range(3):
-                pos[j, d] = pos[i, d]
-                vel[j, d] = vel[i, d]
-                local[j, d] = local[i, d]
-            rho[j] = rho[i]
-            mass[j] = mass[i]
-            kind[j] = kind[i]
-            ids[j] = ids[i]
+            move_row(i, j, pos, vel, rho, mass, kind, ids, local, pos, vel, rho, mass, kind, ids,
+                     local)
             j += 1
     return j
 

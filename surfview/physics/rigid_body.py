@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import enum
 import math
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
@@ -89,6 +90,17 @@ def cross3(a, b):
                      a[0] * b[1] - a[1] * b[0]])
 
 
+@nb.njit(inline="always", cache=True)
+def add_load(sums, fx, fy, fz, rx, ry, rz):
+    """sums[:3] += f and sums[3:] += r x f: one particle's force f at r from the centre."""
+    sums[0] += fx
+    sums[1] += fy
+    sums[2] += fz
+    sums[3] += ry * fz - rz * fy
+    sums[4] += rz * fx - rx * fz
+    sums[5] += rx * fy - ry * fx
+
+
 @nb.njit(cache=True, nogil=True)
 def resultant(values, weights, scale, index, pos, center, out):
     """Force and torque about ``center`` of per-particle forces f_k = scale w_k v_k over the
@@ -99,28 +111,108 @@ def resultant(values, weights, scale, index, pos, center, out):
     weighted = weights.shape[0] > 0
     for k in index:
         w = scale * weights[k] if weighted else scale
-        fx, fy, fz = w * values[k, 0], w * values[k, 1], w * values[k, 2]
-        rx, ry, rz = pos[k, 0] - center[0], pos[k, 1] - center[1], pos[k, 2] - center[2]
-        out[0] += fx
-        out[1] += fy
-        out[2] += fz
-        out[3] += ry * fz - rz * fy
-        out[4] += rz * fx - rx * fz
-        out[5] += rx * fy - ry * fx
+        add_load(out, w * values[k, 0], w * values[k, 1], w * values[k, 2],
+                 pos[k, 0] - center[0], pos[k, 1] - center[1], pos[k, 2] - center[2])
+
+
+# -- a board's pose and motion stored flat ---------------------------------------------------
+# The host's steppers, the batch's compiled board steps and the device's kernels all read a
+# board's pose and motion from rows of numbers; these offsets and the functions below are the
+# one place that says what the numbers are.
+
+POSE_ROTATION = 0  # R, body -> world, row by row (9)
+POSE_ORIGIN = 9  # the frame origin X, where the body-frame offsets start (3)
+POSE_CENTRE = 12  # the centre of mass X_c (3)
+POSE_VELOCITY = 15  # its velocity U (3)
+POSE_OMEGA = 18  # the world angular velocity omega (3)
+POSE_SIZE = 21
+
+
+@nb.njit(inline="always", cache=True)
+def store_pose(values, rotation, origin, centre, velocity, omega):
+    """values[:POSE_SIZE] = the pose (R [3, 3], X, X_c, U, omega)."""
+    for a in range(3):
+        for b in range(3):
+            values[POSE_ROTATION + 3 * a + b] = rotation[a, b]
+        values[POSE_ORIGIN + a] = origin[a]
+        values[POSE_CENTRE + a] = centre[a]
+        values[POSE_VELOCITY + a] = velocity[a]
+        values[POSE_OMEGA + a] = omega[a]
+
+
+@nb.njit(inline="always", cache=True)
+def rigid_point(pose, lx, ly, lz):
+    """x = X + R r and u = U + omega x (x - X_c) of the body-frame offset r = (lx, ly, lz)."""
+    x = pose[POSE_ORIGIN] + pose[0] * lx + pose[1] * ly + pose[2] * lz
+    y = pose[POSE_ORIGIN + 1] + pose[3] * lx + pose[4] * ly + pose[5] * lz
+    z = pose[POSE_ORIGIN + 2] + pose[6] * lx + pose[7] * ly + pose[8] * lz
+    rx, ry, rz = x - pose[POSE_CENTRE], y - pose[POSE_CENTRE + 1], z - pose[POSE_CENTRE + 2]
+    om0, om1, om2 = pose[POSE_OMEGA], pose[POSE_OMEGA + 1], pose[POSE_OMEGA + 2]
+    return (x, y, z, pose[POSE_VELOCITY] + om1 * rz - om2 * ry,
+            pose[POSE_VELOCITY + 1] + om2 * rx - om0 * rz,
+            pose[POSE_VELOCITY + 2] + om0 * ry - om1 * rx)
 
 
 @nb.njit(cache=True, nogil=True)
-def place_points(local, index, rotation, origin, center, center_velocity, omega, pos, vel):
+def place_points(local, index, pose, pos, vel):
     """x_k = X + R r_k and u_k = U + omega x (x_k - X_c) for the particles ``index`` (body-frame
-    offsets ``local``), written into ``pos`` and ``vel`` in place."""
+    offsets ``local``), written into ``pos`` and ``vel`` in place; ``pose`` as
+    :func:`store_pose` stores it."""
     for k in index:
-        for d in range(3):
-            pos[k, d] = origin[d] + (rotation[d, 0] * local[k, 0] + rotation[d, 1] * local[k, 1]
-                                     + rotation[d, 2] * local[k, 2])
-        rx, ry, rz = pos[k, 0] - center[0], pos[k, 1] - center[1], pos[k, 2] - center[2]
-        vel[k, 0] = center_velocity[0] + omega[1] * rz - omega[2] * ry
-        vel[k, 1] = center_velocity[1] + omega[2] * rx - omega[0] * rz
-        vel[k, 2] = center_velocity[2] + omega[0] * ry - omega[1] * rx
+        (pos[k, 0], pos[k, 1], pos[k, 2], vel[k, 0], vel[k, 1],
+         vel[k, 2]) = rigid_point(pose, local[k, 0], local[k, 1], local[k, 2])
+
+
+class BodyMotion(NamedTuple):
+    """What the boundary pressure of a board particle needs of the board's motion
+    (:func:`surfview.physics.fluid.boundary_pressure`), world frame: the centre of mass's
+    acceleration A and the angular acceleration alpha over the last step, the angular velocity
+    omega and the centre of mass X_c now. Stored flat (``MOTION_SIZE`` numbers, in this order)
+    by :func:`store_body_motion`, read by :func:`body_motion_at`."""
+
+    acceleration: tuple
+    angular_acceleration: tuple
+    angular_velocity: tuple
+    centre: tuple
+
+
+MOTION_SIZE = 12
+
+
+@nb.njit(inline="always", cache=True)
+def store_body_motion(values, at, acceleration, angular_acceleration, angular_velocity, centre):
+    """values[at : at + MOTION_SIZE] = the :class:`BodyMotion` of these four vectors."""
+    for d in range(3):
+        values[at + d] = acceleration[d]
+        values[at + 3 + d] = angular_acceleration[d]
+        values[at + 6 + d] = angular_velocity[d]
+        values[at + 9 + d] = centre[d]
+
+
+@nb.njit(inline="always", cache=True)
+def body_motion_at(values, at):
+    """The :class:`BodyMotion` stored in values[at : at + MOTION_SIZE]."""
+    return BodyMotion((values[at], values[at + 1], values[at + 2]),
+                      (values[at + 3], values[at + 4], values[at + 5]),
+                      (values[at + 6], values[at + 7], values[at + 8]),
+                      (values[at + 9], values[at + 10], values[at + 11]))
+
+
+@nb.njit(inline="always", cache=True)
+def rigid_acceleration(motion, x, y, z):
+    """A + alpha x r + omega x (omega x r) at the point (x, y, z), r from the centre X_c, of the
+    :class:`BodyMotion` ``motion``."""
+    a, al, om, centre = (motion.acceleration, motion.angular_acceleration,
+                         motion.angular_velocity, motion.centre)
+    rx, ry, rz = x - centre[0], y - centre[1], z - centre[2]
+    al0, al1, al2 = al
+    om0, om1, om2 = om
+    wx = om1 * rz - om2 * ry  # omega x r
+    wy = om2 * rx - om0 * rz
+    wz = om0 * ry - om1 * rx
+    return (a[0] + al1 * rz - al2 * ry + om1 * wz - om2 * wy,
+            a[1] + al2 * rx - al0 * rz + om2 * wx - om0 * wz,
+            a[2] + al0 * ry - al1 * rx + om0 * wy - om1 * wx)
 
 
 class RigidBody:
@@ -198,6 +290,13 @@ class RigidBody:
     def omega(self) -> np.ndarray:
         """Angular velocity in world coordinates."""
         return matvec(self.rotation, self.omega_body)
+
+    def pose(self) -> np.ndarray:
+        """The pose stored flat (:func:`store_pose`), as :func:`place_points` reads it."""
+        values = np.empty(POSE_SIZE)
+        store_pose(values, self.rotation, self.position, self.center_of_mass, self.com_velocity,
+                   self.omega)
+        return values
 
     def world(self, local: np.ndarray) -> np.ndarray:
         """World positions of body-frame points [n, 3]."""

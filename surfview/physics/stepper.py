@@ -29,7 +29,7 @@ from . import fluid, regularisation
 from .kept_pairs import VerletPairs
 from .neighbours import NeighbourGrid, mark_needed
 from .particles import BODY, FLUID, WALL, ParticleState, fluid_summary
-from .rigid_body import place_points, resultant
+from .rigid_body import MOTION_SIZE, place_points, resultant
 
 
 @dataclass
@@ -116,7 +116,7 @@ class Stepper(Protocol):
 
     params: FluidParameters
     paper_coupling: bool  # collect paper Eq. 20's pressure sum on board particles
-    body_motion: np.ndarray  # the board's motion for its boundary pressure (12 numbers)
+    body_motion: np.ndarray  # the board's BodyMotion stored flat, for its boundary pressure
     profile: dict[str, float] | None  # {} to time each phase
 
     @property
@@ -232,7 +232,7 @@ class FluidStepper:
         self.paper_coupling = False  # collect paper Eq. 20's pressure sum on board particles
         # the board's motion for its boundary pressure: centre-of-mass acceleration, angular
         # acceleration, angular velocity, centre of mass (fluid.boundary_pressure)
-        self.body_motion = np.zeros(12)
+        self.body_motion = np.zeros(MOTION_SIZE)
         self._loads = np.zeros(6)  # the board's force and torque, filled by the resultant
         self._stats = np.zeros(6)  # the last step's statistics (reduce_stats)
         self.steps = 0
@@ -419,8 +419,7 @@ class FluidStepper:
     def place_body(self, body) -> None:
         """Board particles where the body's pose says, with its rigid-body velocity."""
         s = self.state
-        place_points(s.local, self.body_index, body.rotation, body.position,
-                     body.center_of_mass, body.com_velocity, body.omega, s.pos, s.vel)
+        place_points(s.local, self.body_index, body.pose(), s.pos, s.vel)
 
     def body_resultant(self, paper: bool, scale: float, center) -> np.ndarray:
         """Force and torque about ``center`` on the board: sum of scale m_k a_k (the reaction

@@ -31,12 +31,21 @@ import numpy as np
 from numba.typed import List
 
 from ..physics.cuda import FRAME, MOTION_AT, BatchError, stats_vectors
-from ..physics.rigid_body import HOLD_CODES, Hold, matvec, place_points, quat_to_matrix
+from ..physics.rigid_body import (
+    HOLD_CODES,
+    MOTION_SIZE,
+    POSE_SIZE,
+    Hold,
+    matvec,
+    place_points,
+    quat_to_matrix,
+    store_pose,
+)
 from . import watchdog
 from .board import advance_board
 from .compiled_steps import EXIT_AFTER_UPDATE, EXIT_BOARD_OUTSIDE, EXIT_DONE
 
-assert FRAME == MOTION_AT + 12  # a frame: the pose (21 numbers), then the body motion (12)
+assert FRAME == MOTION_AT + MOTION_SIZE  # a frame: the pose, then the body motion
 # where a board's tuple (BatchedSteps.board_tuple) holds the centre of mass in the body frame
 # (the first of BoardSystem.step_arrays) and the stepper's body motion (the last)
 BOARD_COM_LOCAL, BOARD_MOTION = 7, 31
@@ -56,16 +65,8 @@ def place_frames(active, com, com_velocity, omega_body, orientation, boards, fra
         rotation = quat_to_matrix(orientation[r])
         position = com[r] - matvec(rotation, com_local)
         omega = matvec(rotation, omega_body[r])
-        for a in range(3):
-            for b in range(3):
-                frames[r, 3 * a + b] = rotation[a, b]
-        for d in range(3):
-            frames[r, 9 + d] = position[d]
-            frames[r, 12 + d] = com[r, d]
-            frames[r, 15 + d] = com_velocity[r, d]
-            frames[r, 18 + d] = omega[d]
-        for d in range(12):
-            frames[r, MOTION_AT + d] = motion[d]
+        store_pose(frames[r], rotation, position, com[r], com_velocity[r], omega)
+        frames[r, MOTION_AT:] = motion
 
 
 @nb.njit(cache=True, nogil=True, parallel=True)
@@ -94,8 +95,9 @@ def advance_boards(dt, released, active, fluid_loads, com, com_velocity, omega_b
         rotation = quat_to_matrix(orientation[r])
         position = com[r] - matvec(rotation, com_local)
         omega = matvec(rotation, omega_body[r])
-        place_points(body_local, index, rotation, position, com[r], com_velocity[r], omega, pos,
-                     vel)
+        pose = np.empty(POSE_SIZE)
+        store_pose(pose, rotation, position, com[r], com_velocity[r], omega)
+        place_points(body_local, index, pose, pos, vel)
         fluid_load = scale * fluid_loads[r]
         hold = 0 if released[r] else hold_relaxing
         new_com, new_velocity, new_omega_body, new_orientation, touch = advance_board(

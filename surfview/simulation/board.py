@@ -43,6 +43,7 @@ from ..physics.rigid_body import (
     matvec,
     pitch_of,
     quat_to_matrix,
+    store_body_motion,
 )
 from ..physics.stepper import Stepper
 from ..scene.schema import HoldMode, SceneConfig
@@ -284,8 +285,9 @@ def advance_board(dt, released, hold, planar, fluid_load, pos, vel, index, com, 
     sets T (``tracking[TRACK_RATIO]``) from the observed pitch, with the live values
     ``gains`` (:mod:`surfview.control.gains`). Then the rigid body steps
     (:func:`advance_rigid`, ``hold`` one of its codes); ``motion`` gets the board's
-    acceleration, angular acceleration, angular velocity and centre of mass for the boundary
-    pressure of its particles (``fluid.boundary_pressure``), and after release |Z - Z~| is
+    :class:`~surfview.physics.rigid_body.BodyMotion` (acceleration, angular acceleration,
+    angular velocity, centre of mass) for the boundary pressure of its particles
+    (``fluid.boundary_pressure``), and after release |Z - Z~| is
     added to ``tracking``. Returns the new (centre of mass, its velocity, body-frame angular
     velocity, orientation) and the number of touching contact pairs.
     """
@@ -335,11 +337,8 @@ def advance_board(dt, released, hold, planar, fluid_load, pos, vel, index, com, 
         inertia, inertia_inv, rotation)
     new_rotation = quat_to_matrix(new_orientation)
     omega_now = matvec(new_rotation, new_omega_body)
-    for d in range(3):
-        motion[d] = (new_velocity[d] - com_velocity[d]) / dt
-        motion[3 + d] = (omega_now[d] - omega[d]) / dt
-        motion[6 + d] = omega_now[d]
-        motion[9 + d] = new_com[d]
+    store_body_motion(motion, 0, (new_velocity - com_velocity) / dt, (omega_now - omega) / dt,
+                      omega_now, new_com)
     if released and has_controller:
         z_now = new_com[2] - matvec(new_rotation, com_local)[2]
         tracking[TRACK_ERROR_SUM] += abs(z_now - gains[live.Z_TARGET])

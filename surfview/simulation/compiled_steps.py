@@ -46,7 +46,16 @@ from ..physics.kept_pairs import (
 from ..physics.neighbours import bin_particles, cell_indices, chunk_length, list_pairs, mark_needed
 from ..physics.open_boundary import apply_free_boundary
 from ..physics.particles import BODY, compact_rows
-from ..physics.rigid_body import HOLD_CODES, Hold, matvec, place_points, quat_to_matrix, resultant
+from ..physics.rigid_body import (
+    HOLD_CODES,
+    POSE_SIZE,
+    Hold,
+    matvec,
+    place_points,
+    quat_to_matrix,
+    resultant,
+    store_pose,
+)
 from ..physics.stepper import largest_moving_speed, reduce_stats
 from . import watchdog
 from .board import advance_board
@@ -169,6 +178,7 @@ def advance_steps(
     counters[COUNT_PARKED] = 0
     counters[COUNT_BUILDS] = 0
     rotation = quat_to_matrix(orientation)
+    pose = np.empty(POSE_SIZE)  # the board's pose as place_points reads it
     needs_moments = (constants.diffusion == fluid.DIFFUSION_ANTUONO
                      or constants.shifting > 0.0)  # (FluidConstants.needs_moments)
     no_weights = np.zeros(0)
@@ -179,9 +189,8 @@ def advance_steps(
         # the board's particles where its pose says (BoardSystem.place_particles)
         if has_board:
             arm = matvec(rotation, com_local)
-            omega = matvec(rotation, omega_body)
-            place_points(local, body_index[:n_body], rotation, com - arm, com, com_velocity,
-                         omega, pos, vel)
+            store_pose(pose, rotation, com - arm, com, com_velocity, matvec(rotation, omega_body))
+            place_points(local, body_index[:n_body], pose, pos, vel)
         if moved[0] >= park_distance:
             # the walls chosen again, the arrays in cell order (FluidStepper.park_walls;
             # after the placement, as compute_forces follows place_particles)

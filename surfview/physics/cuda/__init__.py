@@ -2,9 +2,16 @@
 
 The same WCSPH step as :class:`surfview.physics.stepper.FluidStepper` (kick, continuity with the
 kicked velocities, drift; boundary pressure extrapolated onto walls and the board), with the
-same equations: every pair formula is one of :mod:`surfview.physics.fluid`'s ``@njit`` scalar
-functions, which numba-cuda compiles as device functions. What differs is how the pairs are
-found and summed, as a GPU wants it:
+same equations and the same per-particle bodies: every pair formula is one of
+:mod:`surfview.physics.fluid`'s ``@njit`` scalar functions, and the bodies over arrays (a
+pair's offset, a fluid particle's update and its statistics, a ghost's drift, a board
+particle's placement and its share of the force and torque, a row's move in a compaction, the
+board's :class:`~surfview.physics.rigid_body.BodyMotion`) are ``@njit`` functions of
+:mod:`~surfview.physics.fluid`, :mod:`~surfview.physics.rigid_body` and
+:mod:`~surfview.physics.particles` that the CPU's kernels call too; numba-cuda compiles them as
+device functions (:func:`launch.on_device`). The kernels take the CPU's
+:class:`~surfview.physics.fluid.FluidConstants`. What differs is how the pairs are found and
+summed, as a GPU wants it, and how the statistics and loads are reduced:
 
 * **A sorted cell list, rebuilt every step.** Cells have side 2h (a particle's partners lie in
   its own and the 26 cells around it). Each particle's cell is counted with an atomic add, the
@@ -50,8 +57,8 @@ machine.
 
 from .batch import BatchError, CudaBatch
 from .launch import FRAME, MOTION_AT, simulated
-from .layout import fluid_constants, stats_of, stats_vectors
+from .layout import stats_of, stats_vectors
 from .stepper import CudaFluidStepper
 
-__all__ = ["BatchError", "CudaBatch", "CudaFluidStepper", "FRAME", "MOTION_AT", "fluid_constants",
-           "simulated", "stats_of", "stats_vectors"]
+__all__ = ["BatchError", "CudaBatch", "CudaFluidStepper", "FRAME", "MOTION_AT", "simulated",
+           "stats_of", "stats_vectors"]

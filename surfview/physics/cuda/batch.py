@@ -15,6 +15,7 @@ from ..fluid import (
     N_STATS,
 )
 from ..particles import BODY, ParticleState
+from ..rigid_body import POSE_CENTRE
 from ..stepper import Stepper
 from .binning import (
     clear_cells,
@@ -114,14 +115,14 @@ class CudaBatch:
             raise BatchError("a batch needs at least one run")
         first = self.views[0]
         for v in self.views[1:]:
-            if v.fluid_k != first.fluid_k:
+            if v.constants != first.constants:
                 raise BatchError(f"runs {first.run} and {v.run} of a batch differ in the fluid's "
                                  f"parameters (physics.*); batch only runs that share them")
             if not (np.array_equal(v.lower, first.lower) and np.array_equal(v.upper, first.upper)):
                 raise BatchError(f"runs {first.run} and {v.run} of a batch differ in "
                                  f"domain.min/max; batch only runs that share the domain")
         self.runs = len(self.views)
-        self.fluid_k = first.fluid_k
+        self.constants = first.constants
         p = first.params
         self.cell_size = 2.0 * p.h
         dims = np.maximum(np.ceil((first.upper - first.lower) / self.cell_size).astype(np.int64),
@@ -181,7 +182,7 @@ class CudaBatch:
         self._n_of = cuda.to_device(np.asarray(self.counts, dtype=np.int64))
         self._n_after = cuda.device_array(k, dtype=np.int64)
         self._rows(pressure_terms, max(self.counts), self.cap, self._n_of, self._d["rho"],
-                   self._d["mass"], self.fluid_k, self._w["p_over_rho2"], self._w["volume"])
+                   self._d["mass"], self.constants, self._w["p_over_rho2"], self._w["volume"])
         self.version += 1
 
     def _grow(self, cap: int) -> None:
@@ -201,7 +202,7 @@ class CudaBatch:
             rows = self._body_index.copy_to_host()
             self._body_index = cuda.to_device((rows // old_cap) * cap + rows % old_cap)
         self._rows(pressure_terms, max(self.counts), self.cap, self._n_of, self._d["rho"],
-                   self._d["mass"], self.fluid_k, self._w["p_over_rho2"], self._w["volume"])
+                   self._d["mass"], self.constants, self._w["p_over_rho2"], self._w["volume"])
         self._changed()
 
     # -- launches ----------------------------------------------------------------------------
@@ -344,12 +345,12 @@ class CudaBatch:
         n = self._slots
         self._launch(boundary_pressure, n, w["order"], n, self.cap, self.ncell,
                      self._cell_start, self._fluid_count, self.grid, w["spos"], w["srho"],
-                     w["sp"], w["svol"], w["skind"], w["smass"], self.fluid_k, self._frames,
+                     w["sp"], w["svol"], w["skind"], w["smass"], self.constants, self._frames,
                      d["rho"], w["p_over_rho2"], w["volume"])
         self._lap("boundary")
         self._launch(momentum, n, w["order"], n, self.cap, self.ncell, self._cell_start,
                      self.grid, w["spos"], w["svel"], w["srho"], w["sp"], w["smass"], w["skind"],
-                     self.fluid_k, paper, w["acc"], w["body_pressure"])
+                     self.constants, paper, w["acc"], w["body_pressure"])
         self._lap("momentum")
         self._changed()
         if not self.body_count:
@@ -419,11 +420,11 @@ class CudaBatch:
                      w["skind"], w["svel"], self._dts, self.runs, self._stats)
         self._launch(continuity, n, w["order"], n, self.cap, self.ncell, self._cell_start,
                      self.grid, w["spos"], w["svel"], w["srho"], w["svol"], w["skind"],
-                     self.fluid_k, w["drho"])
+                     self.constants, w["drho"])
         self._lap("continuity")
         self._rows(update, max(self.counts), self.cap, self._n_of, d["pos"], d["vel"], w["acc"],
                    d["rho"], w["drho"], d["mass"], d["kind"], w["p_over_rho2"], w["volume"],
-                   self._dts, self.fluid_k, self.domain, self._stats)
+                   self._dts, self.constants, self.domain, self._stats)
         raw = self._stats.copy_to_host()
         self._lap("update")
         self._changed()
@@ -445,7 +446,7 @@ class CudaBatch:
         self._counts.copy_to_device(self._no_counts)
         d, w = self._d, self._w
         self._rows(free_boundary, self.cap, self.cap, self._n_of, d["pos"], d["kind"], d["rho"],
-                   d["mass"], self._regions, self.fluid_k, w["keep"], self._counts,
+                   d["mass"], self._regions, self.constants, w["keep"], self._counts,
                    w["p_over_rho2"], w["volume"])
         counts = self._counts.copy_to_host()
         self._changed()
@@ -480,7 +481,7 @@ class CudaBatch:
         self._n_of, self._n_after = self._n_after, self._n_of
         self.counts = [int(v) for v in self._n_of.copy_to_host()]
         self._rows(pressure_terms, max(self.counts), self.cap, self._n_of, self._d["rho"],
-                   self._d["mass"], self.fluid_k, w["p_over_rho2"], w["volume"])
+                   self._d["mass"], self.constants, w["p_over_rho2"], w["volume"])
         self._changed()
 
     def remove_fluid(self, run: int, band, domain) -> int:
@@ -511,7 +512,7 @@ class CudaBatch:
             self.counts[run] = n + k
             self._upload_counts()
             self._launch(pressure_terms_of, k, first, k, self._d["rho"], self._d["mass"],
-                         self.fluid_k, self._w["p_over_rho2"], self._w["volume"])
+                         self.constants, self._w["p_over_rho2"], self._w["volume"])
             self._changed()
 
     def copy_to_host(self, run: int, state: ParticleState, seen: int) -> int:
@@ -554,7 +555,7 @@ class CudaBatch:
         """Run ``run``'s unscaled board loads about ``center`` at the present state, out of
         step."""
         with self.device_lock:
-            self.frames_host[run, 12:15] = center
+            self.frames_host[run, POSE_CENTRE:POSE_CENTRE + 3] = center
             self._frames.copy_to_device(self.frames_host)
             values = self._w["body_pressure"] if paper else self._w["acc"]
             self._run(body_resultant, (self.runs, self.launch.reduce_threads),

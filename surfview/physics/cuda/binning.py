@@ -134,14 +134,14 @@ def to_slots(order, n, pos, vel, rho, p_over_rho2, volume, mass, kind, spos, sve
     """Copy the fields the pair loops read into slot order."""
     for s in range(cuda.grid(1), n, cuda.gridsize(1)):
         i = order[s]
-        for d in range(3):
-            spos[s, d] = pos[i, d]
-            svel[s, d] = vel[i, d]
         srho[s] = rho[i]
         sp[s] = p_over_rho2[i]
         svol[s] = volume[i]
         smass[s] = mass[i]
         skind[s] = kind[i]
+        for d in range(3):
+            spos[s, d] = pos[i, d]
+            svel[s, d] = vel[i, d]
 
 
 @nb.njit(inline="always", cache=True)

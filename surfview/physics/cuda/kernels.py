@@ -9,6 +9,7 @@ import math
 import numpy as np
 from numba import cuda
 
+from .. import fluid, particles, rigid_body
 from ..fluid import (
     DIFFUSION_NONE,
     N_STATS,
@@ -22,26 +23,37 @@ from ..fluid import (
     diffusion_pair,
     hydrostatic_diffusion_factor,
     momentum_pair,
-    rigid_acceleration,
+    no_stats,
     tait_pressure,
 )
 from ..kernel import cubic_dwdr_over_r, cubic_w
 from ..open_boundary import free_boundary_rule
 from ..particles import BODY, FLUID, GHOST, WALL
+from ..rigid_body import POSE_CENTRE, rigid_acceleration
 from .binning import row_cells, row_slots
-from .launch import MOTION_AT, REDUCE_THREADS, THREADS
+from .launch import MOTION_AT, REDUCE_THREADS, THREADS, on_device
+
+# the per-particle bodies the CPU kernels call too, over arrays (launch.on_device)
+add_load = on_device(rigid_body.add_load)
+body_motion_at = on_device(rigid_body.body_motion_at)
+drift = on_device(fluid.drift)
+fluid_step = on_device(fluid.fluid_step)
+move_row = on_device(particles.move_row)
+offset_to = on_device(fluid.offset_to)
+rigid_point = on_device(rigid_body.rigid_point)
 
 # -- the SPH terms ---------------------------------------------------------------------------
 
 
 @cuda.jit
 def boundary_pressure(order, n, cap, ncell, start, fluid_count, grid, spos, srho, sp, svol,
-                       skind, smass, fluid_k, frames, rho, p_over_rho2, volume):
+                       skind, smass, k, frames, rho, p_over_rho2, volume):
     """Adami's extrapolated pressure on every wall and board particle (fluid.boundary_pressure),
     written to the particle and to its slot (the fluid slots the loop reads are not written).
-    A board particle's own acceleration comes from its run's body motion, frames[r, 21:33]."""
-    h, rho0, b, gamma = fluid_k[0], fluid_k[1], fluid_k[3], fluid_k[4]
-    gx, gy, gz = fluid_k[5], fluid_k[6], fluid_k[7]
+    A board particle's own acceleration comes from its run's body motion in frames[r] (from
+    MOTION_AT on). ``k`` is the :class:`surfview.physics.fluid.FluidConstants`."""
+    h, rho0, b, gamma = k.h, k.rho0, k.b, k.gamma
+    gx, gy, gz = k.gravity
     reach2 = 4.0 * h * h
     inv_gamma = 1.0 / gamma
     for s in range(cuda.grid(1), n, cuda.gridsize(1)):
@@ -53,12 +65,7 @@ def boundary_pressure(order, n, cap, ncell, start, fluid_count, grid, spos, srho
         xw, yw, zw = spos[s, 0], spos[s, 1], spos[s, 2]
         ax, ay, az = 0.0, 0.0, 0.0
         if kw == BODY:
-            m = MOTION_AT
-            ax, ay, az = rigid_acceleration(
-                (frames[r, m], frames[r, m + 1], frames[r, m + 2], frames[r, m + 3],
-                 frames[r, m + 4], frames[r, m + 5], frames[r, m + 6], frames[r, m + 7],
-                 frames[r, m + 8], frames[r, m + 9], frames[r, m + 10], frames[r, m + 11]),
-                xw, yw, zw)
+            ax, ay, az = rigid_acceleration(body_motion_at(frames[r], MOTION_AT), xw, yw, zw)
         weight = 0.0
         p_sum = 0.0
         g_sum = 0.0
@@ -66,10 +73,7 @@ def boundary_pressure(order, n, cap, ncell, start, fluid_count, grid, spos, srho
             c0, c1 = row_cells(grid, xw, yw, zw, drow, r * ncell)
             for c in range(c0, c1 + 1):
                 for t in range(start[c], start[c] + fluid_count[c]):  # its fluid
-                    dx = xw - spos[t, 0]
-                    dy = yw - spos[t, 1]
-                    dz = zw - spos[t, 2]
-                    r2 = dx * dx + dy * dy + dz * dz
+                    dx, dy, dz, r2 = offset_to(xw, yw, zw, spos, t)
                     if r2 >= reach2:
                         continue
                     wk = cubic_w(math.sqrt(r2), h)
@@ -88,14 +92,13 @@ def boundary_pressure(order, n, cap, ncell, start, fluid_count, grid, spos, srho
 
 
 @cuda.jit
-def momentum(order, n, cap, ncell, start, grid, spos, svel, srho, sp, smass, skind, fluid_k,
-              paper, acc, body_pressure):
+def momentum(order, n, cap, ncell, start, grid, spos, svel, srho, sp, smass, skind, k, paper,
+              acc, body_pressure):
     """Acceleration of every fluid and board particle (fluid.momentum, gathered): gravity plus
     -sum_j m_j S_ij grad_i W_ij over the pairs with a fluid end; walls and ghosts get 0. With
     ``paper``, board particles also get paper Eq. 20's pressure sum (fluid.paper_body_pressure)."""
-    h, c, alpha, beta, wall_viscosity = fluid_k[0], fluid_k[2], fluid_k[8], fluid_k[9], \
-        fluid_k[10]
-    gx, gy, gz = fluid_k[5], fluid_k[6], fluid_k[7]
+    h, c, alpha, beta, wall_viscosity = k.h, k.c, k.alpha, k.beta, k.wall_viscosity
+    gx, gy, gz = k.gravity
     reach2 = 4.0 * h * h
     eta2 = 0.01 * h * h
     for s in range(cuda.grid(1), n, cuda.gridsize(1)):
@@ -120,10 +123,7 @@ def momentum(order, n, cap, ncell, start, grid, spos, svel, srho, sp, smass, ski
                 kj = skind[t]
                 if t == s or (not fluid_i and kj != FLUID):
                     continue
-                dx = xi - spos[t, 0]
-                dy = yi - spos[t, 1]
-                dz = zi - spos[t, 2]
-                r2 = dx * dx + dy * dy + dz * dz
+                dx, dy, dz, r2 = offset_to(xi, yi, zi, spos, t)
                 if r2 >= reach2:
                     continue
                 vr = (ui - svel[t, 0]) * dx + (vi - svel[t, 1]) * dy + (wi - svel[t, 2]) * dz
@@ -174,16 +174,14 @@ def kick(order, n, cap, vel, acc, skind, svel, dts, runs, stats):
 
 
 @cuda.jit
-def continuity(order, n, cap, ncell, start, grid, spos, svel, srho, svol, skind, fluid_k,
-                drho):
+def continuity(order, n, cap, ncell, start, grid, spos, svel, srho, svol, skind, k, drho):
     """Density rate of every fluid particle (fluid.continuity, gathered); 0 for the others."""
-    h, rho0, c, diffusion, delta = fluid_k[0], fluid_k[1], fluid_k[2], int(fluid_k[11]), \
-        fluid_k[12]
+    h, rho0, c, diffusion, delta = k.h, k.rho0, k.c, k.diffusion, k.delta
     reach2 = 4.0 * h * h
     eta2 = 0.01 * h * h
     diff_coef = 2.0 * delta * h * c
     hydro = hydrostatic_diffusion_factor(diffusion, rho0, c)
-    gx, gy, gz = fluid_k[5] * hydro, fluid_k[6] * hydro, fluid_k[7] * hydro
+    gx, gy, gz = k.gravity[0] * hydro, k.gravity[1] * hydro, k.gravity[2] * hydro
     for s in range(cuda.grid(1), n, cuda.gridsize(1)):
         i = order[s]
         if skind[s] != FLUID:
@@ -200,10 +198,7 @@ def continuity(order, n, cap, ncell, start, grid, spos, svel, srho, svol, skind,
             for t in range(lo, hi):
                 if t == s:
                     continue
-                dx = xi - spos[t, 0]
-                dy = yi - spos[t, 1]
-                dz = zi - spos[t, 2]
-                r2 = dx * dx + dy * dy + dz * dz
+                dx, dy, dz, r2 = offset_to(xi, yi, zi, spos, t)
                 if r2 >= reach2:
                     continue
                 f = cubic_dwdr_over_r(math.sqrt(r2), h)
@@ -217,60 +212,34 @@ def continuity(order, n, cap, ncell, start, grid, spos, svel, srho, svol, skind,
 
 
 @cuda.jit
-def update(cap, n_of, pos, vel, acc, rho, drho, mass, kind, p_over_rho2, volume, dts, fluid_k,
-            domain, stats):
-    """fluid.drift_and_update: the density and position of fluid particles, ghosts drift; each
-    run's statistics over its fluid reduced in shared memory, then once per block into
-    ``stats[r]`` (every block serves one run; max and min are exact whatever the order, the
-    counts are whole numbers)."""
-    rho0, b, gamma = fluid_k[1], fluid_k[3], fluid_k[4]
+def update(cap, n_of, pos, vel, acc, rho, drho, mass, kind, p_over_rho2, volume, dts, k, domain,
+           stats):
+    """fluid.drift_and_update: the density and position of fluid particles (fluid.fluid_step),
+    ghosts drift; each run's statistics over its fluid reduced in shared memory, then once per
+    block into ``stats[r]`` (every block serves one run; max and min are exact whatever the
+    order, the counts are whole numbers)."""
+    rho0, b, gamma = k.rho0, k.b, k.gamma
     red = cuda.shared.array((N_STATS, THREADS), dtype=np.float64)
-    vmax2 = 0.0
-    amax2 = 0.0
-    rmin = math.inf
-    rmax = -math.inf
-    bad = 0.0
-    outside = 0.0
+    lower, upper = domain[:3], domain[3:6]
+    folded = no_stats()
     first, run = cuda.grid(2)
     dt = dts[run]
     for j in range(first, n_of[run], cuda.gridsize(2)[0]):
         i = run * cap + j
         kd = kind[i]
         if kd == GHOST:
-            r = rho[i]
-            p_over_rho2[i] = tait_pressure(r, rho0, b, gamma) / (r * r)
-            volume[i] = mass[i] / r
-            for d in range(3):
-                pos[i, d] += dt * vel[i, d]
+            drift(i, pos, vel, dt)
+        elif kd == FLUID:
+            folded = fluid_step(i, pos, vel, acc, rho, drho, dt, lower, upper, folded)
+        else:
             continue
-        if kd != FLUID:
-            continue
-        r = rho[i] + dt * drho[i]
-        rho[i] = r
+        # (the CPU sets these in the next step's boundary pass; here the same kernel does)
+        r = rho[i]
         p_over_rho2[i] = tait_pressure(r, rho0, b, gamma) / (r * r)
         volume[i] = mass[i] / r
-        s2 = 0.0
-        a2 = 0.0
-        for d in range(3):
-            x = pos[i, d] + dt * vel[i, d]
-            pos[i, d] = x
-            s2 += vel[i, d] * vel[i, d]
-            a2 += acc[i, d] * acc[i, d]
-            if x < domain[d] or x > domain[3 + d]:
-                outside += 1.0
-        if not (math.isfinite(s2) and math.isfinite(a2) and math.isfinite(r)):
-            bad += 1.0
-        vmax2 = max(vmax2, s2)
-        amax2 = max(amax2, a2)
-        rmin = min(rmin, r)
-        rmax = max(rmax, r)
     t = cuda.threadIdx.x
-    red[STAT_MAX_SPEED2, t] = vmax2
-    red[STAT_MAX_ACC2, t] = amax2
-    red[STAT_MIN_RHO, t] = rmin
-    red[STAT_MAX_RHO, t] = rmax
-    red[STAT_NOT_FINITE, t] = bad
-    red[STAT_OUTSIDE, t] = outside
+    for q in range(N_STATS):
+        red[q, t] = folded[q]
     cuda.syncthreads()
     half = cuda.blockDim.x // 2
     while half > 0:
@@ -293,9 +262,9 @@ def update(cap, n_of, pos, vel, acc, rho, drho, mass, kind, p_over_rho2, volume,
 
 
 @cuda.jit
-def pressure_terms(cap, n_of, rho, mass, fluid_k, p_over_rho2, volume):
+def pressure_terms(cap, n_of, rho, mass, k, p_over_rho2, volume):
     """p/rho^2 and the volume of every live particle of every run."""
-    rho0, b, gamma = fluid_k[1], fluid_k[3], fluid_k[4]
+    rho0, b, gamma = k.rho0, k.b, k.gamma
     first, r = cuda.grid(2)
     for j in range(first, n_of[r], cuda.gridsize(2)[0]):
         i = r * cap + j
@@ -305,9 +274,9 @@ def pressure_terms(cap, n_of, rho, mass, fluid_k, p_over_rho2, volume):
 
 
 @cuda.jit
-def pressure_terms_of(first, count, rho, mass, fluid_k, p_over_rho2, volume):
+def pressure_terms_of(first, count, rho, mass, k, p_over_rho2, volume):
     """The same for the rows first .. first + count (a new inflow layer)."""
-    rho0, b, gamma = fluid_k[1], fluid_k[3], fluid_k[4]
+    rho0, b, gamma = k.rho0, k.b, k.gamma
     for k in range(cuda.grid(1), count, cuda.gridsize(1)):
         i = first + k
         rr = rho[i]
@@ -320,48 +289,30 @@ def pressure_terms_of(first, count, rho, mass, fluid_k, p_over_rho2, volume):
 
 @cuda.jit
 def place_body(body_index, count, cap, local, frames, pos, vel):
-    """rigid_body.place_points on the device; run r's pose is frames[r, :21] = (R row-major 9,
-    X 3, X_c 3, U 3, omega 3)."""
+    """rigid_body.place_points on the device, run r's pose in frames[r] (rigid_body.store_pose)."""
     for k in range(cuda.grid(1), count, cuda.gridsize(1)):
         i = body_index[k]
-        r = i // cap
-        lx, ly, lz = local[i, 0], local[i, 1], local[i, 2]
-        x = frames[r, 9] + frames[r, 0] * lx + frames[r, 1] * ly + frames[r, 2] * lz
-        y = frames[r, 10] + frames[r, 3] * lx + frames[r, 4] * ly + frames[r, 5] * lz
-        z = frames[r, 11] + frames[r, 6] * lx + frames[r, 7] * ly + frames[r, 8] * lz
-        pos[i, 0] = x
-        pos[i, 1] = y
-        pos[i, 2] = z
-        rx, ry, rz = x - frames[r, 12], y - frames[r, 13], z - frames[r, 14]
-        om0, om1, om2 = frames[r, 18], frames[r, 19], frames[r, 20]
-        vel[i, 0] = frames[r, 15] + om1 * rz - om2 * ry
-        vel[i, 1] = frames[r, 16] + om2 * rx - om0 * rz
-        vel[i, 2] = frames[r, 17] + om0 * ry - om1 * rx
+        (pos[i, 0], pos[i, 1], pos[i, 2], vel[i, 0], vel[i, 1],
+         vel[i, 2]) = rigid_point(frames[i // cap], local[i, 0], local[i, 1], local[i, 2])
 
 
 @cuda.jit
 def body_resultant(body_index, body_start, values, mass, weighted, pos, frames, out):
     """rigid_body.resultant on the device, one block per run in a fixed order (the same sums
     every run): out[r, :3] = sum f_k, out[r, 3:] = sum (x_k - X_c) x f_k over run r's board,
-    f_k = (m_k) v_k, X_c = frames[r, 12:15] its centre of mass."""
+    f_k = (m_k) v_k, X_c its centre of mass (in frames[r])."""
     red = cuda.shared.array((6, REDUCE_THREADS), dtype=np.float64)
     r = cuda.blockIdx.x
     t = cuda.threadIdx.x
     sums = cuda.local.array(6, dtype=np.float64)
     for d in range(6):
         sums[d] = 0.0
-    cx, cy, cz = frames[r, 12], frames[r, 13], frames[r, 14]
+    cx, cy, cz = frames[r, POSE_CENTRE], frames[r, POSE_CENTRE + 1], frames[r, POSE_CENTRE + 2]
     for k in range(body_start[r] + t, body_start[r + 1], cuda.blockDim.x):
         i = body_index[k]
         w = mass[i] if weighted else 1.0
-        fx, fy, fz = w * values[i, 0], w * values[i, 1], w * values[i, 2]
-        rx, ry, rz = pos[i, 0] - cx, pos[i, 1] - cy, pos[i, 2] - cz
-        sums[0] += fx
-        sums[1] += fy
-        sums[2] += fz
-        sums[3] += ry * fz - rz * fy
-        sums[4] += rz * fx - rx * fz
-        sums[5] += rx * fy - ry * fx
+        add_load(sums, w * values[i, 0], w * values[i, 1], w * values[i, 2], pos[i, 0] - cx,
+                 pos[i, 1] - cy, pos[i, 2] - cz)
     for d in range(6):
         red[d, t] = sums[d]
     cuda.syncthreads()
@@ -381,14 +332,14 @@ def body_resultant(body_index, body_start, values, mass, weighted, pos, frames, 
 
 
 @cuda.jit
-def free_boundary(cap, n_of, pos, kind, rho, mass, regions, fluid_k, keep, counts, p_over_rho2,
+def free_boundary(cap, n_of, pos, kind, rho, mass, regions, k, keep, counts, p_over_rho2,
                    volume):
     """open_boundary.apply_free_boundary on the device, run r's region, h and inflow buffer in
     regions[r] = (lower xyz, upper xyz, h, buffer_z_min): counts[r] = (converted, removed). A
     new ghost's p/rho^2 and volume follow its reset density at once (the next step reads them).
     Every row of a run's share past its live particles is marked not kept, for the compaction's
     scan."""
-    rho0, b, gamma = fluid_k[1], fluid_k[3], fluid_k[4]
+    rho0, b, gamma = k.rho0, k.b, k.gamma
     first, r = cuda.grid(2)
     n = n_of[r]
     region = (regions[r, 0], regions[r, 1], regions[r, 2], regions[r, 3], regions[r, 4],
@@ -399,11 +350,11 @@ def free_boundary(cap, n_of, pos, kind, rho, mass, regions, fluid_k, keep, count
         if j >= n:
             keep[i] = 0
             continue
-        k = kind[i]
-        new_kind, reset, stays = free_boundary_rule(pos[i, 0], pos[i, 1], pos[i, 2], k, region,
+        kd = kind[i]
+        new_kind, reset, stays = free_boundary_rule(pos[i, 0], pos[i, 1], pos[i, 2], kd, region,
                                                     h, buffer_z_min)
         keep[i] = 1 if stays else 0
-        if new_kind != k:
+        if new_kind != kd:
             kind[i] = new_kind
             cuda.atomic.add(counts, (r, 0), 1)
         if reset:
@@ -454,15 +405,8 @@ def compact(cap, n_of, keep, index, n_after, pos, vel, rho, mass, kind, ids, loc
     for j in range(first, n_of[r], cuda.gridsize(2)[0]):
         i = base + j
         if keep[i]:
-            k = base + index[i] - index[base]
-            for d in range(3):
-                pos2[k, d] = pos[i, d]
-                vel2[k, d] = vel[i, d]
-                local2[k, d] = local[i, d]
-            rho2[k] = rho[i]
-            mass2[k] = mass[i]
-            kind2[k] = kind[i]
-            ids2[k] = ids[i]
+            move_row(i, base + index[i] - index[base], pos, vel, rho, mass, kind, ids, local, pos2,
+                     vel2, rho2, mass2, kind2, ids2, local2)
 
 
 @cuda.jit

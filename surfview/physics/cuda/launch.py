@@ -4,12 +4,15 @@ and whether the kernels run under numba-cuda's simulator."""
 
 from __future__ import annotations
 
+from ..rigid_body import MOTION_SIZE, POSE_SIZE
+
 THREADS = 128  # threads per block on a GPU
 REDUCE_THREADS = 256  # threads of the one-block reductions (a power of two)
 SCAN_WIDTH = 1024  # chunks of a scan: one block scans their totals in shared memory
 FLUID_LAST = 1 << 40  # sort key offset that puts a cell's other particles after its fluid
-MOTION_AT = 21  # a run's frame: the board's pose (21 numbers), then its motion (12)
-FRAME = MOTION_AT + 12
+# a run's frame: the board's pose, then its motion (rigid_body.store_pose, store_body_motion)
+MOTION_AT = POSE_SIZE
+FRAME = POSE_SIZE + MOTION_SIZE
 
 
 def simulated() -> bool:
@@ -18,6 +21,14 @@ def simulated() -> bool:
     from numba import config
 
     return bool(getattr(config, "ENABLE_CUDASIM", 0))
+
+
+def on_device(body):
+    """A body shared with the CPU kernels (an ``@njit`` function over arrays) as a cuda kernel
+    calls it: on a GPU the function itself, which numba-cuda compiles for the device; under the
+    simulator, whose kernels run as Python over arrays a CPU-compiled function cannot take, its
+    Python function."""
+    return body.py_func if simulated() else body
 
 
 # -- launch shapes ---------------------------------------------------------------------------

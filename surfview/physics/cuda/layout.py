@@ -1,19 +1,12 @@
-"""The device layout of a batch's particles and work arrays, the fluid's constants as the kernels
-take them, and the step's statistics as the host reads them (see :mod:`surfview.physics.cuda`)."""
+"""The device layout of a batch's particles and work arrays, and the step's statistics as the
+host reads them (see :mod:`surfview.physics.cuda`)."""
 
 from __future__ import annotations
 
 import numpy as np
 from numba import cuda
 
-from ..fluid import (
-    STAT_MAX_ACC2,
-    STAT_MAX_RHO,
-    STAT_MAX_SPEED2,
-    STAT_MIN_RHO,
-    STAT_NOT_FINITE,
-    STAT_OUTSIDE,
-)
+from .. import fluid
 from ..particles import ParticleState
 from ..stepper import StepStats
 
@@ -48,24 +41,17 @@ def work_buffers(capacity: int) -> dict:
             "skind": cuda.device_array(capacity, dtype=np.int8)}
 
 
-def fluid_constants(p) -> tuple:
-    """The fluid parameters every kernel reads, as one tuple (``fluid_k``)."""
-    return (float(p.h), float(p.rho0), float(p.sound_speed), float(p.tait_b), float(p.gamma),
-            *(float(g) for g in p.gravity), float(p.viscosity_alpha), float(p.viscosity_beta),
-            float(p.wall_viscosity), float(p.diffusion), float(p.delta))
-
-
 def stats_vectors(raw: np.ndarray) -> np.ndarray:
     """Rows of the device's raw statistics [..., N_STATS] as :func:`reduce_stats`' six values
     [..., 6], in the order of :class:`StepStats` (speeds and accelerations, not their
     squares)."""
     out = np.empty((*raw.shape[:-1], 6))
-    out[..., 0] = np.sqrt(raw[..., STAT_MAX_SPEED2])
-    out[..., 1] = np.sqrt(raw[..., STAT_MAX_ACC2])
-    out[..., 2] = raw[..., STAT_MIN_RHO]
-    out[..., 3] = raw[..., STAT_MAX_RHO]
-    out[..., 4] = raw[..., STAT_NOT_FINITE]
-    out[..., 5] = raw[..., STAT_OUTSIDE]
+    out[..., 0] = np.sqrt(raw[..., fluid.STAT_MAX_SPEED2])
+    out[..., 1] = np.sqrt(raw[..., fluid.STAT_MAX_ACC2])
+    out[..., 2] = raw[..., fluid.STAT_MIN_RHO]
+    out[..., 3] = raw[..., fluid.STAT_MAX_RHO]
+    out[..., 4] = raw[..., fluid.STAT_NOT_FINITE]
+    out[..., 5] = raw[..., fluid.STAT_OUTSIDE]
     return out
 
 

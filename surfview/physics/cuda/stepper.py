@@ -8,10 +8,9 @@ import math
 import numpy as np
 
 from ..particles import BODY, ParticleState, fluid_summary
-from ..rigid_body import place_points
+from ..rigid_body import MOTION_SIZE, POSE_CENTRE, POSE_SIZE, place_points
 from .batch import BatchError, CudaBatch
 from .launch import FRAME, MOTION_AT
-from .layout import fluid_constants
 
 # -- one run ---------------------------------------------------------------------------------
 
@@ -27,9 +26,9 @@ class CudaFluidStepper:
         self.params = params
         self.lower = np.asarray(lower, dtype=np.float64)
         self.upper = np.asarray(upper, dtype=np.float64)
-        self.fluid_k = fluid_constants(params)
+        self.constants = params.constants()  # (the CPU's FluidConstants, fixed for its life)
         self.paper_coupling = False
-        self.body_motion = np.zeros(12)
+        self.body_motion = np.zeros(MOTION_SIZE)
         self.steps = 0
         self._frame = np.zeros(FRAME)  # the board's pose, then its motion (frames[r])
         self._loads = None  # (paper, unscaled loads) of the last forces phase
@@ -144,12 +143,7 @@ class CudaFluidStepper:
     def place_body(self, body) -> None:
         """Board particles where the body's pose says, with its rigid-body velocity (on the
         device at the next forces phase)."""
-        f = self._frame
-        f[0:9] = np.asarray(body.rotation).ravel()
-        f[9:12] = body.position
-        f[12:15] = body.center_of_mass
-        f[15:18] = body.com_velocity
-        f[18:21] = body.omega
+        self._frame[:POSE_SIZE] = body.pose()
 
     @property
     def body_local(self) -> np.ndarray:
@@ -171,7 +165,8 @@ class CudaFluidStepper:
             return np.zeros(6)
         self._still_in_batch()
         if (self._loads is not None and self._loads[0] == paper
-                and np.array_equal(np.asarray(center, dtype=np.float64), self._frame[12:15])):
+                and np.array_equal(np.asarray(center, dtype=np.float64),
+                                   self._frame[POSE_CENTRE:POSE_CENTRE + 3])):
             return scale * self._loads[1]
         return scale * self.batch.resultant_now(self.run, paper, center)
 
@@ -181,8 +176,7 @@ class CudaFluidStepper:
         count = len(self._body_local)
         pos = np.empty((count, 3))
         vel = np.empty((count, 3))
-        place_points(self._body_local, np.arange(count), body.rotation, body.position,
-                     body.center_of_mass, body.com_velocity, body.omega, pos, vel)
+        place_points(self._body_local, np.arange(count), body.pose(), pos, vel)
         return pos, vel, np.arange(count)
 
     # -- removals and the open boundary -----------------------------------------------------
