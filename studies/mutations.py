@@ -29,7 +29,6 @@ after the test suite).
 from __future__ import annotations
 
 import argparse
-import ast
 import os
 import queue
 import shutil
@@ -40,6 +39,8 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
+
+from surfview import compile_cache
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -257,48 +258,19 @@ def make_copy(dest: Path) -> None:
 # -- what a mutation recompiles ----------------------------------------------------------------
 
 def module_name(path: Path) -> str:
-    """``surfview/physics/kernel.py`` -> ``surfview.physics.kernel`` (a package: its
-    ``__init__``'s name)."""
-    parts = list(path.relative_to(REPO).with_suffix("").parts)
-    if parts[-1] == "__init__":
-        parts.pop()
-    return ".".join(parts)
+    """``surfview/physics/kernel.py`` -> ``surfview.physics.kernel``."""
+    return compile_cache.module_name(REPO / "surfview", path)
 
 
 def package_imports() -> dict[str, set[str]]:
-    """Each module of the package and the package's modules it imports (relative imports
-    resolved; ``from . import x`` names the module x)."""
-    modules = {module_name(p): p for p in (REPO / "surfview").rglob("*.py")}
-    graph: dict[str, set[str]] = {}
-    for name, path in modules.items():
-        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
-        found: set[str] = set()
-        for node in ast.walk(ast.parse(path.read_text())):
-            if isinstance(node, ast.Import):
-                found.update(alias.name for alias in node.names)
-            elif isinstance(node, ast.ImportFrom):
-                base = node.module or ""
-                if node.level:
-                    anchor = package.split(".")[:len(package.split(".")) - node.level + 1]
-                    base = ".".join([*anchor, *([base] if base else [])])
-                found.add(base)
-                found.update(f"{base}.{alias.name}" for alias in node.names)
-        graph[name] = {m for m in found if m in modules and m != name}
-    return graph
+    """Each module of the package and the package's modules it imports."""
+    return compile_cache.package_imports(REPO / "surfview")
 
 
 def recompiled_modules(path: str, graph: dict[str, set[str]]) -> list[str]:
     """The mutated module and every module that imports it, directly or through others: the
     modules whose compiled numba code may hold the mutated code."""
-    target = module_name(REPO / path)
-    found, todo = {target}, [target]
-    while todo:
-        done = todo.pop()
-        for name, imports in graph.items():
-            if done in imports and name not in found:
-                found.add(name)
-                todo.append(name)
-    return sorted(found)
+    return sorted(compile_cache.with_importers({module_name(REPO / path)}, graph))
 
 
 def compiled(module: str) -> bool:
@@ -320,8 +292,9 @@ def cache_files(copy: Path, module: str) -> list[Path]:
 def run_tests(copy: Path, tests: list[str], timeout: float, threads: int,
               collect_only: bool = False) -> tuple[bool, str, float]:
     """(passed, first failing test or '', seconds)."""
+    # (the caches of what a mutation recompiles are set aside here, the rest kept as it is)
     env = dict(os.environ, PYTHONPATH=str(copy), PYTHONDONTWRITEBYTECODE="1",
-               NUMBA_NUM_THREADS=str(threads))
+               NUMBA_NUM_THREADS=str(threads), **{compile_cache.KEEP_VARIABLE: "1"})
     started = time.perf_counter()
     extra = ["--collect-only"] if collect_only else []
     try:
@@ -342,7 +315,7 @@ def run_tests(copy: Path, tests: list[str], timeout: float, threads: int,
 
 
 def imported_from(copy: Path) -> str:
-    env = dict(os.environ, PYTHONPATH=str(copy))
+    env = dict(os.environ, PYTHONPATH=str(copy), **{compile_cache.KEEP_VARIABLE: "1"})
     out = subprocess.run([sys.executable, "-c", "import surfview; print(surfview.__file__)"],
                          cwd=copy, env=env, capture_output=True, text=True, check=True)
     return out.stdout.strip()

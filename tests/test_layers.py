@@ -16,7 +16,7 @@ from pathlib import Path
 PACKAGE = Path(__file__).resolve().parents[1] / "surfview"
 
 FLOORS = [
-    {"errors", "files", "colors", "data"},
+    {"errors", "files", "colors", "data", "compile_cache"},
     {"physics"},
     {"control"},
     {"scene"},
