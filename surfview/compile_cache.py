@@ -109,8 +109,16 @@ def source_digests(root: Path) -> dict[str, str]:
 
 def stamp_path(root: Path) -> Path:
     """Where the digests are kept: in the first folder numba would cache the package's
-    ``__init__`` in."""
-    return cache_folders(root / "__init__.py")[0] / STAMP
+    ``__init__`` in that can be written, as numba chooses its own (the first when none can)."""
+    folders = cache_folders(root / "__init__.py")
+    for folder in folders:
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError:
+            continue
+        if os.access(folder, os.W_OK | os.X_OK):
+            return folder / STAMP
+    return folders[0] / STAMP
 
 
 def drop_stale_caches(root: Path) -> list[str]:
@@ -143,7 +151,6 @@ def drop_stale_caches(root: Path) -> list[str]:
             except OSError:
                 pass  # another process removed it first, or the folder is read-only
     try:
-        stamp.parent.mkdir(parents=True, exist_ok=True)
         write_json_atomic(stamp, digests)
     except OSError:
         pass
