@@ -34,52 +34,61 @@ from surfview.scene.loader import load_scene
 from surfview.simulation.loop import Simulation, run
 
 
+def constants_as(k: fluid.FluidConstants, f) -> fluid.FluidConstants:
+    """The fluid's constants with every float of them of type ``f``."""
+    return k._replace(**{name: f(v) for name, v in k._asdict().items()
+                         if isinstance(v, float)}, gravity=tuple(f(g) for g in k.gravity))
+
+
 def kernel_times(sim: Simulation, dtype, repeats: int) -> dict[str, float]:
     """ms per call of each phase, the state cast to ``dtype``."""
-    st, g, p = sim.stepper, sim.stepper.grid, sim.stepper.params
+    st, g = sim.stepper, sim.stepper.grid
     m = st.active
     f = np.dtype(dtype).type
     cast = lambda a: np.ascontiguousarray(a, dtype=dtype)  # noqa: E731
     s = sim.state
     pos, vel, rho, mass = cast(s.pos[:m]), cast(s.vel[:m]), cast(s.rho[:m]), cast(s.mass[:m])
     kind = s.kind[:m].copy()
-    acc, body_pressure = np.zeros((m, 3), dtype), np.zeros((m, 3), dtype)
+    acc = np.zeros((m, 3), dtype)
     still = np.zeros((m, 3), dtype)  # a kick that leaves the velocities as they are
     drho, p_over_rho2, volume = np.zeros(m, dtype), np.zeros(m, dtype), np.zeros(m, dtype)
     weight, p_sum, g_sum = np.zeros(m, dtype), np.zeros(m, dtype), np.zeros(m, dtype)
-    gravity, body_motion = cast(p.gravity), cast(st.body_motion)
+    density_gradient = np.zeros((1, 3), dtype)  # (read only with Antuono's diffusion)
+    body_motion = cast(st.body_motion)
     lower, upper = cast(st.lower), cast(st.upper)
-    h, rho0, b, gamma, c = f(p.h), f(p.rho0), f(p.tait_b), f(p.gamma), f(p.sound_speed)
+    k = constants_as(st.constants, f)
     dt = f(sim.config.time.dt)
-    fluid.pressure_terms(rho, mass, rho0, b, gamma, p_over_rho2, volume)
+    g.build(s.pos[:m], kind)  # the pair list of this state, for the kernels
+    fluid.pressure_terms(rho, mass, k.rho0, k.b, k.gamma, p_over_rho2, volume)
     sorted_pos = np.zeros((m, 3), dtype)
+    sorted_kind = np.zeros(m, dtype=np.int8)
+    pairs, count, solid_from = g.pairs.copy(), g.count.copy(), g.solid_from.copy()
     chunks = 4 * numba.get_num_threads()
 
     def neighbours():
         nbr.cell_indices(pos, cast(g.origin), f(g.cell_size), g.dims, g.cell_of)
         nbr.bin_particles(pos, kind, g.dims, g.cell_of, g.cell_start, g.fluid_before, g.order,
-                           sorted_pos, g.sorted_kind, g.box)
+                          sorted_pos, sorted_kind, g.box)
         nbr.list_pairs(g.cell_of, g.cell_start, g.fluid_before, g.order, sorted_pos,
-                        g.sorted_kind, cast(g.box_origin), g.box_dims, f(g.cell_size), g.reach,
-                        f(g.radius), g.pairs, g.count)
+                       sorted_kind, cast(g.box_origin), g.box_dims, f(g.cell_size), g.reach,
+                       f(g.radius), pairs, count, solid_from)
 
+    order, chunk_len = g.order, g.chunk_len
     phases = {
         "neighbours": neighbours,
         "boundary": lambda: fluid.boundary_pressure(
-            pos, rho, kind, g.order, g.pairs, g.count, g.chunk_len, h, rho0, b, gamma, gravity,
-            body_motion, weight, p_sum, g_sum, p_over_rho2, volume, mass),
+            pos, rho, kind, order, pairs, count, solid_from, chunk_len, k, body_motion, weight,
+            p_sum, g_sum, p_over_rho2, volume, mass),
         "momentum": lambda: fluid.momentum(
-            pos, vel, rho, mass, kind, p_over_rho2, g.order, g.pairs, g.count, g.chunk_len, h, c,
-            f(p.viscosity_alpha), f(p.viscosity_beta), f(p.wall_viscosity), gravity, acc, False,
-            body_pressure),
+            pos, vel, rho, mass, kind, p_over_rho2, order, pairs, count, solid_from, chunk_len,
+            k, acc),
         "kick": lambda: fluid.kick(vel, still, kind, dt),
         "continuity": lambda: fluid.continuity(
-            pos, vel, rho, volume, kind, g.order, g.pairs, g.count, g.chunk_len, h, c, rho0,
-            gravity, p.diffusion, f(p.delta), drho),
+            pos, vel, rho, volume, density_gradient, kind, order, pairs, count, chunk_len, k,
+            drho),
         # a zero step: the same arithmetic, and the state stays as it was for the next call
-        "update": lambda: fluid.drift_and_update(
-            pos, vel, acc, rho, drho, mass, kind, p_over_rho2, volume, f(0.0), rho0, b, gamma,
-            lower, upper, chunks),
+        "update": lambda: fluid.drift_and_update(pos, vel, acc, rho, drho, kind, f(0.0), lower,
+                                                 upper, chunks),
     }
     out = {}
     for name, call in phases.items():

@@ -91,7 +91,7 @@ MUTATIONS = [
              "self.inertia += inertia_tensor((point - self.com_local)[None, :], m)", "pass",
              BOARD_TESTS),
     Mutation("surfer's carried mass left out altogether",
-             "surfview/simulation/loop.py",
+             "surfview/simulation/board.py",
              "if c.surfer is None or not c.surfer.carried:", "if True:", BOARD_TESTS),
     Mutation("fluid force on the board flipped",
              "surfview/physics/stepper.py",
