@@ -9,7 +9,7 @@ far above round-off. Each transcription is written from the formulas in
 
 import numpy as np
 import pytest
-from helpers.reference import kernel_gradients, kernel_values
+from helpers.reference import kernel_gradients, kernel_values, mixed_block
 
 from surfview.physics import fluid
 from surfview.physics.neighbours import NeighbourGrid
@@ -35,16 +35,8 @@ def constants(diffusion: str = "none", wall_viscosity: float = WALL_VISCOSITY):
 @pytest.fixture
 def particles():
     rng = np.random.default_rng(7)
-    k = np.arange(8)
-    x, y, z = np.meshgrid(k, k, k, indexing="ij")
-    lattice = np.stack([x.ravel(), y.ravel(), z.ravel()], axis=1)
-    pos = lattice * H + rng.normal(0, 0.1 * H, lattice.shape)
+    pos, kind = mixed_block(rng, H)  # a bed, a slab of board, a row of ghosts, fluid
     n = len(pos)
-    kind = np.full(n, FLUID, dtype=np.int8)
-    kind[lattice[:, 1] < 2] = WALL  # two layers of bed
-    in_board = np.all((lattice >= [3, 4, 3]) & (lattice <= [4, 4, 5]), axis=1)
-    kind[in_board] = BODY  # a slab of board inside the water
-    kind[(lattice[:, 1] == 7) & (lattice[:, 0] == 0)] = GHOST  # a row beyond an open boundary
     vel = rng.normal(0, 0.3, (n, 3))
     vel[kind == WALL] = 0.0
     vel[kind == BODY] = [0.2, -0.1, 0.4]

@@ -12,12 +12,12 @@ leaves a free surface's particles where they are.
 
 import numpy as np
 import pytest
-from helpers.reference import kernel_gradients
+from helpers.reference import kernel_gradients, mixed_block
 
 from surfview.physics import fluid
 from surfview.physics import regularisation as reg
 from surfview.physics.neighbours import NeighbourGrid
-from surfview.physics.particles import BODY, FLUID, GHOST, WALL
+from surfview.physics.particles import FLUID, GHOST, WALL
 
 H, RHO0, C, GAMMA = 0.02, 1000.0, 20.0, 7.0
 G = (0.0, -9.81, 0.0)
@@ -36,14 +36,7 @@ def constants(diffusion="antuono", shifting=0.0, shift_limit=0.1 * H):
 def particles():
     """An 8^3 lattice, jittered: two layers of bed, a slab of board, a row of ghosts."""
     rng = np.random.default_rng(11)
-    k = np.arange(8)
-    x, y, z = np.meshgrid(k, k, k, indexing="ij")
-    lattice = np.stack([x.ravel(), y.ravel(), z.ravel()], axis=1)
-    pos = lattice * H + rng.normal(0, 0.1 * H, lattice.shape)
-    kind = np.full(len(pos), FLUID, dtype=np.int8)
-    kind[lattice[:, 1] < 2] = WALL
-    kind[np.all((lattice >= [3, 4, 3]) & (lattice <= [4, 4, 5]), axis=1)] = BODY
-    kind[(lattice[:, 1] == 7) & (lattice[:, 0] == 0)] = GHOST
+    pos, kind = mixed_block(rng, H)
     vel = rng.normal(0, 0.3, pos.shape)
     rho = RHO0 * (1 + rng.normal(0.002, 0.004, len(pos)))
     mass = np.full(len(pos), RHO0 * H**3)

@@ -1,6 +1,6 @@
 """Reference computations only the tests use: O(N^2) neighbours, the kernel over arrays, the
-controller's closed-loop matrices from the paper's linearised equations, and the schema's
-parameters as a table."""
+controller's closed-loop matrices from the paper's linearised equations, the schema's
+parameters as a table, and a jittered block of every particle kind for the kernels' tests."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ import numpy as np
 
 from surfview.control.ode_controller import A_GAIN, B_GAIN, C_THETA
 from surfview.physics.kernel import cubic_dwdr_over_r, cubic_w
+from surfview.physics.particles import BODY, FLUID, GHOST, WALL
 from surfview.scene import schema
 from surfview.scene.schema import (
     SceneConfig,
@@ -20,6 +21,21 @@ from surfview.scene.schema import (
     list_item_type,
     section_type,
 )
+
+
+def mixed_block(rng: np.random.Generator, spacing: float) -> tuple[np.ndarray, np.ndarray]:
+    """An 8^3 lattice of ``spacing``, jittered by 0.1 of it: two layers of bed (walls), a slab
+    of board inside the water, a row of ghosts beyond an open boundary, fluid elsewhere.
+    (positions, kinds)."""
+    k = np.arange(8)
+    x, y, z = np.meshgrid(k, k, k, indexing="ij")
+    lattice = np.stack([x.ravel(), y.ravel(), z.ravel()], axis=1)
+    pos = lattice * spacing + rng.normal(0, 0.1 * spacing, lattice.shape)
+    kind = np.full(len(pos), FLUID, dtype=np.int8)
+    kind[lattice[:, 1] < 2] = WALL
+    kind[np.all((lattice >= [3, 4, 3]) & (lattice <= [4, 4, 5]), axis=1)] = BODY
+    kind[(lattice[:, 1] == 7) & (lattice[:, 0] == 0)] = GHOST
+    return pos, kind
 
 
 def brute_force_neighbours(pos: np.ndarray, radius: float) -> list[set[int]]:
