@@ -10,8 +10,9 @@ scene nothing of a run, a run nothing of how it is recorded or shown.
 
 from __future__ import annotations
 
-import ast
 from pathlib import Path
+
+from surfview.compile_cache import package_imports
 
 PACKAGE = Path(__file__).resolve().parents[1] / "surfview"
 
@@ -29,42 +30,10 @@ FLOORS = [
 ]
 
 
-def module_name(path: Path) -> str:
-    parts = list(path.relative_to(PACKAGE.parent).with_suffix("").parts)
-    if parts[-1] == "__init__":
-        parts.pop()
-    return ".".join(parts)
-
-
-def imports_of(path: Path) -> set[str]:
-    """Every surfview module ``path`` imports, at any depth of its code."""
-    name = module_name(path)
-    package = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
-    found = set()
-    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
-        if isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = package.split(".")[: len(package.split(".")) - node.level + 1]
-                target = ".".join(base + ([node.module] if node.module else []))
-            else:
-                target = node.module or ""
-            targets = [target] + [f"{target}.{a.name}" for a in node.names]
-        elif isinstance(node, ast.Import):
-            targets = [a.name for a in node.names]
-        else:
-            continue
-        found.update(t for t in targets if t.split(".")[0] == "surfview")
-    return found
-
-
 def graph() -> dict[str, set[str]]:
-    modules = {module_name(p): p for p in PACKAGE.rglob("*.py")}
-    edges = {}
-    for name, path in modules.items():
-        # "from .x import y" names a module x.y or a name y in x: keep what is a module
-        edges[name] = {t if t in modules else t.rsplit(".", 1)[0]
-                       for t in imports_of(path)} & set(modules) - {name}
-    return edges
+    """Each module and the package's modules it imports, at any depth of its code (the graph
+    the numba cache's invalidation reads too)."""
+    return package_imports(PACKAGE)
 
 
 def floor(module: str) -> int:
@@ -104,7 +73,7 @@ def test_no_module_reaches_itself_through_its_imports():
 def test_the_check_sees_function_local_imports_and_the_floors():
     """What the two tests rest on: a function-local import is found (the CLI imports the
     viewer inside a function), and an import from a higher floor would be reported."""
-    cli = imports_of(PACKAGE / "cli.py")
+    cli = graph()["surfview.cli"]
     assert any(t.startswith("surfview.viewer") for t in cli)
     assert floor("surfview.physics.fluid") < floor("surfview.scene.build")
     assert floor("surfview.simulation.loop") < floor("surfview.record.outputs")

@@ -129,15 +129,20 @@ POSE_SIZE = 21
 
 
 @nb.njit(inline="always", cache=True)
-def store_pose(values, rotation, origin, centre, velocity, omega):
-    """values[:POSE_SIZE] = the pose (R [3, 3], X, X_c, U, omega)."""
+def store_pose(values, rotation, centre, velocity, omega_body, com_local):
+    """values[:POSE_SIZE] = the pose of a body with rotation R [3, 3], centre of mass X_c and its
+    velocity U, body-frame angular velocity and the centre's body-frame offset r_c: R, the frame
+    origin X = X_c - R r_c, X_c, U and the world angular velocity omega = R omega_body."""
     for a in range(3):
         for b in range(3):
             values[POSE_ROTATION + 3 * a + b] = rotation[a, b]
-        values[POSE_ORIGIN + a] = origin[a]
+        values[POSE_ORIGIN + a] = centre[a] - (rotation[a, 0] * com_local[0]
+                                               + rotation[a, 1] * com_local[1]
+                                               + rotation[a, 2] * com_local[2])
         values[POSE_CENTRE + a] = centre[a]
         values[POSE_VELOCITY + a] = velocity[a]
-        values[POSE_OMEGA + a] = omega[a]
+        values[POSE_OMEGA + a] = (rotation[a, 0] * omega_body[0] + rotation[a, 1] * omega_body[1]
+                                  + rotation[a, 2] * omega_body[2])
 
 
 @nb.njit(inline="always", cache=True)
@@ -294,8 +299,8 @@ class RigidBody:
     def pose(self) -> np.ndarray:
         """The pose stored flat (:func:`store_pose`), as :func:`place_points` reads it."""
         values = np.empty(POSE_SIZE)
-        store_pose(values, self.rotation, self.position, self.center_of_mass, self.com_velocity,
-                   self.omega)
+        store_pose(values, self.rotation, self.center_of_mass, self.com_velocity,
+                   self.omega_body, self.com_local)
         return values
 
     def world(self, local: np.ndarray) -> np.ndarray:

@@ -30,10 +30,9 @@ import numba as nb
 import numpy as np
 from numba.typed import List
 
-from ..physics.cuda import FRAME, MOTION_AT, BatchError, stats_vectors
+from ..physics.cuda import MOTION_AT, BatchError, stats_vectors
 from ..physics.rigid_body import (
     HOLD_CODES,
-    MOTION_SIZE,
     POSE_SIZE,
     Hold,
     matvec,
@@ -45,7 +44,6 @@ from . import watchdog
 from .board import advance_board
 from .compiled_steps import EXIT_AFTER_UPDATE, EXIT_BOARD_OUTSIDE, EXIT_DONE
 
-assert FRAME == MOTION_AT + MOTION_SIZE  # a frame: the pose, then the body motion
 # where a board's tuple (BatchedSteps.board_tuple) holds the centre of mass in the body frame
 # (the first of BoardSystem.step_arrays) and the stepper's body motion (the last)
 BOARD_COM_LOCAL, BOARD_MOTION = 7, 31
@@ -62,10 +60,8 @@ def place_frames(active, com, com_velocity, omega_body, orientation, boards, fra
             continue
         com_local = boards[r][BOARD_COM_LOCAL]
         motion = boards[r][BOARD_MOTION]
-        rotation = quat_to_matrix(orientation[r])
-        position = com[r] - matvec(rotation, com_local)
-        omega = matvec(rotation, omega_body[r])
-        store_pose(frames[r], rotation, position, com[r], com_velocity[r], omega)
+        store_pose(frames[r], quat_to_matrix(orientation[r]), com[r], com_velocity[r],
+                   omega_body[r], com_local)
         frames[r, MOTION_AT:] = motion
 
 
@@ -93,10 +89,8 @@ def advance_boards(dt, released, active, fluid_loads, com, com_velocity, omega_b
          has_controller, controller_state, law, law_state, gains, loads, tracking,
          motion) = boards[r]
         rotation = quat_to_matrix(orientation[r])
-        position = com[r] - matvec(rotation, com_local)
-        omega = matvec(rotation, omega_body[r])
         pose = np.empty(POSE_SIZE)
-        store_pose(pose, rotation, position, com[r], com_velocity[r], omega)
+        store_pose(pose, rotation, com[r], com_velocity[r], omega_body[r], com_local)
         place_points(body_local, index, pose, pos, vel)
         fluid_load = scale * fluid_loads[r]
         hold = 0 if released[r] else hold_relaxing

@@ -188,8 +188,7 @@ def advance_steps(
         released = t >= -1e-12
         # the board's particles where its pose says (BoardSystem.place_particles)
         if has_board:
-            arm = matvec(rotation, com_local)
-            store_pose(pose, rotation, com - arm, com, com_velocity, matvec(rotation, omega_body))
+            store_pose(pose, rotation, com, com_velocity, omega_body, com_local)
             place_points(local, body_index[:n_body], pose, pos, vel)
         if moved[0] >= park_distance:
             # the walls chosen again, the arrays in cell order (FluidStepper.park_walls;
