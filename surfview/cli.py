@@ -423,8 +423,10 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
                         format="%(levelname)s %(name)s: %(message)s")
     from .errors import ConfigError
+    from .interrupts import sigterm_as_interrupt
     from .simulation.timestep import UnstableTimeStep
 
+    sigterm_as_interrupt()  # (serve sets its own: it stops the viewer's run from its loop)
     try:
         return args.func(args)
     except (ConfigError, UnstableTimeStep) as err:

@@ -17,7 +17,7 @@ from surfview.compile_cache import package_imports
 PACKAGE = Path(__file__).resolve().parents[1] / "surfview"
 
 FLOORS = [
-    {"errors", "files", "colors", "data", "compile_cache"},
+    {"errors", "files", "colors", "data", "compile_cache", "interrupts"},
     {"physics"},
     {"control"},
     {"scene"},

@@ -46,6 +46,7 @@ import yaml
 
 from ..errors import ConfigError
 from ..files import write_json_atomic
+from ..interrupts import interrupt_once, interrupt_reason
 from ..record.outputs import RUNNING, effective_status, read_summary
 from ..scene.loader import (
     as_override,
@@ -290,7 +291,7 @@ class SweepRun:
         """The run's summary says why it failed (and is written, when the disk allows)."""
         status, reason = ERROR, f"{type(err).__name__}: {err}"
         if isinstance(err, KeyboardInterrupt):  # run again when the sweep resumes
-            status, reason = INTERRUPTED, "interrupted (Ctrl-C)"
+            status, reason = INTERRUPTED, interrupt_reason(err)
         elif isinstance(err, OSError):  # an output that could not be written at the start
             failure = output_failure(err)
             status, reason = failure.status, failure.reason
@@ -402,9 +403,19 @@ def execute(sweep: Sweep, out: Path, workers: int = 1, scheduler: str | None = N
         import multiprocessing
 
         context = multiprocessing.get_context("spawn")  # no forked OpenMP or viser state
-        with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=context) as pool:
-            _run_in_turn(jobs, max(1, workers), lambda group: pool.submit(run_batch, group),
-                         lambda futures: wait(futures, WAKE_S, FIRST_COMPLETED)[0], finish)
+        with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=context,
+                                 initializer=interrupt_once) as pool:
+            try:
+                _run_in_turn(jobs, max(1, workers), lambda group: pool.submit(run_batch, group),
+                             lambda futures: wait(futures, WAKE_S, FIRST_COMPLETED)[0], finish)
+            except KeyboardInterrupt:
+                # Ctrl-C at a terminal reaches the workers as well, a SIGTERM (timeout, a
+                # scheduler) or a signal sent to this process alone does not: each worker is
+                # told, ends its run as interrupted with its summary written, and the pool's
+                # shutdown waits for that before the interrupt goes on
+                for worker in context.active_children():
+                    worker.terminate()
+                raise
     return [results[run_id(p)] for p in sweep.points]
 
 

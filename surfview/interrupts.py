@@ -1,0 +1,49 @@
+"""SIGTERM handled as Ctrl-C.
+
+``timeout``, systemd, Slurm's ``scancel``, Docker and Dask stop a program with SIGTERM, whose
+default action ends the process at once: a run would keep the ``running`` summary of its last
+periodic write, no figures and an open recording. Every long-running command therefore turns
+SIGTERM into :class:`Terminated`, a ``KeyboardInterrupt``, so that the one path Ctrl-C takes
+(the run ends ``interrupted``, its outputs closed, exit 130) serves both.
+"""
+
+from __future__ import annotations
+
+import signal
+
+
+class Terminated(KeyboardInterrupt):
+    """A SIGTERM received: ends what it reaches as Ctrl-C does."""
+
+
+def interrupt_reason(err: BaseException) -> str:
+    """What summary.json says of a run ended by ``err`` (a KeyboardInterrupt)."""
+    return "interrupted (SIGTERM)" if isinstance(err, Terminated) else "interrupted (Ctrl-C)"
+
+
+def sigterm_as_interrupt() -> None:
+    """From now on the first SIGTERM raises :class:`Terminated` in the main thread, between two
+    of its Python instructions (a compiled call of many steps ends first); later ones are
+    ignored, so that a second SIGTERM cannot cut short the closing of the outputs (SIGKILL
+    still ends the process). Call it from the main thread."""
+
+    def terminated(signum, frame):
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        raise Terminated("SIGTERM")
+
+    signal.signal(signal.SIGTERM, terminated)
+
+
+def interrupt_once() -> None:
+    """For a worker process of a sweep: the first SIGINT or SIGTERM raises (KeyboardInterrupt,
+    or :class:`Terminated`), and every later one of either is ignored. Ctrl-C at a terminal
+    reaches the workers directly and the sweep forwards a SIGTERM of its own as well; the
+    second must not cut short the closing of the first's run."""
+
+    def interrupted(signum, frame):
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        raise Terminated("SIGTERM") if signum == signal.SIGTERM else KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, interrupted)
+    signal.signal(signal.SIGTERM, interrupted)
