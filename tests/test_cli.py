@@ -90,18 +90,22 @@ def test_bad_input_is_one_line_without_traceback(cli, tmp_path):
         assert proc.stderr.startswith("error: ") and proc.stderr.count("\n") == 1, proc.stderr
 
 
-def test_ctrl_c_ends_the_run_as_interrupted_with_outputs_kept(tmp_path):
+@pytest.mark.parametrize("signal_name", ["SIGINT", "SIGTERM"])
+def test_ctrl_c_and_sigterm_end_the_run_as_interrupted_with_outputs_kept(tmp_path, signal_name):
+    """Ctrl-C, and SIGTERM as timeout, systemd, Slurm and Docker send it, to the process alone:
+    the run ends as interrupted with exit 130, its closing line printed, summary.json whole
+    with the scene's figures, the time series up to the last step and the recording closed."""
     import signal
     import subprocess
     import sys
     import time
 
-    from helpers import REPO, restore_sigint
+    from helpers import REPO, restore_sigint, rrd_verify
 
-    out = tmp_path / "stopped"
+    out, recordings = tmp_path / "stopped", tmp_path / "recordings"
     proc = subprocess.Popen([sys.executable, "-m", "surfview", "run", "dambreak", "--duration",
-                             "60", "--out", str(out), "--quiet", "--no-record"], cwd=REPO,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                             "60", "--out", str(out), "--quiet", "--recordings", str(recordings)],
+                            cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             preexec_fn=restore_sigint)
     try:
         series = out / "timeseries.csv"
@@ -109,8 +113,8 @@ def test_ctrl_c_ends_the_run_as_interrupted_with_outputs_kept(tmp_path):
         while time.monotonic() < deadline and (not series.exists()
                                                or series.read_text().count("\n") < 5):
             time.sleep(0.2)
-        proc.send_signal(signal.SIGINT)
-        _, stderr = proc.communicate(timeout=60)
+        proc.send_signal(getattr(signal, signal_name))
+        stdout, stderr = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:  # never leave a run behind, whatever failed
             proc.kill()
@@ -118,9 +122,15 @@ def test_ctrl_c_ends_the_run_as_interrupted_with_outputs_kept(tmp_path):
     assert proc.returncode == 130, stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "interrupted"
+    assert summary["reason"] == ("interrupted (SIGTERM)" if signal_name == "SIGTERM"
+                                 else "interrupted (Ctrl-C)")
     assert 0 < summary["sim_time"] < 60
+    assert summary["scene_figures"]["column_width"] == 0.2
+    assert stdout.startswith(f"interrupted: {summary['steps']} steps, t = ")
     rows = series.read_text().strip().splitlines()
     assert float(rows[-1].split(",")[0]) == pytest.approx(summary["sim_time"])
+    (recording,) = recordings.glob("*.rrd")
+    assert rrd_verify(recording).returncode == 0
 
 
 def test_a_run_whose_terminal_went_away_still_completes(tmp_path):
@@ -143,3 +153,25 @@ def test_a_run_whose_terminal_went_away_still_completes(tmp_path):
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["status"] == "completed", summary.get("reason")
     assert proc.returncode == 0
+
+
+def test_the_progress_bar_runs_from_the_relaxation_to_the_run_s_end():
+    """The bar's total is the run's end, ``run.duration`` past the release at t = 0, also when a
+    relaxation starts the run at t < 0 (a 10-s surf run from t = -1 s ends at 10 s, not 9),
+    and it is full there; half-way through the 11 s it is half full."""
+    import io
+    from types import SimpleNamespace
+
+    from surfview.simulation.progress import ProgressBar
+
+    for start, middle in ((-1.0, 4.5), (0.0, 5.0)):
+        bar = ProgressBar(10.0, stream=io.StringIO())  # not a terminal: a line each draw
+        sim = SimpleNamespace(time=start, steps=0)
+        bar.on_start(sim)
+        sim.time, sim.steps = middle, 1000
+        bar._draw(sim, bar.wall0 + 1.0)
+        sim.time, sim.steps = 10.0, 2000
+        bar.on_end(sim, None)
+        half, end = bar.stream.getvalue().splitlines()
+        assert half.startswith("[" + "#" * 12 + "-" * 12 + "] t =   " + f"{middle:.3f} / 10.000 s")
+        assert end.startswith("[" + "#" * 24 + "] t =  10.000 / 10.000 s"), end

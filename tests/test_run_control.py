@@ -167,6 +167,39 @@ def test_injected_nan_ends_the_run_as_diverged_with_outputs_kept(tmp_path):
     assert "nan" not in (tmp_path / "timeseries.csv").read_text().lower()
 
 
+class Rows:
+    """An observer that keeps the times of the rows it is handed."""
+
+    def __init__(self):
+        self.times = []
+
+    def on_start(self, sim): ...
+
+    def on_sample(self, sim, row):
+        self.times.append(row["t"])
+
+    def on_end(self, sim, result): ...
+
+
+class InterruptAtThirdRow(Rows):
+    """Ctrl-C (or SIGTERM) arriving while the third row is handed to the observers."""
+
+    def on_sample(self, sim, row):
+        super().on_sample(sim, row)
+        if len(self.times) == 3:
+            raise KeyboardInterrupt
+
+
+def test_an_interrupt_while_a_row_is_handed_out_leaves_every_observer_every_row_once():
+    """The observers after the one the interrupt reached still get that row (the run's last),
+    those before it do not get it twice."""
+    sim = Simulation(load_scene("dambreak", ["observe.sample_interval=0.005"]))
+    before, after = Rows(), Rows()
+    result = run(sim, 0.1, [before, InterruptAtThirdRow(), after])
+    assert result.status == "interrupted"
+    assert before.times == after.times == pytest.approx([0.0, 0.005, 0.01])
+
+
 def _stats(**changes) -> StepStats:
     sane = dict(max_speed=1.0, max_acceleration=10.0, min_density=1000.0, max_density=1000.0,
                 not_finite=0, outside=0)

@@ -19,6 +19,7 @@ from typing import Protocol
 
 import numpy as np
 
+from ..interrupts import interrupt_reason
 from ..physics.open_boundary import InflowSpec, OpenBoundary, inflow_layers
 from ..physics.particles import FLUID, ParticleState
 from ..physics.rigid_body import RigidBody
@@ -535,8 +536,8 @@ def run(sim: Simulation, duration: float, observers: list[Observer] = (),
         status, reason = stop.status, stop.reason
         failed_at = {"step": sim.steps, "time": sim.time}
         log.warning("run stopped at step %d, t = %.4f s: %s", sim.steps, sim.time, reason)
-    except KeyboardInterrupt:
-        status, reason = watchdog.INTERRUPTED, "interrupted (Ctrl-C)"
+    except KeyboardInterrupt as err:  # Ctrl-C, or SIGTERM where the command turned it into one
+        status, reason = watchdog.INTERRUPTED, interrupt_reason(err)
         failed_at = {"step": sim.steps, "time": sim.time}
     except OSError as err:  # an observer could not write (disk full): end as a run, not a crash
         failure = watchdog.output_failure(err)
@@ -544,9 +545,8 @@ def run(sim: Simulation, duration: float, observers: list[Observer] = (),
         failed_at = {"step": sim.steps, "time": sim.time}  # each front end says it, once
     end = time.perf_counter()
     try:
-        if (status != watchdog.OUTPUT_FAILED and sim.time > sampled.last and sim.time >= 0
-                and _finite_state(sim)):
-            sampled(sim)  # the state where the run ended, even between samples (unless NaN)
+        if status != watchdog.OUTPUT_FAILED and sim.time >= 0 and _finite_state(sim):
+            sampled.finish(sim)  # the state where the run ended, even between samples
     except OSError as err:
         failure = watchdog.output_failure(err)
         status, reason = failure.status, failure.reason
@@ -574,16 +574,30 @@ def run(sim: Simulation, duration: float, observers: list[Observer] = (),
 
 class _Sampler:
     """Samples the observables and hands the row to every observer; ``last`` is the time of
-    the last row."""
+    the last row, ``handed`` how many observers have it."""
 
     def __init__(self, observers: list[Observer]):
         self.observers, self.last = observers, -math.inf
+        self.row: dict = {}
+        self.handed = 0
 
     def __call__(self, sim: Simulation) -> None:
-        row = {"t": sim.time, **sim.sample()}
+        self.row, self.handed = {"t": sim.time, **sim.sample()}, 0
         self.last = sim.time
         for obs in self.observers:
-            obs.on_sample(sim, row)
+            obs.on_sample(sim, self.row)
+            self.handed += 1
+
+    def finish(self, sim: Simulation) -> None:
+        """At the run's end: a row of the state where it ended if that is past the last one;
+        else the last row to the observers an interrupt (Ctrl-C, SIGTERM) kept it from, so
+        that each has every row once."""
+        if sim.time > self.last:
+            self(sim)
+            return
+        for obs in self.observers[self.handed:]:
+            obs.on_sample(sim, self.row)
+            self.handed += 1
 
 
 def _finite_state(sim: Simulation) -> bool:

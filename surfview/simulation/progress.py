@@ -19,6 +19,9 @@ class ProgressBar:
 
     def on_start(self, sim: Simulation) -> None:
         self.t0 = sim.time
+        # the run's end: ``duration`` past the release at t = 0, after a relaxation from
+        # t0 < 0 (:func:`surfview.simulation.loop.run`), or past t0 without one
+        self.end = max(sim.time, 0.0) + self.duration
         self.steps0 = sim.steps
         self.wall0 = time.perf_counter()
         self.last = 0.0
@@ -31,13 +34,14 @@ class ProgressBar:
         self._draw(sim, now)
 
     def _draw(self, sim: Simulation, now: float, end: str = "") -> None:
-        done = min(max((sim.time - self.t0) / self.duration, 0.0), 1.0)
+        span = self.end - self.t0
+        done = min(max((sim.time - self.t0) / span, 0.0), 1.0) if span > 0 else 1.0
         elapsed = now - self.wall0
         rate = (sim.steps - self.steps0) / elapsed if elapsed > 0 else 0.0
         eta = elapsed * (1 - done) / done if done > 0 else float("inf")
         width = 24
         bar = "#" * int(done * width) + "-" * (width - int(done * width))
-        line = (f"[{bar}] t = {sim.time:7.3f} / {self.t0 + self.duration:.3f} s  "
+        line = (f"[{bar}] t = {sim.time:7.3f} / {self.end:.3f} s  "
                 f"{rate:7.1f} steps/s  ETA {_fmt(eta)}")
         try:
             if self.tty:
