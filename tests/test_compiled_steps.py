@@ -36,17 +36,26 @@ class SliderMoves:
         return True
 
 
-def both_ways(monkeypatch, scene, overrides, duration, changes=None):
-    """The same run one step per call and compiled; returns (stepwise, compiled)."""
-    sims = []
+def each_way(monkeypatch, scene, overrides, duration, changes=None, observers=()):
+    """The same run one step per call and compiled: [(stepwise sim, result), (compiled ...)]
+    (``observers``: a function that makes a fresh list for each run)."""
+    runs = []
     for per_call in (1, loop.MAX_STEPS_PER_CALL):
         monkeypatch.setattr(loop, "MAX_STEPS_PER_CALL", per_call)
         sim = Simulation(load_scene(scene, overrides))
         control = SliderMoves(changes) if changes else None
-        result = run(sim, duration, control=control)
+        result = run(sim, duration, observers() if observers else [], control=control)
+        runs.append((sim, result))
+    return runs
+
+
+def both_ways(monkeypatch, scene, overrides, duration, changes=None):
+    """The same run one step per call and compiled, both completed; returns (stepwise,
+    compiled)."""
+    runs = each_way(monkeypatch, scene, overrides, duration, changes)
+    for _, result in runs:
         assert result.status == "completed", result.reason
-        sims.append(sim)
-    stepwise, compiled = sims
+    stepwise, compiled = (sim for sim, _ in runs)
     assert stepwise.compiled_steps.calls == 0
     # the compiled calls did take the run, several steps at a time
     assert compiled.compiled_steps.steps > 0.8 * compiled.steps
@@ -61,7 +70,8 @@ def assert_same_particles(a, b):
     assert np.array_equal(a.state.kind, b.state.kind)
     for field in ("pos", "vel", "rho"):
         x, y = getattr(a.state, field), getattr(b.state, field)
-        assert np.allclose(x, y, rtol=1e-9, atol=1e-12), (field, np.abs(x - y).max())
+        assert np.allclose(x, y, rtol=1e-9, atol=1e-12, equal_nan=True), (field,
+                                                                          np.abs(x - y).max())
 
 
 @pytest.mark.parametrize("law", ["proportional", "pid"])
@@ -103,16 +113,116 @@ def test_removals_by_the_watchdog_cut_a_compiled_call_and_run_the_same(monkeypat
     assert_same_particles(a, b)
 
 
-def test_antuono_diffusion_and_shifting_run_the_same_compiled(monkeypatch):
-    """The pass of renormalised gradients and shifts (``density_diffusion: antuono``,
-    ``shifting: 2``) inside the compiled steps as in the step-by-step loop; the shifts did move
-    the particles (against the same run without them)."""
-    overrides = ["physics.density_diffusion=antuono", "physics.shifting=2", "run.record=false"]
-    a, b = both_ways(monkeypatch, "dambreak", overrides, 0.1)
+@pytest.mark.parametrize("options", [
+    ["physics.density_diffusion=antuono"],
+    ["physics.shifting=2"],
+    ["physics.density_diffusion=antuono", "physics.shifting=2"],
+], ids=["antuono", "shifting", "both"])
+def test_antuono_diffusion_and_shifting_each_alone_run_the_same_compiled(monkeypatch, options):
+    """The pass of renormalised gradients and shifts inside the compiled steps as in the
+    step-by-step loop, for each option alone and both together (the pass runs when either is
+    on); each changed the run (against the scene's Fourtakas diffusion and no shifting)."""
+    a, b = both_ways(monkeypatch, "dambreak", [*options, "run.record=false"], 0.1)
     assert_same_particles(a, b)
-    plain = Simulation(load_scene("dambreak", ["physics.density_diffusion=antuono",
-                                               "run.record=false"]))
+    plain = Simulation(load_scene("dambreak", ["run.record=false"]))
     assert run(plain, 0.1).status == "completed"
     order_a, order_p = np.argsort(a.state.ids), np.argsort(plain.state.ids)
-    apart = np.abs(a.state.pos[order_a] - plain.state.pos[order_p]).max()
-    assert apart > 1e-4  # (m: a tenth of a millimetre; the spacing is 2 cm)
+    if "physics.shifting=2" in options:
+        apart = np.abs(a.state.pos[order_a] - plain.state.pos[order_p]).max()
+        assert apart > 1e-4  # (m: a tenth of a millimetre; the spacing is 2 cm)
+    else:
+        denser = np.abs(a.state.rho[order_a] - plain.state.rho[order_p]).max()
+        assert denser > 0.1  # (kg/m^3)
+
+
+# -- every edge of the watchdog that ends a compiled call, one at a time ------------------------
+
+TWO_BLOCKS = (
+    "scene: {{name: two-blocks}}\nphysics: {{gravity: [0, 0, 0]}}\n"
+    "time: {{stepping: fixed, dt: 0.0005}}\n"
+    "domain: {{min: [-0.5, -0.5, -0.5], max: [0.6, 0.6, 0.7]}}\n"
+    "watchdog: {{density_band: 0.0001}}\n"
+    "fluid:\n"
+    "  - {{min: [0, 0, 0], max: [0.1, 0.1, 0.1], velocity: [0, 0, {0}], hydrostatic: false}}\n"
+    "  - {{min: [0, 0, 0.1], max: [0.1, 0.1, 0.2], velocity: [0, 0, {1}], hydrostatic: false}}\n"
+)
+FALLING = (
+    "scene: {name: falling}\ntime: {stepping: fixed, dt: 0.0005}\n"
+    "domain: {min: [-0.5, -0.5, -0.5], max: [0.6, 0.6, 0.6]}\n"
+    "observe: {sample_interval: 0.005}\n"
+    "fluid:\n  - {min: [0, 0, 0], max: [0.1, 0.1, 0.1], hydrostatic: false}\n"
+)
+THROWN_OUT = ["fluid=[{min: [0, 0, 0], max: [0.4, 0.3, 0.2]}, {min: [0.16, 0.5, 0.06], "
+              "max: [0.24, 0.54, 0.14], velocity: [0, 6, 0], hydrostatic: false}]"]
+
+
+class InjectNaN:
+    """An observer that corrupts one fluid particle's velocity at the third sample (between
+    two compiled calls)."""
+
+    def __init__(self):
+        self.samples = 0
+
+    def on_start(self, sim): ...
+
+    def on_sample(self, sim, row):
+        self.samples += 1
+        if self.samples == 3:
+            sim.state.vel[np.flatnonzero(sim.state.kind == 0)[0], 1] = np.nan
+
+    def on_end(self, sim, result): ...
+
+
+# case: (scene, overrides, duration, observers, the status, a word of the reason)
+EDGES = {
+    # two blocks drawn apart at 2 mm/s: the water between them thins past 999.9 kg/m^3 in the
+    # third step, before the sound it makes compresses any past 1000.1 (pushed together, the
+    # other way round)
+    "density below the band": (TWO_BLOCKS.format(-0.002, 0.002), [], 0.05, None, "diverged",
+                               "left the band"),
+    "density above the band": (TWO_BLOCKS.format(0.002, -0.002), [], 0.05, None, "diverged",
+                               "left the band"),
+    # free fall past 0.025 c = 0.5 m/s after 51 ms
+    "speed past the limit": (FALLING, ["watchdog.max_speed_fraction=0.025"], 0.2, None,
+                             "diverged", "exceeds 0.50 m/s"),
+    "a value not finite": (FALLING, [], 0.05, lambda: [InjectNaN()], "diverged", "NaN"),
+    # the block falls out through the domain's floor at y = -0.05 m after about 0.1 s
+    "outside the domain, stop": (FALLING, ["domain.min=[-0.5, -0.05, -0.5]"], 0.2, None,
+                                 "left_domain", "outside domain"),
+    # 32 particles thrown up out of the still tank, removed one step after another
+    "outside the domain, remove": ("still-tank", [*THROWN_OUT, "time.dt=0.0004",
+                                                  "watchdog.out_of_domain=remove",
+                                                  "watchdog.max_removed_fraction=0.05"],
+                                   0.05, None, "completed", ""),
+    # a board beside the tank, over nothing, falls out of the domain's bottom
+    "the board outside the domain": ("floating-board", [
+        "board.center=[0.42, 0.22, 0.3]", "domain.max=[0.6, 0.6, 0.7]",
+        "relaxation.duration=0"], 0.4, None, "body_left_domain", "left the domain"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(EDGES))
+def test_each_edge_of_the_watchdog_ends_a_compiled_call_where_the_step_by_step_run_ends(
+        monkeypatch, tmp_path, case):
+    """A statistic past one limit at a time: the compiled calls stop at the step that crossed
+    it, as the step-by-step loop does, with the same status, reason and particles; where
+    the watchdog removes instead, the same particles go at the same steps."""
+    scene, overrides, duration, observers, status, words = EDGES[case]
+    if "\n" in scene:
+        path = tmp_path / "scene.yaml"
+        path.write_text(scene)
+        scene = str(path)
+    (a, ra), (b, rb) = each_way(monkeypatch, scene, [*overrides, "run.record=false"], duration,
+                                observers=observers)
+    assert ra.status == status and words in ra.reason, ra
+    assert (rb.status, rb.reason, rb.failed_at) == (ra.status, ra.reason, ra.failed_at)
+    assert b.compiled_steps.calls >= 1  # the compiled calls took the steps after the first
+    assert b.compiled_steps.steps >= min(0.5 * b.steps, b.steps - 2)
+    assert_same_particles(a, b)
+    assert b.removed_out_of_domain == a.removed_out_of_domain
+    if case == "outside the domain, remove":
+        assert a.removed_out_of_domain == 32
+    if case.startswith("density"):  # the one edge alone was crossed, after the first step
+        lo, hi = a.last_stats.min_density, a.last_stats.max_density
+        assert (lo < 999.9 < hi < 1000.1) if "below" in case else (999.9 < lo < 1000.1 < hi)
+        assert a.steps >= 3
