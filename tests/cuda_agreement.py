@@ -149,10 +149,11 @@ def _differences(sims: dict, stats: dict) -> dict:
 # same run alone on the cpu backend: a different controller setting and a shorter run (12
 # steps, the last of which fails after its forces, as when its board's step raises: it leaves
 # the batch in mid-step and the other goes on), and a watchdog that removes the fluid outside
-# a narrow density band in the second run only.
+# a narrow density band and a shorter time step in the second run only.
 BATCH = [
     ([*TINY_SURF[1], "controller.z_target=-0.1", "controller.sigma=20"], 12),
-    ([*TINY_SURF[1], "watchdog.out_of_band=remove", "watchdog.density_band=0.005"], 20),
+    ([*TINY_SURF[1], "watchdog.out_of_band=remove", "watchdog.density_band=0.005",
+      "time.dt=0.0008"], 20),
 ]
 
 

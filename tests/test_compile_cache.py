@@ -88,3 +88,51 @@ def test_an_edit_to_a_called_function_is_compiled_again_and_the_rest_of_the_cach
     assert dropped == ["pkgx.helper", "pkgx.kernel", "pkgx.late"]
     assert {p: p.stat().st_mtime_ns for p in cache_files(package / "other.py")} == other_cache
     assert run_probe(tmp_path) == [10.0, 1.0, []]  # the digests written: nothing more to drop
+
+
+def test_the_drop_reaches_every_importer_through_others_and_each_rule_holds(tmp_path,
+                                                                             monkeypatch):
+    """drop_stale_caches on a package whose cache files are stand-ins (no numba compiles):
+    with no digests every module's cache goes; with nothing changed none; an edit to base.py
+    drops base, mid (which imports it) and top (which imports mid alone), and keeps other's;
+    with SURFVIEW_KEEP_NUMBA_CACHE=1 nothing goes whatever changed."""
+    from surfview.compile_cache import drop_stale_caches
+
+    monkeypatch.delenv(KEEP_VARIABLE, raising=False)
+    package = tmp_path / "pkgy"
+    package.mkdir()
+    sources = {"__init__.py": "", "base.py": "X = 1\n", "mid.py": "from .base import X\n",
+               "top.py": "def f():\n    from . import mid\n    return mid.X\n",
+               "other.py": "Y = 2\n"}
+    for name, text in sources.items():
+        (package / name).write_text(text)
+    cache = package / "__pycache__"
+    cache.mkdir()
+
+    def stand_ins() -> dict[str, bool]:
+        for name in ("base", "mid", "top", "other"):
+            for suffix in ("nbi", "1.nbc"):
+                (cache / f"{name}.f-1.py311.{suffix}").touch()
+        return present()
+
+    def present() -> dict[str, bool]:
+        return {name: (cache / f"{name}.f-1.py311.nbi").exists()
+                for name in ("base", "mid", "top", "other")}
+
+    stand_ins()
+    assert drop_stale_caches(package) == ["pkgy", "pkgy.base", "pkgy.mid", "pkgy.other",
+                                          "pkgy.top"]
+    assert not any(present().values())
+    stand_ins()
+    assert drop_stale_caches(package) == []
+    (package / "base.py").write_text("X = 3\n")
+    assert drop_stale_caches(package) == ["pkgy.base", "pkgy.mid", "pkgy.top"]
+    assert present() == {"base": False, "mid": False, "top": False, "other": True}
+    assert not list(cache.glob("top.*"))  # the index and the data alike
+    stand_ins()
+    (package / "other.py").write_text("Y = 4\n")
+    monkeypatch.setenv(KEEP_VARIABLE, "1")
+    assert drop_stale_caches(package) == []
+    assert all(present().values())
+    monkeypatch.delenv(KEEP_VARIABLE)
+    assert drop_stale_caches(package) == ["pkgy.other"]  # the edit is still seen

@@ -162,10 +162,10 @@ def test_few_launches_per_step(simulated):
 @agreement
 def test_a_batch_steps_each_run_as_the_cpu_steps_it_alone(simulated):
     """Two runs of the small surf in one batch (cuda_agreement.BATCH): a different controller
-    setting, a run that fails in its 12th step after the forces and leaves in mid-step while
-    the other goes on to 20, density-band removals in one run only, and every run's share of
-    the rows grown (moved) after 6 steps. Each agrees to round-off with the same run alone on
-    the cpu, over the steps it finished."""
+    setting and time step, a run that fails in its 12th step after the forces and leaves in
+    mid-step while the other goes on to 20, density-band removals in one run only, and every
+    run's share of the rows grown (moved) after 6 steps. Each agrees to round-off with the
+    same run alone on the cpu, over the steps it finished."""
     batch = simulated[0]["batch"]
     assert batch["failures"] == []
     assert batch["cap"][1] > batch["cap"][0]
@@ -230,6 +230,55 @@ def test_every_kernel_compiles_for_a_gpu(simulated, tmp_path):
     for name in ("count_cells", "boundary_pressure", "momentum", "continuity", "update",
                  "place_body", "body_resultant", "free_boundary", "compact"):
         assert compiled.get(name, 0) >= 1, name
+
+
+# A batch's kick and update kernels on two runs of three rows each (the simulator, 4 threads a
+# block), every fluid row with u = (1, 2, 3) m/s, a = (1, 1, 1) m/s^2 and drho = 100 kg/m^3/s:
+# each run's rows must move by their own run's dt (0.001 and 0.0025 s), as the CPU's step
+# x <- x + dt (u + dt a), rho <- rho + dt drho gives them.
+OWN_STEP_PROBE = """
+import json
+import numpy as np
+from surfview.physics.cuda import kernels
+from surfview.physics.particles import FLUID
+from surfview.scene.build import fluid_parameters
+from surfview.scene.loader import load_scene
+
+cap, runs = 3, 2
+n = cap * runs
+k = fluid_parameters(load_scene("dambreak")).constants()
+order = np.arange(n)
+kind = np.full(n, FLUID, dtype=np.int8)
+pos, vel = np.zeros((n, 3)), np.tile([1.0, 2.0, 3.0], (n, 1))
+acc, svel = np.ones((n, 3)), np.zeros((n, 3))
+rho, drho = np.full(n, 1000.0), np.full(n, 100.0)
+mass, p_over_rho2, volume = np.full(n, 0.008), np.zeros(n), np.zeros(n)
+dts = np.array([0.001, 0.0025])
+stats = np.zeros((runs, 6))
+domain = np.array([-1.0, -1.0, -1.0, 1.0, 1.0, 1.0])
+kernels.kick[2, 4](order, n, cap, vel, acc, kind, svel, dts, runs, stats)
+kernels.update[(1, runs), (4, 1)](cap, np.full(runs, cap), pos, vel, acc, rho, drho, mass, kind,
+                                  p_over_rho2, volume, dts, k, domain, stats)
+print(json.dumps({"pos": pos.tolist(), "vel": vel.tolist(), "rho": rho.tolist()}))
+"""
+
+
+def test_each_run_of_a_batch_is_kicked_and_moved_with_its_own_time_step():
+    """The sweep's GPU batch steps runs of different dt (time.dt is not among what a batch
+    shares): the kick u <- u + dt_r a and the update x <- x + dt_r u, rho <- rho + dt_r drho
+    take each row's own run's dt_r, on the kernels the GPU runs (under the simulator)."""
+    _need_numba_cuda()
+    env = {**{k: v for k, v in os.environ.items() if k != "NUMBA_ENABLE_CUDASIM"}, **SIMULATOR}
+    done = subprocess.run([sys.executable, "-c", OWN_STEP_PROBE], capture_output=True,
+                          text=True, timeout=300, env=env, cwd=REPO)
+    assert done.returncode == 0, done.stderr[-3000:]
+    got = {name: np.array(value) for name, value in json.loads(done.stdout).items()}
+    for run, dt in enumerate((0.001, 0.0025)):
+        rows = slice(3 * run, 3 * run + 3)
+        kicked = np.array([1.0, 2.0, 3.0]) + dt
+        assert np.allclose(got["vel"][rows], kicked, rtol=0, atol=1e-15)
+        assert np.allclose(got["pos"][rows], dt * kicked, rtol=0, atol=1e-15)
+        assert np.allclose(got["rho"][rows], 1000.0 + dt * 100.0, rtol=0, atol=1e-12)
 
 
 def test_the_cli_runs_the_still_tank_on_the_cuda_backend(tmp_path):

@@ -139,14 +139,72 @@ def test_the_experiment_s_probes_wet_in_the_order_the_front_reaches_them():
     assert abs(exp["H4"][0] - 0.55) < 0.01
 
 
-def test_the_experiment_against_itself():
+def test_first_passage_interpolates_between_the_samples_around_the_level():
+    """A ramp p = 1000 (t - 0.3) Pa/s sampled every 1 ms from t = 0.3005 s crosses 2 kPa at
+    exactly 0.302 s, between two samples; a series that starts above the level passes it at
+    its first sample, one that never reaches it never does."""
+    times = 0.3005 + 0.001 * np.arange(10)
+    values = 1e6 * (times - 0.3)
+    assert spheric2.first_passage(times, values, 2000.0) == pytest.approx(0.302, abs=1e-12)
+    # between 0.3015 s (1.5 kPa) and 0.3025 s (2.5 kPa), not at either sample
+    assert spheric2.first_passage(times, values, 1600.0) == pytest.approx(0.3016, abs=1e-12)
+    assert spheric2.first_passage(times, values, 0.0) == times[0]
+    assert np.isnan(spheric2.first_passage(times, values, 1e9))
+
+
+def test_the_running_mean_spreads_a_spike_over_its_window():
+    """A one-sample spike of 5 kPa in 1-kHz samples: the centred 5-ms mean is 1 kPa over five
+    samples and 0 elsewhere, and a steady value stays as it is."""
+    times = 0.001 * np.arange(40)
+    spike = np.zeros(40)
+    spike[20] = 5000.0
+    smooth = spheric2.running_mean(times, spike, spheric2.RUNNING_MEAN_S)
+    assert np.allclose(smooth[18:23], 1000.0) and np.allclose(np.delete(smooth, range(18, 23)),
+                                                              0.0)
+    assert np.allclose(spheric2.running_mean(times, np.full(40, 7.0), 0.005)[2:-2], 7.0)
+
+
+def test_the_figures_against_the_experiment_shifted_scaled_and_offset():
+    """The experiment's own record, changed as a run might differ from it: P1 10 ms late
+    reads an arrival error of 10 ms, P1 1.2 times as strong a peak and a mean 20 % high; each
+    height 1 cm high a mean error of 1 cm over 0-6 s; a surge that has run d = 0.3 t / 0.2 s
+    from the door reads X = d / 0.55 at T' = 0.85 (t = 0.85 sqrt(0.55 / 9.81) s); a run
+    shorter than that has no front figure."""
     exp = spheric2.experiment()
-    figures = spheric2.spheric2_figures(exp["t"], {k: v for k, v in exp.items() if k != "t"})
-    assert figures["P1_arrival_error_s"] == 0.0
-    assert figures["P1_mean_relative_error"] == 0.0
-    assert 0.39 < figures["P1_arrival_experiment_s"] < 0.40
+    t = exp["t"]
+    late = spheric2.spheric2_figures(t + 0.010, {"P1": exp["P1"]})
+    assert 0.39 < late["P1_arrival_experiment_s"] < 0.40
+    assert late["P1_arrival_s"] == pytest.approx(late["P1_arrival_experiment_s"] + 0.010,
+                                                 abs=1e-12)
+    assert late["P1_arrival_error_s"] == pytest.approx(0.010, abs=1e-12)
+    strong = spheric2.spheric2_figures(t, {"P1": 1.2 * exp["P1"]})
+    assert strong["P1_peak_5ms_relative_error"] == pytest.approx(0.2, rel=1e-9)
+    assert strong["P1_mean_relative_error"] == pytest.approx(0.2, rel=1e-9)
+    high = {**{name: exp[name] + 0.01 for name in spheric2.HEIGHTS}, "surge_run": 0.3 * t / 0.2}
+    figures = spheric2.spheric2_figures(t, high)
     for name in spheric2.HEIGHTS:
-        assert figures[f"{name}_mean_abs_error_m"] == 0.0
+        assert figures[f"{name}_mean_abs_error_m"] == pytest.approx(0.01, rel=1e-9)
+        assert figures[f"{name}_compared_until_s"] == 6.0
+    t_front = 0.85 * np.sqrt(0.55 / 9.81)
+    assert figures["front_X_at_T085"] == pytest.approx(0.3 * t_front / 0.2 / 0.55, rel=1e-9)
+    assert figures["front_X_at_T085_experiment"] == pytest.approx((1.992 - 1.488) / 0.55)
+    early = t < t_front - 0.001
+    short = spheric2.spheric2_figures(t[early], {"surge_run": high["surge_run"][early]})
+    assert "front_X_at_T085" not in short
+
+
+def test_p1_dry_samples_count_as_the_air_s_zero_and_a_short_run_has_no_mean():
+    """NaN (no water within the probe's reach) is 0 Pa; the 0.5-2 s mean needs the samples up
+    to 2 s (less the running mean's half window)."""
+    t = 0.001 * np.arange(2001)
+    p1 = np.where(t < 0.5, np.nan, 1000.0)
+    figures = spheric2.pressure_figures(t, p1)
+    assert figures["mean_pa"] == pytest.approx(1000.0)
+    assert figures["arrival_s"] != figures["arrival_s"]  # never 2 kPa: NaN
+    assert figures["peak_5ms_pa"] == pytest.approx(1000.0)
+    cut = t <= 1.99
+    assert np.isnan(spheric2.pressure_figures(t[cut], p1[cut])["mean_pa"])
+    assert spheric2.pressure_figures(t[t <= 1.9965], p1[t <= 1.9965])["mean_pa"] == 1000.0
 
 
 # the still tank at its start: water at rest on the lattice up to H = 0.3 m, each particle's

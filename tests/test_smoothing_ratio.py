@@ -66,12 +66,15 @@ def test_water_and_walls_sit_on_the_spacing_h_over_ratio(ratio):
 
 
 def test_the_kernel_and_the_step_keep_h():
-    """The ratio moves the particles, not the kernel: the fluid's constants carry h, the
-    neighbour search lists the lattice's neighbours within 2h for a particle inside the
-    column, and the scene's fixed step stays (its Courant limit is h's)."""
+    """The ratio moves the particles, not the kernel: the fluid's constants carry h (and a
+    shift limit of 0.1 dx), the neighbour search lists the lattice's neighbours within 2h for
+    a particle inside the column, and the scene's fixed step stays (its Courant limit is
+    h's)."""
     ratio = 1.6
     config = load_scene("dambreak", [f"physics.smoothing_ratio={ratio}"])
     assert fluid_parameters(config).h == H
+    # the largest shift of a step is a tenth of the spacing, not of h (DualSPHysics' 0.1 dx)
+    assert fluid_parameters(config).shift_limit == pytest.approx(0.1 * H / ratio, rel=1e-12)
     assert config.time.dt == load_scene("dambreak").time.dt
     state = build_particles(config)
     fluid = state.kind == FLUID
