@@ -107,11 +107,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--repeats", type=int, default=200)
+    parser.add_argument("--set", dest="overrides", action="append", default=[],
+                        help="KEY=VALUE for the surf scene (a coarser physics.h for a quick try)")
     parser.add_argument("--step-ms", type=float, default=None,
                         help="the whole step's ms to put the gain on (default: measured here)")
     args = parser.parse_args()
     numba.set_num_threads(args.threads)
-    sim = Simulation(load_scene("surf", []))
+    sim = Simulation(load_scene("surf", args.overrides))
     run(sim, 0.05)
     start = time.perf_counter()
     for _ in range(100):

@@ -63,9 +63,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--repeats", type=int, default=30)
+    parser.add_argument("--set", dest="overrides", action="append", default=[],
+                        help="KEY=VALUE for the surf scene (a coarser physics.h for a quick try)")
     args = parser.parse_args()
     numba.set_num_threads(args.threads)
-    sim = Simulation(load_scene("surf", []))
+    sim = Simulation(load_scene("surf", args.overrides))
     run(sim, 0.05)
     st, s = sim.stepper, sim.state
     h, m, k = st.params.h, st.active, st.constants
@@ -122,18 +124,20 @@ def main() -> None:
     print(f"{'skin/h':>7} {'candidates':>10} {'build ms':>9} {'filter ms':>10} {'check ms':>9} "
           f"{'builds/step':>11} {'list ms/step':>13}")
     for skin in (0.2, 0.3, 0.5):
-        candidates, build, filtering, check, builds = _kept_list(skin, h, args.repeats)
+        candidates, build, filtering, check, builds = _kept_list(skin, h, args.repeats,
+                                                                 args.overrides)
         cost = check + filtering + build * builds
         print(f"{skin:>7.1f} {candidates:>10} {build:>9.3f} {filtering:>10.3f} {check:>9.3f} "
               f"{builds:>11.3f} {cost:>9.3f} ({cost / fresh_search:.2f}x of a fresh search, "
               f"{fresh_search:.3f} ms)")
 
 
-def _kept_list(skin: float, h: float, repeats: int) -> tuple[int, float, float, float, float]:
+def _kept_list(skin: float, h: float, repeats: int,
+               overrides: list[str]) -> tuple[int, float, float, float, float]:
     """On ``surf`` with the stepper keeping its pairs with ``skin`` [h]: the candidates, the
     times of their build, the filter and the displacement check [ms], and the builds per
     step over 200 steps."""
-    sim = _surf_with_kept_skin(skin)
+    sim = _surf_with_kept_skin(skin, overrides)
     st, s = sim.stepper, sim.state
     kept = st.kept_pairs
     before = kept.builds
@@ -158,12 +162,12 @@ def _kept_list(skin: float, h: float, repeats: int) -> tuple[int, float, float, 
     return int(probe.count.sum()), build, filtering, check, builds
 
 
-def _surf_with_kept_skin(skin: float) -> Simulation:
+def _surf_with_kept_skin(skin: float, overrides: list[str]) -> Simulation:
     """``surf`` 0.05 s after its release, its stepper keeping its pair list with ``skin``."""
     original = stepper_module.KEPT_SKIN
     stepper_module.KEPT_SKIN = skin
     try:
-        sim = Simulation(load_scene("surf", []))
+        sim = Simulation(load_scene("surf", overrides))
     finally:
         stepper_module.KEPT_SKIN = original
     run(sim, 0.05)
