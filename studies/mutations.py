@@ -66,6 +66,8 @@ FAST_TESTS = [
 
 FLUID_TESTS = ("tests/test_fluid_equations.py",)
 BOARD_TESTS = ("tests/test_board_forces.py",)
+COMPILED_EDGES = ("tests/test_compiled_steps.py::test_each_edge_of_the_watchdog_ends_a_compiled_"
+                  "call_where_the_step_by_step_run_ends",)
 
 
 @dataclass(frozen=True)
@@ -233,6 +235,59 @@ MUTATIONS = [
     Mutation("boundary pass: ghosts' p/rho^2 and volume not set",
              "surfview/physics/fluid.py", "if kind[i] == FLUID or kind[i] == GHOST:\n",
              "if kind[i] == FLUID:\n", FLUID_TESTS),
+    Mutation("compiled steps: the regularisation pass only when Antuono's diffusion and "
+             "shifting are both on",
+             "surfview/simulation/compiled_steps.py", "or constants.shifting > 0.0)",
+             "and constants.shifting > 0.0)",
+             ("tests/test_compiled_steps.py::test_antuono_diffusion_and_shifting_each_alone_"
+              "run_the_same_compiled",)),
+    Mutation("compiled steps: a particle outside the domain does not end the call",
+             "surfview/simulation/compiled_steps.py",
+             "if (stats[4] > 0 or stats[5] > 0 or stats[2] < rho_low",
+             "if (stats[4] > 0 or stats[2] < rho_low", COMPILED_EDGES),
+    Mutation("compiled steps: a value not finite does not end the call",
+             "surfview/simulation/compiled_steps.py",
+             "if (stats[4] > 0 or stats[5] > 0 or stats[2] < rho_low",
+             "if (stats[5] > 0 or stats[2] < rho_low", COMPILED_EDGES),
+    Mutation("compiled steps: a density below the band does not end the call",
+             "surfview/simulation/compiled_steps.py",
+             "if (stats[4] > 0 or stats[5] > 0 or stats[2] < rho_low or stats[3] > rho_high",
+             "if (stats[4] > 0 or stats[5] > 0 or stats[3] > rho_high", COMPILED_EDGES),
+    Mutation("compiled steps: a speed past the limit does not end the call",
+             "surfview/simulation/compiled_steps.py",
+             "or stats[0] > speed_limit):", "):", COMPILED_EDGES),
+    Mutation("gpu batch: every run kicked with the first run's time step",
+             "surfview/physics/cuda/kernels.py", "dt = dts[i // cap]", "dt = dts[0]",
+             ("tests/test_cuda_backend.py::test_each_run_of_a_batch_is_kicked_and_moved_with_"
+              "its_own_time_step",)),
+    Mutation("shifting: the largest shift a tenth of h, not of the spacing",
+             "surfview/scene/build.py", "shift_limit=SHIFT_LIMIT * ph.dx,",
+             "shift_limit=SHIFT_LIMIT * ph.h,", ("tests/test_smoothing_ratio.py",)),
+    Mutation("numba's cache: only the direct importers of an edited module dropped",
+             "surfview/compile_cache.py", "todo.append(name)", "pass",
+             ("tests/test_compile_cache.py",)),
+    Mutation("SIGTERM not handled as Ctrl-C: the run killed with its summary 'running'",
+             "surfview/cli.py", "    sigterm_as_interrupt()  # (serve", "    pass  # (serve",
+             ("tests/test_cli.py::test_ctrl_c_and_sigterm_end_the_run_as_interrupted_with_"
+              "outputs_kept",)),
+    Mutation("sweep: a SIGTERM to the sweep not passed on to its workers",
+             "surfview/batch/sweep.py", "                    worker.terminate()",
+             "                    pass",
+             ("tests/test_sweep.py::test_sigterm_ends_a_sweep_and_its_workers_and_a_resume_"
+              "redoes_only_the_run_cut_short",)),
+    Mutation("an interrupt while a row is handed out: the observers after it never get it",
+             "surfview/simulation/loop.py", "for obs in self.observers[self.handed:]:",
+             "for obs in self.observers[len(self.observers):]:",
+             ("tests/test_run_control.py::test_an_interrupt_while_a_row_is_handed_out_leaves_"
+              "every_observer_every_row_once",)),
+    Mutation("progress bar: its end one relaxation short of the run's",
+             "surfview/simulation/progress.py", "self.end = max(sim.time, 0.0) + self.duration",
+             "self.end = sim.time + self.duration",
+             ("tests/test_cli.py::test_the_progress_bar_runs_from_the_relaxation_to_the_run_s_"
+              "end",)),
+    Mutation("SPHERIC Test 2: a first passage taken from the sample after the level",
+             "surfview/validation/spheric2.py", "return float(times[i - 1] + (level - a)",
+             "return float(times[i] + (level - a)", ("tests/test_probes.py",)),
 ]
 
 
