@@ -10,6 +10,7 @@ change to the kernels, the board or the tests:
     python studies/mutations.py --only 1 4 7     # some of them
     python studies/mutations.py --jobs 1         # one at a time (default: two, on two copies)
     python studies/mutations.py --tests tests/test_kernel.py   # the same tests for every one
+    python studies/mutations.py --plant slips.json   # slips of your own instead of the list
 
 Each mutation names the test files (or tests) that cover the code it changes, and only those
 run on it; ``--tests`` runs one selection on all of them instead. The copy is the working tree
@@ -266,6 +267,9 @@ MUTATIONS = [
     Mutation("numba's cache: only the direct importers of an edited module dropped",
              "surfview/compile_cache.py", "todo.append(name)", "pass",
              ("tests/test_compile_cache.py",)),
+    Mutation("numba's cache: a fresh NUMBA_CACHE_DIR drops the cache beside the sources",
+             "surfview/compile_cache.py", "for path in cache_files(modules[name], kind):",
+             "for path in cache_files(modules[name]):", ("tests/test_compile_cache.py",)),
     Mutation("SIGTERM not handled as Ctrl-C: the run killed with its summary 'running'",
              "surfview/cli.py", "    sigterm_as_interrupt()  # (serve", "    pass  # (serve",
              ("tests/test_cli.py::test_ctrl_c_and_sigterm_end_the_run_as_interrupted_with_"
@@ -414,6 +418,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
                         help="mutations tested at once, each on a copy of its own, with the "
                         "cores shared among them (default: 2, or 1 on one core)")
+    parser.add_argument("--plant", type=Path, metavar="FILE",
+                        help="a JSON list of slips to plant instead of the list above, each "
+                        '{"label", "path", "old", "new", "tests": [...]} (the old text once '
+                        "in its file)")
     parser.add_argument("--timeout", type=float, default=600.0, help="seconds per test run")
     parser.add_argument("--after-suite", action="store_true",
                         help="the whole suite has just passed on this tree (.ci/run): the "
@@ -421,7 +429,13 @@ def main(argv: list[str] | None = None) -> int:
                         "the first file, not by running them all again")
     args = parser.parse_args(argv)
     graph = package_imports()
-    chosen = [(k, m) for k, m in enumerate(MUTATIONS, 1) if not args.only or k in args.only]
+    mutations = MUTATIONS
+    if args.plant is not None:
+        import json
+
+        mutations = [Mutation(m["label"], m["path"], m["old"], m["new"], tuple(m["tests"]))
+                     for m in json.loads(args.plant.read_text())]
+    chosen = [(k, m) for k, m in enumerate(mutations, 1) if not args.only or k in args.only]
     if args.list:
         for k, m in chosen:
             others = [name.rpartition(".")[2] for name in recompiled_modules(m.path, graph)

@@ -93,10 +93,14 @@ def cache_folders(source_file: Path) -> list[Path]:
     return [Path(locator(placeholder, str(source_file)).get_cache_path()) for locator in locators]
 
 
-def cache_files(source_file: Path) -> list[Path]:
-    """numba's cache files (indices and data) of the functions of one source file."""
+def cache_files(source_file: Path, kind: int | None = None) -> list[Path]:
+    """numba's cache files (indices and data) of the functions of one source file: in every
+    folder numba may keep them in, or in the ``kind``-th of :func:`cache_folders` alone."""
     stem = source_file.stem + "."
-    return [path for folder in cache_folders(source_file) if folder.is_dir()
+    folders = cache_folders(source_file)
+    if kind is not None:
+        folders = folders[kind:kind + 1]
+    return [path for folder in folders if folder.is_dir()
             for path in folder.iterdir()
             if path.name.startswith(stem) and path.suffix in CACHE_SUFFIXES]
 
@@ -107,30 +111,35 @@ def source_digests(root: Path) -> dict[str, str]:
             for path in sorted(root.rglob("*.py"))}
 
 
-def stamp_path(root: Path) -> Path:
-    """Where the digests are kept: in the first folder numba would cache the package's
-    ``__init__`` in that can be written, as numba chooses its own (the first when none can)."""
+def cache_kind(root: Path) -> int:
+    """Which of :func:`cache_folders` numba keeps the package's cache in now: the first that
+    can be written, as numba chooses its own (``NUMBA_CACHE_DIR`` when it is set; else beside
+    the sources, or the user-wide cache when they are read-only); the first when none can."""
     folders = cache_folders(root / "__init__.py")
-    for folder in folders:
+    for k, folder in enumerate(folders):
         try:
             folder.mkdir(parents=True, exist_ok=True)
         except OSError:
             continue
         if os.access(folder, os.W_OK | os.X_OK):
-            return folder / STAMP
-    return folders[0] / STAMP
+            return k
+    return 0
 
 
 def drop_stale_caches(root: Path) -> list[str]:
     """Remove the numba cache files of every module of the package at ``root`` that may hold
     code of a source file changed since the digests were last written (all of them when there
-    are none), then write the digests; the names of the modules whose cache went. A folder it
-    cannot write is left as it is (numba then compiles without a cache there)."""
+    are none), in the cache numba uses now (:func:`cache_kind`), then write the digests there;
+    the names of the modules whose cache went. A folder it cannot write is left as it is
+    (numba then compiles without a cache there)."""
     if os.environ.get(KEEP_VARIABLE, "") not in ("", "0"):
         return []
     root = Path(root)
     digests = source_digests(root)
-    stamp = stamp_path(root)
+    # The digests speak for the cache beside them alone: a run with a fresh NUMBA_CACHE_DIR
+    # finds none there and must not take the cache beside the sources for stale
+    kind = cache_kind(root)
+    stamp = cache_folders(root / "__init__.py")[kind] / STAMP
     try:
         kept = json.loads(stamp.read_text(encoding="utf-8"))
     except (OSError, ValueError):
@@ -145,7 +154,7 @@ def drop_stale_caches(root: Path) -> list[str]:
     else:
         stale = set(modules)
     for name in sorted(stale):
-        for path in cache_files(modules[name]):
+        for path in cache_files(modules[name], kind):
             try:
                 path.unlink()
             except OSError:

@@ -95,7 +95,8 @@ def test_the_drop_reaches_every_importer_through_others_and_each_rule_holds(tmp_
     """drop_stale_caches on a package whose cache files are stand-ins (no numba compiles):
     with no digests every module's cache goes; with nothing changed none; an edit to base.py
     drops base, mid (which imports it) and top (which imports mid alone), and keeps other's;
-    with SURFVIEW_KEEP_NUMBA_CACHE=1 nothing goes whatever changed."""
+    with SURFVIEW_KEEP_NUMBA_CACHE=1 nothing goes whatever changed; under a NUMBA_CACHE_DIR of
+    its own a run leaves the cache beside the sources alone."""
     from surfview.compile_cache import drop_stale_caches
 
     monkeypatch.delenv(KEEP_VARIABLE, raising=False)
@@ -136,3 +137,13 @@ def test_the_drop_reaches_every_importer_through_others_and_each_rule_holds(tmp_
     assert all(present().values())
     monkeypatch.delenv(KEEP_VARIABLE)
     assert drop_stale_caches(package) == ["pkgy.other"]  # the edit is still seen
+    # a run with a cache folder of its own (NUMBA_CACHE_DIR) finds no digests there: what it
+    # drops is that folder's, and the cache beside the sources stays for the next run
+    from numba.core import config
+
+    stand_ins()
+    monkeypatch.setattr(config, "CACHE_DIR", str(tmp_path / "elsewhere"))
+    assert len(drop_stale_caches(package)) == 5
+    assert all(present().values())
+    monkeypatch.setattr(config, "CACHE_DIR", "")
+    assert drop_stale_caches(package) == []

@@ -173,6 +173,14 @@ def test_the_integral_holds_while_the_weight_shift_is_saturated_or_theta_capped(
     assert step(-0.01, theta=0.25) == pytest.approx(0.09)
     assert step(0.06) == 0.1 and step(-0.06) == 0.1  # beyond the band: the approach
     assert step(0.06, band=0.1) == pytest.approx(0.16)
+    # at each rule's edge: the band's own width is outside it, T = 1 and T = 0 are saturated,
+    # theta = theta_m is capped; just inside each, J takes the whole step
+    assert step(0.05) == 0.1 and step(-0.05) == 0.1
+    assert step(0.0499) == pytest.approx(0.1499) and step(-0.0499) == pytest.approx(0.0501)
+    assert step(0.01, ratio=1.0) == 0.1 and step(0.01, ratio=0.999) == pytest.approx(0.11)
+    assert step(-0.01, ratio=0.0) == 0.1 and step(-0.01, ratio=0.001) == pytest.approx(0.09)
+    assert step(0.01, theta=0.2) == 0.1 and step(0.01, theta=0.199) == pytest.approx(0.11)
+    assert step(0.0) == 0.1  # no error, no change
 
 
 def test_the_integral_gain_is_a_live_slider_that_reaches_the_board_step_s_values():
