@@ -205,3 +205,23 @@ def test_the_integral_gain_is_a_live_slider_that_reaches_the_board_step_s_values
     gains.set("controller.integral", 1.5)
     assert gains.values[live.INTEGRAL] == 1.5 and gains.integral == 1.5
     assert gains.values[live.WEIGHT] == config.surfer.weight  # the others where they were
+
+
+def test_a_live_value_is_set_under_its_own_section_only():
+    """LiveGains takes controller.<gain> and surfer.weight; the same name under the other
+    section (surfer.sigma, controller.weight) or a name it does not hold is refused, and
+    nothing is written."""
+    from surfview.control import gains as live
+    from surfview.control.gains import LiveGains
+    from surfview.scene.loader import load_scene
+
+    config = load_scene("surf")
+    gains = LiveGains(config.controller, config.surfer)
+    before = gains.values.copy()
+    for key in ("surfer.sigma", "controller.weight", "controller.nothing", "board.mu"):
+        with pytest.raises(KeyError, match=key):
+            gains.set(key, 3.0)
+    assert np.array_equal(gains.values, before)
+    gains.set("surfer.weight", 3.0)
+    gains.set("controller.sigma", 7.0)
+    assert gains.values[live.WEIGHT] == 3.0 and gains.values[live.SIGMA] == 7.0

@@ -224,3 +224,53 @@ def test_the_pair_list_kept_over_steps_holds_every_pair_of_a_fresh_search_at_eve
     assert compared == steps
     assert sim.open_boundary.removed > 0 and sim.open_boundary.added > 0
     assert stepper.kept_pairs.builds < steps / 2  # kept, not built every step
+
+
+def test_the_kept_pair_list_is_built_again_exactly_when_a_pair_may_have_come_within_2h():
+    """VerletPairs' rule on its edges (skin s): the candidates within 2h + s miss no pair while
+    no moving particle has moved s (toward a wall, which does not move) and no two have moved
+    s toward each other, that is while the largest displacement is under s and twice the
+    largest distance of a displacement from the centre of their bounding box is under s. A
+    ghost and a board particle move as fluid does; a wall is not counted; a particle the list
+    does not know, or no build yet, means a build, a particle gone does not."""
+    from surfview.physics.kept_pairs import KEPT_BUILT, KEPT_VALID, N_KEPT, list_is_stale
+
+    skin = 0.004
+    rng = np.random.default_rng(5)
+    kind = np.array([FLUID, FLUID, GHOST, BODY, WALL, FLUID], dtype=np.int8)
+    built_pos = rng.uniform(0.0, 0.1, (len(kind), 3))
+    ids = np.arange(10, 10 + len(kind))
+    state = np.zeros(N_KEPT)
+
+    def stale(pos, ids=ids, valid=1.0):
+        state[KEPT_VALID], state[KEPT_BUILT] = valid, len(kind)
+        where = np.zeros(100, dtype=np.int64)
+        current = np.zeros(len(kind), dtype=np.int64)
+        return bool(list_is_stale(state, skin, pos, kind[:len(pos)], ids, np.arange(10, 16),
+                                  where, current, built_pos))
+
+    def moved(*moves):
+        pos = built_pos.copy()
+        for row, d in moves:
+            pos[row] += d
+        return pos
+
+    x = np.array([1.0, 0.0, 0.0])
+    assert not stale(built_pos)
+    assert stale(built_pos, valid=0.0)
+    # all moving particles carried the same way: the largest displacement decides at s
+    together = [(row, 0.999 * skin * x) for row in (0, 1, 2, 3, 5)]
+    assert not stale(moved(*together))
+    assert stale(moved(*[(row, skin * x) for row in (0, 1, 2, 3, 5)]))
+    # one alone (a ghost, a board particle or fluid) moving s: toward a still neighbour
+    for row in (0, 2, 3):
+        assert not stale(moved((row, 0.999 * skin * x))), row
+        assert stale(moved((row, skin * x))), row
+    assert not stale(moved((4, 10 * skin * x)))  # a wall's own position is not read
+    # two moving apart (or toward each other) by d each: 2 d is what their distance changed
+    assert not stale(moved((0, 0.4999 * skin * x), (1, -0.4999 * skin * x)))
+    assert stale(moved((0, 0.5 * skin * x), (1, -0.5 * skin * x)))
+    # a particle gone leaves its pairs behind (the filter drops them); one the list does not
+    # know has none listed
+    assert not stale(built_pos[:5], ids=ids[:5])
+    assert stale(built_pos, ids=np.array([10, 11, 12, 13, 14, 99]))

@@ -157,3 +157,44 @@ def test_pid_with_zero_ki_kd_reproduces_a_proportional_surf_run_bit_for_bit():
     for ra, rb in zip(rows_a, rows_b, strict=True):
         assert ra == rb  # every column of every sample, exactly
     assert any(abs(r["T"] - 0.5) > 1e-3 for r in rows_a)  # the weight shift was at work
+
+
+def test_what_the_outer_integral_reads_is_each_law_s_t_before_its_clip():
+    """unclipped_ratio: the proportional law's 0.5 - sigma (theta^ - min(theta, theta_m)) and
+    the PID law's 0.5 - (sigma e + K_i I + K_d D) from its state, past [0, 1] where they are
+    (the controller's integral holds while it is), theta capped at theta_m in both."""
+    from surfview.control import gains as live
+    from surfview.control.weight_shift import (
+        LAW_CODES,
+        PID_DERIVATIVE,
+        PID_INTEGRAL,
+        unclipped_ratio,
+    )
+
+    values = np.zeros(len(live.FIELDS))
+    values[live.SIGMA], values[live.THETA_MAX], values[live.KD] = 10.0, 0.1, 0.5
+    state = np.zeros(5)
+    state[PID_INTEGRAL], state[PID_DERIVATIVE] = 0.3, 0.2
+    proportional, pid = LAW_CODES["proportional"], LAW_CODES["pid"]
+    assert unclipped_ratio(proportional, state, values, 0.2, 0.05) == pytest.approx(-1.0)
+    assert unclipped_ratio(proportional, state, values, -0.2, 0.05) == pytest.approx(3.0)
+    assert unclipped_ratio(proportional, state, values, 0.2, 0.3) == pytest.approx(-0.5)
+    assert unclipped_ratio(pid, state, values, 0.2, 0.05) == pytest.approx(
+        0.5 - (10.0 * 0.15 + 0.3 + 0.5 * 0.2))
+    assert unclipped_ratio(pid, state, values, 0.2, 0.3) == pytest.approx(
+        0.5 - (10.0 * 0.1 + 0.3 + 0.5 * 0.2))
+
+
+def test_the_first_step_has_no_derivative_and_the_second_the_filtered_slope():
+    """The PID law's derivative needs a previous error: its first step, whatever the error,
+    adds nothing (no kick of K_d e / dt at the release); the second adds the backward-Euler
+    filtered slope D = dt / (tau_f + dt) (e2 - e1) / dt."""
+    from surfview.control.weight_shift import pid_ratio
+
+    sigma, kd, tau, dt = 2.0, 0.05, 0.02, 0.01
+    state = np.zeros(5)
+    first = pid_ratio(state, sigma, 0.0, kd, tau, 1.0, 0.1, 0.0, dt)
+    assert first == pytest.approx(0.5 - sigma * 0.1)
+    second = pid_ratio(state, sigma, 0.0, kd, tau, 1.0, 0.12, 0.0, dt)
+    derivative = dt / (tau + dt) * (0.12 - 0.1) / dt
+    assert second == pytest.approx(0.5 - (sigma * 0.12 + kd * derivative))

@@ -248,3 +248,22 @@ def test_shifting_evens_out_a_disordered_block_and_keeps_its_free_surface():
     assert moved[top].max() < 0.2 * moved[interior].max()
     assert abs(pos[top, 1].mean() - before[top, 1].mean()) < 0.01 * H
     assert pos[f, 1].max() <= before[f, 1].max() + 1e-12
+
+
+def test_the_renormalised_gradient_is_zero_where_det_l_is_under_one_hundredth():
+    """Antuono's <grad rho>_i = L_i^-1 g_i only where L_i can be inverted safely: a full kernel
+    support gives det L_i near 1, a splash's few neighbours a det L_i near 0, where L_i^-1 would
+    blow g_i up. On the edge, L_i = a I with a^3 = det L_i just under and just over 0.01: the
+    gradient is 0, then g_i / a."""
+    k = constants("antuono")
+    g = np.array([30.0, -20.0, 10.0])
+    moments = np.zeros((2, reg.N_MOMENTS))
+    for row, det in enumerate((0.0099, 0.0101)):
+        a = det ** (1.0 / 3.0)
+        moments[row, [reg.M_XX, reg.M_YY, reg.M_ZZ]] = a
+        moments[row, reg.M_GRAD_RHO:reg.M_GRAD_RHO + 3] = g
+    gradient, shift = np.zeros((2, 3)), np.zeros((2, 3))
+    kind = np.array([FLUID, FLUID], dtype=np.int8)
+    reg.finish_moments(moments, np.zeros((2, 3)), kind, k, DT, gradient, shift)
+    assert np.all(gradient[0] == 0.0)
+    assert np.allclose(gradient[1], g / 0.0101 ** (1.0 / 3.0), rtol=1e-12)
