@@ -266,3 +266,143 @@ def test_removing_particles_keeps_the_others_in_order_in_every_field(gone):
     assert state.n == keep.sum()
     for name in ParticleState.FIELDS:
         assert np.array_equal(getattr(state, name), before[name][keep]), name
+
+
+# -- the free boundary's rules at each face's edge, and the inflow's layers --------------------
+#
+# The region is the cube 0..5h: a particle is put at the middle of a face (the other two
+# coordinates at the cube's centre), then moved along the face's outward normal by ``out``
+# (negative: inside). Expected outcomes are written from SPEC's rule, not from the code.
+
+REGION_LOWER, REGION_UPPER = np.zeros(3), np.full(3, 5 * H)
+FACES = {"x below": (0, -1), "x above": (0, +1), "y below": (1, -1), "y above": (1, +1),
+         "z below": (2, -1), "z above": (2, +1)}
+RHO_BEFORE, RHO0 = 1003.0, 1000.0
+
+
+def off_face(face, out, z=None):
+    """A point ``out`` outside the middle of ``face`` of the region (inside where out < 0);
+    ``z`` replaces its z (for a point in the inflow buffer, upstream of the region)."""
+    axis, sign = FACES[face]
+    point = 0.5 * (REGION_LOWER + REGION_UPPER)
+    point[axis] = (REGION_UPPER if sign > 0 else REGION_LOWER)[axis] + sign * out
+    if z is not None:
+        point[2] = z
+    return point
+
+
+def outcome_of(points, kind, inflow=None):
+    """Apply the free boundary once (no step: dt = 0, so the inflow lays nothing) to particles
+    of one kind at ``points``, each at density RHO_BEFORE moving at (0, 0, 1): the kind each
+    ends as, "removed" for those gone, with the density (a reset one reads RHO0)."""
+    ob = OpenBoundary(REGION_LOWER, REGION_UPPER, H, H, RHO0, 0.008, inflow)
+    s = state_of(points, [kind] * len(points))
+    ob.update(s, 0.0)
+    assert np.array_equal(s.vel, np.tile([0.0, 0.0, 1.0], (s.n, 1)))  # velocities kept
+    ends = ["removed"] * len(points)
+    for i, k, rho in zip(s.ids.tolist(), s.kind.tolist(), s.rho.tolist(), strict=True):
+        ends[i] = ({FLUID: "fluid", GHOST: "ghost"}[k], rho)
+    assert ob.removed == ends.count("removed")
+    return ends
+
+
+# the paper's rule for a particle of each kind at out = -0.5h (inside), 0.1h, 0.9h, 1.1h
+OFFSETS = [-0.5 * H, 0.1 * H, 0.9 * H, 1.1 * H]
+RULE = {FLUID: [("fluid", RHO_BEFORE), ("ghost", RHO0), ("ghost", RHO0), "removed"],
+        GHOST: [("fluid", RHO_BEFORE), ("ghost", RHO_BEFORE), ("ghost", RHO_BEFORE),
+                "removed"]}
+
+
+@pytest.mark.parametrize("kind", [FLUID, GHOST], ids=["fluid", "ghost"])
+@pytest.mark.parametrize("face", list(FACES))
+def test_a_particle_outside_a_face_by_up_to_h_is_a_ghost_and_beyond_h_is_removed(face, kind):
+    """SPEC's free boundary at every face of the region, no inflow: fluid outside by any
+    distance (0.1h, 0.9h) becomes a ghost at rho0 with its velocity, a ghost there stays one
+    with its own density, either is removed at 1.1h (fluid in the same pass: it becomes a
+    ghost beyond h), and a ghost back inside (0.5h in) is fluid again, its density kept. The
+    y-below face is where the water of a sheet falls out."""
+    points = [off_face(face, out) for out in OFFSETS]
+    assert outcome_of(points, kind) == RULE[kind]
+
+
+@pytest.mark.parametrize("kind", [FLUID, GHOST], ids=["fluid", "ghost"])
+def test_without_an_inflow_a_particle_beyond_h_below_the_region_is_removed(kind):
+    """SPEC: beyond h outside the region a particle is deleted, upstream (z below) as at every
+    other face, when there is no inflow buffer there to keep it (NumpyOpenBoundary above
+    removes it; the buffer's bound was once -inf without an inflow, which kept every such
+    ghost as the buffer's, for ever)."""
+    assert outcome_of([off_face("z below", 1.1 * H)], kind) == ["removed"]
+
+
+BUFFER_INFLOW = InflowSpec(z=0.0, x_range=(0.0, 5 * H), y_range=(0.0, 5 * H), speed=1.0,
+                           density=lambda y: np.full(len(y), RHO0))
+BUFFER_Z_MIN = -(3 + 1) * H  # the inlet z less (layers + 1) dx: the buffer's upstream end
+
+
+@pytest.mark.parametrize("kind", [FLUID, GHOST], ids=["fluid", "ghost"])
+@pytest.mark.parametrize("face", ["x below", "x above", "y below", "y above"])
+def test_in_the_inflow_buffer_a_ghost_beyond_h_is_kept_only_inside_the_cross_section(face, kind):
+    """Upstream of the region (z < 0, the inlet) the buffer's ghosts are more than h outside
+    yet kept, but only while inside the region across the flow (x, y) and below its top.
+    Half a spacing upstream (the first buffer layer, 0.5h below the region): outside a side
+    face by 0.9h a particle is still within h of the region and kept as a ghost; by 1.1h it is
+    removed. Deep in the buffer (2.5h upstream, beyond h already): kept inside the cross-section
+    (0.5h in), removed as soon as it is outside a side face at all (0.1h). Fluid that arrives
+    there is treated alike, turned into a ghost at rho0 first."""
+    near, deep = -0.5 * H, -2.5 * H
+    points = [off_face(face, out, z) for z, out in
+              [(near, -0.5 * H), (near, 0.9 * H), (near, 1.1 * H), (deep, -0.5 * H),
+               (deep, 0.1 * H)]]
+    rho = RHO0 if kind == FLUID else RHO_BEFORE
+    ghost = ("ghost", rho)
+    assert outcome_of(points, kind, BUFFER_INFLOW) == [ghost, ghost, "removed", ghost,
+                                                        "removed"]
+
+
+@pytest.mark.parametrize("kind", [FLUID, GHOST], ids=["fluid", "ghost"])
+def test_the_inflow_buffer_ends_upstream_at_layers_plus_one_spacings(kind):
+    """The buffer's upstream face: inside the cross-section, a particle 0.1 spacing downstream
+    of z = inlet - (layers + 1) dx is kept as a ghost, one 0.1 spacing upstream of it is
+    removed; beyond the region's top (y above by 0.1h, however deep in the buffer) it is
+    removed too, the top not being part of the buffer."""
+    centre = 0.5 * (REGION_LOWER + REGION_UPPER)
+    points = [[centre[0], centre[1], BUFFER_Z_MIN + 0.1 * H],
+              [centre[0], centre[1], BUFFER_Z_MIN - 0.1 * H],
+              off_face("y above", 0.1 * H, -2.5 * H)]
+    rho = RHO0 if kind == FLUID else RHO_BEFORE
+    assert outcome_of(points, kind, BUFFER_INFLOW) == [("ghost", rho), "removed", "removed"]
+
+
+@pytest.mark.parametrize("travels,layers", [((2.0,), (2,)), ((3.0,), (3,)),
+                                            ((2.5, 0.5), (2, 1))],
+                         ids=["2dx", "3dx", "2.5dx then 0.5dx"])
+def test_a_step_that_carries_the_buffer_several_spacings_lays_as_many_layers(travels, layers):
+    """The inflow lays one layer of its 5 x 2 cross-section for every spacing dx the buffer
+    travelled, however many that is in one step: V dt = 2 dx lays 2 layers at once, 3 dx lays
+    3, and 2.5 dx lays 2 and carries the half spacing over, so that the next 0.5 dx lays the
+    third. After each step the buffer and the water it fed stay one lattice, every layer dx
+    from the next, none missing, the newest at the buffer's upstream end (the inlet less
+    2.5 dx, the initial buffer's deepest layer)."""
+    speed = 2.0
+    spec = InflowSpec(z=0.0, x_range=(0.0, 0.1), y_range=(0.0, 0.04), speed=speed,
+                      density=lambda y: np.full(len(y), RHO0))
+    ob = OpenBoundary([0, 0, 0], [0.1, 0.5, 1.0], H, H, RHO0, 0.008, spec)
+    buffer = ob.initial_buffer()
+    s = state_of(buffer["pos"], buffer["kind"], (0.0, 0.0, speed))
+    section = 5 * 2
+    for travel, laid in zip(travels, layers, strict=True):
+        dt = travel * H / speed
+        known = set(s.ids.tolist())
+        before = ob.added
+        s.pos += dt * s.vel
+        assert ob.update(s, dt)
+        assert ob.added - before == laid * section
+        new = ~np.isin(s.ids, np.array(sorted(known)))
+        assert new.sum() == laid * section
+        new_z = np.unique(np.round(s.pos[new, 2], 12))
+        assert len(new_z) == laid
+        assert -2.5 * H - 1e-12 <= new_z.min() < -1.5 * H  # the upstream end's spacing
+        assert new_z.max() < s.pos[~new, 2].min()  # upstream of all the older ones
+        all_z = np.unique(np.round(s.pos[:, 2], 12))
+        assert np.allclose(np.diff(all_z), H)
+    assert s.n == 3 * section + sum(layers) * section

@@ -33,7 +33,7 @@ def free_boundary_rule(x, y, z, k, region, h, buffer_z_min):
     * a ghost back inside: fluid again;
     * a ghost farther than h outside: removed, except in the inflow buffer (z in
       [buffer_z_min, lower z), inside the region across the flow and below its top), which
-      lies upstream of the inlet and is not outflow. No buffer: -inf.
+      lies upstream of the inlet and is not outflow. No buffer: +inf (no z is at or past it).
 
     The CPU's :func:`apply_free_boundary` and the GPU's kernel both apply it.
     """
@@ -144,9 +144,10 @@ class OpenBoundary:
                     mass=np.full(n, self.particle_mass), kind=np.full(n, GHOST, dtype=np.int8))
 
     def buffer_z_min(self) -> float:
-        """Upstream end of the inflow buffer, where ghosts are kept (-inf: no inflow)."""
+        """Upstream end of the inflow buffer, where ghosts are kept (+inf: no inflow, so that
+        no ghost upstream of the region is taken for the buffer's and kept beyond h)."""
         if self.inflow is None:
-            return -np.inf
+            return np.inf
         return self.inflow.z - (self.inflow.layers + 1) * self.dx
 
     def keep_buffer(self, n: int) -> np.ndarray:
