@@ -221,12 +221,13 @@ def compare_batch() -> dict:
 # Two runs of the small surf stepped as one batch as a sweep steps them (several steps to a
 # meeting of the runs: surfview.simulation.batch_steps), against the same batch stepped one
 # step at a time: the PID weight shift in one run, a watchdog that removes the fluid outside a
-# narrow density band in the other (a call cut short after its update), the release within a
-# call, inflow layers laid and outflow removed within calls, and runs of different lengths.
+# narrow density band and a shorter time step in the other (a call cut short after its update),
+# the release within a call, inflow layers laid and outflow removed within calls, and runs of
+# different lengths.
 BATCH_STEPS = [
     ([*TINY_SURF[1], "controller.law=pid", "controller.z_target=-0.1"], 26),
     ([*TINY_SURF[1], "watchdog.out_of_band=remove", "watchdog.density_band=0.005",
-      "watchdog.max_removed_fraction=1"], 34),
+      "watchdog.max_removed_fraction=1", "time.dt=0.0008"], 34),
 ]
 
 

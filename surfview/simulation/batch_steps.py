@@ -42,7 +42,13 @@ from ..physics.rigid_body import (
 )
 from . import watchdog
 from .board import advance_board
-from .compiled_steps import EXIT_AFTER_UPDATE, EXIT_BOARD_OUTSIDE, EXIT_DONE
+from .compiled_steps import (
+    EXIT_AFTER_UPDATE,
+    EXIT_BOARD_OUTSIDE,
+    EXIT_DONE,
+    needs_the_watchdog,
+    outside_box,
+)
 
 # where a board's tuple (BatchedSteps.board_tuple) holds the centre of mass in the body frame
 # (the first of BoardSystem.step_arrays) and the stepper's body motion (the last)
@@ -105,11 +111,8 @@ def advance_boards(dt, released, active, fluid_loads, com, com_velocity, omega_b
         omega_body[r] = new_omega_body
         orientation[r] = new_orientation
         touching[r] = touch
-        origin = new_com - matvec(quat_to_matrix(new_orientation), com_local)
-        away = False
-        for d in range(3):
-            away = away or origin[d] < domain_min[r, d] or origin[d] > domain_max[r, d]
-        outside[r] = away
+        outside[r] = outside_box(new_com - matvec(quat_to_matrix(new_orientation), com_local),
+                                 domain_min[r], domain_max[r])
 
 
 class BatchedSteps:
@@ -297,8 +300,8 @@ class _BatchDriver:
                                domain_max)
             stats = stats_vectors(batch.device_advance())  # (in StepStats' order)
             batch.count_phase("advance")
-            if (active & ((stats[:, 4] > 0) | (stats[:, 5] > 0) | (stats[:, 2] < low)
-                          | (stats[:, 3] > high) | (stats[:, 0] > speed_limit))).any():
+            if any(needs_the_watchdog(stats[r], low[r], high[r], speed_limit[r])
+                   for r in np.flatnonzero(active)):
                 why = EXIT_AFTER_UPDATE  # every run finishes this step in Python
                 break
             if has_boundary:

@@ -74,6 +74,26 @@ N_COUNTS = 10
 
 
 @nb.njit(cache=True, nogil=True)
+def needs_the_watchdog(stats, rho_low, rho_high, speed_limit) -> bool:
+    """Whether a step's statistics (``stats`` [6], in :class:`StepStats`' order) need the
+    watchdog, which runs in Python: a value not finite, a coordinate outside the domain, a
+    density outside rho_low..rho_high, a speed past the limit. A compiled call (of one run or
+    of a cuda batch) ends after the update of such a step."""
+    return (stats[4] > 0 or stats[5] > 0 or stats[2] < rho_low or stats[3] > rho_high
+            or stats[0] > speed_limit)
+
+
+@nb.njit(cache=True, nogil=True)
+def outside_box(point, lower, upper) -> bool:
+    """Whether ``point`` [3] lies outside lower..upper along some axis (a board's frame origin
+    against domain.min..max: a compiled call ends after the step that took it there)."""
+    for d in range(3):
+        if point[d] < lower[d] or point[d] > upper[d]:
+            return True
+    return False
+
+
+@nb.njit(cache=True, nogil=True)
 def _body_index(kind, m, out):
     """The board particles among the first m, in order, into ``out``; how many."""
     count = 0
@@ -275,8 +295,7 @@ def advance_steps(
                                      upper, 4 * n_threads)
         moved[0] += dt * largest_moving_speed(v_m, k_m) + shifted
         reduce_stats(raw, stats)
-        if (stats[4] > 0 or stats[5] > 0 or stats[2] < rho_low or stats[3] > rho_high
-                or stats[0] > speed_limit):
+        if needs_the_watchdog(stats, rho_low, rho_high, speed_limit):
             counters[COUNT_EXIT] = EXIT_AFTER_UPDATE
             break
         # the open boundary (OpenBoundary.update)
@@ -296,14 +315,10 @@ def advance_steps(
                     break
         counters[COUNT_PARTICLE_STEPS] += n
         counters[COUNT_WHOLE_STEPS] += 1
-        if has_board:
-            origin_z = com - matvec(rotation, com_local)
-            outside = False
-            for d in range(3):
-                outside = outside or origin_z[d] < domain_min[d] or origin_z[d] > domain_max[d]
-            if outside:
-                counters[COUNT_EXIT] = EXIT_BOARD_OUTSIDE
-                break
+        if has_board and outside_box(com - matvec(rotation, com_local), domain_min,
+                                     domain_max):
+            counters[COUNT_EXIT] = EXIT_BOARD_OUTSIDE
+            break
     counters[COUNT_N] = n
     counters[COUNT_ACTIVE] = m
     counters[COUNT_BODY] = n_body
