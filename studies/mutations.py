@@ -242,21 +242,26 @@ MUTATIONS = [
              "and constants.shifting > 0.0)",
              ("tests/test_compiled_steps.py::test_antuono_diffusion_and_shifting_each_alone_"
               "run_the_same_compiled",)),
-    Mutation("compiled steps: a particle outside the domain does not end the call",
+    Mutation("compiled steps (and a GPU batch's): a particle outside the domain does not end "
+             "the call",
              "surfview/simulation/compiled_steps.py",
-             "if (stats[4] > 0 or stats[5] > 0 or stats[2] < rho_low",
-             "if (stats[4] > 0 or stats[2] < rho_low", COMPILED_EDGES),
+             "return (stats[4] > 0 or stats[5] > 0 or stats[2] < rho_low",
+             "return (stats[4] > 0 or stats[2] < rho_low", COMPILED_EDGES),
     Mutation("compiled steps: a value not finite does not end the call",
              "surfview/simulation/compiled_steps.py",
-             "if (stats[4] > 0 or stats[5] > 0 or stats[2] < rho_low",
-             "if (stats[5] > 0 or stats[2] < rho_low", COMPILED_EDGES),
+             "return (stats[4] > 0 or stats[5] > 0 or stats[2] < rho_low",
+             "return (stats[5] > 0 or stats[2] < rho_low", COMPILED_EDGES),
     Mutation("compiled steps: a density below the band does not end the call",
              "surfview/simulation/compiled_steps.py",
-             "if (stats[4] > 0 or stats[5] > 0 or stats[2] < rho_low or stats[3] > rho_high",
-             "if (stats[4] > 0 or stats[5] > 0 or stats[3] > rho_high", COMPILED_EDGES),
+             "stats[5] > 0 or stats[2] < rho_low or stats[3] > rho_high",
+             "stats[5] > 0 or stats[3] > rho_high", COMPILED_EDGES),
     Mutation("compiled steps: a speed past the limit does not end the call",
              "surfview/simulation/compiled_steps.py",
-             "or stats[0] > speed_limit):", "):", COMPILED_EDGES),
+             "or stats[0] > speed_limit)", ")", COMPILED_EDGES),
+    Mutation("compiled steps: a board below domain.min does not end the call",
+             "surfview/simulation/compiled_steps.py",
+             "if point[d] < lower[d] or point[d] > upper[d]:", "if point[d] > upper[d]:",
+             COMPILED_EDGES),
     Mutation("gpu batch: every run kicked with the first run's time step",
              "surfview/physics/cuda/kernels.py", "dt = dts[i // cap]", "dt = dts[0]",
              ("tests/test_cuda_backend.py::test_each_run_of_a_batch_is_kicked_and_moved_with_"
@@ -292,6 +297,144 @@ MUTATIONS = [
     Mutation("SPHERIC Test 2: a first passage taken from the sample after the level",
              "surfview/validation/spheric2.py", "return float(times[i - 1] + (level - a)",
              "return float(times[i] + (level - a)", ("tests/test_probes.py",)),
+    Mutation("kept pair list: the relative-displacement rule without its factor 2 (rebuilt at a "
+             "spread of one skin, not half)",
+             "surfview/physics/kept_pairs.py",
+             "or 2.0 * spread >= (1.0 - 1e-9) * skin",
+             "or spread >= (1.0 - 1e-9) * skin",
+             ("tests/test_neighbours.py::test_the_kept_pair_list_is_built_again_exactly_when_a_"
+              "pair_may_have_come_within_2h",)),
+    Mutation("kept pair list: the largest-displacement (wall) rule dropped, only the spread rule "
+             "left",
+             "surfview/physics/kept_pairs.py",
+             "return moved >= (1.0 - 1e-9) * skin or 2.0 * spread",
+             "return 2.0 * spread",
+             ("tests/test_neighbours.py::test_the_kept_pair_list_is_built_again_exactly_when_a_"
+              "pair_may_have_come_within_2h",)),
+    Mutation("kept pair list: displacements measured over fluid only (ghosts and the board "
+             "ignored)",
+             "surfview/physics/kept_pairs.py",
+             "if i < 0 or kind[i] == WALL:",
+             "if i < 0 or kind[i] != FLUID:",
+             ("tests/test_neighbours.py::test_the_kept_pair_list_is_built_again_exactly_when_a_"
+              "pair_may_have_come_within_2h",)),
+    Mutation("Antuono's gradient: the singular-L threshold 1e-2 lowered to 1e-4",
+             "surfview/physics/regularisation.py",
+             "SINGULAR_L = 1e-2",
+             "SINGULAR_L = 1e-4",
+             ("tests/test_regularisation.py::test_the_renormalised_gradient_is_zero_where_det_l_"
+              "is_under_one_hundredth",)),
+    Mutation("integral's saturation test: the proportional law's unclipped T with sigma's sign "
+             "flipped",
+             "surfview/control/weight_shift.py",
+             "return 0.5 - gains[live.SIGMA] * error",
+             "return 0.5 + gains[live.SIGMA] * error",
+             ("tests/test_pid.py::test_what_the_outer_integral_reads_is_each_law_s_t_before_its_"
+              "clip",)),
+    Mutation("integral's saturation test: the PID law's unclipped T without its integral term",
+             "surfview/control/weight_shift.py",
+             "return 0.5 - (gains[live.SIGMA] * error + state[PID_INTEGRAL]",
+             "return 0.5 - (gains[live.SIGMA] * error",
+             ("tests/test_pid.py::test_what_the_outer_integral_reads_is_each_law_s_t_before_its_"
+              "clip",)),
+    Mutation("PID: the derivative taken at the first step too (no previous error guard)",
+             "surfview/control/weight_shift.py",
+             "if state[PID_HAS_LAST_ERROR] != 0.0 and dt > 0:",
+             "if dt > 0:",
+             ("tests/test_pid.py::test_the_first_step_has_no_derivative_and_the_second_the_"
+              "filtered_slope",)),
+    Mutation("live values: a key accepted under the wrong section (surfer.sigma sets "
+             "controller.sigma)",
+             "surfview/control/gains.py",
+             "if name not in _SECTION or _SECTION[name] != section:",
+             "if name not in _SECTION:",
+             ("tests/test_controller.py::test_a_live_value_is_set_under_its_own_section_only",)),
+    Mutation("report: best setting ranked by mean error first, runs lost second",
+             "surfview/batch/report.py",
+             "return min(ranked, key=lambda s: (s[\"lost\"], s[\"mean\"]))",
+             "return min(ranked, key=lambda s: (s[\"mean\"], s[\"lost\"]))",
+             ("tests/test_report.py::test_the_best_setting_lost_the_fewest_runs_and_then_has_the_"
+              "lowest_mean",)),
+    Mutation("report: worst overshoot reported as the smallest",
+             "surfview/batch/report.py",
+             "overshoot=(float(np.nanmax(overshoots))",
+             "overshoot=(float(np.nanmin(overshoots))",
+             ("tests/test_report.py::test_the_worst_overshoot_is_the_largest_over_the_runs_that_"
+              "kept_their_board",)),
+    Mutation("report: a run that never settles counted as settling at once",
+             "surfview/batch/report.py",
+             "s if math.isfinite(s) else d for s, d in settling",
+             "s if math.isfinite(s) else 0.0 for s, d in settling",
+             ("tests/test_report.py::test_a_run_that_never_settles_counts_its_whole_duration_in_"
+              "the_mean_settling",)),
+    Mutation("table1: best sigma chosen among all, not only those whose runs all completed",
+             "surfview/batch/report.py",
+             "held = [(m, s) for m, s in finite if every_completed[s]]",
+             "held = finite",
+             ("tests/test_report.py::test_table1_names_the_best_sigma_among_those_whose_runs_all_"
+              "completed",)),
+    Mutation("report: off the wave judged on the board's height (index 1) instead of its Z (index "
+             "2)",
+             "surfview/batch/report.py",
+             "return not region[\"min\"][2] <= z_end <= region[\"max\"][2]",
+             "return not region[\"min\"][1] <= z_end <= region[\"max\"][1]",
+             ("tests/test_report.py::test_off_the_wave_is_judged_on_the_board_s_z_against_the_"
+              "region_along_the_flow",)),
+    Mutation("report: a lost board needs both an early stop and an end off the wave",
+             "surfview/batch/report.py",
+             "summary.get(\"status\") != COMPLETED or off_the_wave(summary))",
+             "summary.get(\"status\") != COMPLETED and off_the_wave(summary))",
+             ("tests/test_report.py::test_a_board_is_lost_if_its_run_stopped_early_or_if_it_"
+              "ended_off_the_wave",)),
+    Mutation("report: a setting's mean taken over the targets that ran, with some not run",
+             "surfview/batch/report.py",
+             "complete = errors and not missing and all(",
+             "complete = errors and all(",
+             ("tests/test_report.py::test_a_setting_with_a_target_not_yet_run_has_no_mean_and_"
+              "cannot_be_best",)),
+    Mutation("index.html: the runs table drops its first run",
+             "surfview/batch/report_html.py",
+             "for r in rows[1:])",
+             "for r in rows[2:])",
+             ("tests/test_report.py::test_index_html_shows_a_row_for_every_run_and_the_tables_of_"
+              "the_report",)),
+    Mutation("index.html: comparison.md left out of the page",
+             "surfview/batch/report_html.py",
+             "TABLES = (\"table1.md\", \"comparison.md\", \"spheric2.md\")",
+             "TABLES = (\"table1.md\", \"spheric2.md\")",
+             ("tests/test_report.py::test_index_html_shows_a_row_for_every_run_and_the_tables_of_"
+              "the_report",)),
+    Mutation("free boundary: the inflow buffer keeps ghosts beyond h across the flow too",
+             "surfview/physics/open_boundary.py",
+             "and across <= 0.0)",
+             ")",
+             ("tests/test_open_boundary.py::test_in_the_inflow_buffer_a_ghost_beyond_h_is_kept_"
+              "only_inside_the_cross_section",)),
+    Mutation("free boundary: leaving through the region's bottom (y) not counted as outside",
+             "surfview/physics/open_boundary.py",
+             "across = max(0.0, below_x, below_y)",
+             "across = max(0.0, below_x)",
+             ("tests/test_open_boundary.py::test_a_particle_outside_a_face_by_up_to_h_is_a_ghost_"
+              "and_beyond_h_is_removed",)),
+    Mutation("inflow: at most one layer laid per step however far the buffer travelled",
+             "surfview/physics/open_boundary.py",
+             "while self.upstream_z - self.dx >= self.upstream_start - 1e-12:",
+             "if self.upstream_z - self.dx >= self.upstream_start - 1e-12:",
+             ("tests/test_open_boundary.py::test_a_step_that_carries_the_buffer_several_spacings_"
+              "lays_as_many_layers",)),
+    Mutation("a tank gets a lid (the open top's cut dropped)",
+             "surfview/scene/build.py",
+             "outer_hi[1] = hi[1]  # open top: the side walls end at the rim",
+             "pass  # open top: the side walls end at the rim",
+             ("tests/test_scene_build.py::test_a_tank_s_walls_end_at_its_rim_and_leave_the_top_"
+              "open",)),
+    Mutation("free boundary without an inflow: every ghost upstream of the region kept as the "
+             "buffer's",
+             "surfview/physics/open_boundary.py",
+             "            return np.inf",
+             "            return -np.inf",
+             ("tests/test_open_boundary.py::test_without_an_inflow_a_particle_beyond_h_below_the_"
+              "region_is_removed",)),
 ]
 
 
