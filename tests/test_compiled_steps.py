@@ -226,3 +226,54 @@ def test_each_edge_of_the_watchdog_ends_a_compiled_call_where_the_step_by_step_r
         lo, hi = a.last_stats.min_density, a.last_stats.max_density
         assert (lo < 999.9 < hi < 1000.1) if "below" in case else (999.9 < lo < 1000.1 < hi)
         assert a.steps >= 3
+
+
+class Rows:
+    """An observer that keeps every row it is handed."""
+
+    def __init__(self):
+        self.rows = []
+
+    def on_start(self, sim): ...
+
+    def on_sample(self, sim, row):
+        self.rows.append(dict(row))
+
+    def on_end(self, sim, result): ...
+
+
+def test_the_compiled_calls_stop_at_each_sample_s_step_and_sample_the_same_rows(monkeypatch):
+    """Samples every 1.3 ms at a 0.5-ms step (the first step at or past each multiple: 1.5,
+    3.0, 4.0, 5.5 ms ...) and at the run's end: the compiled calls end at those steps, so the
+    dam break's rows are the step-by-step loop's, time and values alike."""
+    made = []
+    each_way(monkeypatch, "dambreak", ["observe.sample_interval=0.0013", "run.record=false"],
+             0.05, observers=lambda: made.append(Rows()) or made[-1:])
+    rows_a, rows_b = made[0].rows, made[1].rows
+    times = [row["t"] for row in rows_a]
+    expected, next_time = [0.0], 0.0013
+    for step in range(1, 101):
+        t = step * 0.0005
+        if t >= next_time - 1e-12:
+            expected.append(t)
+            next_time += 0.0013 * max(1, int((t - next_time) // 0.0013) + 1)
+    expected.append(0.05)  # and the state where the run ended, between two samples
+    assert times == pytest.approx(expected, abs=1e-12)
+    assert rows_b == rows_a
+
+
+def test_the_fewest_steps_to_reach_a_time_at_the_fixed_step():
+    """Simulation.steps_to_reach: the fewest steps (at least one) after which the time is at or
+    past the target, from where the run is; round-off at an exact multiple does not add one."""
+    from surfview.scene.loader import load_scene
+    from surfview.simulation.loop import Simulation
+
+    sim = Simulation(load_scene("dambreak", ["run.record=false"]))  # dt = 0.5 ms from t = 0
+    assert sim.steps_to_reach(0.005) == 10
+    assert sim.steps_to_reach(0.0051) == 11
+    assert sim.steps_to_reach(0.0049) == 10
+    assert sim.steps_to_reach(0.0) == 1 and sim.steps_to_reach(-1.0) == 1
+    sim.steps = 7
+    assert sim.steps_to_reach(0.005) == 3
+    assert sim.steps_to_reach(0.0035) == 1  # where the run is: one step all the same
+    assert sim.steps_to_reach(float("inf")) == 2**62

@@ -225,3 +225,23 @@ def test_a_live_value_is_set_under_its_own_section_only():
     gains.set("surfer.weight", 3.0)
     gains.set("controller.sigma", 7.0)
     assert gains.values[live.WEIGHT] == 3.0 and gains.values[live.SIGMA] == 7.0
+
+
+def test_each_term_of_eq_22_alone():
+    """dtheta/dt = a (Z - Z~ + J) + b V + c (theta - theta~) with a = 60/mu, b = 46/mu,
+    c = -12, one term at a time (the others' inputs at their zero): each is its own
+    coefficient times its own input, and together they add."""
+    from surfview.control.ode_controller import theta_rate
+
+    mu = 4.0
+    z, v, theta, j, z_target, theta_target = 0.3, 0.7, 0.11, 0.05, -0.2, -0.07
+    assert theta_rate(z, 0.0, theta_target, 0.0, z_target, theta_target, mu) == pytest.approx(
+        60.0 / mu * (z - z_target))
+    assert theta_rate(z_target, 0.0, theta_target, j, z_target, theta_target, mu) == \
+        pytest.approx(60.0 / mu * j)
+    assert theta_rate(z_target, v, theta_target, 0.0, z_target, theta_target, mu) == \
+        pytest.approx(46.0 / mu * v)
+    assert theta_rate(z_target, 0.0, theta, 0.0, z_target, theta_target, mu) == pytest.approx(
+        -12.0 * (theta - theta_target))
+    assert theta_rate(z, v, theta, j, z_target, theta_target, mu) == pytest.approx(
+        60.0 / mu * (z - z_target + j) + 46.0 / mu * v - 12.0 * (theta - theta_target))
