@@ -65,10 +65,23 @@ FAST_TESTS = [
     "tests/test_smoothing_ratio.py",
 ]
 
-FLUID_TESTS = ("tests/test_fluid_equations.py",)
-BOARD_TESTS = ("tests/test_board_forces.py",)
-COMPILED_EDGES = ("tests/test_compiled_steps.py::test_each_edge_of_the_watchdog_ends_a_compiled_"
-                  "call_where_the_step_by_step_run_ends",)
+# the test that catches each: a mutation runs only it (not the whole file, whose tests before
+# it would compile the kernels the mutation set aside for nothing)
+FLUID = "tests/test_fluid_equations.py::test_"
+FLUID_BOUNDARY = (FLUID + "boundary_pressure_matches_naive",)
+FLUID_MOMENTUM = (FLUID + "momentum_matches_naive",)
+FLUID_CONTINUITY = (FLUID + "continuity_matches_naive",)
+BOARD = "tests/test_board_forces.py::test_"
+BOARD_MASS = (BOARD + "the_surfers_mass_rides_on_the_board_in_its_mass_and_inertia",)
+BOARD_ARCHIMEDES = (BOARD + "a_held_submerged_box_feels_archimedes_from_the_first_step",)
+BOARD_LOADS = (BOARD + "each_load_acts_where_it_should_and_the_weight_on_the_nose_turns_it_down",)
+BOARD_LIVE_W = (BOARD + "a_live_change_of_w_changes_the_weight_and_the_carried_mass_keeping_the_"
+                "motion",)
+RUN_CONTROL = "tests/test_run_control.py::test_"
+# (the rules themselves: the suite's test_each_edge_of_the_watchdog_ends_a_compiled_call_... shows
+# that both the compiled steps and the step-by-step loop end where they say)
+COMPILED_EDGES = ("tests/test_compiled_steps.py::test_the_rules_that_end_a_compiled_call_at_their_"
+                  "edges",)
 
 
 @dataclass(frozen=True)
@@ -84,24 +97,24 @@ class Mutation:
 MUTATIONS = [
     Mutation("wall/board pressure: sign of the gravity term flipped",
              "surfview/physics/fluid.py", "g_sum[w] += rf * wk", "g_sum[w] -= rf * wk",
-             FLUID_TESTS),
+             FLUID_BOUNDARY),
     Mutation("board pressure: the board's acceleration with the wrong sign",
              "surfview/physics/rigid_body.py",
              "return (a[0] + al1 * rz - al2 * ry + om1 * wz - om2 * wy,",
-             "return (-a[0] + al1 * rz - al2 * ry + om1 * wz - om2 * wy,", FLUID_TESTS),
+             "return (-a[0] + al1 * rz - al2 * ry + om1 * wz - om2 * wy,", FLUID_BOUNDARY),
     Mutation("surfer's carried mass left out of the board's inertia",
              "surfview/physics/rigid_body.py",
              "self.inertia += inertia_tensor((point - self.com_local)[None, :], m)", "pass",
-             BOARD_TESTS),
+             BOARD_MASS),
     Mutation("surfer's carried mass left out altogether",
              "surfview/simulation/board.py",
-             "if c.surfer is None or not c.surfer.carried:", "if True:", BOARD_TESTS),
+             "if c.surfer is None or not c.surfer.carried:", "if True:", BOARD_MASS),
     Mutation("fluid force on the board flipped",
              "surfview/physics/stepper.py",
              "resultant(values, weights, scale, self.body_index,",
-             "resultant(values, weights, -scale, self.body_index,", BOARD_TESTS),
+             "resultant(values, weights, -scale, self.body_index,", BOARD_ARCHIMEDES),
     Mutation("wall friction factor (wall_viscosity) ignored",
-             "surfview/physics/fluid.py", "visc *= wall_viscosity", "visc *= 1.0", FLUID_TESTS),
+             "surfview/physics/fluid.py", "visc *= wall_viscosity", "visc *= 1.0", FLUID_MOMENTUM),
     Mutation("planar torque sign flipped",
              "surfview/physics/rigid_body.py",
              "w0[0] + dt * k_body[0] / inertia[0, 0]",
@@ -111,19 +124,19 @@ MUTATIONS = [
              ("tests/test_config.py",)),
     Mutation("Fourtakas hydrostatic correction scaled by 0.6",
              "surfview/physics/fluid.py", "hydro = rho0 / (c * c) if",
-             "hydro = 0.6 * rho0 / (c * c) if", FLUID_TESTS),
+             "hydro = 0.6 * rho0 / (c * c) if", FLUID_CONTINUITY),
     Mutation("Fourtakas hydrostatic correction scaled by 1.4",
              "surfview/physics/fluid.py", "hydro = rho0 / (c * c) if",
-             "hydro = 1.4 * rho0 / (c * c) if", FLUID_TESTS),
+             "hydro = 1.4 * rho0 / (c * c) if", FLUID_CONTINUITY),
     Mutation("Tait EOS without its -1 (pressure rho0 c^2/gamma at rest)",
              "surfview/physics/fluid.py", "return b * ((rho / rho0) ** gamma - 1.0)",
-             "return b * (rho / rho0) ** gamma", FLUID_TESTS),
+             "return b * (rho / rho0) ** gamma", FLUID_MOMENTUM),
     Mutation("artificial viscosity on receding pairs too",
              "surfview/physics/fluid.py", "mu = h * min(vr, 0.0) / (r2 + eta2)",
-             "mu = h * vr / (r2 + eta2)", FLUID_TESTS),
+             "mu = h * vr / (r2 + eta2)", FLUID_MOMENTUM),
     Mutation("continuity: the neighbour's share of a pair dropped",
              "surfview/physics/fluid.py", "drho[j] += rate_j", "drho[j] += 0.0 * rate_j",
-             FLUID_TESTS),
+             FLUID_CONTINUITY),
     Mutation("controller: b = 46/mu changed to 40/mu",
              "surfview/control/ode_controller.py", "B_GAIN = 46.0",
              "B_GAIN = 40.0", ("tests/test_controller.py",)),
@@ -139,13 +152,13 @@ MUTATIONS = [
              "surfview/physics/neighbours.py",
              "fluid_before[row + x_hi + 1] == fluid_before[row + x_lo]",
              "fluid_before[row + x_hi] == fluid_before[row + x_lo]",
-             ("tests/test_neighbours.py",)),
+             ("tests/test_neighbours.py::test_walls_pair_only_with_fluid",)),
     Mutation("kept pair list: kept until the particles have moved three skins",
              "surfview/physics/kept_pairs.py",
              "return moved >= (1.0 - 1e-9) * skin or 2.0 * spread >= (1.0 - 1e-9) * skin",
              "return moved >= 3.0 * skin",
-             ("tests/test_neighbours.py::test_the_pair_list_kept_over_steps_holds_every_pair_"
-              "of_a_fresh_search_at_every_step",)),
+             ("tests/test_neighbours.py::test_the_kept_pair_list_is_built_again_exactly_when_a_"
+              "pair_may_have_come_within_2h",)),
     Mutation("kept pair list: the filter lets a wall pair with a wall",
              "surfview/physics/kept_pairs.py",
              "kept = ((j >= 0) & (any_kind | (kind[j] == FLUID))", "kept = ((j >= 0)",
@@ -196,21 +209,24 @@ MUTATIONS = [
              ("tests/test_probes.py",)),
     Mutation("time step: free-fall speed sqrt(g H) instead of sqrt(2 g H)",
              "surfview/simulation/timestep.py", "u_fall = math.sqrt(2.0 * g * max(height, 0.0))",
-             "u_fall = math.sqrt(g * max(height, 0.0))", ("tests/test_run_control.py",)),
+             "u_fall = math.sqrt(g * max(height, 0.0))",
+             (RUN_CONTROL + "paper_time_step_is_admitted",)),
     Mutation("time step: the adaptive step with the speed and the acceleration swapped",
              "surfview/simulation/timestep.py",
              "config.time.cfl, u_max, a_max)", "config.time.cfl, a_max, u_max)",
-             ("tests/test_run_control.py",)),
+             (RUN_CONTROL + "each_limit_binds_in_turn_refuses_a_step_above_it_and_sets_the_"
+              "adaptive_step",)),
     Mutation("watchdog: the density band stops a step only when both edges are crossed",
              "surfview/simulation/watchdog.py",
              "(stats.min_density < lo or stats.max_density > hi)",
              "(stats.min_density < lo and stats.max_density > hi)",
-             ("tests/test_run_control.py",)),
+             (RUN_CONTROL + "each_watchdog_edge_stops_a_step_alone",)),
     Mutation("watchdog: removals counted by the larger of band and domain, not their sum",
              "surfview/simulation/watchdog.py",
              "if out_of_band + out_of_domain > wd.max_removed_fraction",
              "if max(out_of_band, out_of_domain) > wd.max_removed_fraction",
-             ("tests/test_run_control.py",)),
+             (RUN_CONTROL + "removals_stop_the_run_once_band_and_domain_together_pass_the_"
+              "fraction",)),
     Mutation("sweep: a run that could not write its outputs is not run again on resume",
              "surfview/batch/sweep.py", 'rerun = ("interrupted", RUNNING, OUTPUT_FAILED)',
              'rerun = ("interrupted", RUNNING)',
@@ -220,14 +236,14 @@ MUTATIONS = [
              "surfview/simulation/board.py",
              "_set_load(loads, NOSE_LOAD, nose, cross3(arm + matvec(rotation, nose_local), nose))",
              "_set_load(loads, NOSE_LOAD, nose, cross3(arm + matvec(rotation, tail_local), nose))",
-             BOARD_TESTS),
+             BOARD_LOADS),
     Mutation("board's weight: its torque about the centre of mass with the wrong arm",
              "surfview/simulation/board.py",
              "_set_load(loads, WEIGHT_LOAD, weight, cross3(arm, weight))",
-             "_set_load(loads, WEIGHT_LOAD, weight, cross3(-arm, weight))", BOARD_TESTS),
+             "_set_load(loads, WEIGHT_LOAD, weight, cross3(-arm, weight))", BOARD_LOADS),
     Mutation("board step: the tail carries T W instead of (1 - T) W",
              "surfview/simulation/board.py", "tail = (1.0 - ratio) * w * down",
-             "tail = ratio * w * down", BOARD_TESTS),
+             "tail = ratio * w * down", BOARD_LIVE_W),
     Mutation("board step: the controller reads the board's height instead of its Z",
              "surfview/simulation/board.py",
              "theta += dt * theta_rate(position[2], v[2], theta,",
@@ -235,13 +251,13 @@ MUTATIONS = [
              ("tests/test_board_step.py",)),
     Mutation("boundary pass: ghosts' p/rho^2 and volume not set",
              "surfview/physics/fluid.py", "if kind[i] == FLUID or kind[i] == GHOST:\n",
-             "if kind[i] == FLUID:\n", FLUID_TESTS),
-    Mutation("compiled steps: the regularisation pass only when Antuono's diffusion and "
-             "shifting are both on",
-             "surfview/simulation/compiled_steps.py", "or constants.shifting > 0.0)",
-             "and constants.shifting > 0.0)",
-             ("tests/test_compiled_steps.py::test_antuono_diffusion_and_shifting_each_alone_"
-              "run_the_same_compiled",)),
+             "if kind[i] == FLUID:\n", FLUID_BOUNDARY),
+    Mutation("regularisation: its pass only when Antuono's diffusion and shifting are both on",
+             "surfview/physics/fluid.py",
+             "return k.diffusion == DIFFUSION_ANTUONO or k.shifting > 0.0",
+             "return k.diffusion == DIFFUSION_ANTUONO and k.shifting > 0.0",
+             ("tests/test_regularisation.py::test_the_moments_pass_runs_for_antuono_s_diffusion_"
+              "or_for_shifting_each_alone",)),
     Mutation("compiled steps (and a GPU batch's): a particle outside the domain does not end "
              "the call",
              "surfview/simulation/compiled_steps.py",
@@ -266,6 +282,10 @@ MUTATIONS = [
              "surfview/physics/cuda/kernels.py", "dt = dts[i // cap]", "dt = dts[0]",
              ("tests/test_cuda_backend.py::test_each_run_of_a_batch_is_kicked_and_moved_with_"
               "its_own_time_step",)),
+    Mutation("gpu batch: an inflow layer that overflows its run's share written into the next",
+             "surfview/physics/cuda/batch.py", "if n + k > self.cap:", "if n > self.cap:",
+             ("tests/test_cuda_backend.py::test_an_inflow_layer_larger_than_a_run_s_room_grows_"
+              "every_share",)),
     Mutation("shifting: the largest shift a tenth of h, not of the spacing",
              "surfview/scene/build.py", "shift_limit=SHIFT_LIMIT * ph.dx,",
              "shift_limit=SHIFT_LIMIT * ph.h,", ("tests/test_smoothing_ratio.py",)),

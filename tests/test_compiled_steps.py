@@ -277,3 +277,36 @@ def test_the_fewest_steps_to_reach_a_time_at_the_fixed_step():
     assert sim.steps_to_reach(0.005) == 3
     assert sim.steps_to_reach(0.0035) == 1  # where the run is: one step all the same
     assert sim.steps_to_reach(float("inf")) == 2**62
+
+
+def test_the_rules_that_end_a_compiled_call_at_their_edges():
+    """needs_the_watchdog and outside_box, the two rules both the CPU's compiled steps and the
+    GPU batch's end a call on, at each edge: a density on the band's edge is in it (the
+    watchdog stops strictly outside), a speed at the limit is allowed, one value not finite
+    or one coordinate outside ends the call; a board's origin on a face of the domain is in it,
+    a hair beyond any of the six faces is out."""
+    from surfview.simulation.compiled_steps import needs_the_watchdog, outside_box
+
+    lo, hi, limit = 990.0, 1010.0, 5.0
+    sane = np.array([1.0, 10.0, 1000.0, 1000.0, 0.0, 0.0])  # (StepStats' order)
+
+    def ends(column=None, value=None):
+        stats = sane.copy()
+        if column is not None:
+            stats[column] = value
+        return needs_the_watchdog(stats, lo, hi, limit)
+
+    assert not ends()
+    assert not ends(2, 990.0) and ends(2, 989.999)  # the least density
+    assert not ends(3, 1010.0) and ends(3, 1010.001)  # the largest
+    assert not ends(0, 5.0) and ends(0, 5.001)  # the largest speed
+    assert ends(4, 1.0) and ends(5, 1.0)  # a value not finite; a coordinate outside
+    assert not ends(1, 1e9)  # the acceleration is the time step's, not the watchdog's
+    lower, upper = np.array([-1.0, -2.0, -3.0]), np.array([1.0, 2.0, 3.0])
+    for d in range(3):
+        for edge, beyond in ((lower[d], -1e-9), (upper[d], 1e-9)):
+            point = np.zeros(3)
+            point[d] = edge
+            assert not outside_box(point, lower, upper)
+            point[d] = edge + beyond
+            assert outside_box(point, lower, upper), (d, edge)

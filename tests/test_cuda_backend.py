@@ -281,6 +281,50 @@ def test_each_run_of_a_batch_is_kicked_and_moved_with_its_own_time_step():
         assert np.allclose(got["rho"][rows], 1000.0 + dt * 100.0, rtol=0, atol=1e-12)
 
 
+# Two still tanks at h = 0.06 m in one batch (the simulator); run 0 gets a layer of 5 rows more
+# than the room left in its share: every share must grow, run 1's rows stay its own, and run
+# 0's old rows and new layer are where they belong.
+OVERFLOW_PROBE = """
+import json
+import numpy as np
+from surfview.physics.cuda import CudaBatch
+from surfview.scene.loader import load_scene
+from surfview.simulation.loop import Simulation
+
+batch = CudaBatch()
+sims = [Simulation(load_scene("still-tank", ["physics.h=0.06", "physics.backend=cuda"]),
+                   batch=batch) for _ in range(2)]
+batch.seal()
+cap, n0, n1 = batch.cap, batch.counts[0], batch.counts[1]
+before = [batch.fields_of(r, ("pos",))[0] for r in range(2)]
+k = cap - n0 + 5
+layer = {"pos": np.full((k, 3), 0.1), "vel": np.zeros((k, 3)), "rho": np.full(k, 1000.0),
+         "mass": np.full(k, 0.2), "kind": np.zeros(k, dtype=np.int8),
+         "ids": np.arange(10**6, 10**6 + k), "local": np.zeros((k, 3))}
+batch.append(0, layer)
+after = [batch.fields_of(r, ("pos",))[0] for r in range(2)]
+print(json.dumps({"cap": [cap, batch.cap], "counts": [n0, n1, *batch.counts], "k": k,
+                  "run0_old": bool(np.array_equal(after[0][:n0], before[0])),
+                  "run0_layer": bool(np.all(after[0][n0:] == 0.1)),
+                  "run1": bool(np.array_equal(after[1], before[1]))}))
+"""
+
+
+def test_an_inflow_layer_larger_than_a_run_s_room_grows_every_share():
+    """CudaBatch.append: a layer that does not fit in its run's share makes room for it in
+    every run's share first, so that it is not written into the next run's rows."""
+    _need_numba_cuda()
+    env = {**{k: v for k, v in os.environ.items() if k != "NUMBA_ENABLE_CUDASIM"}, **SIMULATOR}
+    done = subprocess.run([sys.executable, "-c", OVERFLOW_PROBE], capture_output=True,
+                          text=True, timeout=300, env=env, cwd=REPO)
+    assert done.returncode == 0, done.stderr[-3000:]
+    got = json.loads(done.stdout.strip().splitlines()[-1])
+    (cap, grown), (n0, n1, now0, now1), k = got["cap"], got["counts"], got["k"]
+    assert grown >= n0 + k > cap
+    assert (now0, now1) == (n0 + k, n1)
+    assert got["run0_old"] and got["run0_layer"] and got["run1"]
+
+
 def test_the_cli_runs_the_still_tank_on_the_cuda_backend(tmp_path):
     """``surfview run --backend cuda`` as a user runs it (here in the simulator): the same
     samples as the cpu backend's, probes included, and the backend in summary.json."""

@@ -267,3 +267,13 @@ def test_the_renormalised_gradient_is_zero_where_det_l_is_under_one_hundredth():
     reg.finish_moments(moments, np.zeros((2, 3)), kind, k, DT, gradient, shift)
     assert np.all(gradient[0] == 0.0)
     assert np.allclose(gradient[1], g / 0.0101 ** (1.0 / 3.0), rtol=1e-12)
+
+
+def test_the_moments_pass_runs_for_antuono_s_diffusion_or_for_shifting_each_alone():
+    """fluid.moments_needed, which the step-by-step stepper and the compiled steps both read:
+    the pass is run with Antuono's diffusion, with shifting, with both, and with neither not."""
+    assert fluid.moments_needed(constants("antuono"))
+    assert fluid.moments_needed(constants("fourtakas", shifting=2.0))
+    assert fluid.moments_needed(constants("antuono", shifting=2.0))
+    assert not fluid.moments_needed(constants("fourtakas"))
+    assert not fluid.moments_needed(constants("none"))

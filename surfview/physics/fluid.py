@@ -85,8 +85,16 @@ class FluidConstants(NamedTuple):
     @property
     def needs_moments(self) -> bool:
         """Whether a step runs the kernel sums of :mod:`surfview.physics.regularisation`
-        (Antuono's diffusion or shifting)."""
-        return self.diffusion == DIFFUSION_ANTUONO or self.shifting > 0.0
+        (:func:`moments_needed`)."""
+        return moments_needed(self)
+
+
+@nb.njit(cache=True, nogil=True)
+def moments_needed(k) -> bool:
+    """Whether a step with the constants ``k`` runs the kernel sums of
+    :mod:`surfview.physics.regularisation`: Antuono's diffusion needs their gradient, shifting
+    their grad C and div r, either alone."""
+    return k.diffusion == DIFFUSION_ANTUONO or k.shifting > 0.0
 
 
 @nb.njit(inline="always")

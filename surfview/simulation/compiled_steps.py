@@ -199,8 +199,7 @@ def advance_steps(
     counters[COUNT_BUILDS] = 0
     rotation = quat_to_matrix(orientation)
     pose = np.empty(POSE_SIZE)  # the board's pose as place_points reads it
-    needs_moments = (constants.diffusion == fluid.DIFFUSION_ANTUONO
-                     or constants.shifting > 0.0)  # (FluidConstants.needs_moments)
+    needs_moments = fluid.moments_needed(constants)
     no_weights = np.zeros(0)
     fluid_load = np.zeros(6)
     for j in range(max_steps):
