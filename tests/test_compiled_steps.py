@@ -11,7 +11,7 @@ tests allow 1e-9 relative for another compiler's round-off.
 
 import numpy as np
 import pytest
-from helpers import board_state
+from helpers import InjectNaN, board_state
 
 from surfview.scene.loader import load_scene
 from surfview.simulation import loop
@@ -154,23 +154,6 @@ FALLING = (
 )
 THROWN_OUT = ["fluid=[{min: [0, 0, 0], max: [0.4, 0.3, 0.2]}, {min: [0.16, 0.5, 0.06], "
               "max: [0.24, 0.54, 0.14], velocity: [0, 6, 0], hydrostatic: false}]"]
-
-
-class InjectNaN:
-    """An observer that corrupts one fluid particle's velocity at the third sample (between
-    two compiled calls)."""
-
-    def __init__(self):
-        self.samples = 0
-
-    def on_start(self, sim): ...
-
-    def on_sample(self, sim, row):
-        self.samples += 1
-        if self.samples == 3:
-            sim.state.vel[np.flatnonzero(sim.state.kind == 0)[0], 1] = np.nan
-
-    def on_end(self, sim, result): ...
 
 
 # case: (scene, overrides, duration, observers, the status, a word of the reason)

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from helpers import InjectNaN
 
 from surfview.errors import ConfigError
 from surfview.physics.stepper import StepStats
@@ -129,22 +130,6 @@ def test_adaptive_step_follows_the_flow():
     assert 0 < u < sim.limits.u_max and a > 0
     assert sim.next_dt() == pytest.approx(min(0.6 * 0.02 / (20 + u), 0.25 * math.sqrt(0.02 / a),
                                               0.125 * 0.02**2 / (0.05 * 0.02 * 20 / 10)))
-
-
-class InjectNaN:
-    """An observer that corrupts one fluid particle at the third sample."""
-
-    def __init__(self):
-        self.samples = 0
-
-    def on_start(self, sim): ...
-
-    def on_sample(self, sim, row):
-        self.samples += 1
-        if self.samples == 3:
-            sim.state.vel[np.flatnonzero(sim.state.kind == 0)[0], 1] = np.nan
-
-    def on_end(self, sim, result): ...
 
 
 def test_injected_nan_ends_the_run_as_diverged_with_outputs_kept(tmp_path):

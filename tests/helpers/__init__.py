@@ -1,6 +1,6 @@
 """What several test modules share: the CLI as a subprocess, ``rerun rrd verify``, CI's flag,
 the child-process settings a test needs (Ctrl-C's default, a file-size limit), a warm numba
-cache, and a run's board state as one vector."""
+cache, a run's board state as one vector, and an observer that corrupts a run's state."""
 
 from __future__ import annotations
 
@@ -87,3 +87,22 @@ def board_state(sim):
     return np.concatenate([b.body.center_of_mass, b.body.com_velocity, b.body.omega_body,
                            b.body.orientation, [b.controller.theta, b.controller.integral,
                                                 b.weight_ratio, b.mean_abs_error]])
+
+
+class InjectNaN:
+    """An observer that corrupts one fluid particle's velocity at the third sample (between two
+    steps, or two compiled calls): the next step's statistics find it."""
+
+    def __init__(self):
+        self.samples = 0
+
+    def on_start(self, sim) -> None: ...
+
+    def on_sample(self, sim, row) -> None:
+        import numpy as np
+
+        self.samples += 1
+        if self.samples == 3:
+            sim.state.vel[np.flatnonzero(sim.state.kind == 0)[0], 1] = np.nan
+
+    def on_end(self, sim, result) -> None: ...
