@@ -1,7 +1,7 @@
 """Would float32 pay on ``surf``? The step's compiled kernels timed on the same state in float64
 and in float32.
 
-    python studies/float32_trial.py [--threads 2] [--repeats 200]
+    python studies/float32_trial.py [--threads 2] [--repeats 200] [--set KEY=VALUE ...]
 
 The scene is stepped through its relaxation and 0.05 s after (as ``benchmarks/run.py --cases
 surf`` does); then the neighbour build and the five kernels of a step (wall and board pressure,

@@ -1,6 +1,6 @@
 """The neighbour search on ``surf`` at the paper's h: which list costs least per step.
 
-    python studies/neighbour_search.py [--threads 2] [--repeats 30]
+    python studies/neighbour_search.py [--threads 2] [--repeats 30] [--set KEY=VALUE ...]
 
 Measured on the particles of ``surf`` 0.05 s after its relaxation (the sheet established, the
 board released), the walls parked as the stepper parks them:
