@@ -304,6 +304,11 @@ MUTATIONS = [
              "                    pass",
              ("tests/test_sweep.py::test_sigterm_ends_a_sweep_and_its_workers_and_a_resume_"
               "redoes_only_the_run_cut_short",)),
+    Mutation("sweep: a worker waiting for its next run dies of the interrupt with a traceback",
+             "surfview/interrupts.py", '        if _WORKER["busy"]:\n            raise err',
+             "        if True:\n            raise err",
+             ("tests/test_sweep.py::test_sigterm_ends_a_sweep_and_its_workers_and_a_resume_"
+              "redoes_only_the_run_cut_short",)),
     Mutation("an interrupt while a row is handed out: the observers after it never get it",
              "surfview/simulation/loop.py", "for obs in self.observers[self.handed:]:",
              "for obs in self.observers[len(self.observers):]:",

@@ -10,6 +10,7 @@ SIGTERM into :class:`Terminated`, a ``KeyboardInterrupt``, so that the one path 
 from __future__ import annotations
 
 import signal
+from contextlib import contextmanager
 
 
 class Terminated(KeyboardInterrupt):
@@ -34,16 +35,38 @@ def sigterm_as_interrupt() -> None:
     signal.signal(signal.SIGTERM, terminated)
 
 
+_WORKER = {"busy": False, "pending": None}  # a sweep's worker: in a run?, an interrupt kept
+
+
 def interrupt_once() -> None:
     """For a worker process of a sweep: the first SIGINT or SIGTERM raises (KeyboardInterrupt,
-    or :class:`Terminated`), and every later one of either is ignored. Ctrl-C at a terminal
-    reaches the workers directly and the sweep forwards a SIGTERM of its own as well; the
-    second must not cut short the closing of the first's run."""
+    or :class:`Terminated`) in the run it is doing (:func:`worker_run`), and every later one of
+    either is ignored. Ctrl-C at a terminal reaches the workers directly and the sweep passes a
+    SIGTERM on as well; the second must not cut short the closing of the first's run. A worker
+    waiting for its next run keeps the interrupt (the sweep is ending and gives it none, and it
+    leaves when the pool shuts down) instead of dying with a traceback; a run it were given
+    after all would end at once."""
 
     def interrupted(signum, frame):
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
-        raise Terminated("SIGTERM") if signum == signal.SIGTERM else KeyboardInterrupt
+        err = Terminated("SIGTERM") if signum == signal.SIGTERM else KeyboardInterrupt()
+        if _WORKER["busy"]:
+            raise err
+        _WORKER["pending"] = err
 
     signal.signal(signal.SIGINT, interrupted)
     signal.signal(signal.SIGTERM, interrupted)
+
+
+@contextmanager
+def worker_run():
+    """A sweep worker's run: an interrupt that arrives in it raises there (see
+    :func:`interrupt_once`), one that came before raises at once."""
+    if _WORKER["pending"] is not None:
+        raise _WORKER["pending"]
+    _WORKER["busy"] = True
+    try:
+        yield
+    finally:
+        _WORKER["busy"] = False

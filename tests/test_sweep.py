@@ -158,26 +158,28 @@ def child_processes(pid: int) -> list[int]:
 
 def test_sigterm_ends_a_sweep_and_its_workers_and_a_resume_redoes_only_the_run_cut_short(
         tmp_path):
-    """SIGTERM to the sweep's process alone, as timeout, Slurm or Docker send it: the run in
-    flight in a worker ends as interrupted with its summary, the worker ends with the sweep,
-    which exits 130; run again, the sweep keeps the finished run and redoes the other."""
+    """SIGTERM to the sweep's process alone, as timeout, Slurm or Docker send it, with two
+    workers, one running the last run and one idle: the run in flight ends as interrupted with
+    its summary, the idle worker leaves without a word, both end with the sweep, which exits
+    130; run again, the sweep keeps the finished runs and redoes the other."""
     from surfview.files import process_alive
 
-    sweep = write(tmp_path, TINY.format(duration=1.0).replace("[-0.4, -0.3]", "[-0.4]"))
+    sweep = write(tmp_path, TINY.format(duration=1.0).replace("[5, 10]", "[5, 10, 20]")
+                  .replace("[-0.4, -0.3]", "[-0.4]"))
     out = tmp_path / "out"
     proc = subprocess.Popen([sys.executable, "-m", "surfview", "sweep", str(sweep), "--out",
-                             str(out), "--no-record"], cwd=REPO, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                             str(out), "--no-record", "--workers", "2"], cwd=REPO,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 300
         while time.monotonic() < deadline and not (
-                ended(out) and len(list(out.glob("runs/*/summary.json"))) > len(ended(out))):
+                len(ended(out)) == 2 and len(list(out.glob("runs/*/summary.json"))) == 3):
             time.sleep(0.02)
         first = ended(out)
-        assert len(first) == 1, "the first run never finished"
+        assert len(first) == 2, "the first two runs never finished"
         workers = [pid for pid in child_processes(proc.pid)
                    if "multiprocessing.spawn" in Path(f"/proc/{pid}/cmdline").read_text()]
-        assert len(workers) == 1
+        assert len(workers) == 2
         proc.send_signal(signal.SIGTERM)
         _, stderr = proc.communicate(timeout=120)
     finally:
@@ -185,18 +187,18 @@ def test_sigterm_ends_a_sweep_and_its_workers_and_a_resume_redoes_only_the_run_c
             proc.kill()
             proc.wait()
     assert proc.returncode == 130, stderr
-    assert "interrupted: finished runs are kept" in stderr
-    assert not process_alive(workers[0])
+    assert "interrupted: finished runs are kept" in stderr and "Traceback" not in stderr, stderr
+    assert not any(process_alive(pid) for pid in workers)
     summaries = [json.loads(p.read_text()) for p in out.glob("runs/*/summary.json")]
-    assert sorted(s["status"] for s in summaries) == ["completed", "interrupted"]
+    assert sorted(s["status"] for s in summaries) == ["completed", "completed", "interrupted"]
     cut = [s for s in summaries if s["status"] == "interrupted"][0]
     assert cut["reason"] == "interrupted (SIGTERM)" and cut["sim_time"] < 1.0
-    kept = first[0].read_text()
+    kept = [path.read_text() for path in first]
     done = run_cli("sweep", str(sweep), "--out", str(out), "--no-record")
     assert done.returncode == 0, done.stderr
-    assert "1 finished earlier" in done.stderr
-    assert first[0].read_text() == kept
-    assert [r["status"] for r in rows(out)] == ["completed", "completed"]
+    assert "2 finished earlier" in done.stderr
+    assert [path.read_text() for path in first] == kept
+    assert [r["status"] for r in rows(out)] == ["completed"] * 3
 
 
 def ended(out: Path) -> list[Path]:

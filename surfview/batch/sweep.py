@@ -46,7 +46,7 @@ import yaml
 
 from ..errors import ConfigError
 from ..files import write_json_atomic
-from ..interrupts import interrupt_once, interrupt_reason
+from ..interrupts import interrupt_once, interrupt_reason, worker_run
 from ..record.outputs import RUNNING, effective_status, read_summary
 from ..scene.loader import (
     as_override,
@@ -156,8 +156,9 @@ def run_one(scene: str, overrides: list[str], run_dir: str, point: dict, record:
     ``run_dir``, its summary returned. Any failure is a summary with a status."""
     use_numba_threads(threads)  # this worker's share of the cores
     run = SweepRun(scene, overrides, run_dir, point, record)
-    run.prepare()
-    run.execute()
+    with worker_run():  # (Ctrl-C or SIGTERM ends the run as interrupted)
+        run.prepare()
+        run.execute()
     return run.summary
 
 
@@ -171,6 +172,12 @@ def run_batch(jobs: list[tuple]) -> list[dict]:
 
     if len(jobs) == 1:
         return [run_one(*jobs[0])]
+    with worker_run():  # (Ctrl-C or SIGTERM ends every run of the batch as interrupted)
+        return _step_together(jobs, new_batch)
+
+
+def _step_together(jobs: list[tuple], new_batch) -> list[dict]:
+    """:func:`run_batch`'s runs, in one batch (``new_batch()``), each in a thread."""
     use_numba_threads(jobs[0][5])
     batch = new_batch()
     runs = [SweepRun(*job[:5]) for job in jobs]
