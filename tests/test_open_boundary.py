@@ -329,8 +329,8 @@ def test_a_particle_outside_a_face_by_up_to_h_is_a_ghost_and_beyond_h_is_removed
 def test_without_an_inflow_a_particle_beyond_h_below_the_region_is_removed(kind):
     """SPEC: beyond h outside the region a particle is deleted, upstream (z below) as at every
     other face, when there is no inflow buffer there to keep it (NumpyOpenBoundary above
-    removes it; the buffer's bound was once -inf without an inflow, which kept every such
-    ghost as the buffer's, for ever)."""
+    removes it): without an inflow the buffer's bound is +inf, so that no ghost upstream is
+    taken for the buffer's and kept for ever."""
     assert outcome_of([off_face("z below", 1.1 * H)], kind) == ["removed"]
 
 
