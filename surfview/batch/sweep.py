@@ -168,16 +168,16 @@ def run_batch(jobs: list[tuple]) -> list[dict]:
     (its observers, its watchdog, its outputs as when it runs alone), every step's device work
     done once for all of them. A run that fails or ends leaves the batch and the others go on.
     Their summaries, in the jobs' order."""
-    from ..simulation.backends import new_batch
-
     if len(jobs) == 1:
         return [run_one(*jobs[0])]
     with worker_run():  # (Ctrl-C or SIGTERM ends every run of the batch as interrupted)
-        return _step_together(jobs, new_batch)
+        return _step_together(jobs)
 
 
-def _step_together(jobs: list[tuple], new_batch) -> list[dict]:
-    """:func:`run_batch`'s runs, in one batch (``new_batch()``), each in a thread."""
+def _step_together(jobs: list[tuple]) -> list[dict]:
+    """:func:`run_batch`'s runs, in one batch, each in a thread."""
+    from ..simulation.backends import new_batch
+
     use_numba_threads(jobs[0][5])
     batch = new_batch()
     runs = [SweepRun(*job[:5]) for job in jobs]

@@ -85,8 +85,8 @@ class FluidConstants(NamedTuple):
     @property
     def needs_moments(self) -> bool:
         """Whether a step runs the kernel sums of :mod:`surfview.physics.regularisation`
-        (:func:`moments_needed`)."""
-        return moments_needed(self)
+        (:func:`moments_needed`, its Python function: no compiled call a step)."""
+        return moments_needed.py_func(self)
 
 
 @nb.njit(cache=True, nogil=True)
