@@ -99,6 +99,8 @@ def cmd_check(args) -> int:
         print(line)
         if scaled is not None and line.startswith("stepping fixed"):
             print(f"  {scaled.describe()}")
+    for line in validate.fluid_overlap_notes(config):
+        print(line)
     if not report.runnable:
         for problem in report.problems:
             print(f"not runnable: {problem}", file=sys.stderr)

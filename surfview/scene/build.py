@@ -122,14 +122,97 @@ def board_orientation(config: SceneConfig) -> np.ndarray:
     return quat_from_axis_angle([1.0, 0.0, 0.0], -config.board.pitch)
 
 
+def inside_wall(wall: Wall, pts: np.ndarray, smoothing_ratio: float, dx: float,
+                reach: float = 0.0) -> np.ndarray:
+    """Mask of the points closer than ``reach`` to a wall's solid, or inside it: a slab's or
+    solid's box; a tank's or box's walls (between the inner box and the outer one
+    :func:`wall_layers` spacings away, a tank open above its rim); under a ramp's surface over
+    its footprint in x and z. Boxes grow by ``reach`` along each axis, a ramp's surface rises
+    by it."""
+    lo = np.asarray(wall.min, dtype=np.float64)
+    hi = np.asarray(wall.max, dtype=np.float64)
+    x, y, z = pts[:, 0], pts[:, 1], pts[:, 2]
+    if wall.kind in ("slab", "solid"):
+        return np.all((pts > lo - reach) & (pts < hi + reach), axis=1)
+    if wall.kind == "ramp":
+        over = (x > lo[0] - reach) & (x < hi[0] + reach) & (z > lo[2] - reach) & (
+            z < hi[2] + reach)
+        return over & (y < ramp_surface(wall, z) + reach)
+    pad = wall_layers(wall, smoothing_ratio) * dx
+    outer_hi = hi + pad + reach
+    if wall.kind == "tank":
+        outer_hi[1] = hi[1] + reach
+    in_outer = np.all((pts > lo - pad - reach) & (pts < outer_hi), axis=1)
+    in_inner = np.all((pts >= lo + reach) & (pts <= hi - reach), axis=1)
+    return in_outer & ~in_inner
+
+
+def inside_board(config: SceneConfig, pts: np.ndarray, reach: float = 0.0) -> np.ndarray:
+    """Mask of the points closer than ``reach`` to the board at its start, or inside it: the
+    box of ``board.size`` about its centre, turned by its pitch and bent by its rocker as
+    :func:`board_points` lays it, grown by ``reach`` along each of its axes."""
+    if config.board is None:
+        return np.zeros(len(pts), dtype=bool)
+    rotation = quat_to_matrix(board_orientation(config))
+    local = (pts - np.asarray(config.board.center)) @ rotation  # world -> body frame
+    half = 0.5 * np.asarray(config.board.size, dtype=np.float64)
+    if config.board.rocker > 0:
+        # board_points raises each particle by its rocker lift less the lifts' mean
+        mean_lift = rocker_lift(config, lattice(-half, half, config.physics.dx)[:, 2]).mean()
+        local[:, 1] -= rocker_lift(config, local[:, 2]) - mean_lift
+    return np.all(np.abs(local) < half + reach, axis=1)
+
+
+# A fluid particle is left out where its centre lies inside a solid or on its surface (a
+# lattice that does not divide a block evenly runs past the block's far face by up to dx/2, and
+# can put a layer exactly on a wall's face); within 3/4 dx of a solid's particles the
+# proximity rule of build_particles takes it as well.
+ON_THE_SURFACE = 1e-6  # in spacings
+
+
+def solids_of(config: SceneConfig) -> list[tuple[str, object]]:
+    """Every solid a fluid block may overlap, named as a key of the scene: ("walls.K (kind)",
+    a function of points giving the mask of those inside it or on its surface), the board
+    last."""
+    ph = config.physics
+    reach = ON_THE_SURFACE * ph.dx
+    out = [(f"walls.{k} ({wall.kind})",
+            lambda pts, wall=wall: inside_wall(wall, pts, ph.smoothing_ratio, ph.dx, reach))
+           for k, wall in enumerate(config.walls)]
+    if config.board is not None:
+        out.append(("board", lambda pts: inside_board(config, pts, reach)))
+    return out
+
+
+def fluid_inside_solids(config: SceneConfig) -> list[tuple[int, str, int, int]]:
+    """Where a fluid block overlaps a solid: (block index, solid's name, how many of the
+    block's lattice points it takes, the block's points), one entry per overlap."""
+    out = []
+    solids = solids_of(config)
+    for b, block in enumerate(config.fluid):
+        pts = lattice(block.min, block.max, config.physics.dx)
+        for name, inside in solids:
+            n = int(inside(pts).sum())
+            if n:
+                out.append((b, name, n, len(pts)))
+    return out
+
+
 def build_particles(config: SceneConfig) -> ParticleState:
-    """Fluid blocks, walls and the board, as one :class:`ParticleState`; fluid particles that
-    overlap a wall or the board (closer than 3/4 of a spacing) are left out."""
+    """Fluid blocks, walls and the board, as one :class:`ParticleState`. Fluid is left out
+    where it lies inside a solid or on its surface (:func:`solids_of`: under a ramp's surface,
+    in a wall's slab, in the board) and where it comes closer than 3/4 of a spacing to a wall or board
+    particle, whatever the lattice and the smoothing ratio."""
     dx = config.physics.dx
     rho0 = config.physics.rho0
+    solids = solids_of(config)
     pos_parts, vel_parts, rho_parts, kind_parts = [], [], [], []
     for block in config.fluid:
         pts = lattice(block.min, block.max, dx)
+        inside = np.zeros(len(pts), dtype=bool)
+        for _, in_solid in solids:
+            inside |= in_solid(pts)
+        pts = pts[~inside]
         pos_parts.append(pts)
         vel_parts.append(np.tile(np.asarray(block.velocity, dtype=np.float64), (len(pts), 1)))
         if block.hydrostatic:

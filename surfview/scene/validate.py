@@ -98,6 +98,16 @@ def particle_problems(config: SceneConfig, state: ParticleState) -> list[str]:
     return problems
 
 
+def fluid_overlap_notes(config: SceneConfig) -> list[str]:
+    """One line per fluid block that overlaps a solid, saying how many of its particles the
+    build leaves out there (a block is a box: over a ramp it fills the bed too)."""
+    from .build import fluid_inside_solids
+
+    return [f"note: fluid.{block} overlaps {solid}: {inside:,} of its {total:,} lattice points lie "
+            f"inside it and are left out"
+            for block, solid, inside, total in fluid_inside_solids(config)]
+
+
 def refuse(problems: list[str]) -> None:
     """Raise the first problem as a :class:`ConfigError` (the command line prints one line)."""
     if problems:
