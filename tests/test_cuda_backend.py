@@ -325,6 +325,52 @@ def test_an_inflow_layer_larger_than_a_run_s_room_grows_every_share():
     assert got["run0_old"] and got["run0_layer"] and got["run1"]
 
 
+# Two still tanks at h = 0.06 m in one batch (the simulator), watchdog.too_fast = remove; in
+# run 1 one particle is lifted 0.3 m above the water and thrown up at 15 m/s (over 0.5 c):
+# removing it must take that particle alone, from run 1's share, and leave run 0 whole.
+LONE_SPLASH_PROBE = """
+import json
+import numpy as np
+from surfview.physics.cuda import CudaBatch
+from surfview.scene.loader import load_scene
+from surfview.simulation.loop import Simulation
+
+batch = CudaBatch()
+config = load_scene("still-tank", ["physics.h=0.06", "physics.backend=cuda",
+                                   "watchdog.too_fast=remove"])
+sims = [Simulation(config, batch=batch) for _ in range(2)]
+batch.seal()
+before = [batch.fields_of(r, ("ids",))[0].copy() for r in range(2)]
+row = int(np.nonzero(sims[1].state.kind == 0)[0][7])
+thrown = int(before[1][row])
+pos, vel = batch.fields_of(1, ("pos", "vel"))
+pos[row] = [0.2, 0.55, 0.1]
+vel[row] = [0.0, 15.0, 0.0]
+batch._d["pos"][batch.cap + row] = pos[row]
+batch._d["vel"][batch.cap + row] = vel[row]
+batch._changed()
+removed, fastest = sims[1].stepper.remove_lone_fast_fluid(10.0, 0.12, 8.4)
+after = [batch.fields_of(r, ("ids",))[0] for r in range(2)]
+print(json.dumps({"removed": removed, "fastest": fastest,
+                  "run0": bool(np.array_equal(after[0], before[0])),
+                  "run1": sorted(set(before[1].tolist()) - set(after[1].tolist())),
+                  "thrown": thrown}))
+"""
+
+
+def test_a_lone_splash_particle_is_removed_on_the_device_from_its_own_run():
+    """CudaStepper.remove_lone_fast_fluid: the host picks the lone fast particle from its copy,
+    the device removes it, and only it: run 0 keeps every particle, run 1 loses the one."""
+    _need_numba_cuda()
+    env = {**{k: v for k, v in os.environ.items() if k != "NUMBA_ENABLE_CUDASIM"}, **SIMULATOR}
+    done = subprocess.run([sys.executable, "-c", LONE_SPLASH_PROBE], capture_output=True,
+                          text=True, timeout=300, env=env, cwd=REPO)
+    assert done.returncode == 0, done.stderr[-3000:]
+    got = json.loads(done.stdout.strip().splitlines()[-1])
+    assert got["removed"] == 1 and got["fastest"] < 1.0
+    assert got["run0"] and got["run1"] == [got["thrown"]]
+
+
 def test_the_cli_runs_the_still_tank_on_the_cuda_backend(tmp_path):
     """``surfview run --backend cuda`` as a user runs it (here in the simulator): the same
     samples as the cpu backend's, probes included, and the backend in summary.json."""

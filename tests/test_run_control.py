@@ -215,17 +215,54 @@ def test_each_watchdog_edge_stops_a_step_alone(changes, overrides, status, words
         assert failure.status == status and words in failure.reason
 
 
-def test_removals_stop_the_run_once_band_and_domain_together_pass_the_fraction():
-    """watchdog.max_removed_fraction = 0.01 of 1,000 fluid particles: 10 removed is allowed,
-    11 is not, whether they left the band, the domain or some of each."""
+def _recent(out_of_band=0, out_of_domain=0, too_fast=0):
+    return {"out_of_band": out_of_band, "out_of_domain": out_of_domain, "too_fast": too_fast}
+
+
+def test_removals_stop_the_run_once_every_cause_together_passes_the_fraction():
+    """watchdog.max_removed_fraction = 0.01 of 1,000 fluid particles: 10 removed within the
+    window is allowed, 11 is not, whether they left the band, the domain, flew alone too fast
+    or some of each; the reason names each cause's count and the window."""
     config = load_scene("dambreak", ["watchdog.out_of_band=remove"])
-    assert watchdog.removed_too_many(10, 0, 1000, config) is None
-    assert watchdog.removed_too_many(0, 10, 1000, config) is None
-    assert watchdog.removed_too_many(4, 6, 1000, config) is None
-    for band, domain in ((11, 0), (0, 11), (5, 6)):
-        failure = watchdog.removed_too_many(band, domain, 1000, config)
-        assert failure.status == "diverged" and "11 fluid particles were removed" in \
+    for counts in ((10, 0, 0), (0, 10, 0), (0, 0, 10), (4, 3, 3)):
+        assert watchdog.removed_too_many(_recent(*counts), 1000, config) is None
+    for counts in ((11, 0, 0), (0, 11, 0), (0, 0, 11), (5, 3, 3)):
+        failure = watchdog.removed_too_many(_recent(*counts), 1000, config)
+        assert failure.status == "diverged"
+        assert "11 fluid particles were removed within watchdog.removal_window = 1 s" in \
             failure.reason
+    failure = watchdog.removed_too_many(_recent(5, 3, 3), 1000, config)
+    assert ("5 for leaving the density band (watchdog.density_band = 0.2) and 3 for leaving "
+            "domain.min..max and 3 alone in the air faster than 10.00 m/s") in failure.reason
+
+
+def test_the_removal_budget_counts_the_last_window_not_since_the_start():
+    """A window of 1 s: removals at t = 0.0 and 0.5 count at t = 0.9, the one at 0.0 no longer
+    at t = 1.0 (it lies a whole window back) nor the one at 0.5 at t = 1.6; totals keep all."""
+    removals = watchdog.Removals(1.0)
+    removals.add("out_of_band", 4, 0.0)
+    removals.add("too_fast", 0, 0.2)  # nothing removed: no event
+    removals.add("too_fast", 3, 0.5)
+    assert removals.recent(0.9) == _recent(4, 0, 3)
+    assert removals.recent(1.0) == _recent(0, 0, 3)
+    assert removals.recent(1.6) == _recent()
+    assert removals.total == _recent(4, 0, 3)
+
+
+def test_a_steady_trickle_of_splash_runs_on_and_a_burst_stops_the_run():
+    """A run that loses one particle in 10,000 every 0.1 s (a steady splash) loses 1 % of a
+    10,000-particle fluid in 100 s since t = 0, which the old rule judged divergence; within
+    any 1-s window it loses 10 < 101, and it runs on. Ten times the rate in one window
+    (101 removed within a second) stops it."""
+    config = load_scene("dambreak", ["watchdog.out_of_band=remove"])
+    removals = watchdog.Removals(config.watchdog.removal_window)
+    for k in range(3000):  # 300 s
+        removals.add("out_of_band", 1, 0.1 * k)
+        assert watchdog.removed_too_many(removals.recent(0.1 * k), 10_000, config) is None
+    assert removals.total["out_of_band"] == 3000
+    removals.add("out_of_band", 92, 300.0)
+    failure = watchdog.removed_too_many(removals.recent(300.0), 10_000, config)
+    assert failure is not None and "101 fluid particles were removed" in failure.reason
 
 
 def test_density_band_stops_a_compressed_run():
@@ -467,3 +504,45 @@ def test_a_paused_live_run_serves_frames_for_as_long_as_it_is_paused():
     assert live.between_steps(sim) is True
     helper.join(30)
     assert live.latest_frame().serial >= 1500
+
+
+def _tank_with_a_fast_particle(where, speed=15.0):
+    """The still tank (c = 20 m/s: the watchdog's limit 10 m/s) with watchdog.too_fast =
+    remove and one fluid particle at ``where`` moving up at ``speed``."""
+    from surfview.physics.particles import FLUID
+
+    sim = Simulation(load_scene("still-tank", ["watchdog.too_fast=remove"]))
+    state = sim.state
+    fluid = np.nonzero(state.kind == FLUID)[0]
+    i = fluid[np.argmin(((state.pos[fluid] - where) ** 2).sum(axis=1))]
+    state.pos[i] = where
+    state.vel[i] = [0.0, speed, 0.0]
+    return sim, int(state.ids[i])
+
+
+def test_a_lone_splash_particle_too_fast_is_removed_and_counted_and_the_run_goes_on():
+    """One particle 0.2 m above the water (no fluid within 2h) at 15 m/s: removed after the
+    step, counted as too_fast, the step's largest speed then that of the water (still), and
+    the watchdog passes."""
+    from surfview.simulation.loop import check_step
+
+    sim, moved = _tank_with_a_fast_particle([0.2, 0.5, 0.1])
+    stats = sim.step()
+    assert moved not in sim.state.ids
+    assert sim.removals.total == {"out_of_band": 0, "out_of_domain": 0, "too_fast": 1}
+    assert stats.max_speed < 1.0
+    assert check_step(sim, stats) is None
+
+
+def test_a_particle_too_fast_inside_the_water_still_stops_the_run():
+    """The same speed given to a particle in the middle of the water (a full kernel of
+    neighbours): that is the flow, not a splash; nothing is removed and the run stops as
+    diverged, its reason saying the particle is in the water."""
+    from surfview.simulation.loop import check_step
+
+    sim, moved = _tank_with_a_fast_particle([0.21, 0.15, 0.11])
+    stats = sim.step()
+    assert moved in sim.state.ids and sim.removed == 0
+    failure = check_step(sim, stats)
+    assert failure.status == "diverged"
+    assert "m/s in the water exceeds 10.00 m/s" in failure.reason

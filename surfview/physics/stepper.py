@@ -160,6 +160,10 @@ class Stepper(Protocol):
     def remove_fluid_outside_domain(self, lower, upper) -> int:
         """Remove the fluid particles outside lower..upper; how many."""
 
+    def remove_lone_fast_fluid(self, limit: float, radius: float,
+                               fewer_than: float) -> tuple[int, float]:
+        """Remove the fast fluid particles alone in the air; how many, the largest speed left."""
+
     def update_open_boundary(self, boundary, dt: float) -> bool:
         """The open boundary's rules and inflow on the particles."""
 
@@ -181,6 +185,19 @@ def largest_moving_speed(vel, kind):
         if kind[i] != WALL:
             most = max(most, vel[i, 0] ** 2 + vel[i, 1] ** 2 + vel[i, 2] ** 2)
     return math.sqrt(most)
+
+
+def lone_fast_fluid(pos, vel, kind, limit: float, radius: float,
+                    fewer_than: float) -> np.ndarray:
+    """Rows of the fluid particles faster than ``limit`` with fewer than ``fewer_than`` other
+    fluid particles within ``radius``: splash alone in the air (the few too fast are counted
+    against all the fluid, so this costs nothing on a sane step)."""
+    fluid = kind == FLUID
+    fast = np.nonzero(fluid & ((vel**2).sum(axis=1) > limit**2))[0]
+    water = pos[fluid]
+    neighbours = np.array([int((((water - pos[i]) ** 2).sum(axis=1) < radius**2).sum()) - 1
+                           for i in fast], dtype=np.int64)
+    return fast[neighbours < fewer_than]
 
 
 class FluidStepper:
@@ -453,6 +470,18 @@ class FluidStepper:
         if count:
             s.keep(~out)
         return count
+
+    def remove_lone_fast_fluid(self, limit: float, radius: float,
+                               fewer_than: float) -> tuple[int, float]:
+        """Remove the fluid particles faster than ``limit`` alone in the air
+        (:func:`lone_fast_fluid`); how many, and the largest speed of a moving particle left."""
+        s = self.state
+        lone = lone_fast_fluid(s.pos, s.vel, s.kind, limit, radius, fewer_than)
+        if len(lone):
+            keep = np.ones(s.n, dtype=bool)
+            keep[lone] = False
+            s.keep(keep)
+        return len(lone), float(largest_moving_speed(s.vel, s.kind))
 
     def update_open_boundary(self, boundary, dt: float) -> bool:
         """The open boundary's rules and inflow (OpenBoundary.update) on the particles."""

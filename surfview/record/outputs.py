@@ -168,6 +168,7 @@ class RunDirectory:
             "particles_at_end": count_particles(sim.state),
             "removed_out_of_band": sim.removed_out_of_band,
             "removed_out_of_domain": sim.removed_out_of_domain,
+            "removed_too_fast": sim.removals.total["too_fast"],
             "relaxation": sim.relaxation.as_dict() if sim.relaxation else {},
             "particle_steps_per_s": (result.particle_steps_per_s if result else
                                      sim.particle_steps / wall if wall > 0 else None),

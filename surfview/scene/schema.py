@@ -255,8 +255,15 @@ class WatchdogConfig:
     )
     max_removed_fraction: float = param(
         0.01, gt=0.0, le=1.0,
-        doc="with out_of_band: remove or out_of_domain: remove, how many fluid particles may be "
-        "removed in all, as a share of the fluid there is, before the run stops as diverged",
+        doc="with out_of_band, out_of_domain or too_fast: remove, how many fluid particles may "
+        "be removed within removal_window, as a share of the fluid there is, before the run "
+        "stops as diverged",
+    )
+    removal_window: float = param(
+        1.0, unit="s", gt=0.0, le=1.0e6,
+        doc="the simulated time over which removals are counted against max_removed_fraction: "
+        "a steady flow's splash is a rate, and a run without an end would spend any budget "
+        "counted since its start",
     )
     out_of_domain: str = param(
         "stop", choices=("stop", "remove"),
@@ -269,6 +276,13 @@ class WatchdogConfig:
         0.5, gt=0.0, le=1.0,
         doc="the run stops as diverged when a particle moves faster than this fraction of c "
         "(weak compressibility no longer holds)",
+    )
+    too_fast: str = param(
+        "stop", choices=("stop", "remove"),
+        doc="stop: a particle faster than max_speed_fraction c ends the run as diverged; "
+        "remove: a fluid particle that fast alone in the air (fewer fluid neighbours within 2h "
+        "than a quarter of a full kernel's) is a splash, removed and counted against "
+        "max_removed_fraction, and one that fast in the water still ends the run",
     )
     every: int = param(1, ge=1, le=100000, doc="steps between watchdog checks")
 

@@ -81,8 +81,8 @@ class Simulation:
         self.relaxation: Relaxation | None = None
         # every parameter change made while running: (step, time, key, value, source)
         self.parameter_log: list[tuple[int, float, str, float, str]] = []
-        self.removed_out_of_band = 0  # fluid particles removed for leaving the density band
-        self.removed_out_of_domain = 0  # ... and for leaving the domain
+        # fluid particles the watchdog removed: out of the band, the domain, alone too fast
+        self.removals = watchdog.Removals(config.watchdog.removal_window)
         self.compiled_steps = None  # the compiled steps' driver, where they apply (step_many)
         if config.time.stepping == Stepping.FIXED:
             if isinstance(self.stepper, FluidStepper) and self.stepper.park_far_walls:
@@ -188,6 +188,9 @@ class Simulation:
             if stats.outside and self.config.watchdog.out_of_domain == "remove":
                 stats = self._remove_out_of_domain(stats)
                 changed = True
+            if self.config.watchdog.too_fast == "remove" and stats.max_speed > self._speed_limit:
+                stats = self._remove_lone_fast(stats)
+                changed = True
             if (self.open_boundary is not None
                     and self.stepper.update_open_boundary(self.open_boundary, dt)):
                 changed = True
@@ -266,21 +269,46 @@ class Simulation:
         if lo <= stats.min_density and stats.max_density <= hi:
             return False
         count = self.stepper.remove_fluid_outside_band(lo, hi)
-        self.removed_out_of_band += count
+        self.removals.add("out_of_band", count, self.time)
         return count > 0
 
     def _remove_out_of_domain(self, stats: StepStats) -> StepStats:
         """Remove the fluid particles outside domain.min..max (``out_of_domain: remove``); the
         step's stats, which count fluid coordinates outside, then count none (the board has its
         own check, :meth:`board_outside`)."""
-        self.removed_out_of_domain += self.stepper.remove_fluid_outside_domain(
-            self.config.domain.min, self.config.domain.max)
+        count = self.stepper.remove_fluid_outside_domain(self.config.domain.min,
+                                                         self.config.domain.max)
+        self.removals.add("out_of_domain", count, self.time)
         return dataclasses.replace(stats, outside=0)
 
     @property
+    def _speed_limit(self) -> float:
+        return self.config.watchdog.max_speed_fraction * self.config.physics.sound_speed
+
+    def _remove_lone_fast(self, stats: StepStats) -> StepStats:
+        """Remove the fluid particles faster than the watchdog's limit that are alone in the
+        air (``too_fast: remove``, :func:`watchdog.lone_neighbours`); the step's stats then
+        hold the largest speed left, which the watchdog judges (one still too fast is in the
+        water: the flow itself)."""
+        ph = self.config.physics
+        count, fastest = self.stepper.remove_lone_fast_fluid(
+            self._speed_limit, 2.0 * ph.h, watchdog.lone_neighbours(ph.smoothing_ratio))
+        self.removals.add("too_fast", count, self.time)
+        return dataclasses.replace(stats, max_speed=fastest)
+
+    @property
+    def removed_out_of_band(self) -> int:
+        return self.removals.total["out_of_band"]
+
+    @property
+    def removed_out_of_domain(self) -> int:
+        return self.removals.total["out_of_domain"]
+
+    @property
     def removed(self) -> int:
-        """Fluid particles removed in all, for leaving the density band or the domain."""
-        return self.removed_out_of_band + self.removed_out_of_domain
+        """Fluid particles removed in all, for leaving the density band or the domain, or
+        alone too fast."""
+        return sum(self.removals.total.values())
 
     def board_outside(self) -> bool:
         if self.board is None:
@@ -345,7 +373,7 @@ class RunControl(Protocol):
 def check_step(sim: Simulation, stats: StepStats) -> watchdog.Failure | None:
     failure = watchdog.check(stats, sim.config)
     if failure is None and sim.removed:
-        failure = watchdog.removed_too_many(sim.removed_out_of_band, sim.removed_out_of_domain,
+        failure = watchdog.removed_too_many(sim.removals.recent(sim.time),
                                             int((sim.state.kind == FLUID).sum()), sim.config)
     if failure is None and sim.board_outside():
         failure = watchdog.Failure(watchdog.BODY_LEFT_DOMAIN,

@@ -7,6 +7,8 @@ cost nothing extra.
 
 from __future__ import annotations
 
+import math
+from collections import deque
 from dataclasses import dataclass
 from enum import StrEnum
 
@@ -85,22 +87,64 @@ def density_limits(config: SceneConfig) -> tuple[float, float]:
     return rho0 * (1 - band), rho0 * (1 + band)
 
 
-def removed_too_many(out_of_band: int, out_of_domain: int, fluid_now: int,
+REMOVAL_CAUSES = {
+    "out_of_band": "for leaving the density band (watchdog.density_band = {band:g})",
+    "out_of_domain": "for leaving domain.min..max",
+    "too_fast": "alone in the air faster than {speed:.2f} m/s (watchdog.max_speed_fraction = "
+                "{fraction:g} c)",
+}
+
+
+class Removals:
+    """The fluid particles the watchdog removed, by cause (:data:`REMOVAL_CAUSES`): in all, and
+    over the last ``watchdog.removal_window`` of simulated time, which is what the budget
+    ``max_removed_fraction`` is judged on. A run with an open boundary renews its water, and
+    one without an end (the viewer's) would spend any budget counted since t = 0: the splash a
+    steady flow throws is a rate, and a flow that diverges exceeds it within the window."""
+
+    def __init__(self, window: float):
+        self.window = window
+        self.total = dict.fromkeys(REMOVAL_CAUSES, 0)
+        self._events: deque[tuple[float, str, int]] = deque()  # (time, cause, count)
+
+    def add(self, cause: str, count: int, time: float) -> None:
+        if count:
+            self.total[cause] += count
+            self._events.append((time, cause, count))
+
+    def recent(self, now: float) -> dict[str, int]:
+        """Removals by cause within the window ending at ``now``."""
+        while self._events and self._events[0][0] <= now - self.window:
+            self._events.popleft()
+        out = dict.fromkeys(REMOVAL_CAUSES, 0)
+        for _, cause, count in self._events:
+            out[cause] += count
+        return out
+
+
+def removed_too_many(recent: dict[str, int], fluid_now: int,
                      config: SceneConfig) -> Failure | None:
-    """With ``out_of_band: remove`` or ``out_of_domain: remove``: a failure once too much fluid
-    has been removed, for leaving the density band and the domain together."""
+    """With any of the watchdog's removals on: a failure once more fluid was removed within
+    the last ``watchdog.removal_window`` than ``max_removed_fraction`` of the fluid there is."""
     wd = config.watchdog
-    if out_of_band + out_of_domain > wd.max_removed_fraction * max(fluid_now, 1):
-        why = []
-        if out_of_band:
-            why.append(f"{out_of_band} for leaving the density band (watchdog.density_band = "
-                       f"{wd.density_band:g})")
-        if out_of_domain:
-            why.append(f"{out_of_domain} for leaving domain.min..max")
-        return Failure(DIVERGED, f"{out_of_band + out_of_domain} fluid particles were removed, "
+    count = sum(recent.values())
+    if count > wd.max_removed_fraction * max(fluid_now, 1):
+        words = dict(band=wd.density_band, fraction=wd.max_speed_fraction,
+                     speed=wd.max_speed_fraction * config.physics.sound_speed)
+        why = [f"{n} {REMOVAL_CAUSES[cause].format(**words)}"
+               for cause, n in recent.items() if n]
+        return Failure(DIVERGED, f"{count} fluid particles were removed within "
+                                 f"watchdog.removal_window = {wd.removal_window:g} s, "
                                  f"{' and '.join(why)}, more than watchdog.max_removed_fraction "
-                                 f"= {wd.max_removed_fraction:g} of the fluid")
+                                 f"= {wd.max_removed_fraction:g} of the fluid ({fluid_now})")
     return None
+
+
+def lone_neighbours(smoothing_ratio: float) -> float:
+    """Fewer fluid neighbours within 2h than this and a particle is alone in the air (a
+    splash): a quarter of the lattice points a full kernel support holds, 4/3 pi (2 h/dx)^3
+    (8.4 at h = dx; a particle at a flat free surface has about half the full count)."""
+    return 0.25 * 4.0 / 3.0 * math.pi * (2.0 * smoothing_ratio) ** 3
 
 
 def check(stats: StepStats, config: SceneConfig) -> Failure | None:
@@ -117,9 +161,10 @@ def check(stats: StepStats, config: SceneConfig) -> Failure | None:
         )
     limit = wd.max_speed_fraction * ph.sound_speed
     if stats.max_speed > limit:
+        where = " in the water" if wd.too_fast == "remove" else ""
         return Failure(
             DIVERGED,
-            f"particle speed {stats.max_speed:.2f} m/s exceeds {limit:.2f} m/s "
+            f"particle speed {stats.max_speed:.2f} m/s{where} exceeds {limit:.2f} m/s "
             f"({wd.max_speed_fraction:g} c): weak compressibility no longer holds",
         )
     if stats.outside:

@@ -5,6 +5,7 @@ and the host copies (see :mod:`surfview.physics.cuda`)."""
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 
@@ -496,6 +497,15 @@ class CudaBatch:
             if removed:
                 self._compact()
             return removed
+
+    def remove_rows(self, run: int, rows) -> int:
+        """Remove run ``run``'s fluid particles at ``rows`` (host-chosen): their densities are
+        set below any band, and :meth:`remove_fluid` takes them; how many."""
+        with self.device_lock:
+            rho = self._d["rho"]
+            for row in rows:
+                rho[run * self.cap + int(row)] = -math.inf
+            return self.remove_fluid(run, (-1.0e300, math.inf), (*self.domain[:6], 0.0))
 
     def append(self, run: int, fields: dict) -> None:
         """Add particles (an inflow layer) after run ``run``'s live ones."""

@@ -7,7 +7,8 @@ import math
 
 import numpy as np
 
-from ..particles import BODY, ParticleState, fluid_summary
+from ..particles import BODY, WALL, ParticleState, fluid_summary
+from ..stepper import lone_fast_fluid
 from ..rigid_body import MOTION_SIZE, POSE_CENTRE, POSE_SIZE, place_points
 from .batch import BatchError, CudaBatch
 from .launch import FRAME, MOTION_AT
@@ -191,6 +192,17 @@ class CudaFluidStepper:
         return self.batch.remove_fluid(
             self.run, (-math.inf, math.inf),
             (*(float(v) for v in lower), *(float(v) for v in upper), 1.0))
+
+    def remove_lone_fast_fluid(self, limit: float, radius: float,
+                               fewer_than: float) -> tuple[int, float]:
+        """The host's choice (:func:`~surfview.physics.stepper.lone_fast_fluid`, on the copy of
+        the particles), removed on the device; how many, and the largest speed left."""
+        s = self.state
+        lone = lone_fast_fluid(s.pos, s.vel, s.kind, limit, radius, fewer_than)
+        moving = s.kind != WALL
+        moving[lone] = False
+        fastest = float(np.sqrt((s.vel[moving] ** 2).sum(axis=1).max())) if moving.any() else 0.0
+        return (self.batch.remove_rows(self.run, lone) if len(lone) else 0), fastest
 
     def update_open_boundary(self, boundary, dt: float) -> bool:
         """OpenBoundary.update on the device: the free-boundary rules, the removal of the

@@ -49,10 +49,12 @@ run:
   duration: 10.0
 watchdog:
   # splashes off the pitching board stretch single particles: those leaving DualSPHysics'
-  # RhopOut band (0.3) are removed as there; a run losing more than 1 % of its fluid that way
-  # stops as diverged
+  # RhopOut band (0.3) are removed as there, and so is one thrown alone into the air faster
+  # than 0.5 c; a run losing more than 1 % of its fluid that way within one second (the
+  # removal_window: the inflow renews the water, so the splash is a rate) stops as diverged
   density_band: 0.3
   out_of_band: remove
+  too_fast: remove
 domain:
   min: [-0.1, -0.3, -1.3]
   max: [0.4, 1.0, 0.55]
