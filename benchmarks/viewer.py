@@ -1,7 +1,8 @@
 """The live viewer's cost: frames delivered to a browser, and stepping speed beside headless.
 
-    python benchmarks/viewer.py [--scene surf] [--seconds 20] [--set KEY=VALUE ...]
-                                [--threads N] [--chromium /usr/bin/chromium] [--json FILE]
+    python benchmarks/viewer.py [--scene surf] [--preset live] [--seconds 20]
+                                [--set KEY=VALUE ...] [--threads N]
+                                [--chromium /usr/bin/chromium] [--json FILE]
 
 Three measurements on the same scene, one after the other, each over ``--seconds`` of wall
 time after the first steps (JIT compile excluded):
@@ -37,6 +38,7 @@ import sys
 import time
 
 from surfview.scene.loader import load_scene
+from surfview.scene.presets import with_preset
 from surfview.simulation import loop
 from surfview.simulation.loop import Simulation, run
 from surfview.simulation.threads import use_numba_threads
@@ -72,9 +74,10 @@ class Timer:
         return (p1 - p0) / (w1 - w0), (t1 - t0) / (w1 - w0)
 
 
-def headless(scene: str, overrides: list[str], seconds: float, threads: int | None) -> dict:
+def headless(scene: str, overrides: list[str], seconds: float, threads: int | None,
+             preset: str = "scene") -> dict:
     use_numba_threads(threads)
-    sim = Simulation(load_scene(scene, overrides))
+    sim = Simulation(load_scene(scene, with_preset(preset, overrides)))
     timer = Timer(20, seconds)
     run(sim, float("inf"), [], control=timer)
     rate, rtf = timer.rates()
@@ -138,10 +141,11 @@ def count_websocket_frames(page) -> list[float]:
 
 
 def viewer(scene: str, overrides: list[str], seconds: float, chromium: str | None,
-           threads: int | None) -> dict:
+           threads: int | None, preset: str = "scene") -> dict:
     from surfview.viewer.app import ViewerApp
 
     app = ViewerApp(scene, overrides, port=free_port(), record=False, threads=threads,
+                    preset=preset,
                     out_root=__import__("pathlib").Path("/tmp/surfview-bench-runs"))
     try:
         while app.live.sim is None or app.live.steps < 20:
@@ -181,7 +185,8 @@ def viewer(scene: str, overrides: list[str], seconds: float, chromium: str | Non
 
 def in_subprocess(case: str, args) -> dict:
     command = [sys.executable, __file__, "--case", case, "--scene", args.scene,
-               "--seconds", str(args.seconds), "--chromium", args.chromium]
+               "--seconds", str(args.seconds), "--chromium", args.chromium,
+               "--preset", args.preset]
     if args.threads:
         command += ["--threads", str(args.threads)]
     for item in args.overrides:
@@ -193,6 +198,8 @@ def in_subprocess(case: str, args) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scene", default="surf")
+    parser.add_argument("--preset", default="scene",
+                        help="as surfview serve --preset (live: the viewer's preview)")
     parser.add_argument("--seconds", type=float, default=20.0)
     parser.add_argument("--set", dest="overrides", action="append", default=[])
     parser.add_argument("--chromium", default="/usr/bin/chromium",
@@ -203,19 +210,21 @@ def main() -> None:
     parser.add_argument("--case", choices=("headless", "viewer"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.case == "headless":
-        print(json.dumps(headless(args.scene, args.overrides, args.seconds, args.threads)))
+        print(json.dumps(headless(args.scene, args.overrides, args.seconds, args.threads,
+                                  args.preset)))
         return
     if args.case == "viewer":
         with contextlib.redirect_stdout(sys.stderr):  # viser's banner
             out = viewer(args.scene, args.overrides, args.seconds, args.chromium or None,
-                         args.threads)
+                         args.threads, args.preset)
         print(json.dumps(out))
         return
-    result = {"scene": args.scene, "overrides": args.overrides,
+    result = {"scene": args.scene, "preset": args.preset, "overrides": args.overrides,
               "headless": in_subprocess("headless", args)}
     result.update(in_subprocess("viewer", args))
     base = result["headless"]["particle_steps_per_s"]
-    print(f"scene {args.scene} {' '.join(args.overrides)}, {result['headless']['particles']} "
+    print(f"scene {args.scene} --preset {args.preset} {' '.join(args.overrides)}, "
+          f"{result['headless']['particles']} "
           f"particles, {args.seconds:g} s windows, {args.threads or 'all'} threads")
     print(f"  headless            {base / 1e6:6.2f} M particle-steps/s, real-time factor "
           f"{result['headless']['real_time_factor']:.3f}")

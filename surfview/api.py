@@ -55,18 +55,21 @@ def _overrides(values: Mapping[str, Any] | None) -> list[str]:
 
 def run(scene: str = "surf", *, set: Mapping[str, Any] | None = None,
         duration: float | None = None, out: str | Path | None = None,
-        record: bool | None = None) -> RunOutput:
+        record: bool | None = None, preset: str = "scene") -> RunOutput:
     """Run ``scene`` (a bundled name or a YAML file) headless to its end.
 
     ``set`` overrides dotted keys as ``--set`` does ({"controller.sigma": 20}); ``duration`` is
     ``run.duration``; ``out`` the run's folder (default ``runs/<scene>-<UTC time>``); ``record``
-    false writes no rerun recording (default: as the scene says, which records).
+    false writes no rerun recording (default: as the scene says, which records); ``preset`` as
+    ``--preset`` (:mod:`surfview.scene.presets`; ``set`` wins over it).
     """
     from .record.headless import default_run_folder, run_headless
     from .record.outputs import read_timeseries
     from .scene.loader import load_scene
 
-    overrides = _overrides(set)
+    from .scene.presets import with_preset
+
+    overrides = with_preset(preset, _overrides(set))
     if duration is not None:
         overrides.append(f"run.duration={float(duration)!r}")
     if record is not None:

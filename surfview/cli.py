@@ -25,6 +25,21 @@ def _add_scene_args(p: argparse.ArgumentParser) -> None:
                    help="override a dotted key, e.g. --set physics.sound_speed=30 (repeatable)")
 
 
+def _add_preset_arg(p: argparse.ArgumentParser) -> None:
+    from .scene.presets import PRESETS
+
+    p.add_argument("--preset", choices=tuple(PRESETS), default="scene",
+                   help="; ".join(f"{name}: {pre.summary}" for name, pre in PRESETS.items())
+                   + " (--set overrides it; docs/resolution.md)")
+
+
+def _overrides(args) -> list[str]:
+    """The preset's overrides, then the command line's --set."""
+    from .scene.presets import with_preset
+
+    return with_preset(getattr(args, "preset", "scene"), args.overrides)
+
+
 def _add_backend_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--backend", choices=("cpu", "cuda"),
                    help="where the fluid step runs (physics.backend): cpu, or cuda on an NVIDIA "
@@ -40,7 +55,7 @@ def _resolve(args):
     """:func:`_load`, and how the fixed step followed an overridden h (None if it did not)."""
     from .scene.loader import resolve_scene
 
-    overrides = list(args.overrides)
+    overrides = _overrides(args)
     if getattr(args, "duration", None) is not None:
         overrides.append(f"run.duration={args.duration!r}")
     if getattr(args, "allow_unstable", False):
@@ -87,7 +102,7 @@ def cmd_check(args) -> int:
     # the scene built once, as `surfview run` builds it (its inflow buffer counted); the time
     # step is judged by the report, so the build itself may take any step
     try:
-        built = Simulation(load_scene(args.scene, [*args.overrides, "time.allow_unstable=true"]))
+        built = Simulation(load_scene(args.scene, [*_overrides(args), "time.allow_unstable=true"]))
     except stability.NotRunnable:
         raise
     except ConfigError as err:  # what only the built particles show (validate.particle_problems)
@@ -122,7 +137,7 @@ def cmd_run(args) -> int:
     use_numba_threads(args.threads)
     out = Path(args.out) if args.out else default_run_folder(config)
     result, summary, recording = run_headless(
-        config, out, args.overrides, [] if args.quiet else [ProgressBar(config.run.duration)])
+        config, out, _overrides(args), [] if args.quiet else [ProgressBar(config.run.duration)])
     if result.status == watchdog.OUTPUT_FAILED:
         print(f"error: at t = {result.sim_time:.4f} s (step {result.steps}), {result.reason}; "
               f"{out}/ keeps every whole row and summary written before", file=sys.stderr)
@@ -332,16 +347,19 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("config", help="print a scene's fully resolved configuration as YAML")
     _add_scene_args(p)
+    _add_preset_arg(p)
     p.add_argument("--describe", action="store_true",
                    help="add unit, range and meaning of each key")
     p.set_defaults(func=cmd_config)
 
     p = sub.add_parser("check", help="particle counts and time-step limits; exit 2 if not runnable")
     _add_scene_args(p)
+    _add_preset_arg(p)
     p.set_defaults(func=cmd_check)
 
     p = sub.add_parser("run", help="run a scene headless and write its outputs")
     _add_scene_args(p)
+    _add_preset_arg(p)
     p.add_argument("--duration", type=float, metavar="SECONDS",
                    help="simulated time (run.duration)")
     p.add_argument("--out", metavar="DIR", help="output folder (default runs/<scene>-<UTC time>)")
@@ -363,8 +381,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--host", default="127.0.0.1",
                    help="address to bind (default 127.0.0.1: this machine only)")
     p.add_argument("--port", type=int, default=8080, help="port (default 8080); taken: exit 2")
-    p.add_argument("--preset", choices=("scene", "live"), default="scene",
-                   help="live: h = 0.04 m, fast enough to see the board respond within seconds")
+    _add_preset_arg(p)
     p.add_argument("--out", default="runs", metavar="DIR",
                    help="folder for the runs' outputs (default runs/)")
     p.add_argument("--no-record", action="store_true", help="do not write rerun recordings")

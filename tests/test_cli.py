@@ -175,3 +175,29 @@ def test_the_progress_bar_runs_from_the_relaxation_to_the_run_s_end():
         half, end = bar.stream.getvalue().splitlines()
         assert half.startswith("[" + "#" * 12 + "-" * 12 + "] t =   " + f"{middle:.3f} / 10.000 s")
         assert end.startswith("[" + "#" * 24 + "] t =  10.000 / 10.000 s"), end
+
+
+def test_preset_live_resolves_the_same_for_config_and_run_and_set_wins_over_it(cli, tmp_path):
+    """`--preset live` is the preset's overrides before --set: `surfview config` prints what
+    `surfview run` steps (its summary's parameters), and a --set of the same key wins."""
+    from surfview.scene.loader import load_scene
+    from surfview.scene.presets import PRESETS, with_preset
+
+    live = load_scene("surf", with_preset("live", []))
+    assert PRESETS["live"].overrides and live.physics.h != load_scene("surf").physics.h
+    proc = cli("config", "surf", "--preset", "live")
+    assert proc.returncode == 0, proc.stderr
+    printed = yaml.safe_load(proc.stdout)
+    assert printed["physics"]["h"] == live.physics.h
+    assert printed["time"]["dt"] == pytest.approx(live.time.dt)
+    out = tmp_path / "run"
+    ran = cli("run", "surf", "--preset", "live", "--duration", "0.002", "--set",
+              "relaxation.duration=0.002", "--out", str(out), "--no-record", "--quiet")
+    assert ran.returncode == 0, ran.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["parameters"]["physics"] == printed["physics"]
+    assert summary["parameters"]["time"] == {**printed["time"]}
+    mine = cli("config", "surf", "--preset", "live", "--set", "physics.h=0.035")
+    assert yaml.safe_load(mine.stdout)["physics"]["h"] == 0.035
+    wrong = cli("run", "surf", "--preset", "fast")
+    assert wrong.returncode == 2 and "--preset" in wrong.stderr and "live" in wrong.stderr

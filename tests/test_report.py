@@ -241,3 +241,62 @@ def test_index_html_shows_a_row_for_every_run_and_the_tables_of_the_report(tmp_p
     assert '<section id="comparison">' in page and '<section id="table1">' in page
     assert "Controllers compared over the targets" in page
     assert re.search(r"<td><strong>best</strong> sigma=10</td>", page)
+
+
+def test_a_sweep_over_h_gets_its_error_against_run_time(tmp_path):
+    """Three resolutions at three targets, each run's Z(t) the reference's plus C h^2 (and
+    |Z - Z~| = 0.01 + h before t = 3 s, h after): the discretisation error against the finest
+    (h = 0.01) is C (h^2 - 0.01^2), so the observed order between h = 0.04 and 0.02 is
+    log((16 - 1) / (4 - 1)) / log 2 = 2.32; the settled error is h; wall time per simulated
+    second is the median of the runs, one of them slowed tenfold; resolution.png is drawn and
+    the page shows it."""
+    import csv
+    import math
+
+    from surfview.batch.resolution import resolution_table
+    from surfview.batch.report import load_runs
+
+    c, hs, targets = 50.0, (0.04, 0.02, 0.01), (-0.4, -0.3, -0.2)
+    out = tmp_path / "sweep"
+    (out / "runs").mkdir(parents=True)
+    points = [{"physics.h": h, TARGET: z} for h in hs for z in targets]
+    (out / "sweep.json").write_text(json.dumps({"scene": "surf", "fixed": [], "points": points,
+                                                "name": "resolution", "baseline": None}))
+    for k, p in enumerate(points):
+        h, z_target = p["physics.h"], p[TARGET]
+        folder = out / "runs" / run_id(p)
+        folder.mkdir()
+        wall = 10.0 * h ** -2 * (10.0 if k == 0 else 1.0) * 1e-3  # the first run slowed
+        run_summary = summary(z_target, 0.01 + h)
+        run_summary.update({"wall_time_s": wall * 11.0, "relaxation": {"duration": 1.0},
+                            "particles": {"total": int(1.0 / h**2)},
+                            "time_step": {"dt": h / 40.0}})
+        (folder / "summary.json").write_text(json.dumps(run_summary))
+        with open(folder / "timeseries.csv", "w", newline="") as fh:
+            writer = csv.writer(fh)
+            writer.writerow(["t", "z", "abs_error"])
+            for i in range(101):
+                t = 0.1 * i
+                writer.writerow([t, z_target + math.sin(t) + c * h * h,
+                                 0.01 + h if t < 3.0 else h])
+    rows = {r["h"]: r for r in resolution_table(load_runs(out)[1])}
+    assert list(rows) == [0.04, 0.02, 0.01]
+    for h in (0.04, 0.02):
+        assert rows[h]["discretisation_error"] == pytest.approx(c * (h * h - 1e-4), rel=1e-9)
+        assert rows[h]["error_settled"] == pytest.approx(h)
+        assert rows[h]["error"] == pytest.approx(0.01 + h)
+    assert math.isnan(rows[0.01]["discretisation_error"])
+    assert rows[0.04]["order"] == pytest.approx(math.log(15 / 3) / math.log(2), rel=1e-9)
+    assert rows[0.04]["wall_per_sim_s"] == pytest.approx(10.0 * 0.04 ** -2 * 1e-3)  # median
+    assert rows[0.02]["particles"] == 2500 and rows[0.02]["dt"] == pytest.approx(0.0005)
+    files = build_report(out)
+    assert out / "resolution.png" in files and (out / "resolution.png").stat().st_size > 5000
+    assert "resolution.png" in (out / "index.html").read_text()
+    with open(out / "resolution.csv") as fh:
+        assert [row["h"] for row in csv.DictReader(fh)] == ["0.04", "0.02", "0.01"]
+
+
+def test_a_sweep_not_over_h_has_no_resolution_figure(tmp_path):
+    out = write_sweep(tmp_path / "sweep", [(point(10, -0.4), summary(-0.4, 0.01), None)])
+    build_report(out)
+    assert not (out / "resolution.png").exists()

@@ -356,9 +356,14 @@ def wait_while_working(server: subprocess.Popen, shown, what: str, idle_s: float
 
 
 def test_serve_preset_live_steps_the_preview_resolution(browser, tmp_path):
-    """`surfview serve --preset live`: the scene at h = 0.04 m, and the page says so."""
+    """`surfview serve --preset live`: the scene as `surfview config surf --preset live`
+    resolves it, and the page says so: its h, and the error the study measured at it."""
     from playwright.sync_api import TimeoutError as PlaywrightTimeout
 
+    from surfview.scene.loader import load_scene
+    from surfview.scene.presets import with_preset
+
+    live = load_scene("surf", with_preset("live", []))
     port = free_port()
     server = subprocess.Popen([sys.executable, "-m", "surfview", "serve", "surf", "--preset",
                                "live", "--port", str(port), "--out", str(tmp_path),
@@ -372,7 +377,7 @@ def test_serve_preset_live_steps_the_preview_resolution(browser, tmp_path):
         # the panel is built with the first frame, after the scene is built and compiled: on a
         # loaded two-core machine that has taken more than a minute, so it is waited for as
         # long as the server works toward it
-        h_shown = page.get_by_text("0.04 m", exact=True).first
+        h_shown = page.get_by_text(f"{live.physics.h:g} m", exact=True).first
 
         def shown() -> bool:
             try:
@@ -381,10 +386,8 @@ def test_serve_preset_live_steps_the_preview_resolution(browser, tmp_path):
             except PlaywrightTimeout:
                 return False
 
-        wait_while_working(server, shown, "the panel showed h = 0.04 m")
-        # the scene's fixed step follows the preview's h (the same Courant number)
-        page.get_by_text("0.001 s: the scene's 0.0005 s at h = 0.02 m, scaled with h",
-                         exact=True).first.wait_for(timeout=10_000)
+        wait_while_working(server, shown, f"the panel showed h = {live.physics.h:g} m")
+        page.get_by_text("docs/resolution.md", exact=False).first.wait_for(timeout=10_000)
         # no --threads: with this page connected the stepper leaves a core to the browser
         import numba
 
@@ -398,8 +401,9 @@ def test_serve_preset_live_steps_the_preview_resolution(browser, tmp_path):
         runs = list(tmp_path.glob("surf-*"))
         assert len(runs) == 1
         summary = json.loads((runs[0] / "summary.json").read_text())
-        assert summary["parameters"]["physics"]["h"] == 0.04
-        assert summary["parameters"]["time"]["dt"] == 0.001
+        for key in ("h", "sound_speed", "smoothing_ratio", "viscosity_alpha"):
+            assert summary["parameters"]["physics"][key] == getattr(live.physics, key)
+        assert summary["parameters"]["time"]["dt"] == live.time.dt
     finally:
         if server.poll() is None:
             server.kill()

@@ -30,6 +30,7 @@ from ..record.outputs import KILLED, effective_status, read_summary
 from ..simulation.watchdog import COMPLETED
 from ..validation.figures import SETTLING_BAND, step_response
 from .report_html import write_index
+from .resolution import write_resolution
 from .spheric2_report import is_spheric2, write_spheric2
 from .sweep import run_id
 
@@ -531,10 +532,11 @@ def build_report(out: Path, baseline: Path | None = None) -> list[Path]:
     write_comparison(out, runs, baseline)
     write_stability_map(out, runs)
     write_figures(out, runs)
+    resolution = write_resolution(out, runs)
     spheric = write_spheric2(out, runs)
     files = [p for p in (out / n for n in ("runs.csv", "table1.md", "comparison.md", "fig5.png",
                                            "error_vs_runtime.png", "error_vs_runtime.csv",
                                            "stability_map.png", "stability_map.csv"))
-             if p.exists()] + spheric
+             if p.exists()] + resolution + spheric
     name = spec.get("name") or out.name
     return files + [write_index(out, f"Sweep {name}: {len(runs)} runs of {spec.get('scene', '?')}")]

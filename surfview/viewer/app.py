@@ -30,6 +30,7 @@ from ..colors import SPEED_SCALE_MAX, speed_colors, speed_scale_html
 from ..errors import ConfigError
 from ..record.observers import observers_for
 from ..scene.live import LiveParameter, live_parameters
+from ..scene.presets import PRESETS, expected_at, with_preset
 from ..scene.loader import bundled_scenes, resolve_scene
 from ..scene.schema import SceneConfig, Stepping
 from .session import Frame, LiveRun, default_output
@@ -47,7 +48,6 @@ RAMP_OPACITY = 0.55  # the bed: seen, and the sheet on it stands out
 PROBE_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2",
                 "#7f7f7f")
 PLOT_POINTS = 1500  # the live plots show at most this many samples (evenly thinned)
-LIVE_PRESET_H = 0.04
 RESOLUTIONS = ("scene", "live preview")
 
 
@@ -106,6 +106,17 @@ def threads_for_clients(cores: int, clients: int, local: bool, asked: int | None
     return cores
 
 
+def frame_due(new_run: bool, sim_time: float, drawn_time: float) -> bool:
+    """Whether a frame at ``sim_time`` is worth copying and sending: a new run's first, or a
+    frame's worth of simulated time (1/FRAME_RATE s) past the one drawn last, or back before
+    it (a reset). A run slower than real time sends fewer frames, so that a browser on the same
+    machine renders only what moved, and leaves the stepper its cores; the publisher's period
+    caps them at FRAME_RATE a second."""
+    if new_run or sim_time < drawn_time:
+        return True
+    return sim_time - drawn_time >= (1.0 - 1e-9) / FRAME_RATE
+
+
 class ViewerApp:
     """The viser server, its widgets and scene objects, and the live run they show."""
 
@@ -147,6 +158,7 @@ class ViewerApp:
         self._lock = threading.RLock()
         self._stopping = threading.Event()
         self._drawn_serial = -1
+        self._drawn_time = -math.inf  # the simulated time of the frame drawn last
         self._scene_run: LiveRun | None = None  # the run whose static objects are drawn
         self._run_widgets: list = []
         self._sliders: dict[str, object] = {}
@@ -173,7 +185,7 @@ class ViewerApp:
     def _config(self, scene: str, resolution: str) -> SceneConfig:
         overrides = self.cli_overrides if scene == self.cli_scene else []
         if resolution == "live preview":
-            overrides = [*overrides, f"physics.h={LIVE_PRESET_H}"]
+            overrides = with_preset("live", overrides)
         if not self.record:
             overrides = [*overrides, "run.record=false"]
         config, self.scaled_step = resolve_scene(scene, overrides)
@@ -253,8 +265,8 @@ class ViewerApp:
             self.scene_dropdown = gui.add_dropdown("Scene", names, initial_value=self.scene_name)
             self.resolution_dropdown = gui.add_dropdown(
                 "Resolution", RESOLUTIONS, initial_value=self.resolution,
-                hint=f"live preview: h = {LIVE_PRESET_H} m, fast enough to see the board respond "
-                     f"within seconds; 'scene' keeps the scene's h")
+                hint=f"live preview (--preset live): {PRESETS['live'].summary}; 'scene' keeps "
+                     f"the scene's h")
             self.readout_md = gui.add_markdown("")
         gui.add_html(speed_scale_html())
         self.pause_button.on_click(lambda _: self._toggle_pause())
@@ -497,12 +509,14 @@ class ViewerApp:
                     # nobody watches: no frames to copy or send (a new tab gets the next one)
                     self._stopping.wait(period)
                     continue
-                live.request_frame()
+                if frame_due(live is not self._scene_run, live.sim_time, self._drawn_time):
+                    live.request_frame()
                 frame = live.latest_frame()
-                if frame is not None and (live is not self._scene_run
-                                          or frame.serial != self._drawn_serial):
+                if frame is not None and (live is not self._scene_run or (
+                        frame.serial != self._drawn_serial
+                        and frame_due(False, frame.sim_time, self._drawn_time))):
                     self._draw(live, frame)
-                    self._drawn_serial = frame.serial
+                    self._drawn_serial, self._drawn_time = frame.serial, frame.sim_time
                 if started - last_text > 0.25:
                     self._update_text(live)
                     last_text = started
@@ -531,6 +545,7 @@ class ViewerApp:
                 ("real-time factor", "—" if not np.isfinite(rtf) else f"{rtf:.3f}"),
                 ("particle-steps/s", "—" if not np.isfinite(rate) else f"{rate / 1e6:.2f} M"),
                 ("particles", f"{n}"), ("h", f"{live.config.physics.h:g} m"),
+                *self._expected_rows(live.config),
                 ("h/dx", f"{live.config.physics.smoothing_ratio:g}"),
                 ("threads", self._threads_text(live)),
                 ("time step", step_text(live.config, self.scaled_step)),
@@ -542,6 +557,12 @@ class ViewerApp:
         self.readout_md.content = "\n".join(["| | |", "|---|---|"]
                                             + [f"| {k} | {v} |" for k, v in rows])
         self.pause_button.label = "Resume" if live.paused else "Pause"
+
+    def _expected_rows(self, config: SceneConfig) -> list[tuple[str, str]]:
+        """What the study of error against run time measured at this resolution, for the
+        user to set beside what they see (docs/resolution.md); nothing where it did not."""
+        line = expected_at(config)
+        return [("expected", line.replace("|", "\\|"))] if line else []
 
     def _threads_text(self, live: LiveRun) -> str:
         import numba

@@ -1,0 +1,91 @@
+"""A live run as the viewer steps it, for as long as a user watches: the sliders moved, the
+controller on, until the duration or a failure.
+
+    python studies/live_endurance.py [--preset live] [--duration 3600] [--every 60]
+                                     [--set KEY=VALUE ...] [--json FILE]
+
+Every ``--every`` simulated seconds the target Z~ moves to the next of Table 1's five and
+sigma to the next of 5, 10, 20, as a user would drag the sliders (each change goes through
+``Simulation.set_parameter``, the sliders' own path); the run has no recorder. Prints the
+status, the simulated time reached, the wall time and real-time factor, the particles removed
+by cause and the mean |Z - Z~| of each stretch between changes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+
+from surfview.scene.loader import load_scene
+from surfview.scene.presets import PRESETS, with_preset
+from surfview.simulation.loop import Simulation, run
+
+TARGETS = (-0.4, -0.5, -0.3, -0.6, -0.2)
+SIGMAS = (10.0, 5.0, 20.0)
+
+
+class SliderMoves:
+    """A run control that changes Z~ and sigma every ``every`` simulated seconds after the
+    release, and keeps |Z - Z~| per stretch."""
+
+    def __init__(self, every: float):
+        self.every = every
+        self.stretch = -1
+        self.errors: list[list[float]] = []
+        self.settings: list[tuple[float, float]] = []
+
+    def steps_until_due(self, sim: Simulation) -> int:
+        if sim.time < 0:
+            return sim.steps_to_reach(0.0)
+        return sim.steps_to_reach((self.stretch + 1) * self.every)
+
+    def between_steps(self, sim: Simulation) -> bool:
+        if sim.time >= 0 and sim.board is not None:
+            due = int(math.floor(sim.time / self.every + 1e-9))
+            if due > self.stretch:
+                self.stretch = due
+                target, sigma = TARGETS[due % len(TARGETS)], SIGMAS[due % len(SIGMAS)]
+                sim.set_parameter("controller.z_target", target, "study")
+                sim.set_parameter("controller.sigma", sigma, "study")
+                self.settings.append((target, sigma))
+                self.errors.append([])
+            z = float(sim.board.body.position[2])
+            self.errors[-1].append(abs(z - sim.config.controller.z_target))
+        return True
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scene", default="surf")
+    parser.add_argument("--preset", default="live", choices=tuple(PRESETS))
+    parser.add_argument("--duration", type=float, default=3600.0)
+    parser.add_argument("--every", type=float, default=60.0)
+    parser.add_argument("--set", dest="overrides", action="append", default=[])
+    parser.add_argument("--json", metavar="FILE")
+    args = parser.parse_args()
+    sim = Simulation(load_scene(args.scene, with_preset(args.preset, args.overrides)))
+    moves = SliderMoves(args.every)
+    start = time.perf_counter()
+    result = run(sim, args.duration, [], control=moves)
+    wall = time.perf_counter() - start
+    out = {"scene": args.scene, "preset": args.preset, "overrides": args.overrides,
+           "status": str(result.status), "reason": result.reason, "sim_time": sim.time,
+           "wall_s": wall, "realtime": (sim.time - sim.start_time) / wall,
+           "removed": sim.removals.total, "fluid_now": sim.counts.get("fluid"),
+           "stretches": [{"z_target": t, "sigma": s, "mean_abs_error": sum(e) / len(e)}
+                         for (t, s), e in zip(moves.settings, moves.errors) if e]}
+    print(f"{out['status']} at t = {sim.time:.1f} s in {wall:.0f} s wall "
+          f"({out['realtime']:.2f}x real time); removed {out['removed']}"
+          + (f"; {result.reason}" if result.reason else ""))
+    for k, s in enumerate(out["stretches"]):
+        print(f"  {k * args.every:6.0f} s: Z~ = {s['z_target']:+.1f}, sigma = {s['sigma']:g}: "
+              f"mean |Z - Z~| {s['mean_abs_error']:.3f} m")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(out, fh, indent=2)
+
+
+if __name__ == "__main__":
+    main()
