@@ -154,3 +154,17 @@ def test_an_adaptive_scene_keeps_its_stepping_at_any_h():
 
     config, scaled = resolve_scene("spheric2", ["physics.h=0.036667"])
     assert config.time.stepping == "adaptive" and scaled is None
+
+
+def test_the_live_preset_s_sweep_file_sets_what_the_preset_sets():
+    """sweeps/live-preset.yaml measures the preset docs/resolution.md quotes: its `set` must be
+    the preset's overrides, key for key."""
+    from pathlib import Path
+
+    import yaml
+
+    from surfview.scene.loader import parse_override
+    from surfview.scene.presets import PRESETS
+
+    sweep = yaml.safe_load((Path(__file__).parents[1] / "sweeps" / "live-preset.yaml").read_text())
+    assert sweep["set"] == dict(parse_override(item) for item in PRESETS["live"].overrides)

@@ -9,6 +9,7 @@ values the running controller uses), not on what a widget displays.
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import socket
@@ -654,3 +655,19 @@ def test_the_viewer_sets_its_openmp_threads_to_sleep_before_the_engine_starts_th
                           timeout=120)
     assert done.returncode == 0, done.stderr
     assert done.stdout.split() == ["passive"]
+
+
+def test_a_frame_is_due_once_a_frame_s_worth_of_simulated_time_passed():
+    """At FRAME_RATE = 30 a frame is due 1/30 s of simulated time after the last one drawn (not
+    before), at once for a new run or after a reset that took the time back, and never while
+    the time stands still (paused)."""
+    from surfview.viewer.app import FRAME_RATE, frame_due
+
+    last = 2.0
+    assert not frame_due(False, last, last)  # paused
+    assert not frame_due(False, last + 0.9 / FRAME_RATE, last)
+    assert frame_due(False, last + 1.0 / FRAME_RATE, last)
+    assert frame_due(False, last + 5.0 / FRAME_RATE, last)
+    assert frame_due(True, last, last)  # a new run's first frame
+    assert frame_due(False, -1.0, last)  # back in time: a reset
+    assert frame_due(False, -1.0, -math.inf)
