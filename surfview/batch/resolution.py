@@ -117,6 +117,10 @@ def resolution_table(runs: list[dict]) -> list[dict]:
     return rows
 
 
+def _positive(value) -> bool:
+    return value is not None and math.isfinite(value) and value > 0
+
+
 def write_resolution(out: Path, runs: list[dict]) -> list[Path]:
     """``resolution.csv`` and ``resolution.png`` for a sweep over ``physics.h``; [] otherwise."""
     rows = resolution_table(runs)
@@ -134,17 +138,24 @@ def write_resolution(out: Path, runs: list[dict]) -> list[Path]:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6.4, 4.4))
-    wall = [r["wall_per_sim_s"] for r in rows]
+    drawn = 0
     for key, label, style in (("error", "controller: mean |Z - Z~|", "o-"),
                               ("error_settled", f"controller, t >= {SETTLED_FROM:g} s", "s--"),
                               ("discretisation_error",
                                "discretisation: mean |Z_h - Z_finest|", "^-")):
-        ys = [r[key] for r in rows]
-        ax.plot(wall, ys, style, label=label)
-        for x, y, r in zip(wall, ys, rows):
-            if math.isfinite(x) and math.isfinite(y) and y > 0:
-                ax.annotate(f"h={r['h']:g}" + (f" ({r['lost']} lost)" if r["lost"] else ""),
-                            (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7)
+        # a log axis takes positive values only (the finest run has no discretisation error)
+        points = [(r["wall_per_sim_s"], r[key], r) for r in rows
+                  if _positive(r["wall_per_sim_s"]) and _positive(r[key])]
+        if not points:
+            continue
+        drawn += 1
+        ax.plot([x for x, _, _ in points], [y for _, y, _ in points], style, label=label)
+        for x, y, r in points:
+            ax.annotate(f"h={r['h']:g}" + (f" ({r['lost']} lost)" if r["lost"] else ""),
+                        (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7)
+    if not drawn:
+        plt.close(fig)
+        return [out / "resolution.csv"]
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("wall time per simulated second [s]")
