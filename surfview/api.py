@@ -66,7 +66,6 @@ def run(scene: str = "surf", *, set: Mapping[str, Any] | None = None,
     from .record.headless import default_run_folder, run_headless
     from .record.outputs import read_timeseries
     from .scene.loader import load_scene
-
     from .scene.presets import with_preset
 
     overrides = with_preset(preset, _overrides(set))

@@ -168,3 +168,21 @@ def test_the_live_preset_s_sweep_file_sets_what_the_preset_sets():
 
     sweep = yaml.safe_load((Path(__file__).parents[1] / "sweeps" / "live-preset.yaml").read_text())
     assert sweep["set"] == dict(parse_override(item) for item in PRESETS["live"].overrides)
+
+
+def test_the_panel_s_expected_line_quotes_the_study_at_the_resolution_shown():
+    """On surf at a resolution the study measured (the live preset's h and sound speed, or the
+    scene's h), one line with what it measured there, naming docs/resolution.md; the paper's h
+    is quoted beside any other; nothing on another scene or an h the study did not run."""
+    from surfview.scene.loader import load_scene
+    from surfview.scene.presets import SURF_STUDY, expected_at, with_preset
+
+    live = load_scene("surf", with_preset("live", []))
+    row = next(m for m in SURF_STUDY if m.h == live.physics.h)
+    line = expected_at(live)
+    assert f"{row.error:.2g} m" in line and "at the paper's h = 0.02" in line
+    assert f"{5 - row.lost} of Table 1's 5 targets held" in line
+    assert line.endswith("(docs/resolution.md)")
+    assert "paper's h" not in expected_at(load_scene("surf"))
+    assert expected_at(load_scene("surf", ["physics.h=0.045"])) is None
+    assert expected_at(load_scene("dambreak")) is None

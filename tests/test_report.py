@@ -253,8 +253,8 @@ def test_a_sweep_over_h_gets_its_error_against_run_time(tmp_path):
     import csv
     import math
 
-    from surfview.batch.resolution import resolution_table
     from surfview.batch.report import load_runs
+    from surfview.batch.resolution import resolution_table
 
     c, hs, targets = 50.0, (0.04, 0.02, 0.01), (-0.4, -0.3, -0.2)
     out = tmp_path / "sweep"

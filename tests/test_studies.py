@@ -94,6 +94,9 @@ def test_the_studies_that_step_a_scene_run_a_few_steps(capsys):
     out = study("spheric2_front", "--until", "0.002", "--set", "physics.h=0.0587",
                 capsys=capsys)
     assert "front" in out
+    out = study("live_endurance", "--duration", "0.02", "--every", "0.01", "--set",
+                "relaxation.duration=0.002", capsys=capsys)
+    assert out.startswith("completed at t = 0.0") and "Z~ = -0.5, sigma = 20" in out
 
 
 KERNEL_TIMINGS = {

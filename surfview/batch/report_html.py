@@ -20,7 +20,8 @@ from ..files import write_text_atomic
 
 STYLE_SHEET = Path(__file__).resolve().parents[2] / "static" / "report.css"
 TABLES = ("table1.md", "comparison.md", "spheric2.md")
-FIGURES = ("fig5.png", "error_vs_runtime.png", "resolution.png", "stability_map.png", "spheric2-pressure.png",
+FIGURES = ("fig5.png", "error_vs_runtime.png", "resolution.png", "stability_map.png",
+           "spheric2-pressure.png",
            "spheric2-heights.png")
 
 

@@ -29,6 +29,8 @@ from ..files import written_whole
 
 RESOLUTION = "physics.h"
 SETTLED_FROM = 3.0  # s after the release: the settled part of a 10-s surf run
+# a run that ended on its own: completed, or lost with its reason (not cut short from outside)
+ENDED = ("completed", "diverged", "left_domain", "body_left_domain")
 COLUMNS = ("h", "runs", "lost", "error", "error_settled", "discretisation_error", "order",
            "wall_per_sim_s", "particles", "dt")
 
@@ -75,7 +77,7 @@ def resolution_table(runs: list[dict]) -> list[dict]:
     """One row per h (coarsest first), as :data:`COLUMNS` names them; [] unless the runs vary
     ``physics.h`` over at least two values."""
     ran = [r for r in runs if r["summary"] is not None and RESOLUTION in r["point"]
-           and r["summary"].get("status") != "running"]
+           and r["summary"].get("status") in ENDED]
     hs = sorted({float(r["point"][RESOLUTION]) for r in ran}, reverse=True)
     if len(hs) < 2:
         return []
@@ -110,7 +112,7 @@ def resolution_table(runs: list[dict]) -> list[dict]:
                                for r in at_h),
             "dt": _mean((r["summary"].get("time_step") or {}).get("dt") for r in at_h),
         })
-    for coarse, fine in zip(rows, rows[1:]):
+    for coarse, fine in zip(rows, rows[1:], strict=False):
         e1, e2 = coarse["discretisation_error"], fine["discretisation_error"]
         if e1 > 0 and e2 > 0:
             coarse["order"] = math.log(e1 / e2) / math.log(coarse["h"] / fine["h"])
@@ -132,6 +134,13 @@ def write_resolution(out: Path, runs: list[dict]) -> list[Path]:
         for row in rows:
             writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v)
                              for k, v in row.items()})
+    return [out / "resolution.csv", *draw_resolution(rows, out / "resolution.png")]
+
+
+def draw_resolution(rows: list[dict], path: Path, extra=()) -> list[Path]:
+    """Both errors of :func:`resolution_table`'s rows against their wall time per simulated
+    second, log-log, into ``path``; [path], or [] when no row has a point a log axis holds.
+    ``extra``: (label, wall time per simulated second, error) points drawn as stars."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -153,9 +162,13 @@ def write_resolution(out: Path, runs: list[dict]) -> list[Path]:
         for x, y, r in points:
             ax.annotate(f"h={r['h']:g}" + (f" ({r['lost']} lost)" if r["lost"] else ""),
                         (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7)
+    for label, x, y in extra:
+        if _positive(x) and _positive(y):
+            drawn += 1
+            ax.plot([x], [y], "*", markersize=12, label=label)
     if not drawn:
         plt.close(fig)
-        return [out / "resolution.csv"]
+        return []
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("wall time per simulated second [s]")
@@ -164,7 +177,7 @@ def write_resolution(out: Path, runs: list[dict]) -> list[Path]:
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    with written_whole(out / "resolution.png") as tmp:
+    with written_whole(path) as tmp:
         fig.savefig(tmp, format="png", dpi=110)
     plt.close(fig)
-    return [out / "resolution.csv", out / "resolution.png"]
+    return [path]

@@ -201,8 +201,8 @@ def fluid_inside_solids(config: SceneConfig) -> list[tuple[int, str, int, int]]:
 def build_particles(config: SceneConfig) -> ParticleState:
     """Fluid blocks, walls and the board, as one :class:`ParticleState`. Fluid is left out
     where it lies inside a solid or on its surface (:func:`solids_of`: under a ramp's surface,
-    in a wall's slab, in the board) and where it comes closer than 3/4 of a spacing to a wall or board
-    particle, whatever the lattice and the smoothing ratio."""
+    in a wall's slab, in the board) and where it comes closer than 3/4 of a spacing to a wall or
+    board particle, whatever the lattice and the smoothing ratio."""
     dx = config.physics.dx
     rho0 = config.physics.rho0
     solids = solids_of(config)

@@ -30,13 +30,22 @@ class Measured:
 
     h: float
     sound_speed: float
-    error: float            # mean |Z - Z~| over the five runs [m]
-    error_settled: float    # the same from t = 3 s on [m]
+    error: float            # mean |Z - Z~| over the runs that held their board [m]
+    error_settled: float    # mean |Z - Z~| from t = 3 s on, over the runs that reached it [m]
     lost: int               # boards lost of the five
     realtime: float         # simulated seconds per wall second, headless on 2 threads
 
 
-SURF_STUDY: tuple[Measured, ...] = ()
+# docs/resolution.md: sweeps/resolution-surf.yaml and sweeps/live-preset.yaml, the times from
+# studies/resolution_timing.py on one 2-core machine
+SURF_STUDY: tuple[Measured, ...] = (
+    Measured(0.04, 20.0, 0.0875, 0.0885, 3, 2.2),
+    Measured(0.035, 15.0, 0.0399, 0.0340, 1, 1.7),
+    Measured(0.03, 20.0, 0.0421, 0.0403, 1, 0.85),
+    Measured(0.025, 20.0, 0.0150, 0.0090, 2, 0.45),
+    Measured(0.02, 20.0, 0.0176, 0.0100, 0, 0.15),
+    Measured(0.0167, 20.0, 0.0329, 0.0273, 1, 0.086),
+)
 SCENE_H = 0.02  # surf's own h, the paper's
 
 
@@ -69,8 +78,9 @@ def expected_at(config) -> str | None:
     m = at[0]
     paper = (f" (at the paper's h = {SCENE_H:g}: {scene[0].error:.2g} m)"
              if scene and m is not scene[0] else "")
-    lost = f", {m.lost} of 5 boards lost" if m.lost else ""
-    return (f"mean |Z - Z~| {m.error:.2g} m over Table 1's sigma = 10 targets{paper}{lost}; "
+    held = (f"{5 - m.lost} of Table 1's 5 targets held" if m.lost
+            else "all 5 of Table 1's targets held")
+    return (f"sigma = 10: {held}, mean |Z - Z~| {m.error:.2g} m{paper}; "
             f"{m.realtime:.2g}x real time headless on 2 threads (docs/resolution.md)")
 
 

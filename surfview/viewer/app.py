@@ -30,8 +30,8 @@ from ..colors import SPEED_SCALE_MAX, speed_colors, speed_scale_html
 from ..errors import ConfigError
 from ..record.observers import observers_for
 from ..scene.live import LiveParameter, live_parameters
-from ..scene.presets import PRESETS, expected_at, with_preset
 from ..scene.loader import bundled_scenes, resolve_scene
+from ..scene.presets import PRESETS, expected_at, with_preset
 from ..scene.schema import SceneConfig, Stepping
 from .session import Frame, LiveRun, default_output
 from .walls import wall_mesh

@@ -8,8 +8,8 @@ import math
 import numpy as np
 
 from ..particles import BODY, WALL, ParticleState, fluid_summary
-from ..stepper import lone_fast_fluid
 from ..rigid_body import MOTION_SIZE, POSE_CENTRE, POSE_SIZE, place_points
+from ..stepper import lone_fast_fluid
 from .batch import BatchError, CudaBatch
 from .launch import FRAME, MOTION_AT
 
