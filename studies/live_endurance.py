@@ -8,9 +8,9 @@ controller on, until the duration or a failure.
 Every ``--every`` simulated seconds the target Z~ moves to the next of ``--targets`` and sigma
 to the next of ``--sigmas``, as a user would drag the sliders (each change goes through
 ``Simulation.set_parameter``, the sliders' own path); the run has no recorder. The defaults
-are the targets the live preset holds at sigma = 10 (docs/resolution.md: Z~ = -0.2, by the
-crest, is lost at every h coarser than the paper's, and so is sigma = 5 there) and sigma = 10
-and 20. Prints the
+walk the targets the live preset holds at sigma = 10 (docs/resolution.md: Z~ = -0.2, by the
+crest, is lost at every h coarser than the paper's, and so is sigma = 5 there) 0.1 m at a
+time, sigma through 10 and 20. Prints the
 status, the simulated time reached, the wall time and real-time factor, the particles removed
 by cause and the mean |Z - Z~| of each stretch between changes.
 """
@@ -22,11 +22,12 @@ import json
 import math
 import time
 
+from surfview.interrupts import sigterm_as_interrupt
 from surfview.scene.loader import load_scene
 from surfview.scene.presets import PRESETS, with_preset
 from surfview.simulation.loop import Simulation, run
 
-TARGETS = (-0.4, -0.5, -0.3, -0.6)
+TARGETS = (-0.4, -0.5, -0.6, -0.5, -0.4, -0.3)  # a slider nudged 0.1 m at a time
 SIGMAS = (10.0, 20.0, 10.0)
 
 
@@ -72,6 +73,7 @@ def main() -> None:
     parser.add_argument("--set", dest="overrides", action="append", default=[])
     parser.add_argument("--json", metavar="FILE")
     args = parser.parse_args()
+    sigterm_as_interrupt()  # a run stopped by `timeout` or kill ends interrupted, and says so
     sim = Simulation(load_scene(args.scene, with_preset(args.preset, args.overrides)))
     moves = SliderMoves(args.every, args.targets, args.sigmas)
     start = time.perf_counter()

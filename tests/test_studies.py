@@ -55,9 +55,13 @@ def sweeps(tmp_path_factory):
     (folder / "dambreak.yaml").write_text(
         "scene: dambreak\nset:\n  run.duration: 0.05\n  run.record: false\n"
         "grid:\n  physics.smoothing_ratio: [1]\n")
+    (folder / "resolution.yaml").write_text(
+        "scene: surf\nset:\n  run.duration: 0.3\n  relaxation.duration: 0.02\n"
+        "  run.record: false\ngrid:\n  physics.h: [0.05, 0.04]\n  controller.z_target: [-0.4]\n")
     surf = surfview.sweep(folder / "surf.yaml", out=folder / "surf")
     dambreak = surfview.sweep(folder / "dambreak.yaml", out=folder / "dambreak")
-    for report in (surf, dambreak):
+    resolution = surfview.sweep(folder / "resolution.yaml", out=folder / "resolution")
+    for report in (surf, dambreak, resolution):
         assert {r["status"] for r in report.table} == {"completed"}
     return folder
 
@@ -79,6 +83,11 @@ def test_the_studies_of_a_sweep_s_runs_read_its_folder(sweeps, capsys, tmp_path)
                 capsys=capsys)
     assert "dam break" in out and "surf, sigma = 10" in out
     assert (tmp_path / "ratio.png").stat().st_size > 1000
+    out = study("resolution_timing", str(sweeps / "resolution"), "--preset-sweep",
+                str(sweeps / "resolution"), "--seconds", "0.02", "--out",
+                str(tmp_path / "resolution"), capsys=capsys)
+    assert "h = 0.05:" in out and "h = 0.04:" in out and "live preset:" in out
+    assert (tmp_path / "resolution.csv").read_text().count("\n") == 3
 
 
 def test_the_studies_that_step_a_scene_run_a_few_steps(capsys):
