@@ -546,3 +546,16 @@ def test_a_particle_too_fast_inside_the_water_still_stops_the_run():
     failure = check_step(sim, stats)
     assert failure.status == "diverged"
     assert "m/s in the water exceeds 10.00 m/s" in failure.reason
+
+
+def test_a_run_whose_flow_diverges_still_stops_with_every_removal_on():
+    """The dam break with out_of_band, out_of_domain and too_fast all on remove, and a band
+    (0.05 %) the falling column leaves at once: the removals are no splash but most of the
+    flow, more than 1 % of it within the window, and the run stops as diverged, saying so."""
+    sim = Simulation(load_scene("dambreak", [
+        "watchdog.out_of_band=remove", "watchdog.out_of_domain=remove",
+        "watchdog.too_fast=remove", "watchdog.density_band=0.0005"]))
+    result = run(sim, 0.1)
+    assert result.status == "diverged"
+    assert "fluid particles were removed within watchdog.removal_window = 1 s" in result.reason
+    assert result.sim_time < 0.05
