@@ -171,7 +171,12 @@ def type_value(page, label: str, value: float) -> None:
 def test_page_connects_and_shows_the_particle_cloud(browser, app):
     page = open_page(browser, app)
     try:
-        wait_for(lambda: app.frames_sent > 3, 30, "frames published")
+        # a paused run's time stands still: its frame is drawn once and none follows
+        sent = app.frames_sent
+        time.sleep(1.0)
+        assert app.frames_sent <= max(sent, 1)
+        with stepping(app):  # a frame for each 1/30 s of simulated time the run advances
+            wait_for(lambda: app.frames_sent > sent + 3, 60, "frames published")
 
         def drawn():
             # the publisher may draw the next frame (the sheet gains and loses particles)
