@@ -641,25 +641,31 @@ def test_each_wall_spec_becomes_its_wetted_surface():
     assert not np.any(np.all(np.isclose(vertices[triangles][:, :, 1], 0.6), axis=1))
 
 
-def test_the_viewer_sets_its_openmp_threads_to_sleep_before_the_engine_starts_them():
-    """libgomp reads OMP_WAIT_POLICY once, when numba's threads start at a process's first
-    parallel kernel: the viewer's passive policy (its stepper at 60 % of its headless speed
-    beside the browser, 4 % spinning) is set as the viewer is imported, before the engine
-    (``surfview.physics``) is, so that no kernel of the engine can have run before it."""
+def test_the_viewer_bounds_its_openmp_threads_spin_before_the_engine_starts_them():
+    """libgomp reads its environment once, when numba's threads start at a process's first
+    parallel kernel: the viewer's short spin (GOMP_SPINCOUNT = 10,000, then sleep: its stepper
+    at 94-107 % of its headless speed with nobody connected, 73-79 % sleeping at once, 4-9 %
+    spinning on two threads beside a local browser) is set as the viewer is imported, before
+    the engine (``surfview.physics``) is, so that no kernel of the engine can have run before
+    it; a user's own OMP_WAIT_POLICY is left as it is, with no spin count added."""
     spy = ("import os, sys\n"
            "seen = {}\n"
            "class Spy:\n"
            "    def find_spec(self, name, path=None, target=None):\n"
            "        if name == 'surfview.physics':\n"
-           "            seen['policy'] = os.environ.get('OMP_WAIT_POLICY')\n"
+           "            seen['spin'] = os.environ.get('GOMP_SPINCOUNT', 'unset')\n"
+           "            seen['policy'] = os.environ.get('OMP_WAIT_POLICY', 'unset')\n"
            "sys.meta_path.insert(0, Spy())\n"
            "import surfview.viewer.app\n"
-           "print(seen.get('policy', 'engine not imported'))\n")
-    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+           "print(seen.get('spin', 'engine not imported'), seen.get('policy'))\n")
+    env = {k: v for k, v in os.environ.items() if k not in ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT")}
     done = subprocess.run([sys.executable, "-c", spy], env=env, capture_output=True, text=True,
                           timeout=120)
     assert done.returncode == 0, done.stderr
-    assert done.stdout.split() == ["passive"]
+    assert done.stdout.split() == ["10000", "unset"]
+    mine = subprocess.run([sys.executable, "-c", spy], env={**env, "OMP_WAIT_POLICY": "active"},
+                          capture_output=True, text=True, timeout=120)
+    assert mine.stdout.split() == ["unset", "active"]
 
 
 def test_a_frame_is_due_once_a_frame_s_worth_of_simulated_time_passed():
