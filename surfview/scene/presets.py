@@ -52,12 +52,12 @@ SCENE_H = 0.02  # surf's own h, the paper's
 PRESETS = {
     "scene": Preset("scene", "the scene as written (its own h)"),
     # The study (docs/resolution.md) found no resolution both live on 2 cores and within 1.5x
-    # of the paper's h: h = 0.04 m (1.4x real time) loses 3 of the 5 boards, h = 0.03 m holds 4
-    # at 0.75x. A sound speed of 15 m/s (6x the sheet's 2.5 m/s: density varies by about
-    # (2.5/15)^2 = 2.8 %) lets h = 0.035 m step 1.1 ms at the scene's Courant number: 1.5x
+    # of the paper's h: h = 0.04 m (2.2x real time) loses 3 of the 5 boards, h = 0.03 m holds 4
+    # at 0.85x. A sound speed of 15 m/s (6x the sheet's 2.5 m/s: density varies by about
+    # (2.5/15)^2 = 2.8 %) lets h = 0.035 m step 1.1 ms at the scene's Courant number: 1.7x
     # real time, 4 of 5 boards held (the one at Z~ = -0.2, by the crest, is lost at every h
     # coarser than the paper's), mean |Z - Z~| of the four 0.040 m against 0.019 m at h = 0.02.
-    "live": Preset("live", "h = 0.035 m, c = 15 m/s, dt = 1.1 ms: about 1.5x real time on "
+    "live": Preset("live", "h = 0.035 m, c = 15 m/s, dt = 1.1 ms: about 1.7x real time on "
                    "2 cores, the board responding within seconds; a preview, 2x the paper's "
                    "h's error",
                    ("physics.h=0.035", "physics.sound_speed=15.0", "time.dt=0.0011")),
