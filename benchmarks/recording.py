@@ -17,7 +17,8 @@ from pathlib import Path
 
 from surfview.record.recorder import RerunRecorder
 from surfview.scene.loader import load_scene
-from surfview.simulation.loop import Simulation, run
+from surfview.simulation.loop import run
+from surfview.simulation.simulation import Simulation
 
 
 def once(scene: str, overrides: list[str], duration: float, record: bool) -> dict:

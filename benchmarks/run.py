@@ -68,7 +68,8 @@ import numba
 import numpy as np
 
 from surfview.scene.loader import load_scene
-from surfview.simulation.loop import Schedule, Simulation, advance, check_step, run
+from surfview.simulation.loop import Schedule, advance, check_step, run
+from surfview.simulation.simulation import Simulation
 
 
 def _block(edge: float) -> list[str]:
@@ -251,8 +252,8 @@ def measure_batch(runs: int, steps: int, repeats: int, backend: str, extra: list
     import threading
     from pathlib import Path
 
-    from surfview.batch.sweep import load_sweep
     from surfview.physics.cuda import CudaBatch
+    from surfview.sweeps.sweep import load_sweep
 
     if backend != "cuda":
         raise SystemExit("the table1 case is a batch on the GPU: --backend cuda")

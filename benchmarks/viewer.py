@@ -40,7 +40,8 @@ import time
 from surfview.scene.loader import load_scene
 from surfview.scene.presets import with_preset
 from surfview.simulation import loop
-from surfview.simulation.loop import Simulation, run
+from surfview.simulation.loop import run
+from surfview.simulation.simulation import Simulation
 from surfview.simulation.threads import use_numba_threads
 
 

@@ -18,7 +18,7 @@ import argparse
 import numpy as np
 
 from surfview.scene.loader import load_scene
-from surfview.simulation.loop import Simulation
+from surfview.simulation.simulation import Simulation
 
 
 def main() -> None:

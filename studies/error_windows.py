@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from surfview.batch.report import load_runs
+from surfview.sweeps.report import load_runs
 
 
 def window_shares(series: Path, edges: np.ndarray) -> np.ndarray:

@@ -31,7 +31,8 @@ import numpy as np
 from surfview.physics import fluid
 from surfview.physics import neighbours as nbr
 from surfview.scene.loader import load_scene
-from surfview.simulation.loop import Simulation, run
+from surfview.simulation.loop import run
+from surfview.simulation.simulation import Simulation
 
 
 def constants_as(k: fluid.FluidConstants, f) -> fluid.FluidConstants:

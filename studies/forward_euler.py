@@ -13,7 +13,7 @@ import argparse
 
 from surfview.physics import fluid
 from surfview.scene.loader import load_scene
-from surfview.simulation.loop import Simulation
+from surfview.simulation.simulation import Simulation
 
 
 def main() -> None:

@@ -29,7 +29,7 @@ import numpy as np
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from surfview.batch.report import load_runs, lost_board, paper_table  # noqa: E402
+from surfview.sweeps.report import load_runs, lost_board, paper_table  # noqa: E402
 
 SHOWN = ("controller.sigma", "controller.z_target")
 

@@ -25,7 +25,8 @@ import time
 from surfview.interrupts import sigterm_as_interrupt
 from surfview.scene.loader import load_scene
 from surfview.scene.presets import PRESETS, with_preset
-from surfview.simulation.loop import Simulation, run
+from surfview.simulation.loop import run
+from surfview.simulation.simulation import Simulation
 
 TARGETS = (-0.4, -0.5, -0.6, -0.5, -0.4, -0.3)  # a slider nudged 0.1 m at a time
 SIGMAS = (10.0, 20.0, 10.0)

@@ -46,7 +46,8 @@ from surfview.physics.kept_pairs import KEPT_BUILT, displacement_bounds, filter_
 from surfview.physics.neighbours import NeighbourGrid
 from surfview.physics.particles import FLUID, GHOST
 from surfview.scene.loader import load_scene
-from surfview.simulation.loop import Simulation, run
+from surfview.simulation.loop import run
+from surfview.simulation.simulation import Simulation
 
 
 def fastest(call, repeats: int) -> float:

@@ -6,7 +6,7 @@ machine, and the live preset beside them: docs/resolution.md's figure.
 
 A sweep's own wall times are what its runs met: on a machine shared with other work (a test
 run, a second sweep) numba's threads lose most of their speed, and the report's median
-(``surfview report``, :mod:`surfview.batch.resolution`) is only as good as the runs behind it.
+(``surfview report``, :mod:`surfview.sweeps.resolution`) is only as good as the runs behind it.
 This steps the sweep's scene at each of its h, alone in this process, ``--seconds`` after the
 relaxation, and takes the stepping wall time per simulated second (relaxation included, as the
 report counts it) of a run as `surfview run --no-record` makes it; the errors stay the sweep's.
@@ -28,8 +28,12 @@ from pathlib import Path
 
 import numpy as np
 
-from surfview.batch.report import load_runs
-from surfview.batch.resolution import (
+from surfview.api import run_headless
+from surfview.scene.loader import load_scene
+from surfview.scene.presets import with_preset
+from surfview.simulation.threads import use_numba_threads
+from surfview.sweeps.report import load_runs
+from surfview.sweeps.resolution import (
     COLUMNS,
     ENDED,
     RESOLUTION,
@@ -38,10 +42,6 @@ from surfview.batch.resolution import (
     draw_resolution,
     resolution_table,
 )
-from surfview.record.headless import run_headless
-from surfview.scene.loader import load_scene
-from surfview.scene.presets import with_preset
-from surfview.simulation.threads import use_numba_threads
 
 
 def seconds_per_simulated_second(scene: str, overrides: list[str], seconds: float) -> float:
@@ -58,7 +58,7 @@ def preset_point(preset_dir: Path, paper: list[dict], scene_h: float, scene: str
                  seconds: float) -> dict:
     """The live preset's figures: mean |Z - Z~| over its runs, the same from t = 3 s, the mean
     |Z(t) - Z_paper(t)| against the sweep's runs at the scene's h, boards lost, its time."""
-    from surfview.batch.resolution import SETTLED_FROM
+    from surfview.sweeps.resolution import SETTLED_FROM
 
     _, runs = load_runs(preset_dir)
     runs = [r for r in runs if r["summary"] is not None and r["summary"]["status"] in ENDED]

@@ -18,7 +18,7 @@ import numpy as np
 from surfview.physics.particles import FLUID
 from surfview.scene.build import ramp_surface
 from surfview.scene.loader import load_scene
-from surfview.simulation.loop import Simulation
+from surfview.simulation.simulation import Simulation
 
 G = 9.81
 

@@ -31,8 +31,8 @@ import numpy as np
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from surfview.batch.report import load_runs, lost_board  # noqa: E402
 from surfview.record.outputs import read_timeseries  # noqa: E402
+from surfview.sweeps.report import load_runs, lost_board  # noqa: E402
 from surfview.validation import spheric2  # noqa: E402
 from surfview.validation.figures import martin_moyce  # noqa: E402
 

@@ -27,7 +27,7 @@ import numpy as np
 
 from surfview.physics.particles import FLUID
 from surfview.scene.loader import load_scene
-from surfview.simulation.loop import Simulation
+from surfview.simulation.simulation import Simulation
 from surfview.validation.spheric2 import COLUMN_HEIGHT as COLUMN_H
 from surfview.validation.spheric2 import DOOR_X, H3_X
 

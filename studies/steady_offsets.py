@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from surfview.batch.report import load_runs
+from surfview.sweeps.report import load_runs
 
 
 def _series(path: Path) -> dict[str, np.ndarray]:

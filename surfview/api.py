@@ -47,6 +47,38 @@ class SweepOutput:
     files: list[Path]
 
 
+def default_run_folder(config) -> Path:
+    """``runs/<scene>-<UTC time>``, where ``surfview run`` writes without ``--out``."""
+    import time
+
+    return Path("runs") / f"{config.scene.name}-{time.strftime('%Y%m%dT%H%M%SZ', time.gmtime())}"
+
+
+def run_headless(config, out: Path, overrides: list[str] | tuple[str, ...] = (),
+                 observers: list = (), out_name: str = "--out"):
+    """One headless run of ``config`` (a :class:`~surfview.scene.schema.SceneConfig`) for its
+    ``run.duration`` into the folder ``out``, as ``surfview run`` and :func:`run` make it: the
+    recorder (when the scene records) and the run folder observe the loop. Returns the run's
+    :class:`~surfview.simulation.loop.RunResult`, its summary (as written to summary.json) and
+    its recording (None when it records none). ``overrides`` are what the recording's parameter
+    log names as set on the command line; ``observers`` (a progress bar) see the run after the
+    outputs do; ``out_name`` is what an error about the folder calls it (the option or argument
+    the caller took it from)."""
+    from .files import check_output_folder
+    from .record.observers import observers_for
+    from .simulation.loop import run as run_loop
+    from .simulation.simulation import Simulation
+
+    out = Path(out)
+    check_output_folder(out, out_name)
+    if config.run.record:
+        check_output_folder(Path(config.run.recordings), "run.recordings")
+    sim = Simulation(config)
+    made = observers_for(config, out, overrides)
+    result = run_loop(sim, config.run.duration, [*made.observers, *observers])
+    return result, made.writer.summary, made.recording
+
+
 def _overrides(values: Mapping[str, Any] | None) -> list[str]:
     from .scene.loader import as_override
 
@@ -63,7 +95,6 @@ def run(scene: str = "surf", *, set: Mapping[str, Any] | None = None,
     false writes no rerun recording (default: as the scene says, which records); ``preset`` as
     ``--preset`` (:mod:`surfview.scene.presets`; ``set`` wins over it).
     """
-    from .record.headless import default_run_folder, run_headless
     from .record.outputs import read_timeseries
     from .scene.loader import load_scene
     from .scene.presets import with_preset
@@ -92,9 +123,9 @@ def sweep(file: str | Path, *, set: Mapping[str, Any] | None = None,
     (``set={"physics.backend": "cuda"}``) runs of one scene step together on the GPU, ``batch``
     at most (None: up to 64; 1: one after another), as ``surfview sweep --batch``.
     """
-    from .batch.report import build_report
-    from .batch.sweep import execute, load_sweep
     from .files import check_output_folder
+    from .sweeps.report import build_report
+    from .sweeps.sweep import execute, load_sweep
 
     overrides = _overrides(set) + ([] if record else ["run.record=false"])
     spec = load_sweep(file, overrides)

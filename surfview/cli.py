@@ -91,7 +91,7 @@ def cmd_check(args) -> int:
     from .scene.loader import load_scene
     from .scene.schema import Stepping
     from .simulation import stability
-    from .simulation.loop import Simulation
+    from .simulation.simulation import Simulation
 
     problems = validate.scene_problems(config)
     if problems:
@@ -129,7 +129,7 @@ def cmd_run(args) -> int:
     config, scaled = _resolve(args)  # bad input is refused before the engine is imported
     if scaled is not None and not args.quiet:
         print(f"note: {scaled.describe()}", file=sys.stderr)
-    from .record.headless import default_run_folder, run_headless
+    from .api import default_run_folder, run_headless
     from .simulation import watchdog
     from .simulation.progress import ProgressBar
     from .simulation.threads import use_numba_threads
@@ -212,8 +212,8 @@ def cmd_serve(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from .batch.report import build_report
-    from .batch.sweep import OutputFailed, RunInProgress, SweepProgress, execute, load_sweep
+    from .sweeps.report import build_report
+    from .sweeps.sweep import OutputFailed, RunInProgress, SweepProgress, execute, load_sweep
 
     overrides = list(args.overrides)
     if args.no_record:
@@ -251,7 +251,7 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_report(args) -> int:
-    from .batch.report import build_report
+    from .sweeps.report import build_report
 
     folder = Path(args.dir)
     if not (folder / "sweep.json").is_file() and (folder / "summary.json").is_file():
@@ -265,7 +265,7 @@ def cmd_report(args) -> int:
     except FileNotFoundError as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    from .batch.report import load_runs
+    from .sweeps.report import load_runs
 
     statuses: dict = {}
     for r in load_runs(Path(args.dir))[1]:
@@ -278,8 +278,8 @@ def cmd_report(args) -> int:
 
 def _report_one_run(folder: Path) -> int:
     """The report of one run's folder: its comparison with an experiment, where it has one."""
-    from .batch.spheric2_report import is_spheric2, write_spheric2
     from .record.outputs import read_summary
+    from .sweeps.spheric2_report import is_spheric2, write_spheric2
 
     summary = read_summary(folder / "summary.json")
     if not is_spheric2(summary):

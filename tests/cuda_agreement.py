@@ -60,7 +60,7 @@ CASES = {"dambreak": DAMBREAK, "still_tank": STILL_TANK, "surf": TINY_SURF,
 
 def _build(case, backend):
     from surfview.scene.loader import load_scene
-    from surfview.simulation.loop import Simulation
+    from surfview.simulation.simulation import Simulation
 
     scene, overrides, _ = case
     return Simulation(load_scene(scene, [*overrides, f"physics.backend={backend}"]))
@@ -166,7 +166,7 @@ def compare_batch() -> dict:
 
     from surfview.physics.cuda import CudaBatch
     from surfview.scene.loader import load_scene
-    from surfview.simulation.loop import Simulation
+    from surfview.simulation.simulation import Simulation
 
     batch = CudaBatch()
     gpu = [Simulation(load_scene("surf", [*overrides, "physics.backend=cuda"]), batch=batch)
@@ -238,7 +238,8 @@ def compare_batch_steps() -> dict:
 
     from surfview.physics.cuda import CudaBatch
     from surfview.scene.loader import load_scene
-    from surfview.simulation.loop import Simulation, advance
+    from surfview.simulation.loop import advance
+    from surfview.simulation.simulation import Simulation
 
     def stepped(batched: bool) -> tuple:
         batch = CudaBatch()

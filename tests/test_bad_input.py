@@ -11,7 +11,7 @@ from helpers import limit_file_size, run_cli, warm_numba_cache
 
 from surfview.errors import ConfigError
 from surfview.scene.loader import load_scene
-from surfview.simulation.loop import Simulation
+from surfview.simulation.simulation import Simulation
 
 SCENE_FILES = {
     "malformed": ("scene: {name: x\n", "invalid YAML at line 2"),
@@ -151,7 +151,7 @@ def test_1e_minus_4_on_the_command_line_in_a_scene_file_and_in_a_sweep_file(tmp_
     assert "dt: 2e-4" in text
     (tmp_path / "scene.yaml").write_text(text)
     assert load_scene(str(tmp_path / "scene.yaml")).time.dt == 2e-4
-    from surfview.batch.sweep import load_sweep
+    from surfview.sweeps.sweep import load_sweep
 
     (tmp_path / "sweep.yaml").write_text("scene: dambreak\ngrid: {time.dt: [1e-4, 2.5E-4]}\n")
     sweep = load_sweep(tmp_path / "sweep.yaml")

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from surfview.physics.rigid_body import Hold
+from surfview.scene.build import contact_points
 from surfview.scene.loader import load_scene
-from surfview.simulation.board import contact_points
-from surfview.simulation.loop import Simulation
+from surfview.simulation.simulation import Simulation
 
 RHO0, G, DX = 1000.0, 9.81, 0.02
 HELD_BOX = ["board.size=[0.16, 0.08, 0.16]", "board.center=[0.15, 0.1, 0.3]",

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from surfview.scene.loader import load_scene
-from surfview.simulation.loop import Simulation
+from surfview.simulation.simulation import Simulation
 
 HELD_BOX = [
     "board.size=[0.16, 0.08, 0.16]",

@@ -23,7 +23,7 @@ from surfview.physics.rigid_body import Hold, cross3, matvec
 from surfview.scene.loader import load_scene
 from surfview.scene.schema import HoldMode
 from surfview.simulation.board import LOAD_NAMES, TRACK_ERROR_STEPS, TRACK_ERROR_SUM
-from surfview.simulation.loop import Simulation
+from surfview.simulation.simulation import Simulation
 
 STEPS = 2000
 PREVIEW = ["physics.h=0.04", "relaxation.duration=0.02", "run.record=false"]

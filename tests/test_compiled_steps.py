@@ -15,7 +15,8 @@ from helpers import InjectNaN, board_state
 
 from surfview.scene.loader import load_scene
 from surfview.simulation import loop
-from surfview.simulation.loop import Simulation, run
+from surfview.simulation.loop import run
+from surfview.simulation.simulation import Simulation
 
 PREVIEW = ["physics.h=0.04", "run.record=false"]
 
@@ -249,7 +250,7 @@ def test_the_fewest_steps_to_reach_a_time_at_the_fixed_step():
     """Simulation.steps_to_reach: the fewest steps (at least one) after which the time is at or
     past the target, from where the run is; round-off at an exact multiple does not add one."""
     from surfview.scene.loader import load_scene
-    from surfview.simulation.loop import Simulation
+    from surfview.simulation.simulation import Simulation
 
     sim = Simulation(load_scene("dambreak", ["run.record=false"]))  # dt = 0.5 ms from t = 0
     assert sim.steps_to_reach(0.005) == 10

@@ -3,7 +3,7 @@
 import numpy as np
 
 from surfview.scene.loader import load_scene
-from surfview.simulation.loop import Simulation
+from surfview.simulation.simulation import Simulation
 
 
 def test_total_momentum_and_angular_momentum_conserved_without_gravity(tmp_path):

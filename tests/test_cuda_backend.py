@@ -289,7 +289,7 @@ import json
 import numpy as np
 from surfview.physics.cuda import CudaBatch
 from surfview.scene.loader import load_scene
-from surfview.simulation.loop import Simulation
+from surfview.simulation.simulation import Simulation
 
 batch = CudaBatch()
 sims = [Simulation(load_scene("still-tank", ["physics.h=0.06", "physics.backend=cuda"]),
@@ -333,7 +333,7 @@ import json
 import numpy as np
 from surfview.physics.cuda import CudaBatch
 from surfview.scene.loader import load_scene
-from surfview.simulation.loop import Simulation
+from surfview.simulation.simulation import Simulation
 
 batch = CudaBatch()
 config = load_scene("still-tank", ["physics.h=0.06", "physics.backend=cuda",
@@ -482,7 +482,7 @@ def test_ctrl_c_ends_a_batched_sweep_with_every_run_interrupted(tmp_path):
     assert proc.returncode == 130, stderr
     summaries = [json.loads(f.read_text()) for f in (out / "runs").glob("*/summary.json")]
     assert len(summaries) == 2
-    from surfview.batch.sweep import finished
+    from surfview.sweeps.sweep import finished
 
     for summary in summaries:
         assert summary["status"] == "interrupted" and summary["batch_runs"] == 2

@@ -9,10 +9,10 @@ import string
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
-from surfview.batch.sweep import load_sweep
 from surfview.errors import ConfigError
 from surfview.scene.loader import load_scene, parse_override, safe_load
 from surfview.scene.schema import SceneConfig
+from surfview.sweeps.sweep import load_sweep
 
 FUZZ = settings(max_examples=150, deadline=None, database=None,  # nothing written
                 suppress_health_check=[HealthCheck.function_scoped_fixture])

@@ -117,7 +117,8 @@ def test_a_long_relaxation_still_writes_its_progress(tmp_path, monkeypatch):
     a reader on another host does not take a long relaxation for a killed run."""
     import surfview.record.outputs as outputs
     from surfview.scene.loader import load_scene
-    from surfview.simulation.loop import Simulation, run
+    from surfview.simulation.loop import run
+    from surfview.simulation.simulation import Simulation
 
     monkeypatch.setattr(outputs, "PROGRESS_INTERVAL_S", 0.0)  # every step
     config = load_scene("dambreak", ["run.duration=0.0005", "relaxation.duration=0.01"])

@@ -4,7 +4,7 @@ down, and no module reaches itself through its imports.
 Floors, lowest first: the ground's helpers (errors, files, colors, the bundled data), the
 physics kernels, the controllers, the scene's configuration and build, the simulation loop, the
 validation against experiments, the records of a run (run folder, rerun), the viewer and the
-batch sweeps beside each other, the Python API, the CLI. A kernel knows nothing of a scene, a
+sweeps beside each other, the Python API, the CLI. A kernel knows nothing of a scene, a
 scene nothing of a run, a run nothing of how it is recorded or shown.
 """
 
@@ -24,7 +24,7 @@ FLOORS = [
     {"simulation"},
     {"validation"},
     {"record"},
-    {"viewer", "batch"},
+    {"viewer", "sweeps"},
     {"api"},
     {"cli", "__main__", "__init__"},
 ]
@@ -77,4 +77,4 @@ def test_the_check_sees_function_local_imports_and_the_floors():
     assert any(t.startswith("surfview.viewer") for t in cli)
     assert floor("surfview.physics.fluid") < floor("surfview.scene.build")
     assert floor("surfview.simulation.loop") < floor("surfview.record.outputs")
-    assert floor("surfview.viewer.app") == floor("surfview.batch.sweep")
+    assert floor("surfview.viewer.app") == floor("surfview.sweeps.sweep")

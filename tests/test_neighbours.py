@@ -204,7 +204,7 @@ def test_the_pair_list_kept_over_steps_holds_every_pair_of_a_fresh_search_at_eve
     same particles lists, each once, while the candidates are built again only every few
     steps."""
     from surfview.scene.loader import load_scene
-    from surfview.simulation.loop import Simulation
+    from surfview.simulation.simulation import Simulation
 
     sim = Simulation(load_scene("surf", ["physics.h=0.04", "relaxation.duration=0.02"]))
     stepper = sim.stepper

@@ -11,7 +11,8 @@ from surfview.physics.contact import WallContact
 from surfview.physics.open_boundary import InflowSpec, OpenBoundary
 from surfview.physics.particles import FLUID, GHOST, ParticleState
 from surfview.scene.loader import load_scene
-from surfview.simulation.loop import Simulation, run
+from surfview.simulation.loop import run
+from surfview.simulation.simulation import Simulation
 
 H = 0.02
 

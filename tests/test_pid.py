@@ -17,7 +17,8 @@ from surfview.control.weight_shift import (
 from surfview.errors import ConfigError
 from surfview.scene.live import check_live_value, live_parameters
 from surfview.scene.loader import load_scene
-from surfview.simulation.loop import Simulation, run
+from surfview.simulation.loop import run
+from surfview.simulation.simulation import Simulation
 
 
 def gains(sigma=10.0, ki=0.0, kd=0.0, tau=0.02, theta_max=0.35):

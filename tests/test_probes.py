@@ -105,7 +105,7 @@ def test_surface_heights_on_known_fractions():
     ("{name: P1, point: [0, 0, 0], normal: [0.1, 0, 0]}", "unit vector"),
 ])
 def test_a_bad_pressure_probe_is_refused_with_its_key(probe, message):
-    from surfview.simulation.loop import Simulation
+    from surfview.simulation.simulation import Simulation
 
     config = load_scene("still-tank", [f"observe.pressure_probes=[{probe}]"])
     with pytest.raises(ConfigError, match=message) as err:
@@ -114,7 +114,7 @@ def test_a_bad_pressure_probe_is_refused_with_its_key(probe, message):
 
 
 def test_height_probe_names_must_differ_from_the_pressure_probes():
-    from surfview.simulation.loop import Simulation
+    from surfview.simulation.simulation import Simulation
 
     config = load_scene("still-tank", ["observe.pressure_probes=[{name: A, point: [0, 0, 0]}]",
                                        "observe.height_probes=[{name: A, x: 0.1, z: 0.1}]"])
@@ -123,7 +123,7 @@ def test_height_probe_names_must_differ_from_the_pressure_probes():
 
 
 def test_a_height_probe_must_point_up():
-    from surfview.simulation.loop import Simulation
+    from surfview.simulation.simulation import Simulation
 
     config = load_scene("still-tank", ["observe.height_probes=[{x: 0.1, z: 0.1, top: -1}]"])
     with pytest.raises(ConfigError, match="observe.height_probes.0.top"):
@@ -230,7 +230,7 @@ def test_every_probe_reads_a_known_column_through_the_observables():
     by rho0 g.(x - x_sample), at the surface's point), one above the free surface is dry
     (NaN), and a height line reads H above its bottom, or its length where the water covers
     it (measured: 0.0 % in the water, 0.13 % on the floor, H within 0.001 dx)."""
-    from surfview.simulation.loop import Simulation
+    from surfview.simulation.simulation import Simulation
 
     sim = Simulation(load_scene("still-tank", list(KNOWN_COLUMN_PROBES)))
     row = sim.sample()

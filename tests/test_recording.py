@@ -19,7 +19,8 @@ from rerun.chunk import RrdReader
 
 from surfview.record.recorder import RerunRecorder
 from surfview.scene.loader import load_scene
-from surfview.simulation.loop import Simulation, run
+from surfview.simulation.loop import run
+from surfview.simulation.simulation import Simulation
 
 SHORT_SURF = ["--duration", "0.1", "--set", "relaxation.duration=0.05",
               "--set", "run.record_fluid_every=20"]

@@ -1,7 +1,7 @@
 """The sweep report's rules, on sweep folders written by hand: ``sweep.json`` and each run's
 ``summary.json`` and ``timeseries.csv`` in the shape a real sweep leaves them, with figures
 chosen so that what the report must say follows from a sum or a count written here. No
-simulation runs: :func:`surfview.batch.report.build_report` reads the folder, and the tests
+simulation runs: :func:`surfview.sweeps.report.build_report` reads the folder, and the tests
 read back the files it writes (comparison.md, table1.md, index.html)."""
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from surfview.batch.report import build_report
-from surfview.batch.sweep import run_id
+from surfview.sweeps.report import build_report
+from surfview.sweeps.sweep import run_id
 
 SIGMA, TARGET = "controller.sigma", "controller.z_target"
 DURATION = 10.0  # s: every run's run.duration
@@ -253,8 +253,8 @@ def test_a_sweep_over_h_gets_its_error_against_run_time(tmp_path):
     import csv
     import math
 
-    from surfview.batch.report import load_runs
-    from surfview.batch.resolution import resolution_table
+    from surfview.sweeps.report import load_runs
+    from surfview.sweeps.resolution import resolution_table
 
     c, hs, targets = 50.0, (0.04, 0.02, 0.01), (-0.4, -0.3, -0.2)
     out = tmp_path / "sweep"

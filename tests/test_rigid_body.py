@@ -94,9 +94,8 @@ def test_planar_motion_stays_in_the_y_z_plane():
 
 
 def test_rocker_raises_the_ends_and_the_contacts_follow():
-    from surfview.scene.build import board_points
+    from surfview.scene.build import board_points, contact_points
     from surfview.scene.loader import load_scene
-    from surfview.simulation.board import contact_points
 
     flat = load_scene("surf")
     bent = load_scene("surf", ["board.rocker=0.02"])

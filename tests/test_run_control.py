@@ -13,7 +13,8 @@ from surfview.physics.stepper import StepStats
 from surfview.record.outputs import RunDirectory
 from surfview.scene.loader import load_scene
 from surfview.simulation import timestep, watchdog
-from surfview.simulation.loop import Simulation, run
+from surfview.simulation.loop import run
+from surfview.simulation.simulation import Simulation
 
 
 def test_courant_limit_formula():
@@ -480,7 +481,7 @@ def test_a_paused_live_run_serves_frames_for_as_long_as_it_is_paused():
     import threading
     import time
 
-    from surfview.simulation.loop import Simulation
+    from surfview.simulation.simulation import Simulation
     from surfview.viewer.session import LiveRun
 
     config = load_scene("dambreak", ["physics.h=0.04"])

@@ -10,7 +10,7 @@ import pytest
 from surfview.physics.particles import FLUID
 from surfview.scene.build import ramp_surface, wall_points
 from surfview.scene.loader import load_scene
-from surfview.simulation.loop import Simulation
+from surfview.simulation.simulation import Simulation
 
 G = 9.81
 SPEED = 2.5

@@ -12,7 +12,7 @@ from surfview.physics.neighbours import NeighbourGrid
 from surfview.physics.particles import BODY, FLUID, GHOST, WALL
 from surfview.scene.build import build_particles, fluid_parameters
 from surfview.scene.loader import load_scene
-from surfview.simulation.loop import Simulation
+from surfview.simulation.simulation import Simulation
 from surfview.simulation.stability import lattice_neighbours
 
 H = 0.02

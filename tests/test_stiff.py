@@ -20,7 +20,8 @@ from surfview.record.outputs import RunDirectory
 from surfview.record.recorder import RerunRecorder
 from surfview.scene.loader import load_scene
 from surfview.simulation import stability, watchdog
-from surfview.simulation.loop import Simulation, run
+from surfview.simulation.loop import run
+from surfview.simulation.simulation import Simulation
 
 STATUSES = {watchdog.COMPLETED, watchdog.DIVERGED, watchdog.BODY_LEFT_DOMAIN}
 # the surf scene, coarse and short: about 1,500 particles, 0.1 s held, then released

@@ -17,8 +17,8 @@ from pathlib import Path
 import pytest
 from helpers import REPO, run_cli
 
-from surfview.batch.sweep import execute, load_sweep
 from surfview.simulation.watchdog import RunStatus
+from surfview.sweeps.sweep import execute, load_sweep
 
 # surf at the live preview's resolution: the sweeps' machinery (resuming, reports, workers,
 # failures) is what these tests check, in runs of seconds
@@ -259,7 +259,7 @@ def test_a_resumed_sweep_keeps_every_finished_status_and_redoes_the_runs_cut_sho
     diverged or lost its board is a result, an error would fail again alike), while a run that
     was interrupted (Ctrl-C), could not write its outputs (a full disk) or was killed outright
     mid-run (``running``, its process gone) is run again."""
-    from surfview.batch.sweep import finished, run_id
+    from surfview.sweeps.sweep import finished, run_id
 
     point = {"controller.sigma": 5}
     folder = tmp_path / "runs" / run_id(point)
@@ -277,7 +277,7 @@ def test_a_resumed_sweep_keeps_every_finished_status_and_redoes_the_runs_cut_sho
 
 
 def test_an_interrupted_run_is_not_counted_as_finished(tmp_path):
-    from surfview.batch.sweep import finished, run_id
+    from surfview.sweeps.sweep import finished, run_id
 
     point = {"controller.sigma": 5}
     folder = tmp_path / "runs" / run_id(point)
@@ -352,7 +352,7 @@ def test_a_lost_board_is_also_averaged_over_the_whole_run_as_the_paper_does(tmp_
     """A run stopped at 4 s of 10 with mean |Z - Z~| 0.1 and the board 0.5 m from Z~ at the stop
     counts (0.1 * 4 + 0.5 * 6) / 10 = 0.34 over the run, shown in braces beside its own 0.1 in
     table1.md, with a mean row of such figures; a completed run keeps its own figure."""
-    from surfview.batch.report import error_over_duration, write_table1
+    from surfview.sweeps.report import error_over_duration, write_table1
 
     def summary(status, stopped, error, z_end):
         return {"status": status, "sim_time": stopped, "parameters": {"run": {"duration": 10.0}},
@@ -397,7 +397,7 @@ def test_a_sweep_whose_outputs_cannot_be_written_stops_with_one_line(tmp_path):
     failed = [json.loads(p.read_text()) for p in (out / "runs").glob("*/summary.json")]
     assert "output_failed" in {s["status"] for s in failed}
     sweep_obj = load_sweep(sweep, ["observe.sample_interval=0.001", "run.record=false"])
-    from surfview.batch.sweep import finished
+    from surfview.sweeps.sweep import finished
 
     assert all(finished(out, p) is None or finished(out, p)["status"] != "output_failed"
                for p in sweep_obj.points)  # an output_failed run is run again on resume
@@ -409,9 +409,9 @@ def test_a_run_another_process_is_running_is_left_alone_and_a_torn_summary_is_re
     do again, not a crash of the report."""
     import socket
 
-    from surfview.batch.sweep import run_id
     from surfview.files import process_start
     from surfview.record.outputs import RUNNING
+    from surfview.sweeps.sweep import run_id
 
     sweep = write(tmp_path, TINY.format(duration=0.05))
     out = tmp_path / "out"

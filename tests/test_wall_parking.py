@@ -5,7 +5,7 @@ import numpy as np
 
 from surfview.physics.particles import FLUID, WALL
 from surfview.scene.loader import load_scene
-from surfview.simulation.loop import Simulation
+from surfview.simulation.simulation import Simulation
 
 SURF_SHORT = ["relaxation.duration=0.5"]
 

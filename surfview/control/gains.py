@@ -1,7 +1,7 @@
 """The live values of a run's board: one float64 array that the compiled board step reads.
 
 The viewer's sliders, the run control and the Python API change a live parameter through
-:meth:`surfview.simulation.loop.Simulation.set_parameter` only, which checks the value and
+:meth:`surfview.simulation.simulation.Simulation.set_parameter` only, which checks the value and
 writes it here; the controller (Eq. 22 and its integral), the weight shift (Eq. 25 or the PID
 law) and the surfer's weight in the board's step read it from here, compiled or not. The scene's
 configuration is updated beside it so that what a run reports (summary, recording) shows the

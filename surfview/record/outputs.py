@@ -26,7 +26,8 @@ import numpy as np
 from ..files import process_alive, process_start, write_json_atomic
 from ..scene.build import count_particles
 from ..scene.loader import to_plain
-from ..simulation.loop import RunResult, Simulation
+from ..simulation.loop import RunResult
+from ..simulation.simulation import Simulation
 from ..validation.figures import scene_figures
 
 RUNNING = "running"  # the status a summary has until the run ends

@@ -79,13 +79,21 @@ def wall_points(wall: Wall, dx: float, smoothing_ratio: float = 1.0) -> np.ndarr
         depths = (np.arange(layers) + 0.5) * dx
         x, z, depth = (a.ravel() for a in np.meshgrid(xs, zs, depths, indexing="ij"))
         return np.stack([x, ramp_surface(wall, z) - depth, z], axis=1)
-    pad = layers * dx
-    outer_hi = hi + pad
-    if wall.kind == "tank":
-        outer_hi[1] = hi[1]  # open top: the side walls end at the rim
-    pts = lattice(lo - pad, outer_hi, dx, axis=face_axis)
+    outer_lo, outer_hi = shell_box(wall, dx, smoothing_ratio)
+    pts = lattice(outer_lo, outer_hi, dx, axis=face_axis)
     inside = np.all((pts > lo) & (pts < hi), axis=1)
     return pts[~inside]
+
+
+def shell_box(wall: Wall, dx: float, smoothing_ratio: float) -> tuple[np.ndarray, np.ndarray]:
+    """The outer box of a tank's or box's walls: the inner box grown by :func:`wall_layers`
+    spacings on every side, a tank's open top left at its rim (the side walls end there)."""
+    pad = wall_layers(wall, smoothing_ratio) * dx
+    outer_lo = np.asarray(wall.min, dtype=np.float64) - pad
+    outer_hi = np.asarray(wall.max, dtype=np.float64) + pad
+    if wall.kind == "tank":
+        outer_hi[1] = wall.max[1]  # open top: the side walls end at the rim
+    return outer_lo, outer_hi
 
 
 def hydrostatic_density(depth: np.ndarray, config: SceneConfig) -> np.ndarray:
@@ -100,12 +108,22 @@ def hydrostatic_density(depth: np.ndarray, config: SceneConfig) -> np.ndarray:
 def board_points(config: SceneConfig) -> np.ndarray:
     """Body-frame positions of the board's particles: a box of the board's size on the grid,
     bent by its rocker (:func:`rocker_lift`), centred on the particles' centroid."""
-    size = np.asarray(config.board.size, dtype=np.float64)
-    points = lattice(-0.5 * size, 0.5 * size, config.physics.dx)
+    points = _board_lattice(config)
     if config.board.rocker > 0:
-        lift = rocker_lift(config, points[:, 2])
-        points[:, 1] += lift - lift.mean()
+        points[:, 1] += rocker_lift(config, points[:, 2]) - rocker_centring(config)
     return points
+
+
+def _board_lattice(config: SceneConfig) -> np.ndarray:
+    """The board's box of ``board.size`` on the lattice, unbent, about its centre."""
+    half = 0.5 * np.asarray(config.board.size, dtype=np.float64)
+    return lattice(-half, half, config.physics.dx)
+
+
+def rocker_centring(config: SceneConfig) -> float:
+    """The mean rocker lift over the board's particles, which :func:`board_points` takes off
+    every lift so that the body frame's origin stays at the particles' centroid."""
+    return float(rocker_lift(config, _board_lattice(config)[:, 2]).mean())
 
 
 def rocker_lift(config: SceneConfig, z) -> np.ndarray:
@@ -114,6 +132,26 @@ def rocker_lift(config: SceneConfig, z) -> np.ndarray:
     a slope rather than its blunt end."""
     length = float(config.board.size[2])
     return config.board.rocker * (2.0 * np.asarray(z, dtype=np.float64) / length) ** 2
+
+
+def board_extent(config: SceneConfig) -> np.ndarray:
+    """The box the board's particles fill: whole spacings, as the lattice rounds the size."""
+    dx = config.physics.dx
+    return np.round(np.asarray(config.board.size) / dx) * dx
+
+
+def contact_points(config: SceneConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Body-frame nose (-z, upstream) and tail (+z) contact points on the board's top surface
+    (raised by the rocker there, in the particles' frame)."""
+    w, top, length = 0.5 * board_extent(config)
+    inset = config.surfer.contact_inset if config.surfer else 0.0
+    if config.board.rocker > 0:
+        shift = rocker_centring(config)
+        top_nose = top + float(rocker_lift(config, -length + inset)) - shift
+        top_tail = top + float(rocker_lift(config, length - inset)) - shift
+    else:
+        top_nose = top_tail = top
+    return (np.array([0.0, top_nose, -length + inset]), np.array([0.0, top_tail, length - inset]))
 
 
 def board_orientation(config: SceneConfig) -> np.ndarray:
@@ -138,11 +176,8 @@ def inside_wall(wall: Wall, pts: np.ndarray, smoothing_ratio: float, dx: float,
         over = (x > lo[0] - reach) & (x < hi[0] + reach) & (z > lo[2] - reach) & (
             z < hi[2] + reach)
         return over & (y < ramp_surface(wall, z) + reach)
-    pad = wall_layers(wall, smoothing_ratio) * dx
-    outer_hi = hi + pad + reach
-    if wall.kind == "tank":
-        outer_hi[1] = hi[1] + reach
-    in_outer = np.all((pts > lo - pad - reach) & (pts < outer_hi), axis=1)
+    outer_lo, outer_hi = shell_box(wall, dx, smoothing_ratio)
+    in_outer = np.all((pts > outer_lo - reach) & (pts < outer_hi + reach), axis=1)
     in_inner = np.all((pts >= lo + reach) & (pts <= hi - reach), axis=1)
     return in_outer & ~in_inner
 
@@ -158,8 +193,7 @@ def inside_board(config: SceneConfig, pts: np.ndarray, reach: float = 0.0) -> np
     half = 0.5 * np.asarray(config.board.size, dtype=np.float64)
     if config.board.rocker > 0:
         # board_points raises each particle by its rocker lift less the lifts' mean
-        mean_lift = rocker_lift(config, lattice(-half, half, config.physics.dx)[:, 2]).mean()
-        local[:, 1] -= rocker_lift(config, local[:, 2]) - mean_lift
+        local[:, 1] -= rocker_lift(config, local[:, 2]) - rocker_centring(config)
     return np.all(np.abs(local) < half + reach, axis=1)
 
 

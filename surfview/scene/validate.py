@@ -1,5 +1,5 @@
 """Refusals that span sections of a scene: one place writes each, and both the run
-(:class:`surfview.simulation.loop.Simulation`) and ``surfview check`` ask it.
+(:class:`surfview.simulation.simulation.Simulation`) and ``surfview check`` ask it.
 
 Each check looks at the typed configuration only (before a particle is built) or at the built
 particles, and returns the problems it finds as messages naming the key, the value and what

@@ -46,6 +46,7 @@ from ..physics.rigid_body import (
     store_body_motion,
 )
 from ..physics.stepper import Stepper
+from ..scene.build import board_extent, contact_points
 from ..scene.schema import HoldMode, SceneConfig
 
 # rows of the loads array, each a force and a torque about the centre of mass
@@ -53,29 +54,6 @@ LOAD_NAMES = ("fluid", "weight", "contact", "nose", "tail")
 FLUID_LOAD, WEIGHT_LOAD, CONTACT_LOAD, NOSE_LOAD, TAIL_LOAD = range(len(LOAD_NAMES))
 # the board's tracking state: the weight ratio T, and |Z - Z~| summed over the steps since release
 TRACK_RATIO, TRACK_ERROR_SUM, TRACK_ERROR_STEPS = range(3)
-
-
-def board_extent(config: SceneConfig) -> np.ndarray:
-    """The box the board's particles fill: whole spacings, as the lattice rounds the size."""
-    dx = config.physics.dx
-    return np.round(np.asarray(config.board.size) / dx) * dx
-
-
-def contact_points(config: SceneConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Body-frame nose (-z, upstream) and tail (+z) contact points on the board's top surface
-    (raised by the rocker there, in the particles' frame)."""
-    from ..scene.build import board_points, rocker_lift
-
-    w, top, length = 0.5 * board_extent(config)
-    inset = config.surfer.contact_inset if config.surfer else 0.0
-    if config.board.rocker > 0:
-        lattice_z = board_points(config)[:, 2]
-        shift = rocker_lift(config, lattice_z).mean()
-        top_nose = top + float(rocker_lift(config, -length + inset)) - shift
-        top_tail = top + float(rocker_lift(config, length - inset)) - shift
-    else:
-        top_nose = top_tail = top
-    return (np.array([0.0, top_nose, -length + inset]), np.array([0.0, top_tail, length - inset]))
 
 
 class BoardSystem:

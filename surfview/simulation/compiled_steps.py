@@ -1,7 +1,7 @@
 """Many steps of a run in one compiled call: the step of :meth:`Simulation.step`, without Python.
 
 One call of :func:`advance_steps` advances a run on the CPU backend by up to k steps, each the
-same sequence of the same kernels as :meth:`surfview.simulation.loop.Simulation.step`: the
+same sequence of the same kernels as :meth:`surfview.simulation.simulation.Simulation.step`: the
 walls chosen again when the water may have reached new ones (the parking of
 :class:`surfview.physics.stepper.FluidStepper`, which puts the arrays in cell order), the
 board's particles placed from its pose, the pair list (kept over steps and filtered,
@@ -324,8 +324,8 @@ def advance_steps(
 
 
 class CompiledSteps:
-    """Runs :func:`advance_steps` for a :class:`surfview.simulation.loop.Simulation` on the CPU
-    backend, its arrays taken from the run's objects and the results given back to them.
+    """Runs :func:`advance_steps` for a :class:`~surfview.simulation.simulation.Simulation` on
+    the CPU backend, its arrays taken from the run's objects and the results given back to them.
 
     :meth:`advance` leaves the objects (particles, stepper, neighbour grid, board, open
     boundary) as the step-by-step loop would after the same whole steps, and says where the

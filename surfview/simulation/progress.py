@@ -5,7 +5,8 @@ from __future__ import annotations
 import sys
 import time
 
-from .loop import RunResult, Simulation
+from .loop import RunResult
+from .simulation import Simulation
 
 
 class ProgressBar:

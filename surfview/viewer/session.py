@@ -26,7 +26,8 @@ from ..physics.particles import FLUID, WALL
 from ..scene.live import check_live_value
 from ..scene.schema import SceneConfig
 from ..simulation import loop
-from ..simulation.loop import RunResult, Simulation, run
+from ..simulation.loop import RunResult, run
+from ..simulation.simulation import Simulation
 from ..simulation.threads import use_numba_threads
 
 log = logging.getLogger(__name__)

@@ -11,9 +11,9 @@ beside the paper's best sigma and, given a baseline sweep (``baseline:`` in the 
 ``error_vs_runtime.png`` and ``error_vs_runtime.csv``, every run's error against its wall time.
 With ``physics.sound_speed`` and ``time.dt`` varied: ``stability_map.png`` and ``.csv``, each run
 stable or diverged (and when) against the predicted Courant limit. Runs of the SPHERIC Test 2
-scene: ``spheric2.md`` and the probe plots (:mod:`surfview.batch.spheric2_report`). And
+scene: ``spheric2.md`` and the probe plots (:mod:`surfview.sweeps.spheric2_report`). And
 ``index.html``, all of it on one page that a browser opens offline
-(:mod:`surfview.batch.report_html`, styled by ``static/report.css``).
+(:mod:`surfview.sweeps.report_html`, styled by ``static/report.css``).
 """
 
 from __future__ import annotations

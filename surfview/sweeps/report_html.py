@@ -1,6 +1,6 @@
 """``index.html``: a sweep's report as one page that any browser opens offline.
 
-:func:`write_index` gathers what :func:`surfview.batch.report.build_report` wrote into the
+:func:`write_index` gathers what :func:`surfview.sweeps.report.build_report` wrote into the
 sweep's folder -- the Markdown tables (``table1.md``, ``comparison.md``, ``spheric2.md``), the
 figures (``.png``) and ``runs.csv`` -- into one HTML page beside them, styled by the project's
 ``static/report.css`` (inlined, so the page is whole on its own; a copy of the package without

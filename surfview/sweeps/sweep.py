@@ -258,7 +258,7 @@ class SweepRun:
 
     def prepare(self, batch=None) -> None:
         from ..record.observers import observers_for
-        from ..simulation.loop import Simulation
+        from ..simulation.simulation import Simulation
 
         self.started = time.perf_counter()
         if self.out.exists():
