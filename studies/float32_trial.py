@@ -60,7 +60,8 @@ def kernel_times(sim: Simulation, dtype, repeats: int) -> dict[str, float]:
     k = constants_as(st.constants, f)
     dt = f(sim.config.time.dt)
     g.build(s.pos[:m], kind)  # the pair list of this state, for the kernels
-    fluid.pressure_terms(rho, mass, k.rho0, k.b, k.gamma, p_over_rho2, volume)
+    p_over_rho2[:] = k.b * ((rho / k.rho0) ** k.gamma - 1.0) / rho**2  # Tait (paper Eq. 12)
+    volume[:] = mass / rho
     sorted_pos = np.zeros((m, 3), dtype)
     sorted_kind = np.zeros(m, dtype=np.int8)
     pairs, count, solid_from = g.pairs.copy(), g.count.copy(), g.solid_from.copy()

@@ -23,7 +23,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=2000)
     args = parser.parse_args()
     sim = Simulation(load_scene(args.scene, args.overrides))
-    fs, s, p = sim.stepper, sim.state, sim.stepper.params
+    fs, s, k = sim.stepper, sim.state, sim.stepper.constants
     dt = sim.config.time.dt
     band = sim.config.watchdog.density_band
     for step in range(1, args.steps + 1):
@@ -39,7 +39,7 @@ def main() -> None:
                                      fs.upper, 8)
         fs.steps += 1
         lo, hi = raw[:, fluid.STAT_MIN_RHO].min(), raw[:, fluid.STAT_MAX_RHO].max()
-        if not (p.rho0 * (1 - band) <= lo and hi <= p.rho0 * (1 + band)):
+        if not (k.rho0 * (1 - band) <= lo and hi <= k.rho0 * (1 + band)):
             print(f"{args.scene}: forward Euler leaves the density band at step {step} "
                   f"(t = {step * dt:.4f} s, density {lo:.0f}..{hi:.0f} kg/m^3)")
             return

@@ -316,8 +316,8 @@ MUTATIONS = [
              ("tests/test_cuda_backend.py::test_an_inflow_layer_larger_than_a_run_s_room_grows_"
               "every_share",)),
     Mutation("shifting: the largest shift a tenth of h, not of the spacing",
-             "surfview/scene/build.py", "shift_limit=SHIFT_LIMIT * ph.dx,",
-             "shift_limit=SHIFT_LIMIT * ph.h,", ("tests/test_smoothing_ratio.py",)),
+             "surfview/scene/build.py", "shift_limit=float(SHIFT_LIMIT * ph.dx)",
+             "shift_limit=float(SHIFT_LIMIT * ph.h)", ("tests/test_smoothing_ratio.py",)),
     Mutation("numba's cache: only the direct importers of an edited module dropped",
              "surfview/compile_cache.py", "todo.append(name)", "pass",
              ("tests/test_compile_cache.py",)),

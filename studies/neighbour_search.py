@@ -71,7 +71,7 @@ def main() -> None:
     sim = Simulation(load_scene("surf", args.overrides))
     run(sim, 0.05)
     st, s = sim.stepper, sim.state
-    h, m, k = st.params.h, st.active, st.constants
+    h, m, k = st.constants.h, st.active, st.constants
     pos, vel, rho, mass, kind = s.pos[:m], s.vel[:m], s.rho[:m], s.mass[:m], s.kind[:m]
     print(f"surf at h = {h:g} m: {m} particles in the step ({s.n} in all), "
           f"{args.threads} threads, fastest of {args.repeats}")

@@ -2,8 +2,8 @@
 
 :func:`surfview.simulation.board.advance_board` does the board's whole step in one compiled call:
 loads, contact, controller (Eq. 22), weight shift (Eq. 25 or PID), rigid body. ``reference_advance``
-below is that step as a sequence of the Python objects' own methods (``OdeController.step``,
-``WeightShift.ratio``, ``RigidBody.step``, numpy products), as the board stepped before it was
+below is that step as a sequence of plain calls (``tests/helpers/reference.py``'s controller
+step and weight shift, ``RigidBody.step``, numpy products), as the board stepped before it was
 compiled. Two runs of ``surf`` at the live preview's h, one with each, board free and the
 controller on, must agree over 2,000 steps within 1e-9. Both do the same operations in the same
 order with the same helpers (R r by ``matvec`` in both), and agree bit for bit on this machine;
@@ -17,6 +17,7 @@ import types
 import numpy as np
 import pytest
 from helpers import board_state
+from helpers.reference import controller_integrate, controller_step, shift_ratio_of
 
 from surfview.control.weight_shift import unclipped_ratio
 from surfview.physics.rigid_body import Hold, cross3, matvec
@@ -44,11 +45,12 @@ def reference_advance(board, dt: float, released: bool) -> None:
     w = board.gains.weight
     if board.controller is not None and released:
         z, v = float(position[2]), float(b.velocity[2])
-        theta = board.controller.step(z, v, dt)
-        board.weight_ratio = board.weight_shift.ratio(board.gains, b.pitch(), theta, dt)
+        theta = controller_step(board.controller, z, v, dt)
+        board.weight_ratio = shift_ratio_of(board.weight_shift, board.gains, b.pitch(), theta, dt)
         shift = board.weight_shift
-        board.controller.integrate(z, dt, unclipped_ratio(shift.law, shift.state,
-                                                          board.gains.values, b.pitch(), theta))
+        controller_integrate(board.controller, z, dt,
+                             unclipped_ratio(shift.law, shift.state, board.gains.values,
+                                             b.pitch(), theta))
     for name, local, share in (("nose", board.nose_local, board.weight_ratio),
                                ("tail", board.tail_local, 1.0 - board.weight_ratio)):
         f = share * w * board.down

@@ -4,7 +4,13 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from helpers.reference import closed_loop_matrix, integral_loop_matrix
+from helpers.reference import (
+    closed_loop_matrix,
+    controller_integrate,
+    controller_step,
+    integral_loop_matrix,
+    shift_ratio_of,
+)
 
 from surfview.control.ode_controller import OdeController, integral_gain_limit, integral_step
 from surfview.control.weight_shift import weight_ratio
@@ -43,7 +49,7 @@ def test_response_on_the_paper_plant_matches_the_exact_solution():
     z, v = -0.1, 0.0
     dt, steps = 1e-4, 30000
     for _ in range(steps):
-        theta = ctrl.step(z, v, dt)
+        theta = controller_step(ctrl, z, v, dt)
         v += dt * (-mu * (theta - theta_target))
         z += dt * v
     A = closed_loop_matrix(mu)
@@ -81,8 +87,8 @@ def test_theta_m_caps_only_the_nose_down_target_in_both_laws():
     from surfview.control.weight_shift import WEIGHT_SHIFT_LAWS
     gains = SimpleNamespace(sigma=1.0, ki=0.0, kd=0.0, derivative_filter=0.02, theta_max=0.05)
     for law in WEIGHT_SHIFT_LAWS.values():
-        assert law().ratio(gains, 0.0, 0.3, 5e-4) == pytest.approx(0.55)
-        assert law().ratio(gains, 0.0, -0.3, 5e-4) == pytest.approx(0.2)
+        assert shift_ratio_of(law(), gains, 0.0, 0.3, 5e-4) == pytest.approx(0.55)
+        assert shift_ratio_of(law(), gains, 0.0, -0.3, 5e-4) == pytest.approx(0.2)
 
 
 # -- the outer integral (controller.integral) ------------------------------------------------
@@ -103,7 +109,7 @@ def integral_loop(mu: float, k: float, k_i: float) -> np.ndarray:
     ctrl.state[1] = 1.0
     d_j = ctrl.rate(z=-0.4, v=0.0) - base
     ctrl.state[1] = 0.0
-    j_rate = ctrl.integrate(z=-0.4 + 1.0, dt=1.0, ratio_unclipped=0.5)  # dJ/dt per unit error
+    j_rate = controller_integrate(ctrl, -0.4 + 1.0, 1.0, ratio_unclipped=0.5)  # dJ/dt per error
     assert base == 0.0
     return np.array([[0.0, j_rate, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, -k],
                      [d_j, d_z, d_v, d_theta]])
@@ -143,8 +149,8 @@ def test_the_integral_removes_the_steady_offset_of_a_plant_trimmed_elsewhere():
         ctrl = OdeController(gains, theta=theta_target)
         z, v, dt = -0.2, 0.0, 1e-3
         for _ in range(60_000):
-            theta = ctrl.step(z, v, dt)
-            ctrl.integrate(z, dt, ratio_unclipped=0.5)
+            theta = controller_step(ctrl, z, v, dt)
+            controller_integrate(ctrl, z, dt, ratio_unclipped=0.5)
             v += dt * (-k * (theta - trim))
             z += dt * v
         ends[k_i] = (z - z_target, ctrl.integral)

@@ -241,12 +241,12 @@ import json
 import numpy as np
 from surfview.physics.cuda import kernels
 from surfview.physics.particles import FLUID
-from surfview.scene.build import fluid_parameters
+from surfview.scene.build import fluid_constants
 from surfview.scene.loader import load_scene
 
 cap, runs = 3, 2
 n = cap * runs
-k = fluid_parameters(load_scene("dambreak")).constants()
+k = fluid_constants(load_scene("dambreak"))
 order = np.arange(n)
 kind = np.full(n, FLUID, dtype=np.int8)
 pos, vel = np.zeros((n, 3)), np.tile([1.0, 2.0, 3.0], (n, 1))

@@ -153,8 +153,7 @@ def naive_boundary_pressure(pos, rho, kind):
 
 def kernel_momentum(pos, vel, rho, mass, kind, paper_coupling=True):
     grid = grid_of(pos, kind)
-    P, volume = np.zeros(len(pos)), np.zeros(len(pos))
-    fluid.pressure_terms(rho, mass, RHO0, B, GAMMA, P, volume)
+    P = tait(rho) / rho**2  # p/rho^2, which the symmetric momentum equation sums
     acc, body_pressure = np.zeros_like(pos), np.zeros_like(pos)
     fluid.momentum(pos, vel, rho, mass, kind, P, grid.order, grid.pairs, grid.count,
                    grid.solid_from, grid.chunk_len, constants(), acc)
@@ -195,8 +194,7 @@ def test_momentum_feels_the_wall_friction(particles):
     different accelerations next to the bed, and the same in the fluid far from it."""
     pos, vel, rho, mass, kind = particles
     grid = grid_of(pos, kind)
-    P, volume = np.zeros(len(pos)), np.zeros(len(pos))
-    fluid.pressure_terms(rho, mass, RHO0, B, GAMMA, P, volume)
+    P = tait(rho) / rho**2  # p/rho^2, which the symmetric momentum equation sums
     out = []
     for friction in (0.0, 1.0):
         acc = np.zeros_like(pos)
@@ -305,17 +303,13 @@ def test_boundary_pressure_of_a_wall_under_water_at_rest_is_hydrostatic():
     assert p_wall == pytest.approx(RHO0 * 9.81 * depth, rel=2e-3)
 
 
-def test_pressure_terms_kick_and_drift_update_only_what_they_own(particles):
-    """p/rho^2 and m/rho from the Tait EOS; the kick moves fluid velocities only; the drift
+def test_the_kick_and_the_drift_update_only_what_they_own(particles):
+    """The kick moves fluid velocities only; the drift
     integrates fluid density and position, lets ghosts drift at their fixed density and leaves
     walls and board particles to the boundary pressure and the rigid body; its statistics are
     the fluid's."""
     pos, vel, rho, mass, kind = particles
     n, dt = len(pos), 1e-3
-    P, volume = np.zeros(n), np.zeros(n)
-    fluid.pressure_terms(rho, mass, RHO0, B, GAMMA, P, volume)
-    assert np.allclose(P, tait(rho) / rho**2, rtol=1e-12)
-    assert np.allclose(volume, mass / rho, rtol=1e-12)
     rng = np.random.default_rng(3)
     acc = rng.normal(0, 5.0, (n, 3))
     drho = rng.normal(0, 50.0, n)

@@ -208,7 +208,7 @@ def test_the_pair_list_kept_over_steps_holds_every_pair_of_a_fresh_search_at_eve
 
     sim = Simulation(load_scene("surf", ["physics.h=0.04", "relaxation.duration=0.02"]))
     stepper = sim.stepper
-    fresh = NeighbourGrid(stepper.lower, stepper.upper, stepper.params.h, stepper.active)
+    fresh = NeighbourGrid(stepper.lower, stepper.upper, stepper.constants.h, stepper.active)
     steps, compared = 600, 0
     for _ in range(steps):
         sim.step()  # (its forces used the kept list at the step's start)

@@ -6,6 +6,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from helpers.reference import shift_ratio_of
 
 from surfview.control.weight_shift import (
     WEIGHT_SHIFT_LAWS,
@@ -36,8 +37,9 @@ def test_pid_without_integral_and_derivative_is_the_proportional_law_bit_for_bit
     rng = np.random.default_rng(0)
     pid, prop, g = PidShift(), ProportionalShift(), gains(sigma=7.3)
     for pitch, theta in rng.uniform(-0.3, 0.3, size=(500, 2)):
-        assert pid.ratio(g, pitch, theta, 5e-4) == prop.ratio(g, pitch, theta, 5e-4)
-        assert prop.ratio(g, pitch, theta, 5e-4) == weight_ratio(7.3, pitch, theta, 0.35)
+        t_prop = shift_ratio_of(prop, g, pitch, theta, 5e-4)
+        assert shift_ratio_of(pid, g, pitch, theta, 5e-4) == t_prop
+        assert shift_ratio_of(prop, g, pitch, theta, 5e-4) == weight_ratio(7.3, pitch, theta, 0.35)
 
 
 def test_integral_action_removes_a_steady_error_the_proportional_law_leaves():
@@ -46,7 +48,7 @@ def test_integral_action_removes_a_steady_error_the_proportional_law_leaves():
     def settle(law, g):
         pitch, theta, dt = 0.0, 0.0, 1e-3
         for _ in range(20000):
-            t = law.ratio(g, pitch, theta, dt)
+            t = shift_ratio_of(law, g, pitch, theta, dt)
             pitch += dt * 5.0 * (t - 0.8)
         return pitch - theta
 
@@ -62,14 +64,15 @@ def test_the_integral_stops_winding_up_while_t_is_saturated(side):
     ki, e, dt = 50.0, -0.01 * side, 1e-3
     pid, g = PidShift(), gains(sigma=10.0, ki=ki)
     for _ in range(5000):
-        t = pid.ratio(g, e, 0.0, dt)
+        t = shift_ratio_of(pid, g, e, 0.0, dt)
     bound = 1.0 if side > 0 else 0.0
     step = ki * abs(e) * dt  # the integral halts within one step of the bound
     assert t == pytest.approx(bound, abs=step)
     assert pid.integral_term == pytest.approx(-0.4 * side, abs=step)
     # on the error's reversal T leaves its bound at once: 0.5 - (-/+0.1 -/+ 0.4) = 1 -/+ 0.2
     # (a wound-up integral term of -/+2.5 would hold it there: 0.5 + 0.1 + 2.5 > 1)
-    assert pid.ratio(g, -e, 0.0, dt) == pytest.approx(0.5 + 0.5 * side - 0.2 * side, abs=2 * step)
+    t = shift_ratio_of(pid, g, -e, 0.0, dt)
+    assert t == pytest.approx(0.5 + 0.5 * side - 0.2 * side, abs=2 * step)
     assert not pid.saturated
 
 
@@ -79,11 +82,11 @@ def test_the_integral_keeps_integrating_an_error_that_leads_out_of_saturation():
     ki, dt = 50.0, 1e-3
     pid, g = PidShift(), gains(sigma=1.0, ki=ki, kd=1.0, tau=0.05)
     for _ in range(1000):  # nose-down error: the integral term settles where T meets 0
-        pid.ratio(g, 0.2, 0.0, dt)
+        shift_ratio_of(pid, g, 0.2, 0.0, dt)
     before = pid.integral_term
     # the error falls to +0.01 in one step: D swings far negative and holds T above 1, while
     # the error (still positive) drives T down, back into [0, 1]
-    t = pid.ratio(g, 0.01, 0.0, dt)
+    t = shift_ratio_of(pid, g, 0.01, 0.0, dt)
     assert t == 1.0 and pid.saturated
     assert pid.integral_term == pytest.approx(before + ki * 0.01 * dt, rel=1e-12)
 
@@ -91,10 +94,10 @@ def test_the_integral_keeps_integrating_an_error_that_leads_out_of_saturation():
 def test_a_change_of_k_i_while_running_changes_the_integral_rate_not_its_value():
     pid, dt = PidShift(), 1e-3
     for _ in range(1000):
-        pid.ratio(gains(ki=0.0), -0.01, 0.0, dt)
+        shift_ratio_of(pid, gains(ki=0.0), -0.01, 0.0, dt)
     assert pid.integral_term == 0.0  # K_i = 0: nothing accumulates to jump later
-    t0 = pid.ratio(gains(ki=0.0), -0.01, 0.0, dt)
-    t1 = pid.ratio(gains(ki=20.0), -0.01, 0.0, dt)
+    t0 = shift_ratio_of(pid, gains(ki=0.0), -0.01, 0.0, dt)
+    t1 = shift_ratio_of(pid, gains(ki=20.0), -0.01, 0.0, dt)
     assert t1 - t0 == pytest.approx(20.0 * 0.01 * dt, rel=1e-9)
 
 
@@ -104,7 +107,7 @@ def test_the_derivative_is_filtered_with_its_time_constant():
     pid, g = PidShift(), gains(sigma=0.0, kd=1.0, tau=tau)
     values = []
     for n in range(2001):
-        pid.ratio(g, r * n * dt, 0.0, dt)
+        shift_ratio_of(pid, g, r * n * dt, 0.0, dt)
         values.append(pid.derivative)
     t_tau = round(tau / dt)
     assert values[t_tau] == pytest.approx(r * (1 - math.exp(-1)), rel=0.01)
@@ -112,8 +115,8 @@ def test_the_derivative_is_filtered_with_its_time_constant():
     # a one-step spike of the pitch reaches the weight shift attenuated by about dt/tau
     pid = PidShift()
     for _ in range(100):
-        pid.ratio(g, 0.0, 0.0, dt)
-    pid.ratio(g, 0.01, 0.0, dt)
+        shift_ratio_of(pid, g, 0.0, 0.0, dt)
+    shift_ratio_of(pid, g, 0.01, 0.0, dt)
     assert pid.derivative == pytest.approx(0.01 / dt * dt / (tau + dt), rel=1e-9)
     assert pid.derivative < 0.01 * (0.01 / dt)
 

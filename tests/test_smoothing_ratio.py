@@ -10,7 +10,7 @@ from helpers.reference import kernel_values
 
 from surfview.physics.neighbours import NeighbourGrid
 from surfview.physics.particles import BODY, FLUID, GHOST, WALL
-from surfview.scene.build import build_particles, fluid_parameters
+from surfview.scene.build import build_particles, fluid_constants
 from surfview.scene.loader import load_scene
 from surfview.simulation.simulation import Simulation
 from surfview.simulation.stability import lattice_neighbours
@@ -72,9 +72,9 @@ def test_the_kernel_and_the_step_keep_h():
     h's)."""
     ratio = 1.6
     config = load_scene("dambreak", [f"physics.smoothing_ratio={ratio}"])
-    assert fluid_parameters(config).h == H
+    assert fluid_constants(config).h == H
     # the largest shift of a step is a tenth of the spacing, not of h (DualSPHysics' 0.1 dx)
-    assert fluid_parameters(config).shift_limit == pytest.approx(0.1 * H / ratio, rel=1e-12)
+    assert fluid_constants(config).shift_limit == pytest.approx(0.1 * H / ratio, rel=1e-12)
     assert config.time.dt == load_scene("dambreak").time.dt
     state = build_particles(config)
     fluid = state.kind == FLUID

@@ -97,10 +97,9 @@ def integral_gain_limit(mu: float, plant_gain: float) -> float:
 class OdeController:
     """The states theta [rad] and J [m], advanced by Eq. 22 and its integral with the gains of
     ``gains``: any object with ``z_target`` Z~ [m], ``theta_target`` theta~ [rad] and ``mu``
-    [1/s^2 per rad] (and, for :meth:`integrate`, ``integral`` k_I [1/s], ``integral_band`` [m]
-    and ``theta_max``), read
-    at every step. In a run it is the scene's live controller section, which the weight shift
-    reads too, so a slider's change reaches both from one place."""
+    [1/s^2 per rad], read at every step. In a run the compiled board step
+    (:func:`surfview.simulation.board.advance_board`) advances :attr:`state` with
+    :func:`theta_rate` and :func:`integral_step`, reading the live gains."""
 
     def __init__(self, gains, theta: float):
         self.gains = gains
@@ -144,16 +143,3 @@ class OdeController:
         return theta_rate(z, v, self.theta, self.integral, self.z_target, self.theta_target,
                           self.mu)
 
-    def step(self, z: float, v: float, dt: float) -> float:
-        """Advance theta by dt from the observed Z and V; returns the new theta."""
-        self.theta += dt * self.rate(z, v)
-        return self.theta
-
-    def integrate(self, z: float, dt: float, ratio_unclipped: float) -> float:
-        """Advance J by k_I (Z - Z~) dt, held where it would wind up (:func:`integral_step`;
-        ``ratio_unclipped``: the weight shift's T of this step before its clip); returns J."""
-        g = self.gains
-        self.state[1] = integral_step(self.integral, z - g.z_target, g.integral,
-                                      g.integral_band, dt, self.theta, g.theta_max,
-                                      ratio_unclipped)
-        return self.integral

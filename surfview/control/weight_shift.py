@@ -105,17 +105,12 @@ def unclipped_ratio(law, state, gains, pitch_observed, theta) -> float:
 
 
 class WeightShift(Protocol):
-    """One weight-shift law: T from the observed pitch and the controller's target, each step.
-
-    ``gains`` holds the live values by name (:class:`surfview.control.gains.LiveGains` in a
-    run, read every step, so that a slider change applies at once); ``dt`` the step just
-    taken. ``law`` and ``state`` are what the compiled board step passes to
-    :func:`shift_ratio`."""
+    """One weight-shift law: T from the observed pitch and the controller's target, each step,
+    as :func:`shift_ratio` computes it from ``law`` and ``state`` with the live gains (read
+    every step, so that a slider change applies at once)."""
 
     law: int
     state: np.ndarray
-
-    def ratio(self, gains, pitch_observed: float, theta: float, dt: float) -> float: ...
 
 
 class ProportionalShift:
@@ -125,9 +120,6 @@ class ProportionalShift:
 
     def __init__(self) -> None:
         self.state = np.zeros(0)
-
-    def ratio(self, gains, pitch_observed: float, theta: float, dt: float) -> float:
-        return weight_ratio(gains.sigma, pitch_observed, theta, gains.theta_max)
 
 
 class PidShift:
@@ -160,10 +152,6 @@ class PidShift:
     @property
     def saturated(self) -> bool:
         return bool(self.state[PID_SATURATED])
-
-    def ratio(self, gains, pitch_observed: float, theta: float, dt: float) -> float:
-        return pid_ratio(self.state, gains.sigma, gains.ki, gains.kd, gains.derivative_filter,
-                         gains.theta_max, float(pitch_observed), float(theta), float(dt))
 
 
 WEIGHT_SHIFT_LAWS: dict[str, type] = {"proportional": ProportionalShift, "pid": PidShift}

@@ -125,23 +125,9 @@ def tait_pressure(rho: float, rho0: float, b: float, gamma: float) -> float:
     return b * ((rho / rho0) ** gamma - 1.0)
 
 
-@nb.njit(cache=True, nogil=True, parallel=True, fastmath=True)
-def pressure_terms(rho, mass, rho0, b, gamma, p_over_rho2, volume):
-    """p_i / rho_i^2, which the symmetric momentum equation sums, and the volume m_i / rho_i."""
-    for i in nb.prange(rho.shape[0]):
-        r = rho[i]
-        p_over_rho2[i] = tait_pressure(r, rho0, b, gamma) / (r * r)
-        volume[i] = mass[i] / r
-
-
 @nb.njit(inline="always")
 def _feels_force(k) -> bool:
     return k == FLUID or k == BODY
-
-
-@nb.njit(inline="always")
-def _is_solid(k) -> bool:
-    return k == WALL or k == BODY
 
 
 # -- pair formulas ---------------------------------------------------------------------------
@@ -393,8 +379,8 @@ def boundary_pressure(pos, rho, kind, order, pairs, count, solid_from, chunk_len
     feels rho0 V g. ``k`` is the :class:`FluidConstants`.
 
     It is the first pass over the particles in a step, so it also sets p/rho^2 and the volume
-    m/rho of the fluid and ghost particles from their densities (:func:`pressure_terms`'
-    values): nothing else computes them, so a step needs no refresh of them after particles
+    m/rho of the fluid and ghost particles from their densities (p from :func:`tait_pressure`):
+    nothing else computes them, so a step needs no refresh of them after particles
     were removed, added, reordered or had their density reset.
     """
     n = pos.shape[0]

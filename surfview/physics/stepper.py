@@ -33,39 +33,6 @@ from .rigid_body import MOTION_SIZE, place_points, resultant
 
 
 @dataclass
-class FluidParameters:
-    """Constants of the fluid model; the names follow the paper."""
-
-    h: float
-    rho0: float
-    sound_speed: float
-    gamma: float
-    gravity: np.ndarray  # [3]
-    viscosity_alpha: float
-    viscosity_beta: float
-    wall_viscosity: float
-    diffusion: int  # fluid.DIFFUSION_* code
-    delta: float
-    shifting: float = 0.0  # particle shifting coefficient A (0: none)
-    shift_limit: float = 0.0  # the largest shift of a step [m]
-
-    @property
-    def tait_b(self) -> float:
-        """B = c^2 rho0 / gamma of the Tait EOS (paper Eq. 12)."""
-        return self.sound_speed**2 * self.rho0 / self.gamma
-
-    def constants(self) -> fluid.FluidConstants:
-        """The same values as the kernels take them."""
-        return fluid.FluidConstants(
-            h=float(self.h), rho0=float(self.rho0), c=float(self.sound_speed),
-            b=float(self.tait_b), gamma=float(self.gamma),
-            gravity=tuple(float(g) for g in self.gravity), alpha=float(self.viscosity_alpha),
-            beta=float(self.viscosity_beta), wall_viscosity=float(self.wall_viscosity),
-            diffusion=int(self.diffusion), delta=float(self.delta),
-            shifting=float(self.shifting), shift_limit=float(self.shift_limit))
-
-
-@dataclass
 class StepStats:
     """What one step saw in the fluid, for the time-step control and the watchdog."""
 
@@ -114,7 +81,7 @@ class Stepper(Protocol):
     :class:`FluidStepper` and the GPU's :class:`surfview.physics.cuda.CudaFluidStepper`
     both are one, with the same equations."""
 
-    params: FluidParameters
+    constants: fluid.FluidConstants  # the fluid model's constants, fixed for its life
     paper_coupling: bool  # collect paper Eq. 20's pressure sum on board particles
     body_motion: np.ndarray  # the board's BodyMotion stored flat, for its boundary pressure
     profile: dict[str, float] | None  # {} to time each phase
@@ -223,22 +190,21 @@ class FluidStepper:
     every step.
     """
 
-    def __init__(self, state: ParticleState, params: FluidParameters, lower, upper,
+    def __init__(self, state: ParticleState, constants: fluid.FluidConstants, lower, upper,
                  reorder_every: int = 20, park_far_walls: bool = True):
         self.state = state
-        self.params = params
         self.lower = np.asarray(lower, dtype=np.float64)
         self.upper = np.asarray(upper, dtype=np.float64)
-        self.grid = NeighbourGrid(self.lower, self.upper, params.h, state.n)
-        self.constants = params.constants()  # (params are fixed for a stepper's life)
+        self.grid = NeighbourGrid(self.lower, self.upper, constants.h, state.n)
+        self.constants = constants
         self.reorder_every = reorder_every
         self.park_far_walls = park_far_walls
-        self.skin = params.h
-        self.reach = int(math.ceil((2.0 * params.h + self.skin) / self.grid.cell_size - 1e-9))
+        self.skin = constants.h
+        self.reach = int(math.ceil((2.0 * constants.h + self.skin) / self.grid.cell_size - 1e-9))
         # the pair list kept over several steps (with the walls parked: their reordering is
         # the list's rebuild); without parking a fresh search every step
-        self.kept_pairs = VerletPairs(self.lower, self.upper, params.h, state.n,
-                                      KEPT_SKIN * params.h)
+        self.kept_pairs = VerletPairs(self.lower, self.upper, constants.h, state.n,
+                                      KEPT_SKIN * constants.h)
         ncell = int(np.prod(self.grid.dims))
         self._marks = np.zeros(ncell, dtype=np.int32)
         self._marks_work = np.zeros(ncell, dtype=np.int32)
@@ -346,8 +312,8 @@ class FluidStepper:
 
     def pressure(self) -> np.ndarray:
         """Pressure of every particle from the Tait EOS [Pa]."""
-        p = self.params
-        return p.tait_b * ((self.state.rho / p.rho0) ** p.gamma - 1.0)
+        k = self.constants
+        return k.b * ((self.state.rho / k.rho0) ** k.gamma - 1.0)
 
     def _lap(self, phase: str) -> None:
         """Accumulate the wall time since the last lap under ``phase`` (when profiling)."""
@@ -358,7 +324,7 @@ class FluidStepper:
 
     def compute_forces(self) -> None:
         """Neighbour search and accelerations at the current state (into ``self.acc``)."""
-        s, p = self.state, self.params
+        s = self.state
         self._last_lap = time.perf_counter()
         if self.park_far_walls:
             if self.moved >= 0.9 * self.skin:
@@ -385,7 +351,7 @@ class FluidStepper:
                        g.count, g.solid_from, g.chunk_len, k, self.acc)
         if self.paper_coupling:
             fluid.paper_body_pressure(pos, mass, kind, self.p_over_rho2, g.order, g.pairs,
-                                      g.count, g.solid_from, g.chunk_len, p.h,
+                                      g.count, g.solid_from, g.chunk_len, k.h,
                                       self.body_pressure)
         self._lap("momentum")
 

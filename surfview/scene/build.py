@@ -24,20 +24,20 @@ from ..physics.particles import (
     support_layers,
 )
 from ..physics.rigid_body import quat_from_axis_angle, quat_to_matrix
-from ..physics.stepper import FluidParameters
 from .schema import SceneConfig, Wall
 
 
-def fluid_parameters(config: SceneConfig) -> FluidParameters:
+def fluid_constants(config: SceneConfig) -> fluid_eqs.FluidConstants:
+    """The fluid model's constants as the kernels take them, from ``physics.*``: Tait's
+    B = c^2 rho0 / gamma (paper Eq. 12), the diffusion's code, the shift's limit in metres."""
     ph = config.physics
-    return FluidParameters(
-        h=ph.h, rho0=ph.rho0, sound_speed=ph.sound_speed, gamma=ph.gamma,
-        gravity=np.asarray(ph.gravity, dtype=np.float64),
-        viscosity_alpha=ph.viscosity_alpha, viscosity_beta=ph.viscosity_beta,
-        wall_viscosity=ph.wall_viscosity,
-        diffusion=fluid_eqs.DIFFUSION_CODES[ph.density_diffusion], delta=ph.delta,
-        shifting=ph.shifting, shift_limit=SHIFT_LIMIT * ph.dx,
-    )
+    return fluid_eqs.FluidConstants(
+        h=float(ph.h), rho0=float(ph.rho0), c=float(ph.sound_speed),
+        b=float(ph.sound_speed**2 * ph.rho0 / ph.gamma), gamma=float(ph.gamma),
+        gravity=tuple(float(g) for g in ph.gravity), alpha=float(ph.viscosity_alpha),
+        beta=float(ph.viscosity_beta), wall_viscosity=float(ph.wall_viscosity),
+        diffusion=fluid_eqs.DIFFUSION_CODES[ph.density_diffusion], delta=float(ph.delta),
+        shifting=float(ph.shifting), shift_limit=float(SHIFT_LIMIT * ph.dx))
 
 
 SHIFT_LIMIT = 0.1  # the largest particle shift of a step, in dx (DualSPHysics' recommendation)

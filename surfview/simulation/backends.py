@@ -7,7 +7,7 @@ from __future__ import annotations
 from ..errors import ConfigError
 from ..physics.particles import ParticleState
 from ..physics.stepper import FluidStepper, Stepper
-from ..scene.build import fluid_parameters
+from ..scene.build import fluid_constants
 from ..scene.schema import Backend, SceneConfig
 
 
@@ -16,16 +16,16 @@ def make_stepper(config: SceneConfig, state: ParticleState, batch=None) -> Stepp
     :class:`FluidStepper`, or the GPU's :class:`surfview.physics.cuda.CudaFluidStepper`
     (ConfigError naming the key and the fix when numba-cuda or a GPU is missing), as one run of
     ``batch`` (a :class:`surfview.physics.cuda.CudaBatch`) when one is given."""
-    params = fluid_parameters(config)
+    constants = fluid_constants(config)
     if config.physics.backend == Backend.CPU:
         if batch is not None:
             raise ConfigError("a batch of runs needs physics.backend = cuda (it is cpu); "
                               "run the runs one by one, or set physics.backend = cuda")
-        return FluidStepper(state, params, config.domain.min, config.domain.max)
+        return FluidStepper(state, constants, config.domain.min, config.domain.max)
     check_cuda_backend()
     from ..physics.cuda import CudaFluidStepper
 
-    return CudaFluidStepper(state, params, config.domain.min, config.domain.max, batch=batch)
+    return CudaFluidStepper(state, constants, config.domain.min, config.domain.max, batch=batch)
 
 
 def new_batch():

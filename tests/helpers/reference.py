@@ -9,7 +9,8 @@ import math
 import numba as nb
 import numpy as np
 
-from surfview.control.ode_controller import A_GAIN, B_GAIN, C_THETA
+from surfview.control.ode_controller import A_GAIN, B_GAIN, C_THETA, integral_step
+from surfview.control.weight_shift import ProportionalShift, pid_ratio, weight_ratio
 from surfview.physics.kernel import cubic_dwdr_over_r, cubic_w
 from surfview.physics.particles import BODY, FLUID, GHOST, WALL
 from surfview.scene import schema
@@ -103,3 +104,35 @@ def parameter_table() -> list[dict]:
 
     walk(SceneConfig, "")
     return rows
+
+
+# -- the board's controller and weight shift, one call at a time -------------------------------
+# What the compiled board step (surfview.simulation.board.advance_board) does to a controller's
+# and a weight shift's state, written as plain calls on the objects: the tests' reference.
+
+
+def controller_step(controller, z: float, v: float, dt: float) -> float:
+    """Advance the controller's theta by dt from the observed Z and V (Eq. 22, explicit Euler);
+    returns the new theta."""
+    controller.theta += dt * controller.rate(z, v)
+    return controller.theta
+
+
+def controller_integrate(controller, z: float, dt: float, ratio_unclipped: float) -> float:
+    """Advance the controller's J by k_I (Z - Z~) dt, held where it would wind up
+    (:func:`integral_step`; ``ratio_unclipped``: the weight shift's T of this step before its
+    clip); returns J."""
+    g = controller.gains
+    controller.state[1] = integral_step(controller.integral, z - g.z_target, g.integral,
+                                        g.integral_band, dt, controller.theta, g.theta_max,
+                                        ratio_unclipped)
+    return controller.integral
+
+
+def shift_ratio_of(shift, gains, pitch_observed: float, theta: float, dt: float) -> float:
+    """T of a weight-shift law (``surfview.control.weight_shift``) for this step, from gains
+    read by name: Eq. 25 for the proportional law, the PID law's (advancing its state)."""
+    if isinstance(shift, ProportionalShift):
+        return weight_ratio(gains.sigma, pitch_observed, theta, gains.theta_max)
+    return pid_ratio(shift.state, gains.sigma, gains.ki, gains.kd, gains.derivative_filter,
+                     gains.theta_max, float(pitch_observed), float(theta), float(dt))

@@ -124,8 +124,7 @@ class CudaBatch:
                                  f"domain.min/max; batch only runs that share the domain")
         self.runs = len(self.views)
         self.constants = first.constants
-        p = first.params
-        self.cell_size = 2.0 * p.h
+        self.cell_size = 2.0 * first.constants.h
         dims = np.maximum(np.ceil((first.upper - first.lower) / self.cell_size).astype(np.int64),
                           1)
         self.dims = dims

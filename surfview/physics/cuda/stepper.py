@@ -21,13 +21,12 @@ class CudaFluidStepper:
     docstring): one run of a :class:`CudaBatch`, of its own (``batch=None``) or shared with
     other runs of the scene. ``state`` is the host's copy, brought up to date when read."""
 
-    def __init__(self, state: ParticleState, params, lower, upper,
+    def __init__(self, state: ParticleState, constants, lower, upper,
                  batch: CudaBatch | None = None):
         self.host_state = state
-        self.params = params
         self.lower = np.asarray(lower, dtype=np.float64)
         self.upper = np.asarray(upper, dtype=np.float64)
-        self.constants = params.constants()  # (the CPU's FluidConstants, fixed for its life)
+        self.constants = constants  # (the CPU's FluidConstants, fixed for its life)
         self.paper_coupling = False
         self.body_motion = np.zeros(MOTION_SIZE)
         self.steps = 0
@@ -84,8 +83,8 @@ class CudaFluidStepper:
         return fluid_summary(vel, rho, mass, kind)
 
     def pressure(self) -> np.ndarray:
-        p = self.params
-        return p.tait_b * ((self.state.rho / p.rho0) ** p.gamma - 1.0)
+        k = self.constants
+        return k.b * ((self.state.rho / k.rho0) ** k.gamma - 1.0)
 
     @property
     def body_index(self) -> np.ndarray:
