@@ -25,6 +25,7 @@ the device), where the step-by-step loop lays it.
 from __future__ import annotations
 
 import weakref
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
@@ -41,7 +42,7 @@ from ..physics.rigid_body import (
     store_pose,
 )
 from . import watchdog
-from .board import advance_board
+from .board import BoardArrays, advance_board
 from .compiled_steps import (
     EXIT_AFTER_UPDATE,
     EXIT_BOARD_OUTSIDE,
@@ -50,9 +51,20 @@ from .compiled_steps import (
     outside_box,
 )
 
-# where a board's tuple (BatchedSteps.board_tuple) holds the centre of mass in the body frame
-# (the first of BoardSystem.step_arrays) and the stepper's body motion (the last)
-BOARD_COM_LOCAL, BOARD_MOTION = 7, 31
+
+class BatchBoard(NamedTuple):
+    """One run's board as :func:`advance_boards` and :func:`place_frames` read it
+    (``BatchedSteps.board_tuple``)."""
+
+    body_local: np.ndarray  # [k, 3] the board particles' body-frame offsets
+    pos: np.ndarray         # [k, 3] scratch: their positions, placed from the pose
+    vel: np.ndarray         # [k, 3] scratch: their velocities
+    index: np.ndarray       # [k] 0..k-1: the rows of pos and vel the contact reads
+    planar: bool
+    hold_relaxing: int      # the relaxation's hold code (rigid_body.HOLD_CODES)
+    fluid_scale: float      # the fluid load's factor (board.coupling)
+    arrays: BoardArrays     # BoardSystem.step_arrays()
+    motion: np.ndarray      # the stepper's body motion, which the last board step wrote
 
 
 @nb.njit(cache=True, nogil=True)
@@ -64,11 +76,9 @@ def place_frames(active, com, com_velocity, omega_body, orientation, boards, fra
     for r in range(active.shape[0]):
         if not active[r]:
             continue
-        com_local = boards[r][BOARD_COM_LOCAL]
-        motion = boards[r][BOARD_MOTION]
         store_pose(frames[r], quat_to_matrix(orientation[r]), com[r], com_velocity[r],
-                   omega_body[r], com_local)
-        frames[r, MOTION_AT:] = motion
+                   omega_body[r], boards[r].arrays.com_local)
+        frames[r, MOTION_AT:] = boards[r].motion
 
 
 @nb.njit(cache=True, nogil=True, parallel=True)
@@ -83,29 +93,22 @@ def advance_boards(dt, released, active, fluid_loads, com, com_velocity, omega_b
 
     The runs' boards step in parallel (each reads and writes only its own row and tuple).
 
-    ``boards[r]``: (particles' body-frame offsets, their positions and velocities (scratch), their
-    indices, planar, the relaxation's hold code, the fluid load's factor, then
-    ``BoardSystem.step_arrays()``, then the stepper's body motion)."""
+    ``boards[r]``: the run's :class:`BatchBoard`."""
     for r in nb.prange(active.shape[0]):
         if not active[r]:
             continue
-        (body_local, pos, vel, index, planar, hold_relaxing, scale, com_local, mass, inertia,
-         inertia_inv, board_mass, gravity, down, walls, wall_cell_start, wall_origin, wall_dims,
-         contact_reach, contact_k, contact_c, has_surfer, nose_local, tail_local,
-         has_controller, controller_state, law, law_state, gains, loads, tracking,
-         motion) = boards[r]
+        board = boards[r]
+        com_local = board.arrays.com_local
         rotation = quat_to_matrix(orientation[r])
         pose = np.empty(POSE_SIZE)
         store_pose(pose, rotation, com[r], com_velocity[r], omega_body[r], com_local)
-        place_points(body_local, index, pose, pos, vel)
-        fluid_load = scale * fluid_loads[r]
-        hold = 0 if released[r] else hold_relaxing
+        place_points(board.body_local, board.index, pose, board.pos, board.vel)
+        fluid_load = board.fluid_scale * fluid_loads[r]
+        hold = 0 if released[r] else board.hold_relaxing
         new_com, new_velocity, new_omega_body, new_orientation, touch = advance_board(
-            dt[r], released[r], hold, planar, fluid_load, pos, vel, index, com[r],
-            com_velocity[r], omega_body[r], orientation[r], rotation, com_local, mass, inertia,
-            inertia_inv, board_mass, gravity, down, walls, wall_cell_start, wall_origin,
-            wall_dims, contact_reach, contact_k, contact_c, has_surfer, nose_local, tail_local,
-            has_controller, controller_state, law, law_state, gains, loads, tracking, motion)
+            dt[r], released[r], hold, board.planar, fluid_load, board.pos, board.vel,
+            board.index, com[r], com_velocity[r], omega_body[r], orientation[r], rotation,
+            board.arrays, board.motion)
         com[r] = new_com
         com_velocity[r] = new_velocity
         omega_body[r] = new_omega_body
@@ -143,7 +146,7 @@ class BatchedSteps:
         self._board_stamp = -1
         self.result = None  # what the last meeting left for this run
 
-    def board_tuple(self) -> tuple:
+    def board_tuple(self) -> BatchBoard:
         """:func:`advance_boards`' ``boards[r]`` for this run, built again after a live change
         (a heavier surfer changes the body's mass arrays)."""
         stamp = len(self.sim.parameter_log)
@@ -152,12 +155,10 @@ class BatchedSteps:
             b = board.body
             local = np.ascontiguousarray(self.stepper.body_local)
             count = len(local)
-            self._board_tuple = (local, np.empty((count, 3)), np.empty((count, 3)),
-                                 np.arange(count, dtype=np.int64), b.planar,
-                                 HOLD_CODES[board.relaxation_hold], float(board.fluid_scale),
-                                 *board.step_arrays(), self.stepper.body_motion)
-            assert self._board_tuple[BOARD_COM_LOCAL] is b.com_local
-            assert len(self._board_tuple) == BOARD_MOTION + 1
+            self._board_tuple = BatchBoard(
+                local, np.empty((count, 3)), np.empty((count, 3)),
+                np.arange(count, dtype=np.int64), b.planar, HOLD_CODES[board.relaxation_hold],
+                float(board.fluid_scale), board.step_arrays(), self.stepper.body_motion)
             self._board_stamp = stamp
         return self._board_tuple
 

@@ -25,6 +25,8 @@ walls (:mod:`surfview.physics.contact`) so that the board cannot pass through th
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numba as nb
 import numpy as np
 
@@ -54,6 +56,39 @@ LOAD_NAMES = ("fluid", "weight", "contact", "nose", "tail")
 FLUID_LOAD, WEIGHT_LOAD, CONTACT_LOAD, NOSE_LOAD, TAIL_LOAD = range(len(LOAD_NAMES))
 # the board's tracking state: the weight ratio T, and |Z - Z~| summed over the steps since release
 TRACK_RATIO, TRACK_ERROR_SUM, TRACK_ERROR_STEPS = range(3)
+
+
+class BoardArrays(NamedTuple):
+    """What the board's compiled step (:func:`advance_board`) reads and writes besides its
+    pose, by name: the body's mass properties, gravity, the bed's contact, the surfer, the
+    controller and the weight shift with their states, the live values, and the arrays the
+    step writes. :meth:`BoardSystem.step_arrays` makes it; the compiled steps (one run's and
+    a batch's) pass it on whole."""
+
+    com_local: np.ndarray        # [3] centre of mass in the body frame
+    mass: float                  # the body's mass M, the surfer's carried mass included
+    inertia: np.ndarray          # [3, 3] about the centre of mass, body frame
+    inertia_inv: np.ndarray      # [3, 3]
+    board_mass: float            # rho_b x the board's volume: its weight's mass
+    gravity: np.ndarray          # [3] g
+    down: np.ndarray             # [3] the unit vector along g, along which W acts
+    walls: np.ndarray            # [k, 3] the contact's wall particles, sorted by cell
+    wall_cell_start: np.ndarray  # the contact's cell offsets
+    wall_origin: np.ndarray      # [3]
+    wall_dims: np.ndarray        # [3]
+    contact_reach: float         # the contact's reach (one spacing) [m]
+    contact_k: float             # its penalty stiffness
+    contact_c: float             # its damping
+    has_surfer: bool
+    nose_local: np.ndarray       # [3] the nose contact, body frame
+    tail_local: np.ndarray       # [3] the tail contact
+    has_controller: bool
+    controller_state: np.ndarray  # theta, J
+    law: int                     # weight_shift.LAW_CODES
+    law_state: np.ndarray        # the law's own state
+    gains: np.ndarray            # the live values (surfview.control.gains)
+    loads: np.ndarray            # [5, 6] written: each load's force and torque (LOAD_NAMES)
+    tracking: np.ndarray         # [3] written: T, sum |Z - Z~|, the steps summed
 
 
 class BoardSystem:
@@ -125,7 +160,7 @@ class BoardSystem:
         com, com_velocity, omega_body, orientation, self.touching = advance_board(
             float(dt), released, HOLD_CODES[b.held], b.planar, fluid_load, pos, vel, index,
             b.center_of_mass, b.com_velocity, b.omega_body, b.orientation, b.rotation,
-            *self.step_arrays(), self.stepper.body_motion)
+            self.step_arrays(), self.stepper.body_motion)
         b.set_motion(com, com_velocity, omega_body, orientation)
 
     @property
@@ -139,18 +174,17 @@ class BoardSystem:
         """The factor of the fluid's load: m_k c_V of Eq. 20 (``paper`` coupling), else 1."""
         return self.paper_mass if self.paper else 1.0
 
-    def step_arrays(self) -> tuple:
-        """:func:`advance_board`'s arguments from ``com_local`` to ``tracking``: the body's
-        mass properties, gravity, the contact's walls, the surfer, the controller and the weight
-        shift with their states, the live values, and the arrays the step writes (the compiled
-        steps pass the same run of arguments on)."""
+    def step_arrays(self) -> BoardArrays:
+        """:func:`advance_board`'s :class:`BoardArrays` for this board (the arrays are the
+        board's own: what the step writes lands in them)."""
         b, contact = self.body, self.contact
-        return (b.com_local, b.mass, b.inertia, b.inertia_inv, self.board_mass, self.gravity,
-                self.down, contact.sorted, contact.cell_start, contact.origin, contact.dims,
-                contact.reach, contact.k, contact.c, self.config.surfer is not None,
-                self.nose_local, self.tail_local, self.controller is not None,
-                self.controller_state, self.law, self.law_state, self.gains.values,
-                self.load_rows, self.tracking)
+        return BoardArrays(
+            b.com_local, b.mass, b.inertia, b.inertia_inv, self.board_mass, self.gravity,
+            self.down, contact.sorted, contact.cell_start, contact.origin, contact.dims,
+            contact.reach, contact.k, contact.c, self.config.surfer is not None,
+            self.nose_local, self.tail_local, self.controller is not None,
+            self.controller_state, self.law, self.law_state, self.gains.values,
+            self.load_rows, self.tracking)
 
     @property
     def controller_state(self) -> np.ndarray:
@@ -246,12 +280,9 @@ def _set_load(loads, row, force, torque):
 
 @nb.njit(cache=True, nogil=True)
 def advance_board(dt, released, hold, planar, fluid_load, pos, vel, index, com, com_velocity,
-                  omega_body, orientation, rotation, com_local, mass, inertia, inertia_inv,
-                  board_mass, gravity, down, walls, wall_cell_start, wall_origin, wall_dims,
-                  contact_reach, contact_k, contact_c, has_surfer, nose_local, tail_local,
-                  has_controller, controller_state, law, law_state, gains, loads, tracking,
-                  motion):
-    """One step of the board (paper Fig. 3) from the fluid's load on it this step.
+                  omega_body, orientation, rotation, board, motion):
+    """One step of the board (paper Fig. 3) from the fluid's load on it this step; ``board``
+    is its :class:`BoardArrays`, whose fields the text below names.
 
     The loads, each a force and a torque about the centre of mass, into the rows of ``loads``
     (:data:`LOAD_NAMES`): the fluid's (given, ``fluid_load`` [6]), the board's weight M g at
@@ -269,15 +300,17 @@ def advance_board(dt, released, hold, planar, fluid_load, pos, vel, index, com, 
     added to ``tracking``. Returns the new (centre of mass, its velocity, body-frame angular
     velocity, orientation) and the number of touching contact pairs.
     """
-    position = com - matvec(rotation, com_local)  # the frame origin
+    gains, loads, tracking = board.gains, board.loads, board.tracking
+    state = board.controller_state  # theta, J
+    position = com - matvec(rotation, board.com_local)  # the frame origin
     arm = position - com
     _set_load(loads, FLUID_LOAD, fluid_load[:3], fluid_load[3:])
-    weight = board_mass * gravity
+    weight = board.board_mass * board.gravity
     _set_load(loads, WEIGHT_LOAD, weight, cross3(arm, weight))
     push = np.zeros(6)
-    touching = contact_resultant(pos, vel, index, com, walls, wall_cell_start, wall_origin,
-                                  contact_reach, wall_dims, contact_reach, contact_k, contact_c,
-                                  push)
+    touching = contact_resultant(pos, vel, index, com, board.walls, board.wall_cell_start,
+                                  board.wall_origin, board.contact_reach, board.wall_dims,
+                                  board.contact_reach, board.contact_k, board.contact_c, push)
     _set_load(loads, CONTACT_LOAD, push[:3], push[3:])
     force = loads[FLUID_LOAD, :3] + loads[WEIGHT_LOAD, :3]
     torque = loads[FLUID_LOAD, 3:] + loads[WEIGHT_LOAD, 3:]
@@ -285,40 +318,41 @@ def advance_board(dt, released, hold, planar, fluid_load, pos, vel, index, com, 
         force += loads[CONTACT_LOAD, :3]
         torque += loads[CONTACT_LOAD, 3:]
     omega = matvec(rotation, omega_body)
-    if has_surfer:
-        if has_controller and released:
+    if board.has_surfer:
+        if board.has_controller and released:
             v = com_velocity + cross3(omega, arm)  # of the frame origin
-            theta = controller_state[0]
-            integral = controller_state[1]
+            theta = state[0]
+            integral = state[1]
             theta += dt * theta_rate(position[2], v[2], theta, integral, gains[live.Z_TARGET],
                                      gains[live.THETA_TARGET], gains[live.MU])
-            controller_state[0] = theta
+            state[0] = theta
             pitch = pitch_of(rotation)
-            tracking[TRACK_RATIO] = shift_ratio(law, law_state, gains, pitch, theta, dt)
+            tracking[TRACK_RATIO] = shift_ratio(board.law, board.law_state, gains, pitch, theta,
+                                                dt)
             # the outer integral after the weight shift, which says whether it is saturated
-            controller_state[1] = integral_step(
+            state[1] = integral_step(
                 integral, position[2] - gains[live.Z_TARGET], gains[live.INTEGRAL],
                 gains[live.INTEGRAL_BAND], dt, theta, gains[live.THETA_MAX],
-                unclipped_ratio(law, law_state, gains, pitch, theta))
+                unclipped_ratio(board.law, board.law_state, gains, pitch, theta))
         ratio = tracking[TRACK_RATIO]
         w = gains[live.WEIGHT]
-        nose = ratio * w * down
-        tail = (1.0 - ratio) * w * down
-        _set_load(loads, NOSE_LOAD, nose, cross3(arm + matvec(rotation, nose_local), nose))
-        _set_load(loads, TAIL_LOAD, tail, cross3(arm + matvec(rotation, tail_local), tail))
+        nose = ratio * w * board.down
+        tail = (1.0 - ratio) * w * board.down
+        _set_load(loads, NOSE_LOAD, nose, cross3(arm + matvec(rotation, board.nose_local), nose))
+        _set_load(loads, TAIL_LOAD, tail, cross3(arm + matvec(rotation, board.tail_local), tail))
         force += loads[NOSE_LOAD, :3]
         torque += loads[NOSE_LOAD, 3:]
         force += loads[TAIL_LOAD, :3]
         torque += loads[TAIL_LOAD, 3:]
     new_com, new_velocity, new_omega_body, new_orientation = advance_rigid(
-        com, com_velocity, omega_body, orientation, force, torque, dt, hold, planar, mass,
-        inertia, inertia_inv, rotation)
+        com, com_velocity, omega_body, orientation, force, torque, dt, hold, planar, board.mass,
+        board.inertia, board.inertia_inv, rotation)
     new_rotation = quat_to_matrix(new_orientation)
     omega_now = matvec(new_rotation, new_omega_body)
     store_body_motion(motion, 0, (new_velocity - com_velocity) / dt, (omega_now - omega) / dt,
                       omega_now, new_com)
-    if released and has_controller:
-        z_now = new_com[2] - matvec(new_rotation, com_local)[2]
+    if released and board.has_controller:
+        z_now = new_com[2] - matvec(new_rotation, board.com_local)[2]
         tracking[TRACK_ERROR_SUM] += abs(z_now - gains[live.Z_TARGET])
         tracking[TRACK_ERROR_STEPS] += 1.0
     return new_com, new_velocity, new_omega_body, new_orientation, touching

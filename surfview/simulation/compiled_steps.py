@@ -58,7 +58,7 @@ from ..physics.rigid_body import (
 )
 from ..physics.stepper import largest_moving_speed, reduce_stats
 from . import watchdog
-from .board import advance_board
+from .board import BoardArrays, advance_board
 
 # why a call returned (counters[COUNT_EXIT])
 EXIT_DONE = 0  # k steps, all whole
@@ -169,10 +169,7 @@ def advance_steps(
         c_sorted_kind, c_box, c_pairs, c_count, c_solid_from,
         # the board (has_board False: the rest of this group is not read)
         has_board, hold_relaxing, planar, paper_scale, com, com_velocity, omega_body,
-        orientation, com_local, body_mass, inertia, inertia_inv, board_mass, gravity, down,
-        walls, wall_cell_start, wall_origin, wall_dims, contact_reach, contact_k, contact_c,
-        has_surfer, nose_local, tail_local, has_controller, controller_state, law, law_state,
-        gains, loads, tracking, domain_min, domain_max,
+        orientation, board, domain_min, domain_max,
         # the open boundary (has_boundary False: not read)
         has_boundary, region_lower, region_upper, boundary_h, rho0, buffer_z_min, keep,
         has_inflow, upstream, inflow_speed, inflow_dx, upstream_start,
@@ -207,7 +204,7 @@ def advance_steps(
         released = t >= -1e-12
         # the board's particles where its pose says (BoardSystem.place_particles)
         if has_board:
-            store_pose(pose, rotation, com, com_velocity, omega_body, com_local)
+            store_pose(pose, rotation, com, com_velocity, omega_body, board.com_local)
             place_points(local, body_index[:n_body], pose, pos, vel)
         if moved[0] >= park_distance:
             # the walls chosen again, the arrays in cell order (FluidStepper.park_walls;
@@ -266,11 +263,7 @@ def advance_steps(
             hold = 0 if released else hold_relaxing
             new_com, new_velocity, new_omega_body, new_orientation, touching = advance_board(
                 dt, released, hold, planar, fluid_load, pos, vel, body_index[:n_body], com,
-                com_velocity, omega_body, orientation, rotation, com_local, body_mass, inertia,
-                inertia_inv, board_mass, gravity, down, walls, wall_cell_start, wall_origin,
-                wall_dims, contact_reach, contact_k, contact_c, has_surfer, nose_local,
-                tail_local, has_controller, controller_state, law, law_state, gains, loads,
-                tracking, body_motion)
+                com_velocity, omega_body, orientation, rotation, board, body_motion)
             com[:] = new_com
             com_velocity[:] = new_velocity
             omega_body[:] = new_omega_body
@@ -314,7 +307,7 @@ def advance_steps(
                     break
         counters[COUNT_PARTICLE_STEPS] += n
         counters[COUNT_WHOLE_STEPS] += 1
-        if has_board and outside_box(com - matvec(rotation, com_local), domain_min,
+        if has_board and outside_box(com - matvec(rotation, board.com_local), domain_min,
                                      domain_max):
             counters[COUNT_EXIT] = EXIT_BOARD_OUTSIDE
             break
@@ -358,12 +351,13 @@ class CompiledSteps:
         types, so that one compiled specialization serves both."""
         z3 = np.zeros(3)
         no_state = np.zeros(1)
+        board = BoardArrays(
+            z3.copy(), 1.0, np.eye(3), np.eye(3), 0.0, z3.copy(), z3.copy(), np.zeros((1, 3)),
+            np.zeros(2, dtype=np.int64), z3.copy(), np.ones(3, dtype=np.int64), 1.0, 0.0, 0.0,
+            False, z3.copy(), z3.copy(), False, no_state, 0, no_state.copy(), np.zeros(9),
+            np.zeros((5, 6)), np.zeros(3))
         return (False, 0, False, 1.0, z3, z3.copy(), z3.copy(), np.array([1.0, 0, 0, 0]),
-                z3.copy(), 1.0, np.eye(3), np.eye(3), 0.0, z3.copy(), z3.copy(),
-                np.zeros((1, 3)), np.zeros(2, dtype=np.int64), z3.copy(),
-                np.ones(3, dtype=np.int64), 1.0, 0.0, 0.0, False, z3.copy(), z3.copy(), False,
-                no_state, 0, no_state, np.zeros(9), np.zeros((5, 6)), np.zeros(3),
-                *self._domain)
+                board, *self._domain)
 
     def advance(self, max_steps: int, dt: float) -> tuple[int, int, int]:
         """Up to ``max_steps`` steps; returns (why it stopped, the whole steps taken, the fluid
@@ -393,7 +387,7 @@ class CompiledSteps:
             com, com_velocity = b.center_of_mass.copy(), b.com_velocity.copy()
             omega_body, orientation = b.omega_body.copy(), b.orientation.copy()
             board_args = (True, HOLD_CODES[board.relaxation_hold], b.planar, board.fluid_scale,
-                          com, com_velocity, omega_body, orientation, *board.step_arrays(),
+                          com, com_velocity, omega_body, orientation, board.step_arrays(),
                           *self._domain)
         else:
             board_args = self._no_board
