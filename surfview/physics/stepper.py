@@ -31,6 +31,11 @@ from .neighbours import NeighbourGrid, mark_needed
 from .particles import BODY, FLUID, WALL, ParticleState, fluid_summary
 from .rigid_body import MOTION_SIZE, place_points, resultant
 
+# a step's statistics as reduce_stats writes them, in the order of StepStats' fields
+(STEP_MAX_SPEED, STEP_MAX_ACCELERATION, STEP_MIN_DENSITY, STEP_MAX_DENSITY, STEP_NOT_FINITE,
+ STEP_OUTSIDE) = range(6)
+N_STEP_STATS = 6
+
 
 @dataclass
 class StepStats:
@@ -47,14 +52,16 @@ class StepStats:
     @classmethod
     def from_vector(cls, v) -> StepStats:
         """From :func:`reduce_stats`' six values, in the order of the fields."""
-        return cls(float(v[0]), float(v[1]), float(v[2]), float(v[3]), int(v[4]), int(v[5]))
+        return cls(float(v[STEP_MAX_SPEED]), float(v[STEP_MAX_ACCELERATION]),
+                   float(v[STEP_MIN_DENSITY]), float(v[STEP_MAX_DENSITY]),
+                   int(v[STEP_NOT_FINITE]), int(v[STEP_OUTSIDE]))
 
 
 @nb.njit(cache=True, nogil=True)
 def reduce_stats(raw, out):
     """A step's statistics from the drift's per-chunk rows (:func:`fluid.drift_and_update`)
-    into ``out`` [6], in the order of :class:`StepStats`: max speed, max |a|, min and max
-    density, non-finite values, coordinates outside the domain."""
+    into ``out`` [:data:`N_STEP_STATS`], at the STEP_* indices: max speed, max |a|, min and
+    max density, non-finite values, coordinates outside the domain."""
     vmax2 = raw[0, fluid.STAT_MAX_SPEED2]
     amax2 = raw[0, fluid.STAT_MAX_ACC2]
     rmin = raw[0, fluid.STAT_MIN_RHO]
@@ -68,12 +75,12 @@ def reduce_stats(raw, out):
         rmax = max(rmax, raw[c, fluid.STAT_MAX_RHO])
         bad += raw[c, fluid.STAT_NOT_FINITE]
         outside += raw[c, fluid.STAT_OUTSIDE]
-    out[0] = math.sqrt(vmax2)
-    out[1] = math.sqrt(amax2)
-    out[2] = rmin
-    out[3] = rmax
-    out[4] = bad
-    out[5] = outside
+    out[STEP_MAX_SPEED] = math.sqrt(vmax2)
+    out[STEP_MAX_ACCELERATION] = math.sqrt(amax2)
+    out[STEP_MIN_DENSITY] = rmin
+    out[STEP_MAX_DENSITY] = rmax
+    out[STEP_NOT_FINITE] = bad
+    out[STEP_OUTSIDE] = outside
 
 
 class Stepper(Protocol):
@@ -217,7 +224,7 @@ class FluidStepper:
         # acceleration, angular velocity, centre of mass (fluid.boundary_pressure)
         self.body_motion = np.zeros(MOTION_SIZE)
         self._loads = np.zeros(6)  # the board's force and torque, filled by the resultant
-        self._stats = np.zeros(6)  # the last step's statistics (reduce_stats)
+        self._stats = np.zeros(N_STEP_STATS)  # the last step's statistics (reduce_stats)
         self.steps = 0
         self.profile: dict[str, float] | None = None  # set to {} to time each phase
         self.particles_changed()

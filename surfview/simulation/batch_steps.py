@@ -41,8 +41,9 @@ from ..physics.rigid_body import (
     quat_to_matrix,
     store_pose,
 )
+from ..physics.stepper import N_STEP_STATS
 from . import watchdog
-from .board import BoardArrays, advance_board
+from .board import BoardArrays, advance_board, is_released
 from .compiled_steps import (
     EXIT_AFTER_UPDATE,
     EXIT_BOARD_OUTSIDE,
@@ -130,7 +131,7 @@ class BatchedSteps:
         self.sim = sim
         self.stepper = sim.stepper
         self.run = sim.stepper.run
-        self.stats = np.zeros(6)
+        self.stats = np.zeros(N_STEP_STATS)
         self.calls = 0
         self.steps = 0
         config = sim.config
@@ -184,7 +185,7 @@ class BatchedSteps:
         board = sim.board
         if board is not None and updates:
             board.touching = touching
-            released = sim.start_time + (sim.steps + updates - 1) * dt >= -1e-12
+            released = is_released(sim.start_time + (sim.steps + updates - 1) * dt)
             b = board.body
             b.held = Hold.FREE if released else board.relaxation_hold
             pose = _BatchDriver.of(batch).pose
@@ -289,7 +290,7 @@ class _BatchDriver:
         particle_steps = np.zeros(k, dtype=np.int64)
         why, whole, stats, loads = EXIT_DONE, 0, None, None
         for j in range(steps_asked):
-            released = start + (done + j) * dt >= -1e-12
+            released = is_released(start + (done + j) * dt)
             if has_board:
                 place_frames(active, com, com_velocity, omega_body, orientation, board_list,
                              batch.frames_host)
@@ -326,7 +327,8 @@ class _BatchDriver:
         updates = whole + (1 if why == EXIT_AFTER_UPDATE else 0)
         for r, part in parts.items():
             part.result = (why, whole, updates,
-                           np.zeros(6) if stats is None else stats[r].copy(), int(removed[r]),
+                           np.zeros(N_STEP_STATS) if stats is None else stats[r].copy(),
+                           int(removed[r]),
                            float(upstream[r]) if with_inflow[r] else None, int(touching[r]),
                            None if loads is None else (paper, loads[r].copy()),
                            int(particle_steps[r]))

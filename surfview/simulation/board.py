@@ -58,6 +58,16 @@ FLUID_LOAD, WEIGHT_LOAD, CONTACT_LOAD, NOSE_LOAD, TAIL_LOAD = range(len(LOAD_NAM
 TRACK_RATIO, TRACK_ERROR_SUM, TRACK_ERROR_STEPS = range(3)
 
 
+RELEASE_SLACK = 1e-12  # s: the fixed-step clock start + k dt meets 0 only to round-off
+
+
+@nb.njit(cache=True, nogil=True)
+def is_released(t: float) -> bool:
+    """Whether the board is free at simulated time ``t``: from the release at t = 0 on (the
+    relaxation before it holds the board and keeps the controller idle), to round-off."""
+    return t >= -RELEASE_SLACK
+
+
 class BoardArrays(NamedTuple):
     """What the board's compiled step (:func:`advance_board`) reads and writes besides its
     pose, by name: the body's mass properties, gravity, the bed's contact, the surfer, the

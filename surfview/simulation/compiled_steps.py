@@ -56,9 +56,18 @@ from ..physics.rigid_body import (
     resultant,
     store_pose,
 )
-from ..physics.stepper import largest_moving_speed, reduce_stats
+from ..physics.stepper import (
+    N_STEP_STATS,
+    STEP_MAX_DENSITY,
+    STEP_MAX_SPEED,
+    STEP_MIN_DENSITY,
+    STEP_NOT_FINITE,
+    STEP_OUTSIDE,
+    largest_moving_speed,
+    reduce_stats,
+)
 from . import watchdog
-from .board import BoardArrays, advance_board
+from .board import BoardArrays, advance_board, is_released
 
 # why a call returned (counters[COUNT_EXIT])
 EXIT_DONE = 0  # k steps, all whole
@@ -75,12 +84,14 @@ N_COUNTS = 10
 
 @nb.njit(cache=True, nogil=True)
 def needs_the_watchdog(stats, rho_low, rho_high, speed_limit) -> bool:
-    """Whether a step's statistics (``stats`` [6], in :class:`StepStats`' order) need the
-    watchdog, which runs in Python: a value not finite, a coordinate outside the domain, a
-    density outside rho_low..rho_high, a speed past the limit. A compiled call (of one run or
+    """Whether a step's statistics (``stats``, at the STEP_* indices of
+    :func:`~surfview.physics.stepper.reduce_stats`) need the watchdog, which runs in Python: a
+    value not finite, a coordinate outside the domain, a density outside rho_low..rho_high, a
+    speed past the limit. A compiled call (of one run or
     of a cuda batch) ends after the update of such a step."""
-    return (stats[4] > 0 or stats[5] > 0 or stats[2] < rho_low or stats[3] > rho_high
-            or stats[0] > speed_limit)
+    return (stats[STEP_NOT_FINITE] > 0 or stats[STEP_OUTSIDE] > 0
+            or stats[STEP_MIN_DENSITY] < rho_low or stats[STEP_MAX_DENSITY] > rho_high
+            or stats[STEP_MAX_SPEED] > speed_limit)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -201,7 +212,7 @@ def advance_steps(
     fluid_load = np.zeros(6)
     for j in range(max_steps):
         t = start_time + (steps + j) * dt
-        released = t >= -1e-12
+        released = is_released(t)
         # the board's particles where its pose says (BoardSystem.place_particles)
         if has_board:
             store_pose(pose, rotation, com, com_velocity, omega_body, board.com_local)
@@ -331,7 +342,7 @@ class CompiledSteps:
     def __init__(self, sim):
         self.sim = sim
         self.counters = np.zeros(N_COUNTS, dtype=np.int64)
-        self.stats = np.zeros(6)
+        self.stats = np.zeros(N_STEP_STATS)
         self.moved = np.zeros(1)
         self.upstream = np.zeros(1)
         self.chunk_len = np.zeros(1, dtype=np.int64)
@@ -443,7 +454,7 @@ class CompiledSteps:
                 boundary.upstream_z = float(self.upstream[0])
         if board is not None and updates:
             board.touching = int(c[COUNT_TOUCHING])
-            released = sim.start_time + (sim.steps + updates - 1) * dt >= -1e-12
+            released = is_released(sim.start_time + (sim.steps + updates - 1) * dt)
             b.held = Hold.FREE if released else board.relaxation_hold
             b.set_motion(com, com_velocity, omega_body, orientation)
         sim.particle_steps += int(c[COUNT_PARTICLE_STEPS])

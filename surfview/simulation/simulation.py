@@ -30,7 +30,7 @@ from ..scene.live import check_live_value
 from ..scene.schema import Backend, SceneConfig, Stepping
 from . import stability, timestep, watchdog
 from .backends import make_stepper
-from .board import BoardSystem, surfer_point_masses
+from .board import BoardSystem, is_released, surfer_point_masses
 from .observables import Observables
 
 
@@ -141,7 +141,7 @@ class Simulation:
 
     @property
     def released(self) -> bool:
-        return self.time >= -1e-12
+        return is_released(self.time)
 
     def next_dt(self) -> float:
         if self.config.time.stepping == Stepping.FIXED:
