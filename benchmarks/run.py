@@ -253,6 +253,7 @@ def measure_batch(runs: int, steps: int, repeats: int, backend: str, extra: list
     from pathlib import Path
 
     from surfview.physics.cuda import CudaBatch
+    from surfview.scene.loader import as_overrides
     from surfview.sweeps.sweep import load_sweep
 
     if backend != "cuda":
@@ -264,8 +265,8 @@ def measure_batch(runs: int, steps: int, repeats: int, backend: str, extra: list
         # whole relaxation the inflow would pile up particles that a real run does not have
         extra = ["relaxation.duration=0.001", *extra]
     batch = CudaBatch()
-    sims = [Simulation(load_scene(sweep.scene, [*sweep.overrides(p), *extra,
-                                                "physics.backend=cuda"]), batch=batch)
+    sims = [Simulation(load_scene(sweep.scene, {**sweep.overrides(p), **as_overrides(extra),
+                                                "physics.backend": "cuda"}), batch=batch)
             for p in points]
     batch.seal()
     if host_only:

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from surfview.api import run_headless
-from surfview.scene.loader import load_scene
+from surfview.scene.loader import as_overrides, load_scene
 from surfview.scene.presets import with_preset
 from surfview.simulation.threads import use_numba_threads
 from surfview.sweeps.report import load_runs
@@ -44,10 +44,10 @@ from surfview.sweeps.resolution import (
 )
 
 
-def seconds_per_simulated_second(scene: str, overrides: list[str], seconds: float) -> float:
+def seconds_per_simulated_second(scene: str, overrides: dict, seconds: float) -> float:
     """Stepping wall time per simulated second of a run as `surfview run --no-record` makes it
     (its time series and summary written: the observers' samples cut the compiled calls)."""
-    config = load_scene(scene, [*overrides, f"run.duration={seconds!r}", "run.record=false"])
+    config = load_scene(scene, {**overrides, "run.duration": seconds, "run.record": False})
     with tempfile.TemporaryDirectory() as folder:
         result, summary, _ = run_headless(config, Path(folder) / "run")
     relaxed = config.relaxation.duration if config.relaxation else 0.0
@@ -96,12 +96,12 @@ def main() -> None:
     spec, runs = load_runs(args.sweep)
     rows = resolution_table(runs)
     scene = spec["scene"]
-    fixed = list(spec.get("fixed") or [])  # the sweep's overrides of every run, "key=value"
-    seconds_per_simulated_second(scene, [*fixed, "physics.h=0.04"], 0.05)  # compile first
+    fixed = as_overrides(spec.get("fixed") or {})  # the sweep's overrides of every run
+    seconds_per_simulated_second(scene, {**fixed, "physics.h": 0.04}, 0.05)  # compile first
     for row in rows:
         start = time.perf_counter()
         row["wall_per_sim_s"] = seconds_per_simulated_second(
-            scene, [*fixed, f"{RESOLUTION}={row['h']!r}"], args.seconds)
+            scene, {**fixed, RESOLUTION: row["h"]}, args.seconds)
         print(f"h = {row['h']:g}: {row['wall_per_sim_s']:.3g} s per simulated second "
               f"({1 / row['wall_per_sim_s']:.3g}x real time; {time.perf_counter() - start:.0f} s)")
     extra = []

@@ -79,10 +79,6 @@ def run_headless(config, out: Path, overrides: list[str] | tuple[str, ...] = (),
     return result, made.writer.summary, made.recording
 
 
-def _overrides(values: Mapping[str, Any] | None) -> list[str]:
-    from .scene.loader import as_override
-
-    return [as_override(key, value) for key, value in (values or {}).items()]
 
 
 def run(scene: str = "surf", *, set: Mapping[str, Any] | None = None,
@@ -99,11 +95,11 @@ def run(scene: str = "surf", *, set: Mapping[str, Any] | None = None,
     from .scene.loader import load_scene
     from .scene.presets import with_preset
 
-    overrides = with_preset(preset, _overrides(set))
+    overrides = with_preset(preset, dict(set or {}))
     if duration is not None:
-        overrides.append(f"run.duration={float(duration)!r}")
+        overrides["run.duration"] = float(duration)
     if record is not None:
-        overrides.append(f"run.record={'true' if record else 'false'}")
+        overrides["run.record"] = bool(record)
     config = load_scene(scene, overrides)
     folder = Path(out) if out is not None else default_run_folder(config)
     result, summary, recording = run_headless(config, folder, overrides, out_name="out")
@@ -127,7 +123,7 @@ def sweep(file: str | Path, *, set: Mapping[str, Any] | None = None,
     from .sweeps.report import build_report
     from .sweeps.sweep import execute, load_sweep
 
-    overrides = _overrides(set) + ([] if record else ["run.record=false"])
+    overrides = {**(set or {}), **({} if record else {"run.record": False})}
     spec = load_sweep(file, overrides)
     folder = Path(out) if out is not None else Path("sweeps-out") / spec.name
     check_output_folder(folder, "out")

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import errno
-import json
 import logging
 import sys
 from pathlib import Path
@@ -33,11 +32,13 @@ def _add_preset_arg(p: argparse.ArgumentParser) -> None:
                    + " (--set overrides it; docs/resolution.md)")
 
 
-def _overrides(args) -> list[str]:
-    """The preset's overrides, then the command line's --set."""
+def _overrides(args) -> dict:
+    """The preset's overrides, then the command line's --set (parsed here, once: the rest of
+    the program takes typed values)."""
+    from .scene.loader import parse_overrides
     from .scene.presets import with_preset
 
-    return with_preset(getattr(args, "preset", "scene"), args.overrides)
+    return with_preset(getattr(args, "preset", "scene"), parse_overrides(args.overrides))
 
 
 def _add_backend_arg(p: argparse.ArgumentParser) -> None:
@@ -57,13 +58,13 @@ def _resolve(args):
 
     overrides = _overrides(args)
     if getattr(args, "duration", None) is not None:
-        overrides.append(f"run.duration={args.duration!r}")
+        overrides["run.duration"] = float(args.duration)
     if getattr(args, "allow_unstable", False):
-        overrides.append("time.allow_unstable=true")
+        overrides["time.allow_unstable"] = True
     if getattr(args, "no_record", False):
-        overrides.append("run.record=false")
+        overrides["run.record"] = False
     if getattr(args, "recordings", None):
-        overrides.append(f"run.recordings={json.dumps(args.recordings)}")
+        overrides["run.recordings"] = str(args.recordings)
     return resolve_scene(args.scene, overrides)
 
 
@@ -102,7 +103,8 @@ def cmd_check(args) -> int:
     # the scene built once, as `surfview run` builds it (its inflow buffer counted); the time
     # step is judged by the report, so the build itself may take any step
     try:
-        built = Simulation(load_scene(args.scene, [*_overrides(args), "time.allow_unstable=true"]))
+        built = Simulation(load_scene(args.scene, {**_overrides(args),
+                                                   "time.allow_unstable": True}))
     except stability.NotRunnable:
         raise
     except ConfigError as err:  # what only the built particles show (validate.particle_problems)
@@ -185,10 +187,12 @@ def cmd_serve(args) -> int:
         except ValueError as err:
             print(f"error: --allow-origin {err}", file=sys.stderr)
             return EXIT_BAD_INPUT
+    from .scene.loader import parse_overrides
+
     try:
-        overrides = list(args.overrides)
+        overrides = parse_overrides(args.overrides)
         if args.recordings:
-            overrides.append(f"run.recordings={json.dumps(args.recordings)}")
+            overrides["run.recordings"] = str(args.recordings)
         app = ViewerApp(args.scene, overrides, host=args.host, port=args.port,
                         record=not args.no_record, out_root=Path(args.out), preset=args.preset,
                         allowed_origins=args.allowed_origins,
@@ -212,12 +216,13 @@ def cmd_serve(args) -> int:
 
 
 def cmd_sweep(args) -> int:
+    from .scene.loader import parse_overrides
     from .sweeps.report import build_report
     from .sweeps.sweep import OutputFailed, RunInProgress, SweepProgress, execute, load_sweep
 
-    overrides = list(args.overrides)
+    overrides = parse_overrides(args.overrides)
     if args.no_record:
-        overrides.append("run.record=false")
+        overrides["run.record"] = False
     sweep = load_sweep(args.file, overrides)
     out = Path(args.out) if args.out else Path("sweeps-out") / sweep.name
     from .files import check_output_folder

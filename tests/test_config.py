@@ -5,7 +5,7 @@ import yaml
 from helpers.reference import parameter_table
 
 from surfview.errors import ConfigError
-from surfview.scene.loader import dump_yaml, load_scene, to_plain
+from surfview.scene.loader import apply_overrides, dump_yaml, load_scene, to_plain
 
 
 def write(tmp_path, text, name="scene.yaml"):
@@ -163,11 +163,10 @@ def test_the_live_preset_s_sweep_file_sets_what_the_preset_sets():
 
     import yaml
 
-    from surfview.scene.loader import parse_override
     from surfview.scene.presets import PRESETS
 
     sweep = yaml.safe_load((Path(__file__).parents[1] / "sweeps" / "live-preset.yaml").read_text())
-    assert sweep["set"] == dict(parse_override(item) for item in PRESETS["live"].overrides)
+    assert sweep["set"] == dict(PRESETS["live"].overrides)
 
 
 def test_the_panel_s_expected_line_quotes_the_study_at_the_resolution_shown():
@@ -186,3 +185,25 @@ def test_the_panel_s_expected_line_quotes_the_study_at_the_resolution_shown():
     assert "paper's h" not in expected_at(load_scene("surf"))
     assert expected_at(load_scene("surf", ["physics.h=0.045"])) is None
     assert expected_at(load_scene("dambreak")) is None
+
+
+def test_overrides_are_typed_values_applied_to_a_configuration_without_a_round_trip_as_text():
+    """apply_overrides takes {key: value} and gives a new validated configuration, the fixed
+    step following h, the old one untouched; the command line's KEY=VALUE strings give the
+    same configuration as the values themselves."""
+    surf = load_scene("surf")
+    coarse = apply_overrides(surf, {"controller.sigma": 20.0, "physics.h": 0.04})
+    assert (surf.controller.sigma, coarse.controller.sigma) == (10.0, 20.0)
+    assert surf.physics.h == 0.02 and coarse.time.dt == pytest.approx(2 * surf.time.dt)
+    assert apply_overrides(surf, {"physics.h": 0.04, "time.dt": 3e-4}).time.dt == 3e-4
+    typed = load_scene("surf", {"physics.h": 0.04, "run.record": False, "controller.sigma": 20})
+    assert to_plain(typed) == to_plain(load_scene(
+        "surf", ["physics.h=0.04", "run.record=false", "controller.sigma=20"]))
+    assert to_plain(typed) == to_plain(apply_overrides(coarse, {"run.record": False}))
+    with pytest.raises(ConfigError, match="unknown key 'controller.sigmaa'"):
+        apply_overrides(surf, {"controller.sigmaa": 1.0})
+    with pytest.raises(ConfigError, match="physics.h"):
+        apply_overrides(surf, {"physics.h": -0.02})
+    assert surf.controller.sigma == 10.0
+    # a section the scene leaves out stays out (an empty one would mean its defaults)
+    assert load_scene("dambreak", {"run.duration": 0.1}).board is None

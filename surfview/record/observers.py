@@ -41,6 +41,6 @@ def observers_for(config: SceneConfig, out: Path, overrides=(), extra_summary: d
         folder = Path(config.run.recordings) if recording_folder is None else recording_folder
         recording = recording_path(folder, config.scene.name)
     extra = {**(extra_summary or {}), "recording": str(recording) if recording else None}
-    recorder = (RerunRecorder(recording, list(overrides), limit_mb=limit_mb)
+    recorder = (RerunRecorder(recording, overrides, limit_mb=limit_mb)
                 if recording is not None else None)
     return RunObservers(RunDirectory(out, extra), recorder, recording)

@@ -42,7 +42,7 @@ import numpy as np
 
 from ..colors import speed_colors
 from ..physics.particles import FLUID, WALL
-from ..scene.loader import parse_override, to_plain
+from ..scene.loader import as_overrides, to_plain
 from ..simulation.watchdog import RunStatus
 
 log = logging.getLogger(__name__)
@@ -74,10 +74,10 @@ def _flatten(prefix: str, value, out: dict) -> None:
 class RerunRecorder:
     """Observer writing the run to ``path`` (a new file; its folder is created)."""
 
-    def __init__(self, path: Path, overrides: list[str] = (), fluid_every: int | None = None,
+    def __init__(self, path: Path, overrides=(), fluid_every: int | None = None,
                  limit_mb: float | None = None):
         self.path = Path(path)
-        self.overrides = list(overrides)
+        self.overrides = as_overrides(overrides)  # what the command line set
         self.fluid_every = fluid_every
         self.limit_mb = limit_mb  # None: run.recording_limit_mb; 0: no limit
         self.limit_reached: str | None = None  # what was said when the budget ran out
@@ -248,7 +248,7 @@ class RerunRecorder:
     def _log_parameters(self, sim) -> None:
         import rerun as rr
 
-        from_cli = {parse_override(o)[0] for o in self.overrides}
+        from_cli = set(self.overrides)
         values: dict = {}
         _flatten("", to_plain(sim.config), values)
         for key, value in values.items():

@@ -157,10 +157,36 @@ def read_yaml(path: Path) -> dict:
     return data
 
 
-def load_scene(scene: str, overrides: list[str] | tuple[str, ...] = ()) -> SceneConfig:
-    """Load a bundled scene or YAML file, apply ``KEY=VALUE`` overrides, and validate it; a
-    fixed step follows an overridden h (:func:`resolve_scene`)."""
+# Overrides: dotted keys and their values, {"physics.h": 0.03, "controller.sigma": 20}, applied
+# in order (a later key wins). The command line's --set KEY=VALUE strings become such a mapping
+# once, at its edge (parse_overrides); a sequence of such strings is taken as well, for scripts.
+Overrides = typing.Mapping[str, Any] | typing.Sequence[str]
+
+
+def load_scene(scene: str, overrides: Overrides = ()) -> SceneConfig:
+    """Load a bundled scene or YAML file, apply the overrides, and validate it; a fixed step
+    follows an overridden h (:func:`resolve_scene`)."""
     return resolve_scene(scene, overrides)[0]
+
+
+def parse_overrides(items: typing.Iterable[str]) -> dict[str, Any]:
+    """``KEY=VALUE`` strings (``--set``) as one mapping, each value read as YAML; a key given
+    twice keeps its last value."""
+    out: dict[str, Any] = {}
+    for item in items:
+        key, value = parse_override(item)
+        out.pop(key, None)  # (the last one given is applied last, as on the command line)
+        out[key] = value
+    return out
+
+
+def as_overrides(overrides: Overrides) -> dict[str, Any]:
+    """Overrides as a mapping: a mapping as it is, a sequence of ``KEY=VALUE`` strings parsed."""
+    if isinstance(overrides, typing.Mapping):
+        return dict(overrides)
+    if isinstance(overrides, str):
+        raise TypeError(f"overrides: a mapping or a list of KEY=VALUE strings, not {overrides!r}")
+    return parse_overrides(overrides)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -179,9 +205,47 @@ class ScaledStep:
                 f"number); --set time.dt=S sets a step of your own")
 
 
-def resolve_scene(scene: str, overrides: list[str] | tuple[str, ...] = ()
+def resolve_scene(scene: str, overrides: Overrides = ()
                   ) -> tuple[SceneConfig, ScaledStep | None]:
-    """:func:`load_scene`, and how the fixed step was chosen when it followed h.
+    """:func:`load_scene`, and how the fixed step was chosen when it followed h
+    (:func:`resolve_overrides`)."""
+    data = read_yaml(resolve_scene_path(scene))
+    _check_file_paths(data, scene)
+    mapping = as_overrides(overrides)
+    try:
+        own = build(SceneConfig, copy.deepcopy(data), "")
+    except ConfigError:
+        own = None  # the file alone is not a scene (an override completes it)
+    if own is not None:
+        _check_scene_name(own)
+        return resolve_overrides(own, mapping)
+    for key, value in mapping.items():
+        set_dotted(data, key, value)
+    config = build(SceneConfig, data, "")
+    _check_scene_name(config)
+    return config, None
+
+
+def _given(data: Any) -> Any:
+    """A configuration's plain form as a scene file would give it: a key whose value is None
+    left out (a section present but empty means the section with its defaults)."""
+    if isinstance(data, dict):
+        return {k: _given(v) for k, v in data.items() if v is not None}
+    if isinstance(data, list):
+        return [_given(v) for v in data]
+    return data
+
+
+def apply_overrides(config: SceneConfig, overrides: Overrides) -> SceneConfig:
+    """A new configuration: ``config`` with the overrides applied and validated (ConfigError
+    naming the key and the value), the fixed step following an overridden h; ``config`` itself
+    is left as it was."""
+    return resolve_overrides(config, overrides)[0]
+
+
+def resolve_overrides(config: SceneConfig, overrides: Overrides
+                      ) -> tuple[SceneConfig, ScaledStep | None]:
+    """:func:`apply_overrides`, and how the fixed step was chosen when it followed h.
 
     A scene's fixed ``time.dt`` is chosen for its ``physics.h``: the acoustic limit
     C h / (c + u_max) is proportional to h, so a run whose h is overridden without a ``time.dt``
@@ -189,27 +253,20 @@ def resolve_scene(scene: str, overrides: list[str] | tuple[str, ...] = ()
     dt x h / h_scene, the same Courant number as the scene's own. At the scene's h the step is
     the file's, so the paper's dt stays at the paper's h.
     """
-    data = read_yaml(resolve_scene_path(scene))
-    _check_file_paths(data, scene)
-    parsed = [parse_override(item) for item in overrides]
-    keys = {key for key, _ in parsed}
-    may_follow = bool(keys & {"physics", "physics.h"}) and not keys & {"time", "time.dt"}
-    as_written = copy.deepcopy(data) if may_follow else None
-    for key, value in parsed:
+    mapping = as_overrides(overrides)
+    data = _given(to_plain(config))
+    for key, value in mapping.items():
         set_dotted(data, key, value)
-    config = build(SceneConfig, data, "")
-    _check_scene_name(config)
-    scaled = None
-    if may_follow and config.time.stepping == schema.Stepping.FIXED:
-        try:
-            own = build(SceneConfig, as_written, "")
-        except ConfigError:  # the file alone is not a scene (an override completes it)
-            own = None
-        if own is not None and own.physics.h != config.physics.h:
-            dt = float(f"{own.time.dt * config.physics.h / own.physics.h:.12g}")
-            config.time.dt = dt
-            scaled = ScaledStep(own.time.dt, own.physics.h, dt, config.physics.h)
-    return config, scaled
+    new = build(SceneConfig, data, "")
+    _check_scene_name(new)
+    keys = set(mapping)
+    may_follow = bool(keys & {"physics", "physics.h"}) and not keys & {"time", "time.dt"}
+    if (may_follow and new.time.stepping == schema.Stepping.FIXED
+            and new.physics.h != config.physics.h):
+        dt = float(f"{config.time.dt * new.physics.h / config.physics.h:.12g}")
+        new.time.dt = dt
+        return new, ScaledStep(config.time.dt, config.physics.h, dt, new.physics.h)
+    return new, None
 
 
 # Keys of a scene file that name a place to write. A scene file may come from anyone, so it may

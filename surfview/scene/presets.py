@@ -10,16 +10,20 @@ panel beside the real-time factor it measures itself.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
 
 from ..errors import ConfigError
+from .loader import as_overrides
 
 
 @dataclass(frozen=True)
 class Preset:
     name: str
     summary: str                      # one line: what it is for
-    overrides: tuple[str, ...] = ()   # "key=value", applied before the user's --set
+    # dotted key: value, applied before the user's own overrides (read-only)
+    overrides: Mapping = field(default_factory=lambda: MappingProxyType({}))
 
 
 @dataclass(frozen=True)
@@ -60,7 +64,8 @@ PRESETS = {
     "live": Preset("live", "h = 0.035 m, c = 15 m/s, dt = 1.1 ms: about 1.7x real time on "
                    "2 cores, the board responding within seconds; a preview, 2x the paper's "
                    "h's error",
-                   ("physics.h=0.035", "physics.sound_speed=15.0", "time.dt=0.0011")),
+                   MappingProxyType({"physics.h": 0.035, "physics.sound_speed": 15.0,
+                                     "time.dt": 0.0011})),
 }
 
 
@@ -91,6 +96,7 @@ def preset(name: str) -> Preset:
     return PRESETS[name]
 
 
-def with_preset(name: str, overrides) -> list[str]:
-    """The preset's overrides, then ``overrides`` (the user's --set wins over the preset)."""
-    return [*preset(name).overrides, *overrides]
+def with_preset(name: str, overrides=()) -> dict:
+    """The preset's overrides, then ``overrides`` (a mapping, or ``KEY=VALUE`` strings): the
+    user's own win over the preset's."""
+    return {**preset(name).overrides, **as_overrides(overrides)}

@@ -27,6 +27,7 @@ import numpy as np
 
 from ..files import write_text_atomic, written_whole
 from ..record.outputs import KILLED, effective_status, read_summary
+from ..scene.loader import as_override, as_overrides
 from ..simulation.watchdog import COMPLETED
 from ..validation.figures import SETTLING_BAND, step_response
 from .report_html import write_index
@@ -399,7 +400,8 @@ def write_comparison(out: Path, runs: list[dict], baseline: Path | None = None) 
                 f"{num(s['overshoot'])} | {settle} | {lost} |")
 
     spec = json.loads((out / "sweep.json").read_text()) if (out / "sweep.json").is_file() else {}
-    fixed = [f for f in spec.get("fixed", []) if f.startswith("controller.")]
+    fixed = [as_override(k, v) for k, v in as_overrides(spec.get("fixed") or {}).items()
+             if k.startswith("controller.")]
     lines = [f"# Controllers compared over the targets (settling band {SETTLING_BAND:g} m)", ""]
     if fixed:
         lines += ["Every run of this sweep has " + ", ".join(f"`{f}`" for f in fixed) + ".", ""]

@@ -49,7 +49,8 @@ from ..files import write_json_atomic
 from ..interrupts import interrupt_once, interrupt_reason, worker_run
 from ..record.outputs import RUNNING, effective_status, read_summary
 from ..scene.loader import (
-    as_override,
+    Overrides,
+    as_overrides,
     check_file_path,
     load_scene,
     read_text,
@@ -66,7 +67,7 @@ SWEEP_KEYS = ("scene", "set", "grid", "runs", "name", "baseline")
 @dataclass
 class Sweep:
     scene: str
-    fixed: list[str] = field(default_factory=list)        # KEY=VALUE for every run
+    fixed: dict[str, Any] = field(default_factory=dict)   # dotted key: value, for every run
     points: list[dict[str, Any]] = field(default_factory=list)  # the varied keys of each run
     name: str = "sweep"
     baseline: str | None = None  # another sweep's output folder the report compares against
@@ -78,11 +79,12 @@ class Sweep:
             keys += [k for k in point if k not in keys]
         return keys
 
-    def overrides(self, point: dict[str, Any]) -> list[str]:
-        return [*self.fixed, *(as_override(k, v) for k, v in point.items())]
+    def overrides(self, point: dict[str, Any]) -> dict[str, Any]:
+        """One run's overrides: the sweep's ``set`` and ``--set``, then the point's keys."""
+        return {**self.fixed, **point}
 
 
-def load_sweep(path: str | Path, extra: list[str] = ()) -> Sweep:
+def load_sweep(path: str | Path, extra: Overrides = ()) -> Sweep:
     """Read and check a sweep file; ``extra`` (``--set``) applies to every run. Every run's
     configuration is built here, so a bad key or value fails before anything runs."""
     path = Path(path)
@@ -105,8 +107,8 @@ def load_sweep(path: str | Path, extra: list[str] = ()) -> Sweep:
         raise ConfigError(f"{path}: 'set' maps dotted keys to values")
     for key, value in (data.get("set") or {}).items():
         check_file_path(str(key), value, f"sweep file {path}")
-    fixed = [as_override(k, v) for k, v in (data.get("set") or {}).items()]
-    fixed += list(extra)
+    fixed = {str(k): v for k, v in (data.get("set") or {}).items()}
+    fixed.update(as_overrides(extra))
     if ("grid" in data) == ("runs" in data):
         raise ConfigError(f"{path}: give either 'grid' (every combination) or 'runs' (a list)")
     if "grid" in data:

@@ -30,7 +30,7 @@ from ..colors import SPEED_SCALE_MAX, speed_colors, speed_scale_html
 from ..errors import ConfigError
 from ..record.observers import observers_for
 from ..scene.live import LiveParameter, live_parameters
-from ..scene.loader import bundled_scenes, resolve_scene
+from ..scene.loader import as_overrides, bundled_scenes, resolve_scene
 from ..scene.presets import PRESETS, expected_at, with_preset
 from ..scene.schema import SceneConfig, Stepping
 from .session import Frame, LiveRun, default_output
@@ -129,7 +129,7 @@ class ViewerApp:
         from .origin import OriginGuard, guarded_serve
 
         self.cli_scene = scene
-        self.cli_overrides = list(overrides)
+        self.cli_overrides = as_overrides(overrides)
         self.threads = threads  # numba threads of every run's stepping thread (None: fitted)
         self.recording_limit_mb = recording_limit_mb
         self.record = record
@@ -183,17 +183,17 @@ class ViewerApp:
     # -- runs ---------------------------------------------------------------------------------
 
     def _config(self, scene: str, resolution: str) -> SceneConfig:
-        overrides = self.cli_overrides if scene == self.cli_scene else []
+        overrides = self.cli_overrides if scene == self.cli_scene else {}
         if resolution == "live preview":
             overrides = with_preset("live", overrides)
         if not self.record:
-            overrides = [*overrides, "run.record=false"]
+            overrides = {**overrides, "run.record": False}
         config, self.scaled_step = resolve_scene(scene, overrides)
         return config
 
     def _start(self, config: SceneConfig, initial_changes=()) -> None:
         out = default_output(config, self.out_root)
-        overrides = self.cli_overrides if self.scene_name == self.cli_scene else []
+        overrides = self.cli_overrides if self.scene_name == self.cli_scene else {}
         # a viewer left running records without end: the scene's own limit, else serve's
         made = observers_for(config, out, overrides, {"mode": "serve"},
                              limit_mb=config.run.recording_limit_mb or self.recording_limit_mb)
