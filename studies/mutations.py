@@ -9,7 +9,7 @@ change to the kernels, the board or the tests:
     python studies/mutations.py --list           # what each plants and recompiles
     python studies/mutations.py --only 1 4 7     # some of them
     python studies/mutations.py --jobs 1         # one at a time (default: two, on two copies)
-    python studies/mutations.py --tests tests/test_kernel.py   # the same tests for every one
+    python studies/mutations.py --tests tests/physics/test_kernel.py  # one selection for all
     python studies/mutations.py --plant slips.json   # slips of your own instead of the list
 
 Each mutation names the test files (or tests) that cover the code it changes, and only those
@@ -49,39 +49,39 @@ REPO = Path(__file__).resolve().parents[1]
 # minute in all on two cores once numba's cache is warm. Run on the unmutated copy (and by
 # ``--tests``); each mutation runs the files it names.
 FAST_TESTS = [
-    "tests/test_kernel.py",
-    "tests/test_fluid_equations.py",
-    "tests/test_neighbours.py",
-    "tests/test_conservation.py",
-    "tests/test_rigid_body.py",
-    "tests/test_board_forces.py",
-    "tests/test_controller.py",
-    "tests/test_config.py",
-    "tests/test_pid.py",
-    "tests/test_probes.py",
-    "tests/test_run_control.py",
-    "tests/test_open_boundary.py",
-    "tests/test_wall_parking.py",
-    "tests/test_smoothing_ratio.py",
+    "tests/physics/test_kernel.py",
+    "tests/physics/test_fluid_equations.py",
+    "tests/physics/test_neighbours.py",
+    "tests/physics/test_conservation.py",
+    "tests/physics/test_rigid_body.py",
+    "tests/simulation/test_board_forces.py",
+    "tests/control/test_controller.py",
+    "tests/scene/test_config.py",
+    "tests/control/test_pid.py",
+    "tests/simulation/test_probes.py",
+    "tests/simulation/test_run_control.py",
+    "tests/physics/test_open_boundary.py",
+    "tests/simulation/test_wall_parking.py",
+    "tests/scene/test_smoothing_ratio.py",
 ]
 
 # the test that catches each: a mutation runs only it (not the whole file, whose tests before
 # it would compile the kernels the mutation set aside for nothing)
-FLUID = "tests/test_fluid_equations.py::test_"
+FLUID = "tests/physics/test_fluid_equations.py::test_"
 FLUID_BOUNDARY = (FLUID + "boundary_pressure_matches_naive",)
 FLUID_MOMENTUM = (FLUID + "momentum_matches_naive",)
 FLUID_CONTINUITY = (FLUID + "continuity_matches_naive",)
-BOARD = "tests/test_board_forces.py::test_"
+BOARD = "tests/simulation/test_board_forces.py::test_"
 BOARD_MASS = (BOARD + "the_surfers_mass_rides_on_the_board_in_its_mass_and_inertia",)
 BOARD_ARCHIMEDES = (BOARD + "a_held_submerged_box_feels_archimedes_from_the_first_step",)
 BOARD_LOADS = (BOARD + "each_load_acts_where_it_should_and_the_weight_on_the_nose_turns_it_down",)
 BOARD_LIVE_W = (BOARD + "a_live_change_of_w_changes_the_weight_and_the_carried_mass_keeping_the_"
                 "motion",)
-RUN_CONTROL = "tests/test_run_control.py::test_"
+RUN_CONTROL = "tests/simulation/test_run_control.py::test_"
 # (the rules themselves: the suite's test_each_edge_of_the_watchdog_ends_a_compiled_call_... shows
 # that both the compiled steps and the step-by-step loop end where they say)
-COMPILED_EDGES = ("tests/test_compiled_steps.py::test_the_rules_that_end_a_compiled_call_at_their_"
-                  "edges",)
+COMPILED_EDGES = ("tests/simulation/test_compiled_steps.py::test_the_rules_that_end_a_compiled_"
+                  "call_at_their_edges",)
 
 
 @dataclass(frozen=True)
@@ -118,10 +118,10 @@ MUTATIONS = [
     Mutation("planar torque sign flipped",
              "surfview/physics/rigid_body.py",
              "w0[0] + dt * k_body[0] / inertia[0, 0]",
-             "w0[0] - dt * k_body[0] / inertia[0, 0]", ("tests/test_rigid_body.py",)),
+             "w0[0] - dt * k_body[0] / inertia[0, 0]", ("tests/physics/test_rigid_body.py",)),
     Mutation("Tait exponent gamma = 7 changed in the schema's default",
              "surfview/scene/schema.py", "gamma: float = param(7.0,", "gamma: float = param(6.0,",
-             ("tests/test_config.py",)),
+             ("tests/scene/test_config.py",)),
     Mutation("Fourtakas hydrostatic correction scaled by 0.6",
              "surfview/physics/fluid.py", "hydro = rho0 / (c * c) if",
              "hydro = 0.6 * rho0 / (c * c) if", FLUID_CONTINUITY),
@@ -139,74 +139,75 @@ MUTATIONS = [
              FLUID_CONTINUITY),
     Mutation("controller: b = 46/mu changed to 40/mu",
              "surfview/control/ode_controller.py", "B_GAIN = 46.0",
-             "B_GAIN = 40.0", ("tests/test_controller.py",)),
+             "B_GAIN = 40.0", ("tests/control/test_controller.py",)),
     Mutation("weight shift: sign of sigma flipped",
              "surfview/control/weight_shift.py",
              "t = 0.5 - sigma * (pitch_observed", "t = 0.5 + sigma * (pitch_observed",
-             ("tests/test_controller.py",)),
+             ("tests/control/test_controller.py",)),
     Mutation("kernel: normalisation 1/(pi h^3) off by a factor 10/7",
              "surfview/physics/kernel.py", "sigma = 1.0 / (math.pi * h * h * h)",
              "sigma = 10.0 / (7.0 * math.pi * h * h * h)",
-             ("tests/test_kernel.py", "tests/test_probes.py")),
+             ("tests/physics/test_kernel.py", "tests/simulation/test_probes.py")),
     Mutation("pair search: a wall skips a row whose fluid lies only in its last cell",
              "surfview/physics/neighbours.py",
              "fluid_before[row + x_hi + 1] == fluid_before[row + x_lo]",
              "fluid_before[row + x_hi] == fluid_before[row + x_lo]",
-             ("tests/test_neighbours.py::test_walls_pair_only_with_fluid",)),
+             ("tests/physics/test_neighbours.py::test_walls_pair_only_with_fluid",)),
     Mutation("kept pair list: kept until the particles have moved three skins",
              "surfview/physics/kept_pairs.py",
              "return moved >= (1.0 - 1e-9) * skin or 2.0 * spread >= (1.0 - 1e-9) * skin",
              "return moved >= 3.0 * skin",
-             ("tests/test_neighbours.py::test_the_kept_pair_list_is_built_again_exactly_when_a_"
+             ("tests/physics/test_neighbours.py::test_the_kept_pair_list_is_built_again_exactly_when_a_"
               "pair_may_have_come_within_2h",)),
     Mutation("kept pair list: the filter lets a wall pair with a wall",
              "surfview/physics/kept_pairs.py",
              "kept = ((j >= 0) & (any_kind | (kind[j] == FLUID))", "kept = ((j >= 0)",
-             ("tests/test_neighbours.py::test_the_pair_list_kept_over_steps_holds_every_pair_"
+             ("tests/physics/test_neighbours.py::test_the_pair_list_kept_over_steps_holds_every_pair_"
               "of_a_fresh_search_at_every_step",)),
     Mutation("pair list: a fluid particle's pairs all listed among those with a solid end",
              "surfview/physics/neighbours.py",
              "solid_from[s] = 0 if (owner == WALL or owner == BODY) else k", "solid_from[s] = 0",
-             ("tests/test_neighbours.py::test_pairs_with_a_solid_end_come_last_in_each_slot",)),
+             ("tests/physics/test_neighbours.py::test_pairs_with_a_solid_end_come_last_in_each_slot",)),
     Mutation("compiled steps: the inflow buffer not advanced (no layer laid between calls)",
              "surfview/simulation/compiled_steps.py",
              "upstream[0] += inflow_speed * dt", "upstream[0] += 0.0 * dt",
-             ("tests/test_compiled_steps.py::"
+             ("tests/simulation/test_compiled_steps.py::"
               "test_surf_with_the_board_free_and_the_controller_on_runs_the_same_compiled",)),
     Mutation("parked walls never chosen again as the water moves",
              "surfview/physics/stepper.py", "if self.moved >= 0.9 * self.skin:",
              "if self.moved >= 1e9 * self.skin:",
-             ("tests/test_wall_parking.py::test_a_parked_wall_comes_back_when_water_reaches_it",)),
+             ("tests/simulation/test_wall_parking.py::test_a_parked_wall_comes_back_when_water_reaches_it",)),
     Mutation("open boundary: ghosts beyond h kept instead of removed",
              "surfview/physics/open_boundary.py", "if kind == GHOST and outside > h:",
-             "if kind == GHOST and outside > 1e9 * h:", ("tests/test_open_boundary.py",)),
+             "if kind == GHOST and outside > 1e9 * h:", ("tests/physics/test_open_boundary.py",)),
     Mutation("inflow buffer densities from the height, not the depth below the inflow's top",
              "surfview/simulation/simulation.py",
              "density=lambda y: hydrostatic_density(top - y, c),",
-             "density=lambda y: hydrostatic_density(y, c),", ("tests/test_open_boundary.py",)),
+             "density=lambda y: hydrostatic_density(y, c),",
+             ("tests/physics/test_open_boundary.py",)),
     Mutation("the lattice at spacing h whatever the smoothing ratio",
              "surfview/scene/build.py",
              'smoothing ratio."""\n    dx = config.physics.dx',
              'smoothing ratio."""\n    dx = config.physics.h',
-             ("tests/test_smoothing_ratio.py",)),
+             ("tests/scene/test_smoothing_ratio.py",)),
     Mutation("walls keep their layers when the support 2h reaches past them",
              "surfview/scene/build.py",
              "return max(wall.layers, support_layers(smoothing_ratio))",
-             "return wall.layers", ("tests/test_smoothing_ratio.py",)),
+             "return wall.layers", ("tests/scene/test_smoothing_ratio.py",)),
     Mutation("pressure probe: dry threshold 0 instead of the free surface's fraction",
              "surfview/simulation/observables.py",
              "wet_fraction=interpolation.SURFACE_FRACTION)", "wet_fraction=0.0)",
-             ("tests/test_probes.py",)),
+             ("tests/simulation/test_probes.py",)),
     Mutation("pressure probe on a surface: the hydrostatic term carried the wrong way",
              "surfview/simulation/observables.py",
              "shifts.append(ph.rho0 * float(np.dot(ph.gravity, point - sample)))",
              "shifts.append(ph.rho0 * float(np.dot(ph.gravity, sample - point)))",
-             ("tests/test_probes.py",)),
+             ("tests/simulation/test_probes.py",)),
     Mutation("height probe: not clipped to its line's length",
              "surfview/simulation/observables.py",
              'heights = np.minimum(interpolation.surface_heights(phi, lines["dy"]), lines["top"])',
              'heights = interpolation.surface_heights(phi, lines["dy"])',
-             ("tests/test_probes.py",)),
+             ("tests/simulation/test_probes.py",)),
     Mutation("time step: free-fall speed sqrt(g H) instead of sqrt(2 g H)",
              "surfview/simulation/timestep.py", "u_fall = math.sqrt(2.0 * g * max(height, 0.0))",
              "u_fall = math.sqrt(g * max(height, 0.0))",
@@ -238,28 +239,28 @@ MUTATIONS = [
              "surfview/scene/build.py",
              "return over & (y < ramp_surface(wall, z) + reach)",
              "return over & (y < wall.max[1] + reach)",
-             ("tests/test_scene_build.py::test_the_surf_block_loses_exactly_its_lattice_points_"
+             ("tests/scene/test_scene_build.py::test_the_surf_block_loses_exactly_its_lattice_points_"
               "under_the_ramp",)),
     Mutation("build: the board's room not taken from the fluid",
              "surfview/scene/build.py",
              '        out.append(("board", lambda pts: inside_board(config, pts, reach)))',
              "        pass",
-             ("tests/test_scene_build.py::test_a_slab_and_the_board_take_their_room_from_a_"
+             ("tests/scene/test_scene_build.py::test_a_slab_and_the_board_take_their_room_from_a_"
               "block",)),
     Mutation("viewer: a frame sent whenever one is ready, whatever time has passed",
              "surfview/viewer/app.py",
              "    return sim_time - drawn_time >= (1.0 - 1e-9) / FRAME_RATE",
              "    return True",
-             ("tests/test_viewer.py::test_a_frame_is_due_once_a_frame_s_worth_of_simulated_"
+             ("tests/viewer/test_viewer.py::test_a_frame_is_due_once_a_frame_s_worth_of_simulated_"
               "time_passed",)),
     Mutation("resolution report: the observed order with its sign turned",
              "surfview/sweeps/resolution.py",
              'coarse["order"] = math.log(e1 / e2)', 'coarse["order"] = math.log(e2 / e1)',
-             ("tests/test_report.py::test_a_sweep_over_h_gets_its_error_against_run_time",)),
+             ("tests/sweeps/test_report.py::test_a_sweep_over_h_gets_its_error_against_run_time",)),
     Mutation("sweep: a run that could not write its outputs is not run again on resume",
              "surfview/sweeps/sweep.py", 'rerun = ("interrupted", RUNNING, OUTPUT_FAILED)',
              'rerun = ("interrupted", RUNNING)',
-             ("tests/test_sweep.py::test_a_resumed_sweep_keeps_every_finished_status_and_"
+             ("tests/sweeps/test_sweep.py::test_a_resumed_sweep_keeps_every_finished_status_and_"
               "redoes_the_runs_cut_short",)),
     Mutation("surfer: nose and tail swapped (T W applied at the tail)",
              "surfview/simulation/board.py",
@@ -277,7 +278,7 @@ MUTATIONS = [
              "surfview/simulation/board.py",
              "theta += dt * theta_rate(position[2], v[2], theta,",
              "theta += dt * theta_rate(position[1], v[2], theta,",
-             ("tests/test_board_step.py",)),
+             ("tests/simulation/test_board_step.py",)),
     Mutation("boundary pass: ghosts' p/rho^2 and volume not set",
              "surfview/physics/fluid.py", "if kind[i] == FLUID or kind[i] == GHOST:\n",
              "if kind[i] == FLUID:\n", FLUID_BOUNDARY),
@@ -285,7 +286,7 @@ MUTATIONS = [
              "surfview/physics/fluid.py",
              "return k.diffusion == DIFFUSION_ANTUONO or k.shifting > 0.0",
              "return k.diffusion == DIFFUSION_ANTUONO and k.shifting > 0.0",
-             ("tests/test_regularisation.py::test_the_moments_pass_runs_for_antuono_s_diffusion_"
+             ("tests/physics/test_regularisation.py::test_the_moments_pass_runs_for_antuono_s_diffusion_"
               "or_for_shifting_each_alone",)),
     Mutation("compiled steps (and a GPU batch's): a particle outside the domain does not end "
              "the call",
@@ -307,15 +308,15 @@ MUTATIONS = [
              COMPILED_EDGES),
     Mutation("gpu batch: every run kicked with the first run's time step",
              "surfview/physics/cuda/kernels.py", "dt = dts[i // cap]", "dt = dts[0]",
-             ("tests/test_cuda_backend.py::test_each_run_of_a_batch_is_kicked_and_moved_with_"
+             ("tests/physics/test_cuda_backend.py::test_each_run_of_a_batch_is_kicked_and_moved_with_"
               "its_own_time_step",)),
     Mutation("gpu batch: an inflow layer that overflows its run's share written into the next",
              "surfview/physics/cuda/batch.py", "if n + k > self.cap:", "if n > self.cap:",
-             ("tests/test_cuda_backend.py::test_an_inflow_layer_larger_than_a_run_s_room_grows_"
+             ("tests/physics/test_cuda_backend.py::test_an_inflow_layer_larger_than_a_run_s_room_grows_"
               "every_share",)),
     Mutation("shifting: the largest shift a tenth of h, not of the spacing",
              "surfview/scene/build.py", "shift_limit=float(SHIFT_LIMIT * ph.dx)",
-             "shift_limit=float(SHIFT_LIMIT * ph.h)", ("tests/test_smoothing_ratio.py",)),
+             "shift_limit=float(SHIFT_LIMIT * ph.h)", ("tests/scene/test_smoothing_ratio.py",)),
     Mutation("numba's cache: only the direct importers of an edited module dropped",
              "surfview/compile_cache.py", "todo.append(name)", "pass",
              ("tests/test_compile_cache.py",)),
@@ -324,168 +325,168 @@ MUTATIONS = [
              "for path in cache_files(modules[name]):", ("tests/test_compile_cache.py",)),
     Mutation("SIGTERM not handled as Ctrl-C: the run killed with its summary 'running'",
              "surfview/cli.py", "    sigterm_as_interrupt()  # (serve", "    pass  # (serve",
-             ("tests/test_cli.py::test_ctrl_c_and_sigterm_end_the_run_as_interrupted_with_"
+             ("tests/cli/test_cli.py::test_ctrl_c_and_sigterm_end_the_run_as_interrupted_with_"
               "outputs_kept",)),
     Mutation("sweep: a SIGTERM to the sweep not passed on to its workers",
              "surfview/sweeps/sweep.py", "                    worker.terminate()",
              "                    pass",
-             ("tests/test_sweep.py::test_sigterm_ends_a_sweep_and_its_workers_and_a_resume_"
+             ("tests/sweeps/test_sweep.py::test_sigterm_ends_a_sweep_and_its_workers_and_a_resume_"
               "redoes_only_the_run_cut_short",)),
     Mutation("sweep: a worker waiting for its next run dies of the interrupt with a traceback",
              "surfview/interrupts.py", '        if _WORKER["busy"]:\n            raise err',
              "        if True:\n            raise err",
-             ("tests/test_sweep.py::test_sigterm_ends_a_sweep_and_its_workers_and_a_resume_"
+             ("tests/sweeps/test_sweep.py::test_sigterm_ends_a_sweep_and_its_workers_and_a_resume_"
               "redoes_only_the_run_cut_short",)),
     Mutation("an interrupt while a row is handed out: the observers after it never get it",
              "surfview/simulation/loop.py", "for obs in self.observers[self.handed:]:",
              "for obs in self.observers[len(self.observers):]:",
-             ("tests/test_run_control.py::test_an_interrupt_while_a_row_is_handed_out_leaves_"
+             ("tests/simulation/test_run_control.py::test_an_interrupt_while_a_row_is_handed_out_leaves_"
               "every_observer_every_row_once",)),
     Mutation("progress bar: its end one relaxation short of the run's",
              "surfview/simulation/progress.py", "self.end = max(sim.time, 0.0) + self.duration",
              "self.end = sim.time + self.duration",
-             ("tests/test_cli.py::test_the_progress_bar_runs_from_the_relaxation_to_the_run_s_"
+             ("tests/cli/test_cli.py::test_the_progress_bar_runs_from_the_relaxation_to_the_run_s_"
               "end",)),
     Mutation("SPHERIC Test 2: a first passage taken from the sample after the level",
              "surfview/validation/spheric2.py", "return float(times[i - 1] + (level - a)",
-             "return float(times[i] + (level - a)", ("tests/test_probes.py",)),
+             "return float(times[i] + (level - a)", ("tests/simulation/test_probes.py",)),
     Mutation("kept pair list: the relative-displacement rule without its factor 2 (rebuilt at a "
              "spread of one skin, not half)",
              "surfview/physics/kept_pairs.py",
              "or 2.0 * spread >= (1.0 - 1e-9) * skin",
              "or spread >= (1.0 - 1e-9) * skin",
-             ("tests/test_neighbours.py::test_the_kept_pair_list_is_built_again_exactly_when_a_"
+             ("tests/physics/test_neighbours.py::test_the_kept_pair_list_is_built_again_exactly_when_a_"
               "pair_may_have_come_within_2h",)),
     Mutation("kept pair list: the largest-displacement (wall) rule dropped, only the spread rule "
              "left",
              "surfview/physics/kept_pairs.py",
              "return moved >= (1.0 - 1e-9) * skin or 2.0 * spread",
              "return 2.0 * spread",
-             ("tests/test_neighbours.py::test_the_kept_pair_list_is_built_again_exactly_when_a_"
+             ("tests/physics/test_neighbours.py::test_the_kept_pair_list_is_built_again_exactly_when_a_"
               "pair_may_have_come_within_2h",)),
     Mutation("kept pair list: displacements measured over fluid only (ghosts and the board "
              "ignored)",
              "surfview/physics/kept_pairs.py",
              "if i < 0 or kind[i] == WALL:",
              "if i < 0 or kind[i] != FLUID:",
-             ("tests/test_neighbours.py::test_the_kept_pair_list_is_built_again_exactly_when_a_"
+             ("tests/physics/test_neighbours.py::test_the_kept_pair_list_is_built_again_exactly_when_a_"
               "pair_may_have_come_within_2h",)),
     Mutation("Antuono's gradient: the singular-L threshold 1e-2 lowered to 1e-4",
              "surfview/physics/regularisation.py",
              "SINGULAR_L = 1e-2",
              "SINGULAR_L = 1e-4",
-             ("tests/test_regularisation.py::test_the_renormalised_gradient_is_zero_where_det_l_"
+             ("tests/physics/test_regularisation.py::test_the_renormalised_gradient_is_zero_where_det_l_"
               "is_under_one_hundredth",)),
     Mutation("integral's saturation test: the proportional law's unclipped T with sigma's sign "
              "flipped",
              "surfview/control/weight_shift.py",
              "return 0.5 - gains[live.SIGMA] * error",
              "return 0.5 + gains[live.SIGMA] * error",
-             ("tests/test_pid.py::test_what_the_outer_integral_reads_is_each_law_s_t_before_its_"
+             ("tests/control/test_pid.py::test_what_the_outer_integral_reads_is_each_law_s_t_before_its_"
               "clip",)),
     Mutation("integral's saturation test: the PID law's unclipped T without its integral term",
              "surfview/control/weight_shift.py",
              "return 0.5 - (gains[live.SIGMA] * error + state[PID_INTEGRAL]",
              "return 0.5 - (gains[live.SIGMA] * error",
-             ("tests/test_pid.py::test_what_the_outer_integral_reads_is_each_law_s_t_before_its_"
+             ("tests/control/test_pid.py::test_what_the_outer_integral_reads_is_each_law_s_t_before_its_"
               "clip",)),
     Mutation("PID: the derivative taken at the first step too (no previous error guard)",
              "surfview/control/weight_shift.py",
              "if state[PID_HAS_LAST_ERROR] != 0.0 and dt > 0:",
              "if dt > 0:",
-             ("tests/test_pid.py::test_the_first_step_has_no_derivative_and_the_second_the_"
+             ("tests/control/test_pid.py::test_the_first_step_has_no_derivative_and_the_second_the_"
               "filtered_slope",)),
     Mutation("live values: a key accepted under the wrong section (surfer.sigma sets "
              "controller.sigma)",
              "surfview/control/gains.py",
              "if name not in _SECTION or _SECTION[name] != section:",
              "if name not in _SECTION:",
-             ("tests/test_controller.py::test_a_live_value_is_set_under_its_own_section_only",)),
+             ("tests/control/test_controller.py::test_a_live_value_is_set_under_its_own_section_only",)),
     Mutation("report: best setting ranked by mean error first, runs lost second",
              "surfview/sweeps/report.py",
              "return min(ranked, key=lambda s: (s[\"lost\"], s[\"mean\"]))",
              "return min(ranked, key=lambda s: (s[\"mean\"], s[\"lost\"]))",
-             ("tests/test_report.py::test_the_best_setting_lost_the_fewest_runs_and_then_has_the_"
+             ("tests/sweeps/test_report.py::test_the_best_setting_lost_the_fewest_runs_and_then_has_the_"
               "lowest_mean",)),
     Mutation("report: worst overshoot reported as the smallest",
              "surfview/sweeps/report.py",
              "overshoot=(float(np.nanmax(overshoots))",
              "overshoot=(float(np.nanmin(overshoots))",
-             ("tests/test_report.py::test_the_worst_overshoot_is_the_largest_over_the_runs_that_"
+             ("tests/sweeps/test_report.py::test_the_worst_overshoot_is_the_largest_over_the_runs_that_"
               "kept_their_board",)),
     Mutation("report: a run that never settles counted as settling at once",
              "surfview/sweeps/report.py",
              "s if math.isfinite(s) else d for s, d in settling",
              "s if math.isfinite(s) else 0.0 for s, d in settling",
-             ("tests/test_report.py::test_a_run_that_never_settles_counts_its_whole_duration_in_"
+             ("tests/sweeps/test_report.py::test_a_run_that_never_settles_counts_its_whole_duration_in_"
               "the_mean_settling",)),
     Mutation("table1: best sigma chosen among all, not only those whose runs all completed",
              "surfview/sweeps/report.py",
              "held = [(m, s) for m, s in finite if every_completed[s]]",
              "held = finite",
-             ("tests/test_report.py::test_table1_names_the_best_sigma_among_those_whose_runs_all_"
+             ("tests/sweeps/test_report.py::test_table1_names_the_best_sigma_among_those_whose_runs_all_"
               "completed",)),
     Mutation("report: off the wave judged on the board's height (index 1) instead of its Z (index "
              "2)",
              "surfview/sweeps/report.py",
              "return not region[\"min\"][2] <= z_end <= region[\"max\"][2]",
              "return not region[\"min\"][1] <= z_end <= region[\"max\"][1]",
-             ("tests/test_report.py::test_off_the_wave_is_judged_on_the_board_s_z_against_the_"
+             ("tests/sweeps/test_report.py::test_off_the_wave_is_judged_on_the_board_s_z_against_the_"
               "region_along_the_flow",)),
     Mutation("report: a lost board needs both an early stop and an end off the wave",
              "surfview/sweeps/report.py",
              "summary.get(\"status\") != COMPLETED or off_the_wave(summary))",
              "summary.get(\"status\") != COMPLETED and off_the_wave(summary))",
-             ("tests/test_report.py::test_a_board_is_lost_if_its_run_stopped_early_or_if_it_"
+             ("tests/sweeps/test_report.py::test_a_board_is_lost_if_its_run_stopped_early_or_if_it_"
               "ended_off_the_wave",)),
     Mutation("report: a setting's mean taken over the targets that ran, with some not run",
              "surfview/sweeps/report.py",
              "complete = errors and not missing and all(",
              "complete = errors and all(",
-             ("tests/test_report.py::test_a_setting_with_a_target_not_yet_run_has_no_mean_and_"
+             ("tests/sweeps/test_report.py::test_a_setting_with_a_target_not_yet_run_has_no_mean_and_"
               "cannot_be_best",)),
     Mutation("index.html: the runs table drops its first run",
              "surfview/sweeps/report_html.py",
              "for r in rows[1:])",
              "for r in rows[2:])",
-             ("tests/test_report.py::test_index_html_shows_a_row_for_every_run_and_the_tables_of_"
+             ("tests/sweeps/test_report.py::test_index_html_shows_a_row_for_every_run_and_the_tables_of_"
               "the_report",)),
     Mutation("index.html: comparison.md left out of the page",
              "surfview/sweeps/report_html.py",
              "TABLES = (\"table1.md\", \"comparison.md\", \"spheric2.md\")",
              "TABLES = (\"table1.md\", \"spheric2.md\")",
-             ("tests/test_report.py::test_index_html_shows_a_row_for_every_run_and_the_tables_of_"
+             ("tests/sweeps/test_report.py::test_index_html_shows_a_row_for_every_run_and_the_tables_of_"
               "the_report",)),
     Mutation("free boundary: the inflow buffer keeps ghosts beyond h across the flow too",
              "surfview/physics/open_boundary.py",
              "and across <= 0.0)",
              ")",
-             ("tests/test_open_boundary.py::test_in_the_inflow_buffer_a_ghost_beyond_h_is_kept_"
+             ("tests/physics/test_open_boundary.py::test_in_the_inflow_buffer_a_ghost_beyond_h_is_kept_"
               "only_inside_the_cross_section",)),
     Mutation("free boundary: leaving through the region's bottom (y) not counted as outside",
              "surfview/physics/open_boundary.py",
              "across = max(0.0, below_x, below_y)",
              "across = max(0.0, below_x)",
-             ("tests/test_open_boundary.py::test_a_particle_outside_a_face_by_up_to_h_is_a_ghost_"
+             ("tests/physics/test_open_boundary.py::test_a_particle_outside_a_face_by_up_to_h_is_a_ghost_"
               "and_beyond_h_is_removed",)),
     Mutation("inflow: at most one layer laid per step however far the buffer travelled",
              "surfview/physics/open_boundary.py",
              "while self.upstream_z - self.dx >= self.upstream_start - 1e-12:",
              "if self.upstream_z - self.dx >= self.upstream_start - 1e-12:",
-             ("tests/test_open_boundary.py::test_a_step_that_carries_the_buffer_several_spacings_"
+             ("tests/physics/test_open_boundary.py::test_a_step_that_carries_the_buffer_several_spacings_"
               "lays_as_many_layers",)),
     Mutation("a tank gets a lid (the open top's cut dropped)",
              "surfview/scene/build.py",
              "outer_hi[1] = wall.max[1]  # open top: the side walls end at the rim",
              "pass  # open top: the side walls end at the rim",
-             ("tests/test_scene_build.py::test_a_tank_s_walls_end_at_its_rim_and_leave_the_top_"
+             ("tests/scene/test_scene_build.py::test_a_tank_s_walls_end_at_its_rim_and_leave_the_top_"
               "open",)),
     Mutation("free boundary without an inflow: every ghost upstream of the region kept as the "
              "buffer's",
              "surfview/physics/open_boundary.py",
              "            return np.inf",
              "            return -np.inf",
-             ("tests/test_open_boundary.py::test_without_an_inflow_a_particle_beyond_h_below_the_"
+             ("tests/physics/test_open_boundary.py::test_without_an_inflow_a_particle_beyond_h_below_the_"
               "region_is_removed",)),
 ]
 

@@ -27,7 +27,7 @@ board released), the walls parked as the stepper parks them:
    then check + filter + build x builds per step.
 
 The pairs within 2h are the same in every variant (the kernels give a pair beyond 2h exactly 0;
-``tests/test_neighbours.py`` checks the kept list against a fresh search at every step).
+``tests/physics/test_neighbours.py`` checks the kept list against a fresh search at every step).
 Variant 2 as measured there lists more pairs for every pass; variant 3 pays one filter pass
 instead.
 """

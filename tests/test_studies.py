@@ -125,7 +125,7 @@ def test_the_kernel_timings_run_on_a_coarse_surf(background, name):
 
 
 # run only with --help: it drives a headless Chromium against a live viewer for minutes, and
-# what it calls is the viewer's, which tests/test_viewer.py runs
+# what it calls is the viewer's, which tests/viewer/test_viewer.py runs
 HELP_ONLY = ("viewer_render_cost",)
 
 

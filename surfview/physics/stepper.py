@@ -188,8 +188,8 @@ class FluidStepper:
     particles may have travelled 0.9 skin (the sum over the steps of dt times the largest
     speed), or when particles were added. A parked wall has no pair within 2h and its
     extrapolated pressure is computed afresh before it is used again, so the results are
-    those of the full step to round-off (``tests/test_wall_parking.py``). Without parking the
-    arrays are put in cell order every ``reorder_every`` steps.
+    those of the full step to round-off (``tests/simulation/test_wall_parking.py``). Without
+    parking the arrays are put in cell order every ``reorder_every`` steps.
 
     With the walls parked the pair list is kept over several steps (``kept_pairs``, a
     :class:`VerletPairs` of skin ``KEPT_SKIN`` h), its candidates searched again when they

@@ -10,7 +10,7 @@ momentum equation, the board's step (loads, contact, controller, weight shift, r
 :func:`surfview.simulation.board.advance_board`), the kick, the continuity equation and the
 drift, the open boundary's rules with the removal of the particles that leave, and the
 watchdog's statistics. The results are those of the step-by-step loop bit for bit
-(``tests/test_compiled_steps.py``).
+(``tests/simulation/test_compiled_steps.py``).
 
 A call returns early, and Python takes over, whenever the step needs something only Python
 does, at a defined point of the step:

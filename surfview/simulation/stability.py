@@ -69,7 +69,8 @@ PAIR_CAPACITY = 48  # what the candidates' capacity grows to in a block of water
 BYTES_PER_CELL = 16 + 0.66 * 16
 # The interpreter, numpy and numba's compiled kernels: a run of the 11,000-particle dam break
 # peaks at 173 MB resident (/usr/bin/time -v surfview run dambreak --duration 0.05). The
-# per-particle part is checked against the traced peak of the arrays in tests/test_stiff.py.
+# per-particle part is checked against the traced peak of the arrays in
+# tests/simulation/test_stiff.py.
 BASE_BYTES = 170e6
 
 

@@ -14,7 +14,7 @@ viser 1.1 has no hook for the handshake: it passes its own ``process_request`` (
 the page's files) to ``websockets.asyncio.server.serve``. :func:`guarded_serve` wraps that
 call, while the viewer's server starts, so that the check runs first and viser's own
 ``process_request`` after it. Written for viser 1.1.x on websockets >= 13 (pinned in
-``pyproject.toml``); ``tests/test_viewer.py`` fails if a later viser stops calling ``serve``
+``pyproject.toml``); ``tests/viewer/test_viewer.py`` fails if a later viser stops calling ``serve``
 so (a forged origin would then connect).
 """
 

@@ -22,7 +22,7 @@ summed, as a GPU wants it, and how the statistics and loads are reduced:
 * **Per-particle gather, no atomics on the hot path.** One thread per slot walks the 9 rows
   around its particle and sums over them; every pair is evaluated from both ends (twice the
   arithmetic of the CPU's scatter, which a GPU has to spare) and no two threads write the same
-  particle. The results agree with the CPU's to round-off (``tests/test_cuda_backend.py``).
+  particle. The results agree with the CPU's to round-off (``tests/physics/test_cuda_backend.py``).
 * **Device-resident.** Positions, velocities, densities and the rest stay on the device from
   step to step. Per step the host sends the board's pose and motion, the time step and the
   open boundary's region (three small arrays) and receives six statistics (for the time step

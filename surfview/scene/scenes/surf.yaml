@@ -15,7 +15,7 @@
 # V_f = 2.5 m/s; past that it chokes, a hydraulic jump runs up the ramp and the water piles up
 # behind the board. The rise left for 0.95 m of ramp gives the slope. The bed's particles hang
 # from the sloping surface (a lattice cut at the surface would make a staircase of 2-cm steps
-# that costs the sheet a fifth of its head, tests/test_sheet_flow.py).
+# that costs the sheet a fifth of its head, tests/simulation/test_sheet_flow.py).
 #
 # Why these controller values. The nose is the upstream (-z) end, facing the oncoming water.
 # Flatter than about 0.1 rad nose-up the board planes on the sheet and nose-up (theta < 0)

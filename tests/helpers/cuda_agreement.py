@@ -1,4 +1,4 @@
-"""The cuda backend against the cpu backend on small scenes, for tests/test_cuda_backend.py.
+"""The cuda backend against the cpu backend on small scenes, for tests/physics/test_cuda_backend.py.
 
     NUMBA_ENABLE_CUDASIM=1 python tests/cuda_agreement.py OUT.json [--signatures FILE]
 

@@ -2,6 +2,7 @@
 
 import pytest
 import yaml
+from helpers import REPO
 from helpers.reference import parameter_table
 
 from surfview.errors import ConfigError
@@ -159,13 +160,12 @@ def test_an_adaptive_scene_keeps_its_stepping_at_any_h():
 def test_the_live_preset_s_sweep_file_sets_what_the_preset_sets():
     """sweeps/live-preset.yaml measures the preset docs/resolution.md quotes: its `set` must be
     the preset's overrides, key for key."""
-    from pathlib import Path
 
     import yaml
 
     from surfview.scene.presets import PRESETS
 
-    sweep = yaml.safe_load((Path(__file__).parents[1] / "sweeps" / "live-preset.yaml").read_text())
+    sweep = yaml.safe_load((REPO / "sweeps" / "live-preset.yaml").read_text())
     assert sweep["set"] == dict(PRESETS["live"].overrides)
 
 
