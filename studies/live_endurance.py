@@ -59,7 +59,7 @@ class SliderMoves:
                 self.settings.append((target, sigma))
                 self.errors.append([])
             z = float(sim.board.body.position[2])
-            self.errors[-1].append(abs(z - sim.config.controller.z_target))
+            self.errors[-1].append(abs(z - sim.parameter("controller.z_target")))
         return True
 
 

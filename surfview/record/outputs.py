@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..control.gains import LiveGains
 from ..files import process_alive, process_start, write_json_atomic
 from ..scene.build import count_particles
 from ..scene.loader import to_plain
@@ -176,7 +177,10 @@ class RunDirectory:
             "time_step": {"stepping": sim.config.time.stepping, "dt": sim.config.time.dt,
                           **sim.limits.as_dict()},
             "scene_figures": figures,
-            "parameters": to_plain(sim.config),
+            "parameters": to_plain(sim.config),  # as loaded: the start's values
+            "live_values": {"start": LiveGains(sim.config.controller,
+                                               sim.config.surfer).as_dict(),
+                            "end": sim.live.as_dict()},
             "parameter_changes": [dict(step=step, t=t, key=key, value=value, source=source)
                                   for step, t, key, value, source in sim.parameter_log],
             **self.extra,

@@ -287,7 +287,7 @@ class RerunRecorder:
         self.rec.log("world/board", rr.Transform3D(translation=body.position,
                                                    quaternion=rr.Quaternion(xyzw=[x, y, z, w])))
         if sim.config.surfer is not None:
-            weight = sim.config.surfer.weight
+            weight = sim.parameter("surfer.weight")
             nose, tail = body.world(np.array([board.nose_local, board.tail_local]))
             down = np.array([0.0, -1.0, 0.0])
             shares = np.array([board.weight_ratio, 1.0 - board.weight_ratio])

@@ -104,7 +104,8 @@ class BoardArrays(NamedTuple):
 class BoardSystem:
     """The rigid board, the surfer on it and, if the scene has one, the controller."""
 
-    def __init__(self, config: SceneConfig, stepper: Stepper, body: RigidBody):
+    def __init__(self, config: SceneConfig, stepper: Stepper, body: RigidBody,
+                 gains: LiveGains | None = None):
         self.config = config
         self.stepper = stepper
         self.body = body
@@ -120,7 +121,8 @@ class BoardSystem:
         c = config.controller
         # the live values (Simulation.set_parameter writes them), read by the controller and the
         # weight shift whether compiled or not
-        self.gains = LiveGains(c, config.surfer)
+        # the run's live values (Simulation.live), which its step reads
+        self.gains = gains if gains is not None else LiveGains(c, config.surfer)
         self.controller = OdeController(self.gains, theta=c.theta_target) if c is not None else None
         self.weight_shift = make_weight_shift(c.law) if c is not None else None
         self._no_state = np.zeros(1)  # the state arrays' place without a controller
@@ -368,10 +370,12 @@ def advance_board(dt, released, hold, planar, fluid_load, pos, vel, index, com, 
     return new_com, new_velocity, new_omega_body, new_orientation, touching
 
 
-def surfer_point_masses(c: SceneConfig) -> list:
+def surfer_point_masses(c: SceneConfig, weight: float | None = None) -> list:
     """The surfer's mass W/g carried on the board, half at each contact point
-    (``surfer.carried``); none without a surfer or with ``carried: false``."""
+    (``surfer.carried``; W = ``weight``, else ``surfer.weight``); none without a surfer or
+    with ``carried: false``."""
     if c.surfer is None or not c.surfer.carried:
         return []
     g = c.physics.weight_gravity
-    return [(point, 0.5 * c.surfer.weight / g) for point in contact_points(c)]
+    w = c.surfer.weight if weight is None else weight
+    return [(point, 0.5 * w / g) for point in contact_points(c)]

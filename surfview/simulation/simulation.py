@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 
+from ..control.gains import LiveGains
 from ..physics.open_boundary import InflowSpec, OpenBoundary, inflow_layers
 from ..physics.particles import FLUID, ParticleState
 from ..physics.rigid_body import RigidBody
@@ -58,6 +59,8 @@ class Simulation:
         timestep.check_fixed_step(config, self.limits)
         stability.refuse_if_short_of_memory(config, state.n)
         self.stepper = make_stepper(config, self._state, batch)
+        # the live values in force, the one record of them (the configuration keeps the start's)
+        self.live = LiveGains(config.controller, config.surfer)
         try:
             self.board = self._board()
             self.counts = count_particles(state)
@@ -101,16 +104,22 @@ class Simulation:
         """Change a live parameter (:mod:`surfview.scene.live`) between steps; ConfigError if
         the key may not change or the value is outside its live range. Returns the value."""
         value = check_live_value(self.config, key, value)
-        section, name = key.split(".")
-        if self.board is not None:
-            self.board.gains.set(key, value)  # what the board's step reads
-        # and the configuration, so that what the run reports shows the values in force
-        setattr(getattr(self.config, section), name, value)
+        self.apply_checked(key, value, source)
+        return value
+
+    def apply_checked(self, key: str, value: float, source: str) -> None:
+        """:meth:`set_parameter` for a value :func:`check_live_value` has already accepted (a
+        viewer checks a slider's value when it moves, and applies it between two steps): into
+        :attr:`live`, the one record of the values in force, and the parameter log."""
+        self.live.set(key, value)  # what the board's step, the recorder and the summary read
         if key == "surfer.weight" and self.board is not None and self.config.surfer.carried:
             # a heavier surfer is heavier on the board too: its carried mass follows W
-            self.board.body.set_point_masses(surfer_point_masses(self.config))
-        self.parameter_log.append((self.steps, self.time, key, value, source))
-        return value
+            self.board.body.set_point_masses(surfer_point_masses(self.config, value))
+        self.parameter_log.append((self.steps, self.time, key, float(value), source))
+
+    def parameter(self, key: str) -> float:
+        """The live parameter ``key``'s value in force (the configuration keeps the start's)."""
+        return self.live.get(key)
 
     def _open_boundary(self) -> OpenBoundary | None:
         c = self.config
@@ -137,7 +146,7 @@ class Simulation:
         body = RigidBody(points, c.board.density * dx**3, c.board.center,
                          board_orientation(c), planar=c.board.motion == "planar",
                          point_masses=feet)
-        return BoardSystem(c, self.stepper, body)
+        return BoardSystem(c, self.stepper, body, self.live)
 
     @property
     def released(self) -> bool:

@@ -122,7 +122,7 @@ def _board_figures(config: SceneConfig, times, series, board) -> dict:
                        **step_response(times, series["z"], board.controller.z_target))
     if "draft" in series:
         late = times >= times[0] + 0.75 * (times[-1] - times[0])
-        surfer = config.surfer.weight if config.surfer else 0.0
+        surfer = board.gains.weight if config.surfer else 0.0  # W in force at the end
         g = float(np.linalg.norm(config.physics.gravity))
         width, _, length = board.extent
         # Archimedes for the box of particles: rho0 g A d = M g + W

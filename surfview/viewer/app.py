@@ -107,11 +107,10 @@ def threads_for_clients(cores: int, clients: int, local: bool, asked: int | None
 
 
 def frame_due(new_run: bool, sim_time: float, drawn_time: float) -> bool:
-    """Whether a frame at ``sim_time`` is worth copying and sending: a new run's first, or a
-    frame's worth of simulated time (1/FRAME_RATE s) past the one drawn last, or back before
-    it (a reset). A run slower than real time sends fewer frames, so that a browser on the same
-    machine renders only what moved, and leaves the stepper its cores; the publisher's period
-    caps them at FRAME_RATE a second."""
+    """Whether a frame at ``sim_time`` is worth sending: a new run's first, or one a frame's
+    worth of simulated time (1/FRAME_RATE s) past the last drawn, or before it (a reset). A run
+    slower than real time sends fewer frames, leaving a local browser less to render and the
+    stepper its cores; the publisher's period caps them at FRAME_RATE a second."""
     if new_run or sim_time < drawn_time:
         return True
     return sim_time - drawn_time >= (1.0 - 1e-9) / FRAME_RATE
@@ -169,7 +168,7 @@ class ViewerApp:
         self.drawn_frame: Frame | None = None
         self.live: LiveRun | None = None
         self._build_static_gui()
-        self.server.on_client_connect(self._on_connect)
+        self.server.on_client_connect(self._aim_camera)
         self._start(config)
         self._publisher = threading.Thread(target=self._publish_loop, name="surfview-publisher",
                                            daemon=True)
@@ -224,7 +223,7 @@ class ViewerApp:
                 return
             changes = []
             if same_scene and old is not None:
-                for key, value in old.values.items():
+                for key, value in old.changed_values().items():
                     changes.append((key, value, "slider"))
             if old is not None:
                 old.stop()
@@ -321,7 +320,7 @@ class ViewerApp:
 
     def _add_slider(self, live: LiveRun, p: LiveParameter) -> None:
         gui = self.server.gui
-        value = live.values.get(p.key, live.parameter(p.key))
+        value = live.parameter(p.key)
         label = p.label + (f" [{p.unit}]" if p.unit else "")
         if p.log_scale:
             lo, hi = math.log10(p.minimum), math.log10(p.maximum)
@@ -360,7 +359,7 @@ class ViewerApp:
             value = live.set_parameter(p.key, float(value), "slider")
         except ConfigError as err:
             self._notify(f"{p.label}: not applied", str(err))
-            value = live.values.get(p.key, live.parameter(p.key))
+            value = live.parameter(p.key)
         self._syncing = True
         try:
             main.value = value
@@ -470,8 +469,8 @@ class ViewerApp:
                     self.board_box.wxyz = frame.board.wxyz
                     self.contact_arrows.points = self._arrow_points(frame.board)
                 if live.config.controller is not None:
-                    pos = self.target_marker.position
-                    self.target_marker.position = (pos[0], pos[1], live.config.controller.z_target)
+                    x, y, _ = self.target_marker.position
+                    self.target_marker.position = (x, y, live.parameter("controller.z_target"))
         self.frames_sent += 1
         self.drawn_frame = frame
 
@@ -491,9 +490,6 @@ class ViewerApp:
             span = float(np.max(hi - lo))
             client.camera.position = tuple(target + np.array([1.3 * span, 0.4 * span, 0.2 * span]))
         client.camera.look_at = tuple(target)
-
-    def _on_connect(self, client) -> None:
-        self._aim_camera(client)
 
     # -- the publisher ------------------------------------------------------------------------
 

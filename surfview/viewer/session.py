@@ -117,7 +117,6 @@ class LiveRun:
         self._history: dict[str, list[float]] = {}
         self._rates = Rates()
         self._last_mark = 0
-        self.values = {key: value for key, value, _ in initial_changes}
         for key, value, source in initial_changes:
             check_live_value(config, key, value)
             self._pending.append((key, float(value), source))
@@ -152,16 +151,34 @@ class LiveRun:
         return self._thread.is_alive()
 
     def set_parameter(self, key: str, value, source: str = "slider") -> float:
+        """Check a change at once (ConfigError naming what is allowed) and queue it for the
+        stepping thread, which applies it between two steps; returns the value."""
         value = check_live_value(self.config, key, value)
         with self._lock:
             self._pending.append((key, value, source))
-            self.values[key] = value
         return value
 
     def parameter(self, key: str) -> float:
-        """The value the simulation uses now (after the last applied change)."""
+        """The value of ``key`` as the user last set it: a change still queued, else the run's
+        value in force (:attr:`Simulation.live`), else the scene's."""
+        with self._lock:
+            queued = [value for k, value, _ in self._pending if k == key]
+        if queued:
+            return queued[-1]
+        sim = self.sim
+        if sim is not None:
+            return sim.parameter(key)
         section, name = key.split(".")
         return float(getattr(getattr(self.config, section), name))
+
+    def changed_values(self) -> dict[str, float]:
+        """Every live value this run changed (applied or queued), as it stands now: what a
+        reset carries over to the next run."""
+        sim = self.sim
+        changed = {key: value for _, _, key, value, _ in (sim.parameter_log if sim else [])}
+        with self._lock:
+            changed.update((key, value) for key, value, _ in self._pending)
+        return changed
 
     def use_threads(self, threads: int) -> None:
         """Step with ``threads`` numba threads from the next compiled call on (at most the
@@ -229,7 +246,7 @@ class LiveRun:
             with self._lock:
                 changes, self._pending = self._pending, []
             for key, value, source in changes:
-                sim.set_parameter(key, value, source)
+                sim.apply_checked(key, value, source)  # (checked when it was queued)
         wanted, self._threads_wanted = self._threads_wanted, None
         if wanted is not None:
             taken = use_numba_threads(wanted)  # (clamped to the pool)
@@ -255,7 +272,7 @@ class LiveRun:
             nose, tail = body.world(np.array([b.nose_local, b.tail_local]))
             board = BoardFrame(body.position.copy(), body.orientation.copy(), b.extent.copy(),
                                nose, tail, float(b.weight_ratio),
-                               float(sim.config.surfer.weight) if sim.config.surfer else 0.0)
+                               sim.parameter("surfer.weight") if sim.config.surfer else 0.0)
         self._serial += 1
         self._frame = Frame(self._serial, sim.time, sim.steps,
                             s.pos[fluid].astype(np.float32),

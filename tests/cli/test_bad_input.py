@@ -120,13 +120,10 @@ def small_surf():
 ])
 def test_a_live_value_outside_its_range_never_reaches_the_run(small_surf, key, value, words):
     """What a slider (or a browser sending anything) may set: the declared live range only."""
-    before = (small_surf.config.controller.sigma, small_surf.config.controller.mu,
-              small_surf.config.controller.z_target, small_surf.config.surfer.weight)
+    before = small_surf.live.as_dict()
     with pytest.raises(ConfigError, match=words):
         small_surf.set_parameter(key, value, "slider")
-    after = (small_surf.config.controller.sigma, small_surf.config.controller.mu,
-             small_surf.config.controller.z_target, small_surf.config.surfer.weight)
-    assert after == before
+    assert small_surf.live.as_dict() == before
     assert small_surf.parameter_log == []
 
 

@@ -130,7 +130,8 @@ def test_a_change_during_the_run_appears_in_params_at_its_step(tmp_path):
     params = read_entities(path)["/params"]
     changed = [r for r in params if r["TextLog:text"][0] == "controller.sigma = 20.0 (slider)"]
     assert [r["step"] for r in changed] == [123]
-    assert sim.config.controller.sigma == 20.0
+    assert sim.parameter("controller.sigma") == 20.0
+    assert sim.config.controller.sigma == config.controller.sigma == 10.0  # as loaded
 
 
 def test_a_scene_without_board_records_no_board_or_controller(tmp_path):

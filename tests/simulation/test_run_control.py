@@ -435,7 +435,7 @@ def test_a_change_from_another_thread_is_applied_between_two_steps_and_logged(tm
     """The viewer's path: LiveRun.set_parameter from the page's thread while the stepper runs.
     The change lands at one step boundary (every step before it saw the old sigma, every step
     after the new), and summary.json lists it under parameter_changes with its step, time and
-    source."""
+    source, and the values at the start and the end under live_values."""
     import time
 
     from surfview.viewer.session import LiveRun
@@ -447,7 +447,7 @@ def test_a_change_from_another_thread_is_applied_between_two_steps_and_logged(tm
         def on_sample(self, sim, row): ...
         def on_end(self, sim, result): ...
         def on_step(self, sim):
-            seen.append((sim.steps, sim.config.controller.sigma))
+            seen.append((sim.steps, sim.parameter("controller.sigma")))
 
     config = load_scene("surf", ["physics.h=0.04", "relaxation.duration=0.01"])
     writer = RunDirectory(tmp_path / "live")
@@ -473,6 +473,11 @@ def test_a_change_from_another_thread_is_applied_between_two_steps_and_logged(tm
     summary = json.loads((tmp_path / "live" / "summary.json").read_text())
     assert summary["parameter_changes"] == [
         {"step": step, "t": t, "key": "controller.sigma", "value": 30.0, "source": "slider"}]
+    # the configuration as loaded, the values in force from the one record of them
+    assert summary["parameters"]["controller"]["sigma"] == config.controller.sigma == 10.0
+    live_values = summary["live_values"]
+    assert live_values["start"]["controller.sigma"] == 10.0
+    assert live_values["end"] == {**live_values["start"], "controller.sigma": 30.0}
 
 
 def test_a_paused_live_run_serves_frames_for_as_long_as_it_is_paused():

@@ -205,7 +205,7 @@ def test_sliders_set_the_values_the_running_controller_uses(browser, app):
         controller = lambda: live.sim.board.controller  # noqa: E731
         with stepping(app):
             type_value(page, "σ (weight shift gain)", 25)
-            wait_for(lambda: live.sim.config.controller.sigma == 25.0, 20,
+            wait_for(lambda: live.sim.parameter("controller.sigma") == 25.0, 20,
                      "sigma = 25 in the run")
         # The rest is typed with the run paused: a paused run applies a change between steps
         # through the same call, and headless Chromium draws the page in software, so with the
@@ -223,7 +223,7 @@ def test_sliders_set_the_values_the_running_controller_uses(browser, app):
         # a value beyond the declared range never reaches the run
         type_value(page, "σ (weight shift gain)", 5000)
         time.sleep(1.0)
-        assert live.sim.config.controller.sigma <= 1000.0
+        assert live.sim.parameter("controller.sigma") <= 1000.0
         with pytest.raises(ConfigError, match="controller.sigma"):
             live.set_parameter("controller.sigma", 5000.0)
         with pytest.raises(ConfigError, match="not 0"):
@@ -231,17 +231,19 @@ def test_sliders_set_the_values_the_running_controller_uses(browser, app):
         # W, theta~ and theta_m reach the run the same way (the board is not disturbed for the
         # next tests while paused); a heavier surfer is heavier on the board too (the carried
         # mass follows W)
-        config = live.sim.config
+        now = live.sim.parameter  # the values in force (the configuration keeps the start's)
         mass_before = live.sim.board.body.mass
-        weight_before = config.surfer.weight
+        weight_before = now("surfer.weight")
+        assert weight_before == live.sim.config.surfer.weight
         type_value(page, "W (surfer's weight) [N]", weight_before + 4)
-        wait_for(lambda: config.surfer.weight == weight_before + 4, 20, "W in the run")
+        wait_for(lambda: now("surfer.weight") == weight_before + 4, 20, "W in the run")
+        assert live.sim.config.surfer.weight == weight_before  # as loaded
         assert live.sim.board.body.mass == pytest.approx(mass_before + 4 / 9.81)
-        trim_before, cap_before = config.controller.theta_target, config.controller.theta_max
+        trim_before, cap_before = now("controller.theta_target"), now("controller.theta_max")
         type_value(page, "θ̃ (trim inclination) [rad]", 0.05)
         wait_for(lambda: controller().theta_target == 0.05, 20, "theta~ in the controller")
         type_value(page, "θ_m (largest target inclination) [rad]", 0.15)
-        wait_for(lambda: config.controller.theta_max == 0.15, 20, "theta_m in the weight shift")
+        wait_for(lambda: now("controller.theta_max") == 0.15, 20, "theta_m in the weight shift")
         changes = [(key, value, source) for _, _, key, value, source in live.sim.parameter_log]
         assert ("surfer.weight", weight_before + 4, "slider") in changes
         assert ("controller.theta_target", 0.05, "slider") in changes
@@ -252,10 +254,10 @@ def test_sliders_set_the_values_the_running_controller_uses(browser, app):
         type_value(page, "W (surfer's weight) [N]", weight_before)
         type_value(page, "θ̃ (trim inclination) [rad]", trim_before)
         type_value(page, "θ_m (largest target inclination) [rad]", cap_before)
-        wait_for(lambda: live.sim.config.controller.sigma == 10.0, 20, "sigma = 10 again")
+        wait_for(lambda: now("controller.sigma") == 10.0, 20, "sigma = 10 again")
         wait_for(lambda: controller().mu == mu_before, 20, "mu again")
-        wait_for(lambda: config.controller.theta_max == cap_before, 20, "theta_m again")
-        wait_for(lambda: config.surfer.weight == weight_before, 20, "W again")
+        wait_for(lambda: now("controller.theta_max") == cap_before, 20, "theta_m again")
+        wait_for(lambda: now("surfer.weight") == weight_before, 20, "W again")
     finally:
         page.close()
 
@@ -519,7 +521,8 @@ def test_the_pid_law_brings_its_gains_to_the_sliders(browser, tmp_path):
         assert isinstance(viewer.live.sim.board.weight_shift, PidShift)
         # a change goes through the same checked path as the σ, Z̃ and μ sliders above
         viewer.live.set_parameter("controller.ki", 20.0)
-        wait_for(lambda: viewer.live.sim.config.controller.ki == 20.0, 20, "K_i = 20 in the run")
+        wait_for(lambda: viewer.live.sim.parameter("controller.ki") == 20.0, 20,
+                 "K_i = 20 in the run")
         page.close()
     finally:
         viewer.stop()
