@@ -168,7 +168,16 @@ class BatchedSteps:
         take fewest asks for); returns (why it stopped, whole steps, fluid updates done)."""
         stepper = self.stepper
         batch = stepper.batch
-        batch.meet(self.run, "steps", (_BatchDriver.of(batch), self, int(max_steps)))
+        leader, requests = batch.gather(self.run, "steps", (self, int(max_steps)))
+        if leader:
+            # every run's steps, by this thread, while the others wait at the barrier
+            try:
+                with batch.device_lock:
+                    _BatchDriver.of(batch).execute(batch, requests)
+            except BaseException as err:
+                batch.abandon(err)
+                raise
+            batch.scatter({})
         why, whole, updates, stats, removed, upstream, touching, loads, particle_steps = \
             self.result
         sim = self.sim
@@ -233,10 +242,10 @@ class _BatchDriver:
         return self._boards
 
     def execute(self, batch, requests: dict) -> None:
-        """Take min(k) steps of every requesting run (``requests[r]`` = (driver, part, k)) and
+        """Take min(k) steps of every requesting run (``requests[r]`` = (part, k)) and
         leave each run's results in its part (``BatchedSteps.result``)."""
-        parts = {r: request[1] for r, request in requests.items()}
-        steps_asked = min(request[2] for request in requests.values())
+        parts = {r: request[0] for r, request in requests.items()}
+        steps_asked = min(request[1] for request in requests.values())
         k = self.runs
         active = np.zeros(k, dtype=np.bool_)
         dt = np.zeros(k)

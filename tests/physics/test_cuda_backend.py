@@ -27,7 +27,7 @@ import numpy as np
 import pytest
 from helpers import REPO, run_cli
 
-AGREEMENT = REPO / "tests" / "helpers" / "cuda_agreement.py"  # run as a script
+AGREEMENT_SCRIPT = REPO / "tests" / "helpers" / "cuda_agreement.py"  # run as a script
 IN_CI = os.environ.get("CI") == "true"
 SIMULATOR = {"NUMBA_ENABLE_CUDASIM": "1"}
 ROUND_OFF = 1e-12  # relative to the largest value of the field
@@ -54,7 +54,7 @@ def _agreement(out: Path, simulator: bool, signatures: Path | None = None) -> di
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_ENABLE_CUDASIM"}
     if simulator:
         env.update(SIMULATOR)
-    command = [sys.executable, str(AGREEMENT), str(out)]
+    command = [sys.executable, str(AGREEMENT_SCRIPT), str(out)]
     if signatures is not None:
         command += ["--signatures", str(signatures)]
     done = subprocess.run(command, capture_output=True, text=True, timeout=900, env=env,
@@ -74,7 +74,7 @@ def agreement(test):
     """The test reads the simulator's agreement cases (the ``simulated`` fixture)."""
     for name, cases in AGREEMENT.items():
         test = pytest.mark.background(
-            name, "python", str(AGREEMENT), "{out}/agreement.json",
+            name, "python", str(AGREEMENT_SCRIPT), "{out}/agreement.json",
             "--signatures", "{out}/signatures.pkl", "--cases", cases,
             env={**SIMULATOR, "NUMBA_NUM_THREADS": "1"}, cost=40)(test)
     return test
@@ -220,7 +220,7 @@ def test_every_kernel_compiles_for_a_gpu(simulated, tmp_path):
     _, signatures = simulated
     out = tmp_path / "compiled.json"
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_ENABLE_CUDASIM"}
-    done = subprocess.run([sys.executable, str(AGREEMENT), str(out),
+    done = subprocess.run([sys.executable, str(AGREEMENT_SCRIPT), str(out),
                            "--compile", str(signatures)], capture_output=True, text=True,
                           timeout=600, env=env, cwd=REPO)
     if done.returncode != 0 and "nvvm" in done.stderr.lower() and not IN_CI:

@@ -47,7 +47,8 @@ block of cells, its inputs and results are rows of the small per-run arrays, and
 above are made once per step for all K runs. Each run keeps its own ``Simulation`` and steps
 in a thread of its own, meeting the others at a step's three device phases
 (:meth:`Simulation.step`) or once for several steps (:meth:`Simulation.step_many`: the
-"steps" meeting, whose steps :mod:`surfview.simulation.batch_steps` takes for all runs).
+runs gather at a barrier, :meth:`CudaBatch.gather`, and the last to arrive takes every run's
+steps, :mod:`surfview.simulation.batch_steps`; the batch itself calls nothing above it).
 
 Every kernel loops over its items with a grid stride, so any launch shape is correct: on a GPU
 blocks of :data:`THREADS` threads, under numba-cuda's simulator (``NUMBA_ENABLE_CUDASIM=1``,

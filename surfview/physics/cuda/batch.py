@@ -89,6 +89,8 @@ class CudaBatch:
         self._phase: str | None = None
         self._generation = 0
         self._results: dict[int, object] = {}
+        self._gathering = False  # the pending phase is a gather's: its leader does the work
+        self._leading = False  # a gather's leader has its requests and works
         self._error: BaseException | None = None
         self._last_lap = 0.0
 
@@ -253,6 +255,8 @@ class CudaBatch:
                     f"the runs of a batch fell out of step: run {run} asks for '{phase}' while "
                     f"others wait in '{self._phase}' (batch only runs of the same scene and "
                     f"time.stepping)"))
+            if self._gathering:
+                self._fail(BatchError(f"run {run} asks for '{phase}' while the others gather"))
             self._requests[run] = request
             if self._active <= set(self._requests):
                 self._execute()
@@ -261,6 +265,52 @@ class CudaBatch:
                     self._meeting.wait()
                 self._check()
             return self._results.get(run)
+
+    def gather(self, run: int, phase: str, request) -> tuple[bool, object]:
+        """A barrier whose work the caller does: wait for every active run to ask for
+        ``phase``. The last to arrive (or, after a run left the batch, the first waiting run
+        to wake) gets every run's request, ``(True, {run: request})``, does the phase and ends
+        the meeting with :meth:`scatter` (or :meth:`abandon` if it fails); the others get
+        ``(False, their share of the results)``. The batch knows nothing of the work: it is the
+        barrier and the device, and calls no code of the layers above it."""
+        with self._meeting:
+            self._check()
+            generation = self._generation
+            if self._phase is None:
+                self._phase, self._gathering = phase, True
+            elif phase != self._phase or not self._gathering:
+                self._fail(BatchError(
+                    f"the runs of a batch fell out of step: run {run} asks for '{phase}' while "
+                    f"others wait in '{self._phase}' (batch only runs of the same scene and "
+                    f"time.stepping)"))
+            self._requests[run] = request
+            while self._generation == generation:
+                if not self._leading and self._active <= set(self._requests):
+                    self._leading = True
+                    return True, dict(self._requests)
+                self._meeting.wait()
+                self._check()
+            return False, self._results.get(run)
+
+    def scatter(self, results: dict) -> None:
+        """End the meeting a :meth:`gather`'s leader did the work of: ``results[run]`` is
+        what each waiting run's gather returns."""
+        with self._meeting:
+            self._results = results
+            self.phases[self._phase] = self.phases.get(self._phase, 0) + 1
+            self._end_meeting()
+
+    def abandon(self, err: BaseException) -> None:
+        """A gather's leader failed: every waiting run raises a BatchError naming ``err``."""
+        with self._meeting:
+            self._error = self._error or err
+            self._end_meeting()
+
+    def _end_meeting(self) -> None:
+        self._phase, self._requests = None, {}
+        self._gathering = self._leading = False
+        self._generation += 1
+        self._meeting.notify_all()
 
     def leave(self, run: int) -> None:
         """A run ended: the batch goes on without it (its rows are no longer stepped)."""
@@ -277,7 +327,10 @@ class CudaBatch:
                     self._upload_counts()
                     self._changed()
                 if self._active and self._requests and self._active <= set(self._requests):
-                    self._execute()
+                    if self._gathering:
+                        self._meeting.notify_all()  # a waiting run takes the lead
+                    else:
+                        self._execute()
             except BaseException as err:  # recorded: the waiting runs raise it
                 self._error = self._error or err
                 self._meeting.notify_all()
@@ -299,8 +352,7 @@ class CudaBatch:
 
     def _phase_work(self, phase: str):
         """What a meeting for ``phase`` does, for every run's request at once."""
-        work = {"forces": self._forces, "advance": self._advance, "boundary": self._boundary,
-                "steps": self._steps}
+        work = {"forces": self._forces, "advance": self._advance, "boundary": self._boundary}
         if phase not in work:
             raise BatchError(f"no phase '{phase}' in a batch (one of {', '.join(work)})")
         return work[phase]
@@ -453,13 +505,6 @@ class CudaBatch:
         if counts[:, 1].any():
             self._compact()
         return counts
-
-    def _steps(self, requests: dict) -> dict:
-        """Several steps of every run in one meeting: each request is (driver, ...) and the
-        driver (the simulation's, :mod:`surfview.simulation.batch_steps`) takes the steps
-        with the device phases above; each run's share of its result."""
-        driver = next(iter(requests.values()))[0]
-        return driver.execute(self, requests)
 
     # -- what one run does at once -----------------------------------------------------------
 
