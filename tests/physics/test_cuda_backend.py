@@ -530,3 +530,49 @@ def test_on_a_real_gpu_the_backends_agree(tmp_path):
     results = _agreement(tmp_path / "agreement.json", False)
     for result in results.values():
         _assert_round_off(result)
+
+
+def test_a_batch_is_a_barrier_whose_last_arrival_does_the_work():
+    """CudaBatch.gather: every active run waits; the last to arrive gets every request and
+    does the work (the batch calls nothing of it), scatter hands each waiting run its share;
+    abandon makes every waiting run raise, naming the leader's failure."""
+    import threading
+
+    from surfview.physics.cuda.batch import BatchError, CudaBatch
+
+    batch = CudaBatch()
+    batch._active = {0, 1, 2}  # (three sealed runs: the barrier alone is under test)
+    got: dict[int, object] = {}
+
+    def run(r: int, fail: bool = False) -> None:
+        try:
+            leader, value = batch.gather(r, "steps", r * 10)
+            if leader:
+                got["leader"], got["requests"] = r, value
+                if fail:
+                    batch.abandon(RuntimeError("the device fell over"))
+                    return
+                batch.scatter({k: v + 1 for k, v in value.items()})
+            else:
+                got[r] = value
+        except BatchError as err:
+            got[r] = err
+
+    for fail in (False, True):
+        got.clear()
+        threads = [threading.Thread(target=run, args=(r, fail)) for r in range(3)]
+        for t in threads[:2]:
+            t.start()
+        threads[0].join(0.5)
+        assert threads[0].is_alive() and "leader" not in got  # two of three: all wait
+        threads[2].start()
+        for t in threads:
+            t.join(10)
+        assert got["requests"] == {0: 0, 1: 10, 2: 20}
+        waiting = [r for r in range(3) if r != got["leader"]]
+        if fail:
+            assert all("the device fell over" in str(got[r]) for r in waiting)
+        else:
+            assert {r: got[r] for r in waiting} == {r: r * 10 + 1 for r in waiting}
+            assert batch.phases["steps"] == 1
+        batch._error = None  # (a failed batch stays failed; the next round starts afresh)
