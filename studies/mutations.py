@@ -130,7 +130,9 @@ MUTATIONS = [
              "hydro = 1.4 * rho0 / (c * c) if", FLUID_CONTINUITY),
     Mutation("Tait EOS without its -1 (pressure rho0 c^2/gamma at rest)",
              "surfview/physics/fluid.py", "return b * ((rho / rho0) ** gamma - 1.0)",
-             "return b * (rho / rho0) ** gamma", FLUID_MOMENTUM),
+             "return b * (rho / rho0) ** gamma",
+             # (the step's p/rho^2 are the boundary pass's: fluid.boundary_pressure sets them)
+             (*FLUID_MOMENTUM, FLUID + "boundary_pressure_matches_naive")),
     Mutation("artificial viscosity on receding pairs too",
              "surfview/physics/fluid.py", "mu = h * min(vr, 0.0) / (r2 + eta2)",
              "mu = h * vr / (r2 + eta2)", FLUID_MOMENTUM),
