@@ -9,11 +9,12 @@ every step (``studies/neighbour_search.py``).
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
 
-from .neighbours import NeighbourGrid, chunk_length
+from .neighbours import GridArrays, NeighbourGrid, chunk_length
 from .particles import BODY, FLUID, GHOST, WALL  # noqa: F401 (the kernels below read them)
 
 
@@ -167,6 +168,21 @@ def filter_pairs(pos, kind, cand_order, cand, cand_count, cand_solid_from, curre
     return live
 
 
+class KeptArrays(NamedTuple):
+    """A :class:`VerletPairs`' state and whole buffers by name, as the compiled step reads
+    them (:meth:`VerletPairs.arrays`)."""
+
+    state: np.ndarray      # [N_KEPT] valid, built count, largest offset
+    skin: float            # [m]
+    radius: float          # 2h, the pairs' radius [m]
+    kinds: np.ndarray      # [room] the candidates' kinds (a ghost as fluid)
+    built_ids: np.ndarray  # [room] by build index
+    where: np.ndarray      # [id bound] id -> index scratch
+    current: np.ndarray    # [room] a built particle's index now
+    built_pos: np.ndarray  # [room, 3] its position at the build
+    candidates: GridArrays  # the candidates' grid, radius 2h + skin
+
+
 class VerletPairs:
     """A pair list kept over several steps (a Verlet list) and filtered every step.
 
@@ -207,6 +223,12 @@ class VerletPairs:
         the built particles (``room`` rows); ``where`` (id -> index scratch)."""
         return {"kinds": self._kinds, "built_ids": self._built_ids, "current": self._current,
                 "built_pos": self._built_pos, "where": self._where}
+
+    def arrays(self) -> KeptArrays:
+        """The list as one record of its whole buffers, for a compiled caller."""
+        return KeptArrays(self.state, float(self.skin), float(2.0 * self.h), self._kinds,
+                          self._built_ids, self._where, self._current, self._built_pos,
+                          self.candidates.arrays())
 
     def resize(self, n: int, id_bound: int = 0) -> None:
         """Room for n particles with ids below ``id_bound`` (kept when larger, the build kept

@@ -38,6 +38,7 @@ pressure sums only those, and the momentum equation knows a pair's kind from its
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
@@ -270,6 +271,27 @@ def mark_needed(cell_of, kind, dims, reach, marks, work, needed):
     return count
 
 
+class GridArrays(NamedTuple):
+    """A :class:`NeighbourGrid`'s geometry and whole buffers by name, as the compiled step
+    reads them (:meth:`NeighbourGrid.arrays`)."""
+
+    origin: np.ndarray       # [3] the grid's lower corner [m]
+    cell_size: float         # [m]
+    dims: np.ndarray         # [3] cells along each axis
+    reach: int               # cells searched each side
+    radius: float            # the search radius [m]
+    cell_of: np.ndarray      # [room] a particle's cell (in the last bin's box)
+    cell_start: np.ndarray   # [cells + 1]
+    fluid_before: np.ndarray  # [cells + 1]
+    order: np.ndarray        # [room] slot -> particle
+    sorted_pos: np.ndarray   # [room, 3]
+    sorted_kind: np.ndarray  # [room]
+    box: np.ndarray          # [6] the last bin's first cell and size
+    pairs: np.ndarray        # [room, capacity] int32
+    count: np.ndarray        # [room] int32
+    solid_from: np.ndarray   # [room] int32
+
+
 class NeighbourGrid:
     """Cell grid over a box and the pair list it produces.
 
@@ -319,6 +341,15 @@ class NeighbourGrid:
         """The per-particle arrays' whole buffers by name (``room`` rows), and the pair list's
         as ``pairs`` [room, capacity]."""
         return {**self._buffers, "pairs": self._pairs_buffer}
+
+    def arrays(self) -> GridArrays:
+        """The grid as one record of its whole buffers (``room`` rows), for a compiled
+        caller."""
+        b = self._buffers
+        return GridArrays(self.origin, float(self.cell_size), self.dims, int(self.reach),
+                          float(self.radius), b["cell_of"], self.cell_start, self.fluid_before,
+                          b["order"], b["sorted_pos"], b["sorted_kind"], self.box,
+                          self._pairs_buffer, b["count"], b["solid_from"])
 
     def resize(self, n: int) -> None:
         """Fit the arrays to ``n`` particles (the count may change between steps): views of

@@ -16,6 +16,7 @@ the region holds.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
@@ -103,6 +104,31 @@ def inflow_layers(smoothing_ratio: float) -> int:
     return support_layers(smoothing_ratio) + 1
 
 
+class BoundaryArrays(NamedTuple):
+    """What the compiled step reads of an :class:`OpenBoundary` (:meth:`OpenBoundary.arrays`;
+    ``present`` False: a run without one, the rest not read)."""
+
+    present: bool
+    lower: np.ndarray      # [3] the region
+    upper: np.ndarray      # [3]
+    h: float
+    rho0: float
+    buffer_z_min: float    # the inflow buffer's upstream end
+    keep: np.ndarray       # [room] scratch: a particle survives the rules
+    has_inflow: bool
+    upstream: np.ndarray   # [1] the inflow buffer's most upstream layer, advanced per step
+    inflow_speed: float
+    dx: float              # the layers' spacing
+    upstream_start: float  # a layer is due once upstream - dx reaches this
+
+
+def no_boundary(lower, upper) -> BoundaryArrays:
+    """:class:`BoundaryArrays` of a run without an open boundary (of the same types)."""
+    return BoundaryArrays(False, np.asarray(lower, dtype=np.float64),
+                          np.asarray(upper, dtype=np.float64), 0.0, 0.0, 0.0,
+                          np.ones(1, dtype=np.bool_), False, np.zeros(1), 0.0, 0.0, 0.0)
+
+
 class OpenBoundary:
     """Applies the free-boundary rules to a :class:`ParticleState` after every step."""
 
@@ -156,6 +182,21 @@ class OpenBoundary:
         if len(self._keep) < n:
             self._keep = np.ones(max(n, int(1.5 * len(self._keep))), dtype=np.bool_)
         return self._keep
+
+    @property
+    def feeding(self) -> bool:
+        """Whether an inflow lays layers (it has one, and its buffer has been laid)."""
+        return self.inflow is not None and self.upstream_z is not None
+
+    def arrays(self, n: int, upstream: np.ndarray) -> BoundaryArrays:
+        """The record the compiled step reads, for n particles; ``upstream`` [1] takes
+        :attr:`upstream_z` (the step advances it there: the caller gives it back)."""
+        feeding = self.feeding
+        upstream[0] = self.upstream_z if feeding else 0.0
+        return BoundaryArrays(True, self.lower, self.upper, float(self.h), float(self.rho0),
+                              float(self.buffer_z_min()), self.keep_buffer(n), feeding,
+                              upstream, float(self.inflow.speed) if feeding else 0.0,
+                              float(self.dx), float(self.upstream_start) if feeding else 0.0)
 
     def update(self, state: ParticleState, dt: float) -> bool:
         """Convert, remove and feed particles; True when the particle set changed in a way

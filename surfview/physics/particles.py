@@ -11,6 +11,7 @@ each axis and its faces lie half a spacing outside the outermost particles.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
@@ -107,6 +108,19 @@ def compact_rows(keep, n, pos, vel, rho, mass, kind, ids, local):
     return j
 
 
+class ParticleArrays(NamedTuple):
+    """A :class:`ParticleState`'s whole buffers by name, as the compiled step reads them
+    (``capacity`` rows; the live ones first, compacted in place)."""
+
+    pos: np.ndarray    # [capacity, 3] m
+    vel: np.ndarray    # [capacity, 3] m/s
+    rho: np.ndarray    # [capacity] kg/m^3
+    mass: np.ndarray   # [capacity] kg
+    kind: np.ndarray   # [capacity] int8
+    ids: np.ndarray    # [capacity] int64
+    local: np.ndarray  # [capacity, 3] m, body frame
+
+
 class ParticleState:
     """Every particle of a run, in flat arrays.
 
@@ -147,6 +161,10 @@ class ParticleState:
         nothing), for a compiled caller that compacts them in place and then calls
         :meth:`resize` with the new count."""
         return self._buffers
+
+    def arrays(self) -> ParticleArrays:
+        """The whole buffers as one record (:attr:`buffers`), for a compiled caller."""
+        return ParticleArrays(*(self._buffers[name] for name in self.FIELDS))
 
     @property
     def capacity(self) -> int:

@@ -1,4 +1,6 @@
-"""One WCSPH time step: neighbour search, forces, and a semi-implicit (symplectic) Euler update.
+"""The fluid's side of a WCSPH step: its state, work arrays and statistics, and the
+semi-implicit (symplectic) Euler update the step takes (compiled with the rest of the step in
+:mod:`surfview.simulation.step`).
 
 The update, per step of length dt, from positions x^n, velocities u^n, densities rho^n:
 
@@ -18,16 +20,15 @@ dt. The price is one extra pass over the pair list per step, not a second neighb
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 import numba as nb
 import numpy as np
 
 from . import fluid, regularisation
 from .kept_pairs import VerletPairs
-from .neighbours import NeighbourGrid, mark_needed
+from .neighbours import NeighbourGrid
 from .particles import BODY, FLUID, WALL, ParticleState, fluid_summary
 from .rigid_body import MOTION_SIZE, place_points, resultant
 
@@ -83,6 +84,24 @@ def reduce_stats(raw, out):
     out[STEP_OUTSIDE] = outside
 
 
+class WorkArrays(NamedTuple):
+    """A :class:`FluidStepper`'s work arrays by name, whole buffers as large as the state's
+    (:meth:`FluidStepper.work_arrays`), as the compiled step reads and writes them."""
+
+    acc: np.ndarray               # [rows, 3] the momentum equation's acceleration
+    body_pressure: np.ndarray     # [rows, 3] Eq. 20's pressure sum on board particles
+    drho: np.ndarray              # [rows] the continuity equation's rate
+    p_over_rho2: np.ndarray       # [rows] p / rho^2
+    volume: np.ndarray            # [rows] m / rho
+    weight: np.ndarray            # [rows] the boundary pressure's kernel sum
+    p_sum: np.ndarray             # [rows] ... its pressure sum
+    g_sum: np.ndarray             # [rows] ... its hydrostatic sum
+    moments: np.ndarray           # [rows, N_MOMENTS] (one row without a regularisation)
+    density_gradient: np.ndarray  # [rows, 3] (one row without one)
+    shift: np.ndarray             # [rows, 3] (one row without one)
+    body_motion: np.ndarray       # [MOTION_SIZE] the board's motion, for its boundary pressure
+
+
 class Stepper(Protocol):
     """What the run loop, the board and the observables ask of a fluid stepper: the CPU's
     :class:`FluidStepper` and the GPU's :class:`surfview.physics.cuda.CudaFluidStepper`
@@ -103,15 +122,6 @@ class Stepper(Protocol):
 
     def particles_changed(self) -> None:
         """Take particles added, removed, reordered or with their density set."""
-
-    def compute_forces(self) -> None:
-        """Neighbour search and accelerations at the current state."""
-
-    def advance(self, dt: float) -> StepStats:
-        """Kick, continuity with the new velocities, drift."""
-
-    def step(self, dt: float) -> StepStats:
-        """:meth:`compute_forces`, then :meth:`advance`."""
 
     def fluid_summary(self) -> tuple[float, float, float, float, int]:
         """The fluid's kinetic energy, largest squared speed, density range and count."""
@@ -148,6 +158,28 @@ class Stepper(Protocol):
         """End this stepper's part in a batch of runs (nothing where it has none)."""
 
 
+class PhasedStepper(Stepper, Protocol):
+    """A stepper whose step :meth:`Simulation.step` takes phase by phase, the board's step
+    between them: the cuda backend's (the CPU's step is compiled whole,
+    :mod:`surfview.simulation.step`)."""
+
+    def compute_forces(self) -> None:
+        """Neighbour search and accelerations at the current state."""
+
+    def advance(self, dt: float) -> StepStats:
+        """Kick, continuity with the new velocities, drift."""
+
+
+@nb.njit(cache=True, nogil=True, parallel=True)
+def start_threads(out):
+    """A parallel kernel for Python to call before any compiled caller of parallel kernels
+    (``out``: a few rows, each set to its index): numba may cache a serial kernel that calls a
+    parallel one without its note to start the threading layer (numba issue 8578), and such a
+    kernel, the first of a process, dies with SIGSEGV. Once this has run, the layer is up."""
+    for i in nb.prange(out.shape[0]):
+        out[i] = i
+
+
 KEPT_SKIN = 0.3  # the kept pair list's skin, in h (studies/neighbour_search.py)
 
 
@@ -175,7 +207,11 @@ def lone_fast_fluid(pos, vel, kind, limit: float, radius: float,
 
 
 class FluidStepper:
-    """Advances a :class:`ParticleState` one step at a time.
+    """The fluid of a run on the CPU backend: its particles, neighbour grids, work arrays and
+    the state the step keeps between steps. The step itself is compiled whole
+    (:func:`surfview.simulation.step.take_step`, over the records :meth:`work_arrays` and its
+    members' ``arrays()`` give); this object holds what it reads and writes, and what the
+    board, the watchdog and the observers ask of the fluid.
 
     ``lower``/``upper`` bound the domain; the neighbour grid covers it.
 
@@ -189,27 +225,24 @@ class FluidStepper:
     speed), or when particles were added. A parked wall has no pair within 2h and its
     extrapolated pressure is computed afresh before it is used again, so the results are
     those of the full step to round-off (``tests/simulation/test_wall_parking.py``). Without
-    parking the arrays are put in cell order every ``reorder_every`` steps.
+    parking every wall takes part, and the arrays are put in cell order as often.
 
-    With the walls parked the pair list is kept over several steps (``kept_pairs``, a
-    :class:`VerletPairs` of skin ``KEPT_SKIN`` h), its candidates searched again when they
-    may miss a pair or the walls are chosen again; without parking the pairs are searched
-    every step.
+    The pair list is kept over several steps (``kept_pairs``, a :class:`VerletPairs` of skin
+    ``KEPT_SKIN`` h), its candidates searched again when they may miss a pair or the walls are
+    chosen again.
     """
 
     def __init__(self, state: ParticleState, constants: fluid.FluidConstants, lower, upper,
-                 reorder_every: int = 20, park_far_walls: bool = True):
+                 park_far_walls: bool = True):
         self.state = state
         self.lower = np.asarray(lower, dtype=np.float64)
         self.upper = np.asarray(upper, dtype=np.float64)
         self.grid = NeighbourGrid(self.lower, self.upper, constants.h, state.n)
         self.constants = constants
-        self.reorder_every = reorder_every
         self.park_far_walls = park_far_walls
         self.skin = constants.h
         self.reach = int(math.ceil((2.0 * constants.h + self.skin) / self.grid.cell_size - 1e-9))
-        # the pair list kept over several steps (with the walls parked: their reordering is
-        # the list's rebuild); without parking a fresh search every step
+        # the pair list kept over several steps (the walls' new choice builds it again)
         self.kept_pairs = VerletPairs(self.lower, self.upper, constants.h, state.n,
                                       KEPT_SKIN * constants.h)
         ncell = int(np.prod(self.grid.dims))
@@ -224,7 +257,6 @@ class FluidStepper:
         # acceleration, angular velocity, centre of mass (fluid.boundary_pressure)
         self.body_motion = np.zeros(MOTION_SIZE)
         self._loads = np.zeros(6)  # the board's force and torque, filled by the resultant
-        self._stats = np.zeros(N_STEP_STATS)  # the last step's statistics (reduce_stats)
         self.steps = 0
         self.profile: dict[str, float] | None = None  # set to {} to time each phase
         self.particles_changed()
@@ -244,10 +276,7 @@ class FluidStepper:
         the densities by the step's first pass, :func:`fluid.boundary_pressure`)."""
         s = self.state
         n = s.n
-        if not self.park_far_walls:
-            self.active = n
-            self.kept_pairs.invalidate()  # (used only with the walls parked)
-        elif s.appended != self._appended_seen:
+        if s.appended != self._appended_seen:
             self.active = n  # new particles lie after the parked walls: choose again
             self.moved = math.inf
         else:
@@ -269,10 +298,13 @@ class FluidStepper:
             setattr(self, name, buffers[name][:m])
         self.body_index = np.flatnonzero(s.kind[:m] == BODY)  # board particles
 
-    @property
-    def work_buffers(self) -> dict[str, np.ndarray]:
-        """The work arrays' whole buffers by name (:data:`WORK`), as large as the state's."""
-        return self._work
+    def work_arrays(self) -> WorkArrays:
+        """The work arrays' whole buffers (as large as the state's) and the board's motion, as
+        one record for the compiled step."""
+        w = self._work
+        return WorkArrays(w["acc"], w["body_pressure"], w["drho"], w["p_over_rho2"],
+                          w["volume"], w["_weight"], w["_p_sum"], w["_g_sum"], w["moments"],
+                          w["density_gradient"], w["shift"], self.body_motion)
 
     @property
     def park_marks(self) -> tuple[np.ndarray, np.ndarray]:
@@ -280,35 +312,13 @@ class FluidStepper:
         return self._marks, self._marks_work
 
     def after_compiled_steps(self, active: int, moved: float, updates: int) -> None:
-        """Take the state that compiled steps left (``surfview.simulation.compiled_steps``):
-        ``active`` particles stepped (the particle set may have been compacted and put in cell
-        order there), ``moved`` since the walls were last chosen, ``updates`` steps taken."""
+        """Take the state that compiled steps left (``surfview.simulation.step``): ``active``
+        particles stepped (the particle set may have been compacted and put in cell order
+        there), ``moved`` since the walls were last chosen, ``updates`` steps taken."""
         self.moved = moved
         self.steps += updates
         self.active = active
         self._n_seen = self.state.n
-        self.particles_changed()
-
-    def park_walls(self) -> None:
-        """Choose the walls that take part (see the class docstring) and put the arrays in
-        cell order, the parked walls last."""
-        s, g = self.state, self.grid
-        g.bin(s.pos, s.kind)
-        needed = np.empty(s.n, dtype=np.bool_)
-        mark_needed(g.cell_of, s.kind, g.box_dims, self.reach, self._marks, self._marks_work,
-                    needed)
-        in_cell_order = g.order
-        take = needed[in_cell_order]
-        s.reorder(np.concatenate([in_cell_order[take], in_cell_order[~take]]))
-        self.kept_pairs.invalidate()
-        self.active = int(take.sum())
-        self.moved = 0.0
-        self._appended_seen, self._n_seen = s.appended, s.n
-        self.particles_changed()
-
-    def reorder(self) -> None:
-        """Put particles in cell order (after a neighbour build) for cache locality."""
-        self.state.reorder(self.grid.order.copy())
         self.particles_changed()
 
     def fluid_summary(self) -> tuple[float, float, float, float, int]:
@@ -321,80 +331,6 @@ class FluidStepper:
         """Pressure of every particle from the Tait EOS [Pa]."""
         k = self.constants
         return k.b * ((self.state.rho / k.rho0) ** k.gamma - 1.0)
-
-    def _lap(self, phase: str) -> None:
-        """Accumulate the wall time since the last lap under ``phase`` (when profiling)."""
-        if self.profile is not None:
-            now = time.perf_counter()
-            self.profile[phase] = self.profile.get(phase, 0.0) + now - self._last_lap
-            self._last_lap = now
-
-    def compute_forces(self) -> None:
-        """Neighbour search and accelerations at the current state (into ``self.acc``)."""
-        s = self.state
-        self._last_lap = time.perf_counter()
-        if self.park_far_walls:
-            if self.moved >= 0.9 * self.skin:
-                self.park_walls()
-                self._lap("reorder")
-        elif self.steps % self.reorder_every == 0:
-            self.grid.build(s.pos, s.kind)
-            self.reorder()
-            self._lap("reorder")
-        m = self.active
-        pos, vel, rho, mass, kind = s.pos[:m], s.vel[:m], s.rho[:m], s.mass[:m], s.kind[:m]
-        if self.park_far_walls:
-            self.kept_pairs.refresh(pos, kind, s.ids[:m], self.grid)
-        else:
-            self.grid.build(pos, kind)
-        self._lap("neighbours")
-        g, k = self.grid, self.constants
-        fluid.boundary_pressure(pos, rho, kind, g.order, g.pairs, g.count, g.solid_from,
-                                g.chunk_len, k,
-                                self.body_motion, self._weight, self._p_sum, self._g_sum,
-                                self.p_over_rho2, self.volume, mass)
-        self._lap("boundary")
-        fluid.momentum(pos, vel, rho, mass, kind, self.p_over_rho2, g.order, g.pairs,
-                       g.count, g.solid_from, g.chunk_len, k, self.acc)
-        if self.paper_coupling:
-            fluid.paper_body_pressure(pos, mass, kind, self.p_over_rho2, g.order, g.pairs,
-                                      g.count, g.solid_from, g.chunk_len, k.h,
-                                      self.body_pressure)
-        self._lap("momentum")
-
-    def advance(self, dt: float) -> StepStats:
-        """Kick, continuity with the new velocities, drift (see the module docstring)."""
-        s = self.state
-        self._last_lap = time.perf_counter()
-        m = self.active
-        pos, vel, rho, kind = s.pos[:m], s.vel[:m], s.rho[:m], s.kind[:m]
-        fluid.kick(vel, self.acc, kind, dt)
-        g, k = self.grid, self.constants
-        shifted = 0.0
-        if k.needs_moments:
-            regularisation.particle_moments(pos, rho, self.volume, kind, g.order, g.pairs, g.count,
-                                   g.solid_from, g.chunk_len, k.h, self.moments)
-            shifted = regularisation.finish_moments(self.moments, vel, kind, k, dt,
-                                           self.density_gradient, self.shift)
-            self._lap("moments")
-        fluid.continuity(pos, vel, rho, self.volume, self.density_gradient, kind, g.order,
-                         g.pairs, g.count, g.chunk_len, k, self.drho)
-        self._lap("continuity")
-        if k.shifting > 0.0:
-            regularisation.apply_shift(pos, self.shift, kind)
-        chunks = 4 * nb.get_num_threads()
-        raw = fluid.drift_and_update(pos, vel, self.acc, rho, self.drho, kind, dt, self.lower,
-                                     self.upper, chunks)
-        if self.park_far_walls:
-            self.moved += dt * largest_moving_speed(vel, kind) + shifted
-        self._lap("update")
-        self.steps += 1
-        reduce_stats(raw, self._stats)
-        return StepStats.from_vector(self._stats)
-
-    def step(self, dt: float) -> StepStats:
-        self.compute_forces()
-        return self.advance(dt)
 
     @property
     def n(self) -> int:

@@ -44,7 +44,7 @@ from ..physics.rigid_body import (
 from ..physics.stepper import N_STEP_STATS
 from . import watchdog
 from .board import BoardArrays, advance_board, is_released
-from .compiled_steps import (
+from .step import (
     EXIT_AFTER_UPDATE,
     EXIT_BOARD_OUTSIDE,
     EXIT_DONE,

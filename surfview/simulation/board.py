@@ -101,6 +101,39 @@ class BoardArrays(NamedTuple):
     tracking: np.ndarray         # [3] written: T, sum |Z - Z~|, the steps summed
 
 
+class BoardRun(NamedTuple):
+    """A run's board as the compiled step reads and writes it (:meth:`BoardSystem.run_record`;
+    ``present`` False: a run without one, the rest not read): its pose (copies, written by the
+    step and given back to the body), how it is held and coupled, and its
+    :class:`BoardArrays`."""
+
+    present: bool
+    hold_relaxing: int        # the relaxation's hold code (rigid_body.HOLD_CODES)
+    planar: bool
+    fluid_scale: float        # the fluid load's factor (board.coupling)
+    com: np.ndarray           # [3] centre of mass
+    com_velocity: np.ndarray  # [3]
+    omega_body: np.ndarray    # [3] body-frame angular velocity
+    orientation: np.ndarray   # [4] quaternion wxyz
+    arrays: BoardArrays
+    domain_min: np.ndarray    # [3] the board's frame origin must stay within these
+    domain_max: np.ndarray    # [3]
+
+
+def no_board(domain_min, domain_max) -> BoardRun:
+    """:class:`BoardRun` of a run without a board: never read, of the board's types, so that
+    one compiled specialization serves both."""
+    z3 = np.zeros(3)
+    no_state = np.zeros(1)
+    arrays = BoardArrays(
+        z3.copy(), 1.0, np.eye(3), np.eye(3), 0.0, z3.copy(), z3.copy(), np.zeros((1, 3)),
+        np.zeros(2, dtype=np.int64), z3.copy(), np.ones(3, dtype=np.int64), 1.0, 0.0, 0.0,
+        False, z3.copy(), z3.copy(), False, no_state, 0, no_state.copy(), np.zeros(9),
+        np.zeros((5, 6)), np.zeros(3))
+    return BoardRun(False, 0, False, 1.0, z3.copy(), z3.copy(), z3.copy(),
+                    np.array([1.0, 0.0, 0.0, 0.0]), arrays, domain_min, domain_max)
+
+
 class BoardSystem:
     """The rigid board, the surfer on it and, if the scene has one, the controller."""
 
@@ -197,6 +230,22 @@ class BoardSystem:
             self.nose_local, self.tail_local, self.controller is not None,
             self.controller_state, self.law, self.law_state, self.gains.values,
             self.load_rows, self.tracking)
+
+    def run_record(self, domain_min, domain_max) -> BoardRun:
+        """The board as the compiled step reads it: its pose copied (the body keeps value
+        semantics; :meth:`take_motion` gives the step's results back)."""
+        b = self.body
+        return BoardRun(True, HOLD_CODES[self.relaxation_hold], bool(b.planar),
+                        float(self.fluid_scale), b.center_of_mass.copy(),
+                        b.com_velocity.copy(), b.omega_body.copy(), b.orientation.copy(),
+                        self.step_arrays(), domain_min, domain_max)
+
+    def take_motion(self, record: BoardRun, released: bool, touching: int) -> None:
+        """Take the pose the compiled step left in ``record``, held as at its last step."""
+        self.touching = touching
+        self.body.held = Hold.FREE if released else self.relaxation_hold
+        self.body.set_motion(record.com, record.com_velocity, record.omega_body,
+                             record.orientation)
 
     @property
     def controller_state(self) -> np.ndarray:

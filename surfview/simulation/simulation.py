@@ -18,7 +18,7 @@ from ..control.gains import LiveGains
 from ..physics.open_boundary import InflowSpec, OpenBoundary, inflow_layers
 from ..physics.particles import FLUID, ParticleState
 from ..physics.rigid_body import RigidBody
-from ..physics.stepper import FluidStepper, StepStats
+from ..physics.stepper import FluidStepper, StepStats, start_threads
 from ..scene import validate
 from ..scene.build import (
     board_orientation,
@@ -78,16 +78,20 @@ class Simulation:
         self.parameter_log: list[tuple[int, float, str, float, str]] = []
         # fluid particles the watchdog removed: out of the band, the domain, alone too fast
         self.removals = watchdog.Removals(config.watchdog.removal_window)
-        self.compiled_steps = None  # the compiled steps' driver, where they apply (step_many)
-        if config.time.stepping == Stepping.FIXED:
-            if isinstance(self.stepper, FluidStepper) and self.stepper.park_far_walls:
-                from .compiled_steps import CompiledSteps
+        # the compiled step's driver: every step of a CPU run (Simulation.step takes one, and
+        # step_many many at a fixed dt); on the cuda backend at a fixed dt, a run's part in
+        # its batch's steps
+        self.compiled_steps = None
+        if isinstance(self.stepper, FluidStepper):
+            from .compiled_steps import CompiledSteps
 
-                self.compiled_steps = CompiledSteps(self)
-            elif config.physics.backend == Backend.CUDA:
-                from .batch_steps import BatchedSteps
+            start_threads(np.zeros(2, dtype=np.int64))  # before any compiled caller of them
+            self.compiled_steps = CompiledSteps(self)
+        elif (config.time.stepping == Stepping.FIXED
+              and config.physics.backend == Backend.CUDA):
+            from .batch_steps import BatchedSteps
 
-                self.compiled_steps = BatchedSteps(self)
+            self.compiled_steps = BatchedSteps(self)
 
     @property
     def state(self) -> ParticleState:
@@ -162,7 +166,16 @@ class Simulation:
                                       max(s.max_acceleration, 1e-12))
 
     def step(self) -> StepStats:
+        """One step: on the CPU backend the compiled step (:mod:`surfview.simulation.step`),
+        the one that :meth:`step_many` takes many of; on the cuda backend phase by phase, the
+        board's step between the device's forces and update."""
         dt = self.next_dt()
+        if self.compiled_steps is not None and not self.compiled_steps.lockstep:
+            return self._compiled_steps(1, dt, self.time)
+        return self._phased_step(dt)
+
+    def _phased_step(self, dt: float) -> StepStats:
+        """One step through a :class:`~surfview.physics.stepper.PhasedStepper`'s phases."""
         profile = self.stepper.profile  # {} to time each phase (benchmarks/run.py)
         lap = time.perf_counter() if profile is not None else 0.0
         if self.board is not None:
@@ -216,13 +229,12 @@ class Simulation:
 
     @property
     def compiled(self) -> bool:
-        """Whether :meth:`step_many` runs steps in one compiled call: the CPU backend at a
-        fixed dt with the walls parked, or the cuda backend at a fixed dt (every run of the
-        batch in one meeting, :mod:`surfview.simulation.batch_steps`); the phases not being
-        timed (``stepper.profile``), and after the first step (which starts numba's threads
-        from a parallel kernel, so that no cached caller of one is a process's first: numba
-        issue 8578)."""
-        return (self.compiled_steps is not None and self.steps > 0
+        """Whether :meth:`step_many` takes many steps in one compiled call: at a fixed dt, on
+        the CPU backend or the cuda one (every run of the batch in one meeting,
+        :mod:`surfview.simulation.batch_steps`), the phases not being timed
+        (``stepper.profile``: a timed step is taken alone)."""
+        return (self.compiled_steps is not None
+                and self.config.time.stepping == Stepping.FIXED
                 and self.stepper.profile is None)
 
     def steps_to_reach(self, target: float) -> int:
@@ -241,16 +253,20 @@ class Simulation:
         return j
 
     def step_many(self, max_steps: int) -> StepStats:
-        """Up to ``max_steps`` steps, at least one, as many in one compiled call as
-        :mod:`surfview.simulation.compiled_steps` may take (:attr:`compiled`; else one step),
-        the same steps as :meth:`step` would take one by one. Returns the last step's
-        statistics."""
+        """Up to ``max_steps`` steps, at least one, as many in one compiled call as may be
+        taken (:attr:`compiled`; else one step): the same steps as :meth:`step` takes one by
+        one. Returns the last step's statistics."""
         if not self.compiled or (max_steps <= 1 and not self.compiled_steps.lockstep):
             return self.step()
-        from .compiled_steps import EXIT_AFTER_UPDATE, EXIT_CAPACITY, EXIT_LAYER_DUE
+        return self._compiled_steps(max_steps, self.config.time.dt)
 
-        dt = self.config.time.dt
-        why, whole, _ = self.compiled_steps.advance(max_steps, dt)
+    def _compiled_steps(self, max_steps: int, dt: float, now: float | None = None
+                        ) -> StepStats:
+        """Up to ``max_steps`` compiled steps (from ``now``: one step at the run's time), the
+        step cut short finished in Python."""
+        from .step import EXIT_AFTER_UPDATE, EXIT_CAPACITY, EXIT_LAYER_DUE
+
+        why, whole, _ = self.compiled_steps.advance(max_steps, dt, now)
         if whole:
             self.steps += whole
             self._advance_clock(dt)
@@ -260,7 +276,8 @@ class Simulation:
         if why == EXIT_LAYER_DUE:
             return self._finish_step(stats, dt, rules_applied=True)
         if why == EXIT_CAPACITY:
-            return self.step()  # the pair list grows in Python, and this step is taken there
+            self.compiled_steps.grow_pairs()
+            return self.step()  # the step again, with room for its pairs
         self.last_stats = stats
         return stats
 

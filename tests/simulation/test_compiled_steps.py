@@ -1,12 +1,15 @@
-"""Many steps in one compiled call give the run that the step-by-step loop gives.
+"""Many steps in one compiled call give the run that one step at a time gives.
 
-:mod:`surfview.simulation.compiled_steps` runs up to ``MAX_STEPS_PER_CALL`` steps of a CPU run
-in one compiled call: the parking of far walls, the board, the open boundary with its removals,
-the watchdog's statistics. Each test runs a scene twice through :func:`run`, once one step per
-call (``MAX_STEPS_PER_CALL = 1``, the loop as it was) and once with the compiled calls, and
-compares every particle, the board and the controller at the end. The same kernels do the same
-operations in the same order either way, so the runs agree bit for bit on this machine; the
-tests allow 1e-9 relative for another compiler's round-off.
+:func:`surfview.simulation.compiled_steps.advance_steps` takes up to ``MAX_STEPS_PER_CALL``
+steps of a CPU run in one call, each the step that :meth:`Simulation.step` takes alone
+(:func:`surfview.simulation.step.take_step`), and hands back to Python between calls and where
+a step needs it: the parking of far walls, the board, the open boundary with its removals, the
+watchdog's statistics, the live values' changes. Each test runs a scene twice through
+:func:`run`, once one step per call (``MAX_STEPS_PER_CALL = 1``) and once with many per call,
+and compares every particle, the board and the controller at the end. The same step is taken
+either way, so the runs agree bit for bit on this machine; the tests allow 1e-9 relative for
+another compiler's round-off. (The CPU step against an implementation of its own: the cuda
+backend's, ``tests/physics/test_cuda_backend.py``.)
 """
 
 import numpy as np
@@ -57,7 +60,7 @@ def both_ways(monkeypatch, scene, overrides, duration, changes=None):
     for _, result in runs:
         assert result.status == "completed", result.reason
     stepwise, compiled = (sim for sim, _ in runs)
-    assert stepwise.compiled_steps.calls == 0
+    assert stepwise.compiled_steps.steps <= stepwise.compiled_steps.calls  # one at a time
     # the compiled calls did take the run, several steps at a time
     assert compiled.compiled_steps.steps > 0.8 * compiled.steps
     assert compiled.compiled_steps.calls < compiled.compiled_steps.steps / 4
@@ -269,7 +272,7 @@ def test_the_rules_that_end_a_compiled_call_at_their_edges():
     watchdog stops strictly outside), a speed at the limit is allowed, one value not finite
     or one coordinate outside ends the call; a board's origin on a face of the domain is in it,
     a hair beyond any of the six faces is out."""
-    from surfview.simulation.compiled_steps import needs_the_watchdog, outside_box
+    from surfview.simulation.step import needs_the_watchdog, outside_box
 
     lo, hi, limit = 990.0, 1010.0, 5.0
     sane = np.array([1.0, 10.0, 1000.0, 1000.0, 0.0, 0.0])  # (StepStats' order)
