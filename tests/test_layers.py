@@ -1,5 +1,6 @@
 """The package's layers: every import, function-local ones included, goes to the same floor or
-down, and no module reaches itself through its imports.
+down, no module reaches itself through its imports, and no function is several (over 40
+parameters or 100 lines).
 
 Floors, lowest first: the ground's helpers (errors, files, colors, the bundled data), the
 physics kernels, the controllers, the scene's configuration and build, the simulation loop, the
@@ -78,3 +79,40 @@ def test_the_check_sees_function_local_imports_and_the_floors():
     assert floor("surfview.physics.fluid") < floor("surfview.scene.build")
     assert floor("surfview.simulation.loop") < floor("surfview.record.outputs")
     assert floor("surfview.viewer.app") == floor("surfview.sweeps.sweep")
+
+
+# a function larger than these is a sign that it holds several (its arguments, a record)
+MOST_PARAMETERS = 40
+MOST_LINES = 100
+
+
+def oversized_functions(root: Path) -> list[str]:
+    """Every function under ``root`` with more than MOST_PARAMETERS parameters or more than
+    MOST_LINES lines (its decorators and docstring included), as 'path:name (params, lines)'."""
+    import ast
+
+    found = []
+    for path in sorted(root.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                a = node.args
+                params = (len(a.posonlyargs) + len(a.args) + len(a.kwonlyargs)
+                          + (a.vararg is not None) + (a.kwarg is not None))
+                first = min([node.lineno] + [d.lineno for d in node.decorator_list])
+                lines = node.end_lineno - first + 1
+                if params > MOST_PARAMETERS or lines > MOST_LINES:
+                    found.append(f"{path.relative_to(root)}:{node.name} ({params}, {lines})")
+    return found
+
+
+def test_no_function_of_the_package_takes_over_40_parameters_or_runs_over_100_lines(tmp_path):
+    """The step's arrays travel as named records (surfview.simulation.step.StepArrays and its
+    members), not as argument runs; and the check sees a function that breaks either limit."""
+    import surfview
+
+    assert oversized_functions(Path(surfview.__file__).parent) == []
+    many = ", ".join(f"a{i}" for i in range(41))
+    (tmp_path / "wide.py").write_text(f"def wide({many}):\n    pass\n")
+    (tmp_path / "long.py").write_text("@staticmethod\ndef long():\n" + "    x = 1\n" * 99)
+    (tmp_path / "fits.py").write_text("def fits():\n" + "    x = 1\n" * 99)
+    assert oversized_functions(tmp_path) == ["long.py:long (0, 101)", "wide.py:wide (41, 2)"]

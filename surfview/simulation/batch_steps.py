@@ -241,26 +241,46 @@ class _BatchDriver:
                 self._board_tuples[r] = t
         return self._boards
 
+    def _read_runs(self, batch, parts: dict, has_boundary: bool) -> dict:
+        """Each requesting run's clock, limits, domain and inflow as rows of arrays (runs not
+        asking stay inactive: no limit, no inflow), the batch's time steps and regions set,
+        and the boards' poses read into :attr:`pose`."""
+        k = self.runs
+        rows = dict(active=np.zeros(k, dtype=np.bool_), dt=np.zeros(k), start=np.zeros(k),
+                    done=np.zeros(k), low=np.full(k, -np.inf), high=np.full(k, np.inf),
+                    speed_limit=np.full(k, np.inf), domain_min=np.zeros((k, 3)),
+                    domain_max=np.zeros((k, 3)), with_inflow=np.zeros(k, dtype=np.bool_),
+                    upstream=np.zeros(k), inflow_speed=np.zeros(k), inflow_dx=np.ones(k),
+                    upstream_start=np.zeros(k))
+        com, com_velocity, omega_body, orientation = self.pose
+        for r, part in parts.items():
+            sim = part.sim
+            rows["active"][r] = True
+            rows["dt"][r] = batch.dts_host[r] = sim.config.time.dt
+            rows["start"][r] = sim.start_time
+            rows["done"][r] = sim.steps
+            rows["low"][r], rows["high"][r], rows["speed_limit"][r] = part.limits
+            rows["domain_min"][r], rows["domain_max"][r] = part.domain
+            if has_boundary:
+                batch.regions_host[r] = part.region
+                boundary = sim.open_boundary
+                if boundary.feeding:
+                    rows["with_inflow"][r] = True
+                    rows["upstream"][r] = boundary.upstream_z
+                    rows["inflow_speed"][r] = boundary.inflow.speed
+                    rows["inflow_dx"][r] = boundary.dx
+                    rows["upstream_start"][r] = boundary.upstream_start
+            if sim.board is not None:
+                b = sim.board.body
+                com[r], com_velocity[r] = b.center_of_mass, b.com_velocity
+                omega_body[r], orientation[r] = b.omega_body, b.orientation
+        return rows
+
     def execute(self, batch, requests: dict) -> None:
         """Take min(k) steps of every requesting run (``requests[r]`` = (part, k)) and
         leave each run's results in its part (``BatchedSteps.result``)."""
         parts = {r: request[0] for r, request in requests.items()}
         steps_asked = min(request[1] for request in requests.values())
-        k = self.runs
-        active = np.zeros(k, dtype=np.bool_)
-        dt = np.zeros(k)
-        start = np.zeros(k)
-        done = np.zeros(k)
-        low = np.full(k, -np.inf)
-        high = np.full(k, np.inf)
-        speed_limit = np.full(k, np.inf)
-        domain_min = np.zeros((k, 3))
-        domain_max = np.zeros((k, 3))
-        with_inflow = np.zeros(k, dtype=np.bool_)
-        upstream = np.zeros(k)
-        inflow_speed = np.zeros(k)
-        inflow_dx = np.ones(k)
-        upstream_start = np.zeros(k)
         boards = {r: p.sim.board is not None for r, p in parts.items()}
         boundaries = {r: p.sim.open_boundary is not None for r, p in parts.items()}
         if len(set(boards.values())) > 1 or len(set(boundaries.values())) > 1:
@@ -268,38 +288,19 @@ class _BatchDriver:
                               "boundary; batch only runs of the same scene")
         has_board = next(iter(boards.values()))
         has_boundary = next(iter(boundaries.values()))
+        rows = self._read_runs(batch, parts, has_boundary)
+        active, dt, upstream = rows["active"], rows["dt"], rows["upstream"]
         com, com_velocity, omega_body, orientation = self.pose
-        for r, part in parts.items():
-            sim = part.sim
-            active[r] = True
-            dt[r] = sim.config.time.dt
-            start[r] = sim.start_time
-            done[r] = sim.steps
-            low[r], high[r], speed_limit[r] = part.limits
-            domain_min[r], domain_max[r] = part.domain
-            batch.dts_host[r] = dt[r]
-            if has_boundary:
-                batch.regions_host[r] = part.region
-                boundary = sim.open_boundary
-                if boundary.inflow is not None and boundary.upstream_z is not None:
-                    with_inflow[r] = True
-                    upstream[r] = boundary.upstream_z
-                    inflow_speed[r] = boundary.inflow.speed
-                    inflow_dx[r] = boundary.dx
-                    upstream_start[r] = boundary.upstream_start
-            if has_board:
-                b = sim.board.body
-                com[r], com_velocity[r] = b.center_of_mass, b.com_velocity
-                omega_body[r], orientation[r] = b.omega_body, b.orientation
         board_list = self._board_list(parts) if has_board else None
         paper = batch.paper_of(parts) if has_board else False
+        k = self.runs
         touching = np.zeros(k, dtype=np.int64)
         outside = np.zeros(k, dtype=np.bool_)
         removed = np.zeros(k, dtype=np.int64)
         particle_steps = np.zeros(k, dtype=np.int64)
         why, whole, stats, loads = EXIT_DONE, 0, None, None
         for j in range(steps_asked):
-            released = is_released(start + (done + j) * dt)
+            released = is_released(rows["start"] + (rows["done"] + j) * dt)
             if has_board:
                 place_frames(active, com, com_velocity, omega_body, orientation, board_list,
                              batch.frames_host)
@@ -307,20 +308,21 @@ class _BatchDriver:
             batch.count_phase("forces")
             if has_board:
                 advance_boards(dt, released, active, loads, com, com_velocity, omega_body,
-                               orientation, board_list, touching, outside, domain_min,
-                               domain_max)
+                               orientation, board_list, touching, outside, rows["domain_min"],
+                               rows["domain_max"])
             stats = stats_vectors(batch.device_advance())  # (in StepStats' order)
             batch.count_phase("advance")
-            if any(needs_the_watchdog(stats[r], low[r], high[r], speed_limit[r])
-                   for r in np.flatnonzero(active)):
+            if any(needs_the_watchdog(stats[r], rows["low"][r], rows["high"][r],
+                                      rows["speed_limit"][r]) for r in np.flatnonzero(active)):
                 why = EXIT_AFTER_UPDATE  # every run finishes this step in Python
                 break
             if has_boundary:
                 counts = batch.device_boundary()
                 batch.count_phase("boundary")
                 removed += counts[:, 1]
-                upstream += inflow_speed * dt  # (0 without an inflow)
-                due = with_inflow & (upstream - inflow_dx >= upstream_start - 1e-12)
+                upstream += rows["inflow_speed"] * dt  # (0 without an inflow)
+                due = rows["with_inflow"] & (upstream - rows["inflow_dx"]
+                                             >= rows["upstream_start"] - 1e-12)
                 for r in np.flatnonzero(due):
                     # the run's inflow lays its layer here (OpenBoundary.lay_due_layers, on the
                     # device), as the step-by-step loop lays it at the end of the step
@@ -338,8 +340,7 @@ class _BatchDriver:
             part.result = (why, whole, updates,
                            np.zeros(N_STEP_STATS) if stats is None else stats[r].copy(),
                            int(removed[r]),
-                           float(upstream[r]) if with_inflow[r] else None, int(touching[r]),
+                           float(upstream[r]) if rows["with_inflow"][r] else None,
+                           int(touching[r]),
                            None if loads is None else (paper, loads[r].copy()),
                            int(particle_steps[r]))
-        return {}
-

@@ -188,12 +188,11 @@ class BoardSystem:
     # -- one step ----------------------------------------------------------------------------
 
     def fluid_force(self) -> tuple[np.ndarray, np.ndarray]:
-        """Total fluid force and torque (about the centre of mass) on the board."""
-        # paper: m_k c_V times the pressure sum of Eq. 20; else the reaction m_k a_k of what
-        # the fluid receives
-        loads = self.stepper.body_resultant(self.paper, self.fluid_scale,
-                                            self.body.center_of_mass)
-        return loads[:3].copy(), loads[3:].copy()
+        """The fluid's force and torque (about the centre of mass) on the board in the last
+        step, as the step used it: m_k c_V times the pressure sum of Eq. 20 (``paper``), else
+        the reaction m_k a_k of what the fluid receives."""
+        row = self.load_rows[FLUID_LOAD]
+        return row[:3].copy(), row[3:].copy()
 
     def advance(self, dt: float, released: bool) -> None:
         """Controller, weight shift and rigid-body step, from the forces of this step, in one
