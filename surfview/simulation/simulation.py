@@ -271,10 +271,11 @@ class Simulation:
             self.steps += whole
             self._advance_clock(dt)
         stats = StepStats.from_vector(self.compiled_steps.stats)
+        lap = time.perf_counter() if self.stepper.profile is not None else 0.0
         if why == EXIT_AFTER_UPDATE:
-            return self._finish_step(stats, dt)
+            return self._finish_step(stats, dt, lap)
         if why == EXIT_LAYER_DUE:
-            return self._finish_step(stats, dt, rules_applied=True)
+            return self._finish_step(stats, dt, lap, rules_applied=True)
         if why == EXIT_CAPACITY:
             self.compiled_steps.grow_pairs()
             return self.step()  # the step again, with room for its pairs
