@@ -19,9 +19,10 @@ work is included in the time and their count is printed beside it.
 the controller, the watchdog's checks and the observers' samples at the scene's cadence, several
 steps to a compiled call (:mod:`surfview.simulation.compiled_steps`). Each timed block
 alternates with a block of the same steps taken one at a time, whose time is split into every
-phase of the step, Python included (``ms_per_phase``): neighbours, reorder, boundary pressure,
-momentum, continuity, update, open boundary, board, observers (watchdog and sampling), and the
-remainder; ``ms_per_step_one_at_a_time`` is that loop's time per step, for the ratio.
+phase of the step (timed by the step itself, :mod:`surfview.simulation.step`), Python
+included (``ms_per_phase``): neighbours, reorder, boundary pressure, momentum, continuity,
+update, open boundary, board, observers (watchdog and sampling), and the remainder;
+``ms_per_step_one_at_a_time`` is that loop's time per step, for the ratio.
 
 ``--backend cuda`` steps the same cases on an NVIDIA GPU (``physics.backend: cuda``; the
 ``--threads`` then do not apply); ``block1m`` is the block with 100^3 = 1,000,000 particles, the
@@ -122,9 +123,10 @@ class CaseTimer:
     fastest blocks is what the code makes of them, not when each ran.
 
     A scene case is timed as the run loop steps it, compiled calls included; each of its blocks
-    is followed by as many steps one at a time with each phase timed (the phases cannot be
-    timed inside a compiled call), so ``ms_per_step_one_at_a_time`` is the step-by-step loop's
-    time measured in the same process, alternating block by block with the other."""
+    is followed by as many steps one at a time with each phase timed (the step reads the clock
+    between its phases, :mod:`surfview.simulation.step`; a timed step is taken alone), so
+    ``ms_per_step_one_at_a_time`` is the time of one step per call, timing included, measured
+    in the same process, alternating block by block with the other."""
 
     def __init__(self, case: str, threads: int, steps: int, warmup: int = 5,
                  backend: str = "cpu", extra: list[str] = ()):

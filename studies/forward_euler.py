@@ -27,7 +27,7 @@ def main() -> None:
     dt = sim.config.time.dt
     band = sim.config.watchdog.density_band
     for step in range(1, args.steps + 1):
-        fs.compute_forces()
+        sim.compiled_steps.compute_forces()  # the step's first half, as the step takes it
         g = fs.grid
         # the density rate from the old velocities, *then* the kick: forward Euler
         m = fs.active  # the particles in the step (far walls are parked after them)

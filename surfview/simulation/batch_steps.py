@@ -11,15 +11,16 @@ buffer's advance. Here the runs' threads meet once for up to k steps
 them: per step the device's three phases, and between them two compiled functions over every
 run, :func:`place_frames` (each board's pose and motion for the device's placement) and
 :func:`advance_boards` (each board's step, :func:`surfview.simulation.board.advance_board`, the
-function the CPU's compiled steps and the board's own step call). The results are those of
-the step-by-step loop bit for bit (``tests/cuda_agreement.py``'s batch case).
+function the CPU's step, :func:`surfview.simulation.step.take_step`, and the board's own
+step call). The results are those of the runs taken one step at a time bit for bit
+(``tests/helpers/cuda_agreement.py``'s batch case).
 
 A call ends where Python must act, for every run of the batch at once, at the points the CPU's
-compiled steps define (:mod:`surfview.simulation.compiled_steps`): after a step's update when a
+step defines (:mod:`surfview.simulation.step`): after a step's update when a
 run's statistic needs the watchdog (every run then finishes that step in Python, which meets
 the others in the boundary phase) and after a whole step when a run's board has left the
 domain. An inflow layer that falls due is laid within the call, for its run alone (a copy to
-the device), where the step-by-step loop lays it.
+the device), where a step taken alone lays it.
 """
 
 from __future__ import annotations
@@ -122,7 +123,7 @@ def advance_boards(dt, released, active, fluid_loads, com, com_velocity, omega_b
 class BatchedSteps:
     """One run's part in its batch's steps (``Simulation.compiled_steps`` on the cuda backend):
     :meth:`advance` meets the batch's other runs, and leaves this run's objects as the
-    step-by-step loop would after the same steps (the interface of
+    steps taken one at a time would (the interface of
     :class:`surfview.simulation.compiled_steps.CompiledSteps`)."""
 
     lockstep = True  # a single step too goes through the meeting: the runs take the same path
@@ -163,9 +164,14 @@ class BatchedSteps:
             self._board_stamp = stamp
         return self._board_tuple
 
-    def advance(self, max_steps: int, dt: float) -> tuple[int, int, int]:
+    def advance(self, max_steps: int, dt: float, now: float | None = None
+                ) -> tuple[int, int, int]:
         """Up to ``max_steps`` steps with the batch's other runs (as many as the run that may
-        take fewest asks for); returns (why it stopped, whole steps, fluid updates done)."""
+        take fewest asks for), at the fixed dt from the run's time (``now`` must be None: the
+        batch keeps every run's clock); returns (why it stopped, whole steps, fluid updates
+        done)."""
+        if now is not None:
+            raise ValueError("a batch steps from each run's own clock; now must be None")
         stepper = self.stepper
         batch = stepper.batch
         leader, requests = batch.gather(self.run, "steps", (self, int(max_steps)))
@@ -325,7 +331,7 @@ class _BatchDriver:
                                              >= rows["upstream_start"] - 1e-12)
                 for r in np.flatnonzero(due):
                     # the run's inflow lays its layer here (OpenBoundary.lay_due_layers, on the
-                    # device), as the step-by-step loop lays it at the end of the step
+                    # device), as a step taken alone lays it at the end of the step
                     boundary = parts[r].sim.open_boundary
                     boundary.upstream_z = float(upstream[r])
                     parts[r].stepper.lay_due_layers(boundary)

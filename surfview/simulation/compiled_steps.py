@@ -39,6 +39,7 @@ from .step import (
     N_COUNTS,
     PHASES,
     StepArrays,
+    forces,
     take_step,
 )
 
@@ -134,12 +135,8 @@ class CompiledSteps:
         timed = profile is not None
         if timed:
             self.laps[:] = 0.0
-        run = self.records(timed)
-        n = stepper.state.n
-        c = self.counters
-        c[COUNT_N], c[COUNT_ACTIVE], c[COUNT_BODY] = n, stepper.active, len(run.body_index)
-        board_record = (self._no_board if board is None
-                        else board.run_record(*self._domain))
+        run, board_record = self._start(timed)
+        n, c = stepper.state.n, self.counters
         boundary_record = (no_boundary(stepper.lower, stepper.upper) if boundary is None
                            else boundary.arrays(n, self._upstream))
         start, done = (sim.start_time, sim.steps) if now is None else (now, 0)
@@ -148,7 +145,7 @@ class CompiledSteps:
         updates = whole + (1 if why in (EXIT_AFTER_UPDATE, EXIT_LAYER_DUE) else 0)
         self.calls += 1
         self.steps += whole
-        self._give_back(run, updates, boundary_record.has_inflow)
+        self._give_back(updates, updates > 0, boundary_record.has_inflow)
         if board is not None and updates:
             released = is_released(start + (done + updates - 1) * dt)
             board.take_motion(board_record, released, int(c[COUNT_TOUCHING]))
@@ -158,25 +155,50 @@ class CompiledSteps:
                     profile[name] = profile.get(name, 0.0) + float(spent)
         return why, whole, updates
 
+    def _start(self, timed: bool):
+        """The run's records and the counters set for a call: (StepArrays, BoardRun)."""
+        sim = self.sim
+        stepper = sim.stepper
+        run = self.records(timed)
+        c = self.counters
+        c[COUNT_N], c[COUNT_ACTIVE], c[COUNT_BODY] = (stepper.state.n, stepper.active,
+                                                      len(run.body_index))
+        board = (self._no_board if sim.board is None else sim.board.run_record(*self._domain))
+        return run, board
+
+    def compute_forces(self) -> None:
+        """The step's first half alone at the run's state (:func:`forces`: the board's
+        particles placed, the walls, the pair list, the boundary pressure and the momentum
+        equation), its results left in the stepper's work arrays and grid, for a study that
+        takes the update its own way (``studies/forward_euler.py``)."""
+        run, board = self._start(False)
+        c = self.counters
+        c[COUNT_BUILDS] = c[COUNT_PARKED] = c[COUNT_REMOVED] = c[COUNT_PARTICLE_STEPS] = 0
+        why, _ = forces(run, board, c, 0.0)
+        if why == EXIT_CAPACITY:
+            self.grow_pairs()
+            return self.compute_forces()
+        self._give_back(0, True, False)
+
     def grow_pairs(self) -> None:
         """Room in the candidates' pair list for the partners the last step found
         (:data:`EXIT_CAPACITY`), and a quarter more, as a fresh search grows it."""
         most = int(self.counters[COUNT_PARTNERS])
         self.sim.stepper.kept_pairs.candidates.fit_capacity(int(most * 1.25) + 1)
 
-    def _give_back(self, run: StepArrays, updates: int, feeding: bool) -> None:
-        """The particles, the stepper, the grids and the open boundary as the steps left
-        them."""
+    def _give_back(self, updates: int, listed: bool, feeding: bool) -> None:
+        """The particles, the stepper, the grids and the open boundary as the call left them
+        (``listed``: the step's pair list was made, so the grid takes its count)."""
         sim = self.sim
         stepper, boundary = sim.stepper, sim.open_boundary
         c = self.counters
         grid = stepper.grid
         stepper.kept_pairs.builds += int(c[COUNT_BUILDS])
-        if updates:
+        if listed:
             grid.chunk_len = int(self._chunk_len[0])
         stepper.state.resize(int(c[COUNT_N]))  # (fewer after removals: compacted in place)
         stepper.after_compiled_steps(int(c[COUNT_ACTIVE]), float(self._moved[0]), updates)
-        if updates and grid.order.shape[0] != stepper.active:
+        if listed and grid.order.shape[0] != stepper.active:
             grid.resize(stepper.active)
         if boundary is not None:
             boundary.removed += int(c[COUNT_REMOVED])

@@ -380,12 +380,11 @@ def fluid_update(run, m, dt, last):
 
 
 @nb.njit(cache=True, nogil=True)
-def take_step(t, dt, run, board, boundary, counters) -> int:
-    """One step at time t of length dt (see the module docstring); returns why it ended
-    (EXIT_*). ``counters`` carries n, the active and the board particles' counts in and out;
-    a whole step adds n (after the open boundary) to the particle-steps."""
-    last = _clock() if run.timed else 0.0
-    released = is_released(t)
+def forces(run, board, counters, last):
+    """The step's first half at the state it finds: the board's particles placed, the walls
+    chosen again when due, the pair list, the boundary pressure and the momentum equation.
+    Returns (EXIT_CAPACITY when the pair list is full, else EXIT_DONE; the clock, timed from
+    ``last``)."""
     if board.present:
         place_board(run, board, counters[COUNT_BODY])
         last = _lap(run, PHASE_BOARD, last)
@@ -395,17 +394,27 @@ def take_step(t, dt, run, board, boundary, counters) -> int:
     most = refresh_pairs(run, counters)
     if most:
         counters[COUNT_PARTNERS] = most
-        return EXIT_CAPACITY
+        return EXIT_CAPACITY, last
     last = _lap(run, PHASE_NEIGHBOURS, last)
     m = counters[COUNT_ACTIVE]
     boundary_pass(run, m)
     last = _lap(run, PHASE_BOUNDARY, last)
     momentum_pass(run, m)
-    last = _lap(run, PHASE_MOMENTUM, last)
+    return EXIT_DONE, _lap(run, PHASE_MOMENTUM, last)
+
+
+@nb.njit(cache=True, nogil=True)
+def take_step(t, dt, run, board, boundary, counters) -> int:
+    """One step at time t of length dt (see the module docstring); returns why it ended
+    (EXIT_*). ``counters`` carries n, the active and the board particles' counts in and out;
+    a whole step adds n (after the open boundary) to the particle-steps."""
+    why, last = forces(run, board, counters, _clock() if run.timed else 0.0)
+    if why != EXIT_DONE:
+        return why
     if board.present:
-        step_board(run, board, dt, released, counters)
+        step_board(run, board, dt, is_released(t), counters)
         last = _lap(run, PHASE_BOARD, last)
-    last = fluid_update(run, m, dt, last)
+    last = fluid_update(run, counters[COUNT_ACTIVE], dt, last)
     if needs_the_watchdog(run.stats, run.rho_low, run.rho_high, run.speed_limit):
         return EXIT_AFTER_UPDATE
     if boundary.present:
