@@ -143,6 +143,7 @@ class CaseTimer:
         self.sampling = Schedule(sim.config.observe.sample_interval, lambda s: s.sample(),
                                  sim.time)
         self.elapsed, self.one_by_one, self.phases, self.fluid = float("inf"), float("inf"), {}, 0
+        self.calls = [0, 0]  # compiled calls and the steps they took, in the timed blocks
         if case in SCENE_CASES:
             _scene_block(sim, steps, self.sampling)  # (compiles the compiled steps)
 
@@ -152,6 +153,8 @@ class CaseTimer:
         numba.set_num_threads(self.threads)
         sim.stepper.profile = None
         fluid_before = int((sim.state.kind == 0).sum())
+        driver = sim.compiled_steps
+        calls_before = (driver.calls, driver.steps) if driver is not None else (0, 0)
         start = time.perf_counter()
         if case in SCENE_CASES:
             _scene_block(sim, steps, self.sampling)
@@ -163,6 +166,9 @@ class CaseTimer:
 
             cuda.synchronize()
         block = time.perf_counter() - start
+        if driver is not None:  # (the compiled blocks' calls, not the steps one at a time)
+            self.calls[0] += driver.calls - calls_before[0]
+            self.calls[1] += driver.steps - calls_before[1]
         if block < self.elapsed:
             self.elapsed = block
             self.fluid = 0.5 * (fluid_before + int((sim.state.kind == 0).sum()))
@@ -199,7 +205,7 @@ class CaseTimer:
             steps=steps, ms_per_step=1e3 * elapsed / steps,
             ms_per_step_one_at_a_time=(1e3 * self.one_by_one / steps if case in SCENE_CASES
                                        else None),
-            compiled_calls_per_step=(driver.calls / max(driver.steps, 1)
+            compiled_calls_per_step=(self.calls[0] / max(self.calls[1], 1)
                                      if case in SCENE_CASES and driver is not None else None),
             particle_steps_per_s=fluid * steps / elapsed,
             all_particle_steps_per_s=sim.state.n * steps / elapsed,
