@@ -30,7 +30,7 @@ from . import fluid, regularisation
 from .kept_pairs import VerletPairs
 from .neighbours import NeighbourGrid
 from .particles import BODY, FLUID, WALL, ParticleState, fluid_summary
-from .rigid_body import MOTION_SIZE, place_points, resultant
+from .rigid_body import MOTION_SIZE, resultant
 
 # a step's statistics as reduce_stats writes them, in the order of StepStats' fields
 (STEP_MAX_SPEED, STEP_MAX_ACCELERATION, STEP_MIN_DENSITY, STEP_MAX_DENSITY, STEP_NOT_FINITE,
@@ -129,9 +129,6 @@ class Stepper(Protocol):
     def pressure(self) -> np.ndarray:
         """Pressure of every particle from the Tait EOS [Pa]."""
 
-    def place_body(self, body) -> None:
-        """Board particles where the body's pose says, with its rigid-body velocity."""
-
     def body_resultant(self, paper: bool, scale: float, center) -> np.ndarray:
         """Force and torque about ``center`` on the board."""
 
@@ -168,6 +165,9 @@ class PhasedStepper(Stepper, Protocol):
 
     def advance(self, dt: float) -> StepStats:
         """Kick, continuity with the new velocities, drift."""
+
+    def place_body(self, body) -> None:
+        """Board particles where the body's pose says, with its rigid-body velocity."""
 
 
 @nb.njit(cache=True, nogil=True, parallel=True)
@@ -340,12 +340,7 @@ class FluidStepper:
     def leave(self) -> None:
         """Nothing: a CPU run steps alone (:class:`Stepper`)."""
 
-    # -- the board (the GPU stepper has the same methods, on its device arrays) -------------
-
-    def place_body(self, body) -> None:
-        """Board particles where the body's pose says, with its rigid-body velocity."""
-        s = self.state
-        place_points(s.local, self.body_index, body.pose(), s.pos, s.vel)
+    # -- the board's loads (the GPU stepper has the same methods, on its device arrays) -----
 
     def body_resultant(self, paper: bool, scale: float, center) -> np.ndarray:
         """Force and torque about ``center`` on the board: sum of scale m_k a_k (the reaction
