@@ -55,17 +55,20 @@ def default_run_folder(config) -> Path:
 
 
 def run_headless(config, out: Path, overrides: list[str] | tuple[str, ...] = (),
-                 observers: list = (), out_name: str = "--out"):
+                 observers: list = (), out_name: str = "--out", resume=None):
     """One headless run of ``config`` (a :class:`~surfview.scene.schema.SceneConfig`) for its
     ``run.duration`` into the folder ``out``, as ``surfview run`` and :func:`run` make it: the
-    recorder (when the scene records) and the run folder observe the loop. Returns the run's
+    recorder (when the scene records) and the run folder observe the loop, and the run saves
+    itself into ``out/checkpoint.npz`` (``run.checkpoint_every``). Returns the run's
     :class:`~surfview.simulation.loop.RunResult`, its summary (as written to summary.json) and
     its recording (None when it records none). ``overrides`` are what the recording's parameter
     log names as set on the command line; ``observers`` (a progress bar) see the run after the
     outputs do; ``out_name`` is what an error about the folder calls it (the option or argument
-    the caller took it from)."""
+    the caller took it from); ``resume``: a checkpoint of the run in ``out``
+    (:func:`resume_checkpoint`), which the run goes on from."""
     from .files import check_output_folder
     from .record.observers import observers_for
+    from .simulation import checkpoint
     from .simulation.loop import run as run_loop
     from .simulation.simulation import Simulation
 
@@ -74,27 +77,66 @@ def run_headless(config, out: Path, overrides: list[str] | tuple[str, ...] = (),
     if config.run.record:
         check_output_folder(Path(config.run.recordings), "run.recordings")
     sim = Simulation(config)
-    made = observers_for(config, out, overrides)
-    result = run_loop(sim, config.run.duration, [*made.observers, *observers])
-    return result, made.writer.summary, made.recording
+    if resume is not None:
+        checkpoint.restore(sim, resume)
+    saving = checkpoint.Checkpointing(config.run.checkpoint_every, out / checkpoint.FILE_NAME)
+    made = observers_for(config, out, overrides, checkpoints=saving)
+    recording = made.recording
+    if resume is not None:  # the recording the run began, which it goes on with
+        recording = resume.meta["observers"].get("RerunRecorder", {}).get("path")
+        recording = Path(recording) if recording else None
+    result = run_loop(sim, config.run.duration, [*made.observers, *observers],
+                      checkpoints=saving, resume=resume)
+    return result, made.writer.summary, recording
 
 
+def resume_checkpoint(folder: str | Path, scene: str | None = None,
+                      overrides: Mapping[str, Any] | None = None,
+                      duration: float | None = None):
+    """The configuration and checkpoint to go on with the run in ``folder``: the
+    configuration the checkpoint was saved with, to ``duration`` when given. ``scene`` and
+    ``overrides``, when given, must resolve to that same configuration (a
+    :class:`~surfview.simulation.checkpoint.CheckpointError` names the first key that
+    differs)."""
+    from .scene.loader import apply_overrides, config_from_plain, load_scene
+    from .simulation import checkpoint
+
+    saved = checkpoint.read(Path(folder))
+    config = config_from_plain(saved.meta["config"])
+    if scene is not None or overrides:
+        given = (load_scene(scene, overrides or {}) if scene is not None
+                 else apply_overrides(config, overrides or {}))
+        checkpoint.refuse_other(saved, given)
+    if duration is not None:
+        config = apply_overrides(config, {"run.duration": float(duration)})
+    return config, saved
 
 
 def run(scene: str = "surf", *, set: Mapping[str, Any] | None = None,
         duration: float | None = None, out: str | Path | None = None,
-        record: bool | None = None, preset: str = "scene") -> RunOutput:
+        record: bool | None = None, preset: str = "scene",
+        resume: str | Path | None = None) -> RunOutput:
     """Run ``scene`` (a bundled name or a YAML file) headless to its end.
 
     ``set`` overrides dotted keys as ``--set`` does ({"controller.sigma": 20}); ``duration`` is
     ``run.duration``; ``out`` the run's folder (default ``runs/<scene>-<UTC time>``); ``record``
     false writes no rerun recording (default: as the scene says, which records); ``preset`` as
-    ``--preset`` (:mod:`surfview.scene.presets`; ``set`` wins over it).
+    ``--preset`` (:mod:`surfview.scene.presets`; ``set`` wins over it). ``resume``: the folder
+    of a run stopped part-way, which goes on from its checkpoint to its duration (or to
+    ``duration``); ``scene`` and ``set`` are then the checkpoint's.
     """
     from .record.outputs import read_timeseries
     from .scene.loader import load_scene
     from .scene.presets import with_preset
 
+    if resume is not None:
+        config, saved = resume_checkpoint(resume, duration=duration)
+        folder = Path(resume)
+        result, summary, recording = run_headless(config, folder, {}, out_name="resume",
+                                                  resume=saved)
+        t, series = read_timeseries(folder / "timeseries.csv")
+        return RunOutput(status=result.status, summary=summary, timeseries={"t": t, **series},
+                         folder=folder, recording=recording)
     overrides = with_preset(preset, dict(set or {}))
     if duration is not None:
         overrides["run.duration"] = float(duration)

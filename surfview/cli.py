@@ -18,8 +18,10 @@ EXIT_DIVERGED = 3
 EXIT_INTERRUPTED = 130
 
 
-def _add_scene_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("scene", help="a bundled scene name (see `surfview scenes`) or a YAML file")
+def _add_scene_args(p: argparse.ArgumentParser, optional: bool = False) -> None:
+    p.add_argument("scene", nargs="?" if optional else None,
+                   help="a bundled scene name (see `surfview scenes`) or a YAML file"
+                   + (" (none with --resume)" if optional else ""))
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a dotted key, e.g. --set physics.sound_speed=30 (repeatable)")
 
@@ -128,18 +130,30 @@ def cmd_check(args) -> int:
 
 
 def cmd_run(args) -> int:
-    config, scaled = _resolve(args)  # bad input is refused before the engine is imported
-    if scaled is not None and not args.quiet:
-        print(f"note: {scaled.describe()}", file=sys.stderr)
+    resume = None
+    if args.resume is not None:
+        config, resume = _resumed(args)
+    elif args.scene is None:
+        print("error: name a scene (surfview scenes lists them), or --resume DIR",
+              file=sys.stderr)
+        return EXIT_BAD_INPUT
+    else:
+        config, scaled = _resolve(args)  # bad input is refused before the engine is imported
+        if scaled is not None and not args.quiet:
+            print(f"note: {scaled.describe()}", file=sys.stderr)
     from .api import default_run_folder, run_headless
     from .simulation import watchdog
     from .simulation.progress import ProgressBar
     from .simulation.threads import use_numba_threads
 
     use_numba_threads(args.threads)
-    out = Path(args.out) if args.out else default_run_folder(config)
-    result, summary, recording = run_headless(
-        config, out, _overrides(args), [] if args.quiet else [ProgressBar(config.run.duration)])
+    out = Path(args.resume or args.out or default_run_folder(config))
+    if resume is not None and not args.quiet:
+        print(f"resuming {out}/ from step {resume.steps}, t = {resume.time:.4f} s",
+              file=sys.stderr)
+    progress = [] if args.quiet else [ProgressBar(config.run.duration)]
+    result, summary, recording = run_headless(config, out, _overrides(args) if resume is None
+                                              else {}, progress, resume=resume)
     if result.status == watchdog.OUTPUT_FAILED:
         print(f"error: at t = {result.sim_time:.4f} s (step {result.steps}), {result.reason}; "
               f"{out}/ keeps every whole row and summary written before", file=sys.stderr)
@@ -158,6 +172,24 @@ def cmd_run(args) -> int:
     if result.status != watchdog.COMPLETED:
         return EXIT_DIVERGED
     return EXIT_OK
+
+
+def _resumed(args):
+    """``run --resume DIR``: the checkpoint's configuration (to --duration, if given) and the
+    checkpoint; a scene or --set given with it must resolve to the same configuration."""
+    from .api import resume_checkpoint
+
+    if args.out is not None and Path(args.out) != Path(args.resume):
+        raise _config_error(f"--out {args.out} with --resume {args.resume}: a resumed run goes "
+                            f"on in its own folder; leave --out out")
+    overrides = _overrides(args) if (args.scene is not None or args.overrides) else None
+    return resume_checkpoint(args.resume, args.scene, overrides, args.duration)
+
+
+def _config_error(message: str):
+    from .errors import ConfigError
+
+    return ConfigError(message)
 
 
 def cmd_serve(args) -> int:
@@ -363,8 +395,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_check)
 
     p = sub.add_parser("run", help="run a scene headless and write its outputs")
-    _add_scene_args(p)
+    _add_scene_args(p, optional=True)
     _add_preset_arg(p)
+    p.add_argument("--resume", metavar="DIR",
+                   help="go on with the run in DIR from its checkpoint to its duration "
+                   "(--duration: to another); a scene and --set, if given, must be its own")
     p.add_argument("--duration", type=float, metavar="SECONDS",
                    help="simulated time (run.duration)")
     p.add_argument("--out", metavar="DIR", help="output folder (default runs/<scene>-<UTC time>)")

@@ -10,6 +10,7 @@ SIGTERM into :class:`Terminated`, a ``KeyboardInterrupt``, so that the one path 
 from __future__ import annotations
 
 import signal
+import threading
 from contextlib import contextmanager
 
 
@@ -30,7 +31,7 @@ def sigterm_as_interrupt() -> None:
 
     def terminated(signum, frame):
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
-        raise Terminated("SIGTERM")
+        deliver(Terminated("SIGTERM"))
 
     signal.signal(signal.SIGTERM, terminated)
 
@@ -52,7 +53,8 @@ def interrupt_once() -> None:
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
         err = Terminated("SIGTERM") if signum == signal.SIGTERM else KeyboardInterrupt()
         if _WORKER["busy"]:
-            raise err
+            deliver(err)
+            return
         _WORKER["pending"] = err
 
     signal.signal(signal.SIGINT, interrupted)
@@ -70,3 +72,69 @@ def worker_run():
         yield
     finally:
         _WORKER["busy"] = False
+
+
+# -- interrupts taken between two steps ---------------------------------------------------------
+
+_DEFERRED = {"depth": 0, "pending": None}  # the main thread in a run loop; an interrupt kept
+
+
+def deliver(err: KeyboardInterrupt) -> None:
+    """Raise ``err`` now, or, while the main thread runs a run loop (:func:`deferred`), keep
+    it for the loop to raise between two steps (:func:`raise_pending`), where the run's state
+    is whole and may be saved. A second interrupt while one is kept raises at once."""
+    if _DEFERRED["depth"] and _DEFERRED["pending"] is None:
+        _DEFERRED["pending"] = err
+        return
+    raise err
+
+
+def _sigint(signum, frame):
+    deliver(KeyboardInterrupt())
+
+
+@contextmanager
+def deferred():
+    """While in it (in the main thread; elsewhere it does nothing), Ctrl-C and a SIGTERM
+    turned into an interrupt are kept until the next :func:`raise_pending`; one still kept
+    when it ends is raised then, marked as between steps (:func:`between_steps`)."""
+    main = threading.current_thread() is threading.main_thread()
+    if not main:
+        yield
+        return
+    own_sigint = signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    if own_sigint:
+        signal.signal(signal.SIGINT, _sigint)
+    _DEFERRED["depth"] += 1
+    try:
+        yield
+    finally:
+        _DEFERRED["depth"] -= 1
+        if own_sigint:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+    if _DEFERRED["depth"] == 0:
+        with at_step_boundary():
+            raise_pending()
+
+
+def raise_pending() -> None:
+    """Raise the interrupt :func:`deferred` kept, if any."""
+    err, _DEFERRED["pending"] = _DEFERRED["pending"], None
+    if err is not None:
+        raise err
+
+
+@contextmanager
+def at_step_boundary():
+    """An interrupt raised in it is marked as raised between two steps (:func:`between_steps`):
+    the run's state is whole there."""
+    try:
+        yield
+    except KeyboardInterrupt as err:
+        err.between_steps = True
+        raise
+
+
+def between_steps(err: BaseException) -> bool:
+    """Whether ``err`` was raised between two steps (:func:`at_step_boundary`)."""
+    return bool(getattr(err, "between_steps", False))

@@ -251,6 +251,32 @@ class VerletPairs:
             self.candidates.resize(n)  # (new buffers: the candidates are gone)
             self.invalidate()
 
+    def checkpoint(self) -> dict[str, np.ndarray]:
+        """The list as it stands (copies): its state, the candidates' kinds, the built
+        particles' ids, indices and positions, the id scratch, the candidates' grid (the rows
+        the build listed) and the builds so far, for a checkpoint: a run continued from one
+        filters the same candidates in the same order, and builds them again when the run
+        saved would."""
+        built = int(self.state[KEPT_BUILT])
+        saved = {"state": self.state.copy(), "where": self._where.copy(),
+                 "counters": np.array([self._room, self.builds], dtype=np.int64)}
+        saved.update({name: getattr(self, name)[:self._room].copy()
+                      for name in ("_kinds", "_built_ids", "_current", "_built_pos")})
+        rows = max(built, self.candidates.order.shape[0])
+        saved.update({f"candidates.{k}": v for k, v in self.candidates.checkpoint(rows).items()})
+        return saved
+
+    def restore(self, saved: dict[str, np.ndarray]) -> None:
+        """Take a :meth:`checkpoint`."""
+        self._room, self.builds = (int(v) for v in saved["counters"])
+        self.state[:] = saved["state"]
+        self._where = np.array(saved["where"])
+        for name in ("_kinds", "_built_ids", "_current", "_built_pos"):
+            setattr(self, name, np.array(saved[name]))
+        prefix = "candidates."
+        self.candidates.restore({k[len(prefix):]: v for k, v in saved.items()
+                                 if k.startswith(prefix)})
+
     def invalidate(self) -> None:
         """The walls were chosen again: the next refresh builds the list again."""
         self.state[KEPT_VALID] = 0.0

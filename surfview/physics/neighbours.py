@@ -400,6 +400,32 @@ class NeighbourGrid:
         self.max_offset = int(max_offset)
         self.chunk_len = int(chunk_length(self.max_offset, n, nb.get_num_threads()))
 
+    def checkpoint(self, rows: int) -> dict[str, np.ndarray]:
+        """The first ``rows`` rows of the per-particle buffers and the pair list (copies),
+        the cell offsets and the counters (room, capacity, rows in view, chunk length, largest
+        offset), for a checkpoint of a pair list kept over steps
+        (:meth:`surfview.physics.kept_pairs.VerletPairs.checkpoint`)."""
+        saved = {name: buffer[:rows].copy() for name, buffer in self.buffers.items()}
+        saved.update(cell_start=self.cell_start.copy(), fluid_before=self.fluid_before.copy(),
+                     box=self.box.copy(),
+                     counters=np.array([self._room, self.capacity, self.order.shape[0],
+                                        self.chunk_len, self.max_offset], dtype=np.int64))
+        return saved
+
+    def restore(self, saved: dict[str, np.ndarray]) -> None:
+        """Take a :meth:`checkpoint`: buffers of its room and capacity, its rows in them."""
+        room, capacity, in_view, chunk_len, max_offset = (int(v) for v in saved["counters"])
+        self._room, self.capacity = room, capacity  # (the saved pairs are capacity wide)
+        self._buffers = {name: _room_for(saved[name], room) for name in self._buffers}
+        self._pairs_buffer = _room_for(saved["pairs"], room)
+        for name, buffer in self._buffers.items():
+            setattr(self, name, buffer[:in_view])
+        self.pairs = self._pairs_buffer[:in_view]
+        self.cell_start[:] = saved["cell_start"]
+        self.fluid_before[:] = saved["fluid_before"]
+        self.box[:] = saved["box"]
+        self.chunk_len, self.max_offset = chunk_len, max_offset
+
     def fit_capacity(self, capacity: int) -> None:
         """Room for ``capacity`` partners a slot in the pair list (kept when larger)."""
         if capacity > self.capacity:
@@ -416,3 +442,10 @@ class NeighbourGrid:
                 sets[i].add(j)
                 sets[j].add(i)
         return sets
+
+
+def _room_for(rows: np.ndarray, room: int) -> np.ndarray:
+    """A buffer of ``room`` rows (of ``rows``' width and type) holding ``rows`` first."""
+    buffer = np.zeros((room, *rows.shape[1:]), dtype=rows.dtype)
+    buffer[:len(rows)] = rows
+    return buffer

@@ -198,6 +198,17 @@ class OpenBoundary:
                               upstream, float(self.inflow.speed) if feeding else 0.0,
                               float(self.dx), float(self.upstream_start) if feeding else 0.0)
 
+    def checkpoint(self) -> dict:
+        """Its counters and where the inflow buffer stands, for a checkpoint."""
+        return {"removed": self.removed, "added": self.added, "upstream_z": self.upstream_z
+                if self.inflow is not None else None}
+
+    def restore(self, saved: dict) -> None:
+        """Take a :meth:`checkpoint`."""
+        self.removed, self.added = int(saved["removed"]), int(saved["added"])
+        if self.inflow is not None:
+            self.upstream_z = saved["upstream_z"]
+
     def update(self, state: ParticleState, dt: float) -> bool:
         """Convert, remove and feed particles; True when the particle set changed in a way
         that needs the stepper's work arrays refreshed (any conversion, removal or addition).

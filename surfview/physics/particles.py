@@ -220,6 +220,27 @@ class ParticleState:
         self._reserve(n)
         self._n = n
 
+    def checkpoint(self) -> dict[str, np.ndarray]:
+        """The live rows of every field (copies) and the counters (n, capacity, the next id,
+        particles appended, reallocations), for a checkpoint
+        (:mod:`surfview.simulation.checkpoint`)."""
+        saved = {name: self._buffers[name][:self._n].copy() for name in self.FIELDS}
+        saved["counters"] = np.array([self._n, self.capacity, self._next_id, self.appended,
+                                      self.reallocations], dtype=np.int64)
+        return saved
+
+    def restore(self, saved: dict[str, np.ndarray]) -> None:
+        """Take a :meth:`checkpoint`'s particles, in buffers of its capacity (so that the
+        buffers grow at the same appends as in the run saved)."""
+        n, capacity, next_id, appended, reallocations = (int(v) for v in saved["counters"])
+        for name in self.FIELDS:
+            rows = np.asarray(saved[name])
+            buffer = np.zeros((capacity, *rows.shape[1:]), dtype=self._buffers[name].dtype)
+            buffer[:n] = rows
+            self._buffers[name] = buffer
+        self._n, self._next_id = n, next_id
+        self.appended, self.reallocations = appended, reallocations
+
 
 def _field(name: str) -> property:
     def get(self):

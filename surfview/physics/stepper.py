@@ -321,6 +321,33 @@ class FluidStepper:
         self._n_seen = self.state.n
         self.particles_changed()
 
+    def checkpoint(self) -> dict[str, np.ndarray]:
+        """What the next steps depend on, for a checkpoint: the particles, the pair list kept
+        over steps, the walls' choice (the particles stepped, how far they may have moved
+        since), the board's motion and the steps taken. The work arrays and the step's own
+        grid are not saved: every step writes them before anything reads them."""
+        saved = {f"particles.{k}": v for k, v in self.state.checkpoint().items()}
+        saved.update({f"kept_pairs.{k}": v for k, v in self.kept_pairs.checkpoint().items()})
+        saved.update(body_motion=self.body_motion.copy(), moved=np.array(self.moved),
+                     counters=np.array([self.active, self.steps, self.grid.capacity],
+                                       dtype=np.int64))
+        return saved
+
+    def restore(self, saved: dict[str, np.ndarray]) -> None:
+        """Take a :meth:`checkpoint` (of a stepper of the same scene)."""
+        def part(prefix: str) -> dict[str, np.ndarray]:
+            return {k[len(prefix):]: v for k, v in saved.items() if k.startswith(prefix)}
+
+        self.state.restore(part("particles."))
+        self.kept_pairs.restore(part("kept_pairs."))
+        active, self.steps, capacity = (int(v) for v in saved["counters"])
+        self.grid.resize(self.state.n)
+        self.grid.fit_capacity(capacity)
+        self.body_motion[:] = saved["body_motion"]
+        self.moved = float(saved["moved"])
+        self._appended_seen, self._n_seen, self.active = self.state.appended, self.state.n, active
+        self.particles_changed()
+
     def fluid_summary(self) -> tuple[float, float, float, float, int]:
         """The fluid's kinetic energy, largest squared speed, density range and count
         (:func:`surfview.physics.particles.fluid_summary`)."""

@@ -30,12 +30,13 @@ class RunObservers:
 
 def observers_for(config: SceneConfig, out: Path, overrides=(), extra_summary: dict | None = None,
                   record: bool = True, recording_folder: Path | None = None,
-                  limit_mb: float | None = None) -> RunObservers:
+                  limit_mb: float | None = None, checkpoints=None) -> RunObservers:
     """The writer of the run folder ``out`` (its summary.json holding ``extra_summary`` and the
     recording's path) and, when ``record`` and the scene's ``run.record`` are on, a recorder
     into ``recording_folder`` (the scene's ``run.recordings`` by default), whose parameter log
     names ``overrides`` as set on the command line; ``limit_mb`` as :class:`RerunRecorder`
-    takes it (None: the scene's ``run.recording_limit_mb``)."""
+    takes it (None: the scene's ``run.recording_limit_mb``); ``checkpoints``: the run's
+    :class:`~surfview.simulation.checkpoint.Checkpointing`, which the summary reports."""
     recording = None
     if record and config.run.record:
         folder = Path(config.run.recordings) if recording_folder is None else recording_folder
@@ -43,4 +44,4 @@ def observers_for(config: SceneConfig, out: Path, overrides=(), extra_summary: d
     extra = {**(extra_summary or {}), "recording": str(recording) if recording else None}
     recorder = (RerunRecorder(recording, overrides, limit_mb=limit_mb)
                 if recording is not None else None)
-    return RunObservers(RunDirectory(out, extra), recorder, recording)
+    return RunObservers(RunDirectory(out, extra, checkpoints), recorder, recording)

@@ -71,10 +71,12 @@ def effective_status(summary: dict | None) -> str | None:
 class RunDirectory:
     """Observer writing a run's outputs into ``out``."""
 
-    def __init__(self, out: Path, extra_summary: dict | None = None):
+    def __init__(self, out: Path, extra_summary: dict | None = None, checkpoints=None):
         self.out = Path(out)
         self.extra = extra_summary or {}
+        self.checkpoints = checkpoints  # the run's Checkpointing (summary.json says of it)
         self.rows: list[dict[str, float]] = []
+        self.resumes: list[dict] = []  # each time the run went on from a checkpoint
         self.summary: dict | None = None
 
     def on_start(self, sim: Simulation) -> None:
@@ -85,6 +87,46 @@ class RunDirectory:
         self._whole_bytes = 0
         self._append_row(None)
         self.started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
+        self._wall_start = time.perf_counter()
+        self._process = {"pid": os.getpid(), "pid_started": process_start(os.getpid()),
+                         "host": socket.gethostname()}
+        self._write_progress(sim)
+
+    def checkpoint_state(self, sim: Simulation) -> dict:
+        """What a checkpoint keeps of the outputs: where ``timeseries.csv`` stands (its whole
+        rows' bytes), the rows (for the figures), the start and the resumes."""
+        rows = np.array([[row[k] for k in self.columns] for row in self.rows], dtype=np.float64)
+        return {"csv_bytes": self._whole_bytes, "columns": self.columns,
+                "rows": rows.reshape(len(self.rows), len(self.columns)),
+                "started": self.started, "resumes": self.resumes, "extra": self.extra}
+
+    def on_resume(self, sim: Simulation, state: dict) -> None:
+        """Go on from a checkpoint: ``timeseries.csv`` cut back to the rows it had then (the
+        rows written after it, before the run stopped, are taken again), the summary the
+        run's, with this resume added to its ``resumes``."""
+        from ..simulation.checkpoint import CheckpointError
+
+        path = self.out / "timeseries.csv"
+        columns = [str(c) for c in state["columns"]]
+        whole = int(state["csv_bytes"])
+        size = path.stat().st_size if path.exists() else -1
+        if columns != ["t", *sim.observables.columns] or size < whole:
+            raise CheckpointError(
+                f"{path} does not hold the {len(state['rows'])} rows the checkpoint saw "
+                f"({'missing' if size < 0 else f'{size} bytes, {whole} expected'}): the run "
+                f"folder is not the checkpoint's; start the run again")
+        self.columns = columns
+        self._file = open(str(path), "r+b", buffering=0)
+        self._file.truncate(whole)
+        self._file.seek(whole)
+        self._whole_bytes = whole
+        self.rows = [{k: float(v) for k, v in zip(columns, row, strict=True)}
+                     for row in state["rows"]]
+        self.started = str(state["started"])
+        self.extra = dict(state["extra"])  # (the recording the run began, its sweep point)
+        self.resumes = [*state["resumes"], {
+            "utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "from_step": sim.steps,
+            "from_time": sim.time, "rows_kept": len(self.rows)}]
         self._wall_start = time.perf_counter()
         self._process = {"pid": os.getpid(), "pid_started": process_start(os.getpid()),
                          "host": socket.gethostname()}
@@ -183,6 +225,8 @@ class RunDirectory:
                             "end": sim.live.as_dict()},
             "parameter_changes": [dict(step=step, t=t, key=key, value=value, source=source)
                                   for step, t, key, value, source in sim.parameter_log],
+            "checkpoints": self.checkpoints.as_dict() if self.checkpoints else None,
+            "resumes": self.resumes,
             **self.extra,
         }
 

@@ -85,6 +85,7 @@ class RerunRecorder:
         self._writing = None  # the file held open with a shared lock while the run writes it
         self._logged_changes = 0
         self._last_rate = (None, None)
+        self._segment: Path | None = None  # a resumed run's segment of the recording
 
     # -- observer -----------------------------------------------------------------------------
 
@@ -116,6 +117,37 @@ class RerunRecorder:
         self._log_fluid(sim)
         self._log_board(sim)
 
+    def checkpoint_state(self, sim) -> dict:
+        """What a checkpoint keeps of the recording: its file (and so its id), the parameter
+        changes logged, the budget's state."""
+        return {"path": str(self.path), "logged_changes": self._logged_changes,
+                "limit_reached": self.limit_reached, "fluid_every": self.fluid_every,
+                "limit_mb": self.limit_mb}
+
+    def on_resume(self, sim, state: dict) -> None:
+        """Go on with the recording a checkpoint names: a new segment beside it, of the same
+        recording id (one timeline), joined to it when the run ends (:meth:`on_end`)."""
+        import rerun as rr
+
+        self.path = Path(state["path"])
+        self._logged_changes = int(state["logged_changes"])
+        self.limit_reached = state["limit_reached"]
+        self.fluid_every, self.limit_mb = int(state["fluid_every"]), state["limit_mb"]
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._segment = _next_segment(self.path)
+        self.rec = rr.RecordingStream("surfview", recording_id=self.path.stem)
+        self.rec.save(str(self._segment))
+        self._writing = open(self._segment, "rb")
+        fcntl.flock(self._writing, fcntl.LOCK_SH)
+        self._time(sim)
+        self.rec.log("params", rr.TextLog(
+            f"resumed from the checkpoint of step {sim.steps}, t = {sim.time:.4f} s",
+            level="INFO"))
+        self._log_changes(sim)
+        if self.limit_reached is None:
+            self._log_fluid(sim)
+        self._log_board(sim)
+
     def steps_until_due(self, sim) -> int:
         """Steps until the next fluid frame (one while a parameter change waits to be
         logged)."""
@@ -144,10 +176,9 @@ class RerunRecorder:
             self.rec.log(self._metric_name(sim, key), rr.Scalars(value))
         board = sim.board
         if board is not None and board.controller is not None:
-            c = sim.config.controller
             self.rec.log("metrics/position/Z_target", rr.Scalars(board.controller.z_target))
-            self.rec.log("metrics/gains/sigma", rr.Scalars(c.sigma))
-            self.rec.log("metrics/gains/mu", rr.Scalars(c.mu))
+            self.rec.log("metrics/gains/sigma", rr.Scalars(sim.parameter("controller.sigma")))
+            self.rec.log("metrics/gains/mu", rr.Scalars(sim.parameter("controller.mu")))
         wall = time.perf_counter()
         last_wall, last_time = self._last_rate
         if last_wall is not None and wall > last_wall:
@@ -194,6 +225,11 @@ class RerunRecorder:
                 if self._writing is not None:
                     self._writing.close()
                     self._writing = None
+        if self._segment is not None:  # a resumed run: its segments joined into one file
+            try:
+                join_recordings(self.path)
+            except RuntimeError as err:
+                log.warning("%s", err)
 
     # -- the size budget ----------------------------------------------------------------------
 
@@ -356,6 +392,47 @@ def being_written(path: Path) -> bool:
     except OSError:  # unreadable: the verify that follows says so
         pass
     return False
+
+
+def _next_segment(path: Path) -> Path:
+    """The file of a resumed run's part of the recording ``path``: ``<stem>.resume-<k>.rrd``."""
+    k = 1 + len(_segments(path))
+    return path.with_name(f"{path.stem}.resume-{k}.rrd")
+
+
+def _segments(path: Path) -> list[Path]:
+    """The resumed runs' segments of the recording ``path``, in the order they were written."""
+    found = path.parent.glob(f"{path.stem}.resume-*.rrd")
+    return sorted(found, key=lambda p: int(p.stem.rsplit("-", 1)[-1]))
+
+
+def join_recordings(path: Path) -> None:
+    """The recording ``path`` and its resumed runs' segments made one file of one recording
+    id (``rerun rrd merge``, which reads a segment cut off by a kill as far as it goes); the
+    segments are removed once the joined file verifies. RuntimeError when it cannot be done
+    (the segments then stay beside it, each replayable)."""
+    import os
+    import subprocess
+
+    parts = _segments(path)
+    if not parts:
+        return
+    tmp = path.with_name(f".{path.stem}.join.rrd")
+    try:
+        merge = subprocess.run([*rerun_command(), "rrd", "merge", "--continue-on-error",
+                                str(path), *map(str, parts), "-o", str(tmp)],
+                               capture_output=True, text=True, timeout=REPAIR_TIMEOUT_S)
+        joined, said = verify_recording(tmp) if tmp.is_file() else (False, merge.stderr)
+        if merge.returncode != 0 or not joined:
+            last = said.strip().splitlines()[-1] if said.strip() else "rerun rrd merge failed"
+            raise RuntimeError(f"{path}: its resumed segments could not be joined ({last})")
+        os.replace(tmp, path)
+    except (OSError, subprocess.TimeoutExpired) as err:
+        raise RuntimeError(f"{path}: its resumed segments could not be joined ({err})") from None
+    finally:
+        tmp.unlink(missing_ok=True)
+    for part in parts:
+        part.unlink(missing_ok=True)
 
 
 def repair_recording(path: Path) -> str | None:

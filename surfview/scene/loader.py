@@ -243,6 +243,14 @@ def apply_overrides(config: SceneConfig, overrides: Overrides) -> SceneConfig:
     return resolve_overrides(config, overrides)[0]
 
 
+def config_from_plain(plain: dict) -> SceneConfig:
+    """A configuration from its plain form (:func:`to_plain`, as summary.json and a
+    checkpoint keep it), validated as a scene file is."""
+    config = build(SceneConfig, _given(copy.deepcopy(plain)), "")
+    _check_scene_name(config)
+    return config
+
+
 def resolve_overrides(config: SceneConfig, overrides: Overrides
                       ) -> tuple[SceneConfig, ScaledStep | None]:
     """:func:`apply_overrides`, and how the fixed step was chosen when it followed h.

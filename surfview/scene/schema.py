@@ -234,6 +234,11 @@ class RunConfig:
         40, unit="steps", ge=1, le=1_000_000,
         doc="steps between two recorded fluid frames: the file grows as 1/k (docs/viewer.md, "
         "Recording)")
+    checkpoint_every: float = param(
+        1.0, unit="s", ge=0.0, le=1.0e4,
+        doc="simulated time between two checkpoints of a headless run (checkpoint.npz in its "
+        "folder, which surfview run --resume DIR goes on from; one is also written on Ctrl-C, "
+        "SIGTERM and at the end); 0: only those (docs/checkpoints.md)")
     recording_limit_mb: float = param(
         0.0, unit="MB", ge=0.0, le=1.0e7,
         doc="past this size the recording stops taking fluid frames and keeps the metrics, the "

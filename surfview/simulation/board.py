@@ -207,6 +207,34 @@ class BoardSystem:
             self.step_arrays(), self.stepper.body_motion)
         b.set_motion(com, com_velocity, omega_body, orientation)
 
+    def checkpoint(self) -> dict[str, np.ndarray]:
+        """The board's state, for a checkpoint: the body's motion and mass properties (a
+        surfer's weight changed live moves them), the controller's and the weight shift's
+        states, the last step's loads and the tracking sums."""
+        b = self.body
+        saved = {"com": b.center_of_mass, "com_velocity": b.com_velocity,
+                 "omega_body": b.omega_body, "orientation": b.orientation,
+                 "com_local": b.com_local, "inertia": b.inertia, "inertia_inv": b.inertia_inv,
+                 "mass": np.array(b.mass), "held": np.array(HOLD_CODES[b.held]),
+                 "controller_state": self.controller_state, "law_state": self.law_state,
+                 "load_rows": self.load_rows, "tracking": self.tracking,
+                 "touching": np.array(self.touching)}
+        return {k: np.array(v) for k, v in saved.items()}
+
+    def restore(self, saved: dict[str, np.ndarray]) -> None:
+        """Take a :meth:`checkpoint` (of a board of the same scene)."""
+        b = self.body
+        b.mass = float(saved["mass"])
+        for name in ("com_local", "inertia", "inertia_inv"):
+            setattr(b, name, np.array(saved[name]))
+        b.held = next(h for h, code in HOLD_CODES.items() if code == int(saved["held"]))
+        b.orientation = saved["orientation"]
+        b.set_motion(np.array(saved["com"]), np.array(saved["com_velocity"]),
+                     np.array(saved["omega_body"]), b.orientation)
+        for name in ("controller_state", "law_state", "load_rows", "tracking"):
+            getattr(self, name)[...] = saved[name]
+        self.touching = int(saved["touching"])
+
     @property
     def relaxation_hold(self) -> Hold:
         """How the body is held before the release (``relaxation.hold``; floating without a

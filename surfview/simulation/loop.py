@@ -19,10 +19,12 @@ from typing import Protocol
 
 import numpy as np
 
+from .. import interrupts
 from ..interrupts import interrupt_reason
 from ..physics.particles import FLUID
 from ..physics.stepper import StepStats
-from . import watchdog
+from . import checkpoint, watchdog
+from .checkpoint import Checkpoint, Checkpointing
 from .simulation import Simulation
 
 log = logging.getLogger(__name__)
@@ -113,9 +115,10 @@ class Schedule:
 
     def due(self, sim: Simulation) -> None:
         if sim.time >= self.next_time - 1e-12:
-            self.action(sim)
+            # the next time first: an action that saves the run (a checkpoint) saves it
             missed = math.floor((sim.time - self.next_time) / self.interval) + 1
             self.next_time += self.interval * max(1, missed)
+            self.action(sim)
 
 
 def advance(sim: Simulation, until: float, control: RunControl | None = None,
@@ -127,8 +130,10 @@ def advance(sim: Simulation, until: float, control: RunControl | None = None,
     due run. Stops half a step early, so that rounding never adds a step past the end. A stop
     or a failed check raises :class:`_Stopped`, its reason prefixed with ``stage``."""
     while sim.time < until - 0.5 * sim.next_dt():
-        if control is not None and not control.between_steps(sim):
-            raise _Stopped(watchdog.STOPPED, f"stopped{' ' + stage if stage else ''}")
+        with interrupts.at_step_boundary():  # Ctrl-C and SIGTERM are taken here
+            interrupts.raise_pending()
+            if control is not None and not control.between_steps(sim):
+                raise _Stopped(watchdog.STOPPED, f"stopped{' ' + stage if stage else ''}")
         stats = sim.step_many(_steps_allowed(sim, until, control, step_observers, schedules,
                                              check_every))
         for obs in step_observers:
@@ -167,7 +172,8 @@ def _steps_allowed(sim: Simulation, until: float, control: RunControl | None, st
 
 
 def relax(sim: Simulation, control: RunControl | None = None,
-          step_observers: list[StepObserver] = ()) -> Relaxation | None:
+          step_observers: list[StepObserver] = (), resumed: _RunState | None = None
+          ) -> Relaxation | None:
     """Run the relaxation stage (t < 0, board held) and say how settled it ended.
 
     Settled means that over the last fifth of the stage the fluid's kinetic energy changed by
@@ -180,14 +186,18 @@ def relax(sim: Simulation, control: RunControl | None = None,
     if sim.time >= 0:
         return None
     duration = -sim.start_time
-    energies: list[tuple[float, float]] = []
+    state = resumed if resumed is not None else _RunState()
+    energies = state.relax_energies
 
     def sample_energy(s: Simulation) -> None:
         energies.append((s.time, s.observables.kinetic_energy(s.stepper)))
 
-    sampling = Schedule(min(RELAXATION_SAMPLE_INTERVAL, duration / 25.0), sample_energy,
-                        sim.time)
-    advance(sim, 0.0, control, step_observers, [sampling], stage="during relaxation")
+    state.relax_sampling = Schedule(min(RELAXATION_SAMPLE_INTERVAL, duration / 25.0),
+                                    sample_energy, sim.time)
+    if state.relax_sample_next is not None:  # (a run resumed in its relaxation)
+        state.relax_sampling.next_time = state.relax_sample_next
+    advance(sim, 0.0, control, step_observers, [state.relax_sampling, *state.saving_schedule],
+            stage="during relaxation")
     fluid = sim.state.kind == FLUID
     result = Relaxation(duration=duration, settled=False, particles_at_release=sim.state.n,
                         fluid_at_release=int(fluid.sum()))
@@ -222,49 +232,53 @@ class _StepTimer:
 
 
 def run(sim: Simulation, duration: float, observers: list[Observer] = (),
-        control: RunControl | None = None) -> RunResult:
+        control: RunControl | None = None, checkpoints: Checkpointing | None = None,
+        resume: Checkpoint | None = None) -> RunResult:
     """Relax the scene if it asks for it, then advance ``sim`` by ``duration`` seconds of
     simulated time from the release at t = 0 (``math.inf``: until stopped), or until a check
     fails.
 
     Ctrl-C ends the run as ``interrupted``, ``control`` returning False as ``stopped``; observers
-    still receive ``on_end``.
+    still receive ``on_end``. With ``checkpoints`` the run is saved every
+    ``checkpoints.every`` seconds of simulated time, on Ctrl-C and SIGTERM (taken between two
+    steps) and at its end (:mod:`surfview.simulation.checkpoint`); ``resume``: ``sim`` was
+    restored from that checkpoint, and the run goes on from it (each observer with an
+    ``on_resume(sim, state)`` takes what it saved there instead of starting afresh).
     """
     config = sim.config
     status, reason, failed_at = watchdog.COMPLETED, "", None
     start = time.perf_counter()
     timer = _StepTimer()
-    for k, obs in enumerate(observers):
-        try:
-            obs.on_start(sim)
-        except BaseException as err:
-            # the observers already started close what they opened (a recording stream, a
-            # file), then the failure goes on to the caller
-            ended = watchdog.OUTPUT_FAILED if isinstance(err, OSError) else watchdog.ERROR
-            failed = RunResult(ended, str(err), sim.steps, sim.time, 0.0, 0.0, 0.0,
-                               {"step": sim.steps, "time": sim.time})
-            for started in observers[:k]:
-                try:
-                    started.on_end(sim, failed)
-                except Exception:
-                    log.exception("could not close an observer after a failed start")
-            raise
+    state = _RunState.resumed(resume, sim, observers) if resume else _RunState()
+    _start_observers(sim, observers, resume)
     step_observers = [obs for obs in observers if hasattr(obs, "on_step")]
-    sampled = _Sampler(observers)
+    sampled = state.sampler = _Sampler(observers, state.sample_last)
+    state.plan_checkpoints(sim, checkpoints, observers)
     try:
-        sim.relaxation = relax(sim, control, step_observers)
-        sampled(sim)  # the state at the release
-        sampling = Schedule(config.observe.sample_interval, sampled,
-                            sim.time + config.observe.sample_interval)
-        advance(sim, max(sim.time, 0.0) + duration, control, [*step_observers, timer],
-                [sampling], check_every=config.watchdog.every)
+        with interrupts.deferred():
+            if sim.time < 0:
+                sim.relaxation = relax(sim, control, step_observers, state)
+            if state.release_time is None:
+                sampled(sim)  # the state at the release
+                state.release_time = max(sim.time, 0.0)
+            sampling = state.sampling = Schedule(config.observe.sample_interval, sampled,
+                                                 sim.time + config.observe.sample_interval)
+            if state.sample_next is not None:
+                sampling.next_time = state.sample_next
+            advance(sim, state.release_time + duration, control, [*step_observers, timer],
+                    [sampling, *state.saving_schedule], check_every=config.watchdog.every)
+            state.save(sim, "end")  # before a last row off the schedule (Sampler.finish)
     except _Stopped as stop:
         status, reason = stop.status, stop.reason
         failed_at = {"step": sim.steps, "time": sim.time}
+        if status == watchdog.STOPPED:  # (a failed check keeps the last sane checkpoint)
+            _save_or_warn(state, sim, "stopped")
         log.warning("run stopped at step %d, t = %.4f s: %s", sim.steps, sim.time, reason)
     except KeyboardInterrupt as err:  # Ctrl-C, or SIGTERM where the command turned it into one
         status, reason = watchdog.INTERRUPTED, interrupt_reason(err)
         failed_at = {"step": sim.steps, "time": sim.time}
+        if interrupts.between_steps(err):  # (an interrupt anywhere else leaves half a step)
+            _save_or_warn(state, sim, "interrupted")
     except OSError as err:  # an observer could not write (disk full): end as a run, not a crash
         failure = watchdog.output_failure(err)
         status, reason = failure.status, failure.reason
@@ -298,12 +312,115 @@ def run(sim: Simulation, duration: float, observers: list[Observer] = (),
     return result
 
 
+def _start_observers(sim: Simulation, observers: list[Observer],
+                     resume: Checkpoint | None) -> None:
+    """Each observer's ``on_start`` (on a resume, ``on_resume`` with what it saved, where it
+    has one); one that fails has the ones started before it closed, then the failure goes on
+    to the caller."""
+    for k, obs in enumerate(observers):
+        try:
+            go_on = getattr(obs, "on_resume", None) if resume is not None else None
+            if go_on is not None:
+                go_on(sim, checkpoint.observer_state(resume, type(obs).__name__))
+            else:
+                obs.on_start(sim)
+        except BaseException as err:
+            # the observers already started close what they opened (a recording stream, a
+            # file), then the failure goes on to the caller
+            ended = watchdog.OUTPUT_FAILED if isinstance(err, OSError) else watchdog.ERROR
+            failed = RunResult(ended, str(err), sim.steps, sim.time, 0.0, 0.0, 0.0,
+                               {"step": sim.steps, "time": sim.time})
+            for started in observers[:k]:
+                try:
+                    started.on_end(sim, failed)
+                except Exception:
+                    log.exception("could not close an observer after a failed start")
+            raise
+
+
+def _save_or_warn(state: _RunState, sim: Simulation, why: str) -> None:
+    """A checkpoint as the run ends (stopped, interrupted); one that cannot be written is
+    said, and the previous one stays."""
+    try:
+        state.save(sim, why)
+    except OSError as err:
+        log.warning("could not write the checkpoint: %s; the previous one is kept", err)
+
+
+class _RunState:
+    """What the run loop keeps besides the simulation, which a checkpoint saves: the
+    relaxation's energy samples, the schedules (samples, checkpoints), the last row's time and
+    the time of the release."""
+
+    def __init__(self):
+        self.relax_energies: list[tuple[float, float]] = []
+        self.relax_sample_next: float | None = None
+        self.relax_sampling: Schedule | None = None
+        self.sample_next: float | None = None
+        self.sample_last = -math.inf
+        self.sampling: Schedule | None = None
+        self.sampler: _Sampler | None = None
+        self.release_time: float | None = None
+        self.checkpoint_next: float | None = None
+        self.saving_schedule: list[Schedule] = []
+        self._saving: Checkpointing | None = None
+        self._observers: list[Observer] = []
+
+    @classmethod
+    def resumed(cls, saved: Checkpoint, sim: Simulation, observers) -> _RunState:
+        """The state a checkpoint saved (the simulation restored from it already)."""
+        state = cls()
+        loop = saved.meta["loop"]
+        state.relax_energies = [(float(t), float(e)) for t, e in loop["relax_energies"]]
+        state.relax_sample_next = loop["relax_sample_next"]
+        state.sample_next, state.sample_last = loop["sample_next"], loop["sample_last"]
+        state.release_time, state.checkpoint_next = loop["release_time"], loop["checkpoint_next"]
+        relaxation = saved.meta["simulation"]["relaxation"]
+        if relaxation is not None:
+            sim.relaxation = Relaxation(**relaxation)
+        return state
+
+    def plan_checkpoints(self, sim: Simulation, saving: Checkpointing | None,
+                         observers: list[Observer]) -> None:
+        """Save the run every ``saving.every`` of simulated time from now (or from where the
+        checkpoint resumed from had planned it)."""
+        self._saving, self._observers = saving, observers
+        if saving is None or not saving.every:
+            return
+        schedule = Schedule(saving.every, lambda s: self.save(s, "every"),
+                            sim.time + saving.every)
+        if self.checkpoint_next is not None:
+            schedule.next_time = self.checkpoint_next
+        self.saving_schedule = [schedule]
+
+    def as_dict(self) -> dict:
+        def next_of(schedule: Schedule | None, saved: float | None) -> float | None:
+            return schedule.next_time if schedule is not None else saved
+
+        return {"relax_energies": [list(e) for e in self.relax_energies],
+                "relax_sample_next": next_of(self.relax_sampling, self.relax_sample_next),
+                "sample_next": next_of(self.sampling, self.sample_next),
+                "sample_last": self.sampler.last if self.sampler else self.sample_last,
+                "release_time": self.release_time,
+                "checkpoint_next": next_of(self.saving_schedule[0] if self.saving_schedule
+                                           else None, self.checkpoint_next)}
+
+    def save(self, sim: Simulation, why: str) -> None:
+        """A checkpoint of the run as it stands between two steps, to ``saving`` (none
+        without)."""
+        if self._saving is None:
+            return
+        states = {type(obs).__name__: obs.checkpoint_state(sim) for obs in self._observers
+                  if hasattr(obs, "checkpoint_state")}
+        self._saving.save(checkpoint.capture(sim, self.as_dict(), states), why)
+
+
 class _Sampler:
     """Samples the observables and hands the row to every observer; ``last`` is the time of
     the last row, ``handed`` how many observers have it."""
 
-    def __init__(self, observers: list[Observer]):
-        self.observers, self.last = observers, -math.inf
+    def __init__(self, observers: list[Observer], last: float = -math.inf):
+        self.observers, self.last = observers, last
         self.row: dict = {}
         self.handed = 0
 

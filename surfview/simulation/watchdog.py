@@ -112,6 +112,15 @@ class Removals:
             self.total[cause] += count
             self._events.append((time, cause, count))
 
+    def checkpoint(self) -> dict:
+        """The totals and the removals still in the window, for a checkpoint."""
+        return {"total": dict(self.total), "events": [list(e) for e in self._events]}
+
+    def restore(self, saved: dict) -> None:
+        """Take a :meth:`checkpoint`."""
+        self.total = {cause: int(saved["total"].get(cause, 0)) for cause in REMOVAL_CAUSES}
+        self._events = deque((float(t), cause, int(n)) for t, cause, n in saved["events"])
+
     def recent(self, now: float) -> dict[str, int]:
         """Removals by cause within the window ending at ``now``."""
         while self._events and self._events[0][0] <= now - self.window:

@@ -33,6 +33,7 @@ import dataclasses
 import hashlib
 import itertools
 import json
+import logging
 import os
 import shutil
 import threading
@@ -60,6 +61,8 @@ from ..scene.loader import (
 from ..scene.schema import Backend
 from ..simulation.threads import use_numba_threads
 from ..simulation.watchdog import ERROR, INTERRUPTED, OUTPUT_FAILED, output_failure
+
+log = logging.getLogger(__name__)
 
 SWEEP_KEYS = ("scene", "set", "grid", "runs", "name", "baseline")
 
@@ -260,16 +263,25 @@ class SweepRun:
 
     def prepare(self, batch=None) -> None:
         from ..record.observers import observers_for
+        from ..simulation import checkpoint
         from ..simulation.simulation import Simulation
 
         self.started = time.perf_counter()
-        if self.out.exists():
-            shutil.rmtree(self.out)  # a run cut off earlier: start it again
+        self.resume = None
         try:
             self.config = config = load_scene(self.scene, self.overrides)
+            self.resume = self._checkpoint(config)
+            if self.resume is None and self.out.exists():
+                shutil.rmtree(self.out)  # a run cut off before its first checkpoint: again
             self.sim = Simulation(config, batch=batch)
+            self.saving = None
+            if config.physics.backend == Backend.CPU:  # (a batch's runs keep no checkpoint)
+                self.saving = checkpoint.Checkpointing(config.run.checkpoint_every,
+                                                       self.out / checkpoint.FILE_NAME)
+            if self.resume is not None:
+                checkpoint.restore(self.sim, self.resume)
             made = observers_for(config, self.out, self.overrides, self.extra, self.record,
-                                 self.out / "recording")
+                                 self.out / "recording", checkpoints=self.saving)
             self.extra = made.writer.extra
             self.observers = made.observers  # (the writer last)
         except Exception as err:
@@ -278,13 +290,29 @@ class SweepRun:
                 self.sim = None
             self.fail(err)
 
+    def _checkpoint(self, config):
+        """The checkpoint of this run cut off earlier, to go on from; None when there is none
+        it can go on from (it is then run again from the start)."""
+        from ..simulation import checkpoint
+
+        if config.physics.backend != Backend.CPU or not (self.out / checkpoint.FILE_NAME).exists():
+            return None
+        try:
+            saved = checkpoint.read(self.out)
+            checkpoint.refuse_other(saved, config)
+        except checkpoint.CheckpointError as err:
+            log.warning("%s: run again from the start (%s)", self.out, err)
+            return None
+        return saved
+
     def execute(self) -> None:
         if self.sim is None:
             return
         from ..simulation.loop import run
 
         try:
-            result = run(self.sim, self.config.run.duration, self.observers, self.control)
+            result = run(self.sim, self.config.run.duration, self.observers, self.control,
+                         checkpoints=self.saving, resume=self.resume)
             writer = self.observers[-1]
             summary = dict(writer.summary or self.extra)
             if summary.get("status") != result.status:  # its last summary.json failed
