@@ -113,7 +113,10 @@ def assert_index_page(out: Path, table: list[dict]) -> None:
 
 
 def test_a_killed_sweep_resumes_without_redoing_finished_runs(tmp_path):
-    sweep = write(tmp_path, TINY.format(duration=0.6))
+    """SIGKILL to the sweep and its workers mid-run: run again, the sweep keeps the finished
+    run and goes on with the one killed from its last checkpoint, not from t = 0."""
+    sweep = write(tmp_path, TINY.format(duration=0.6).replace(
+        "  relaxation.duration: 0.02\n", "  relaxation.duration: 0.02\n  run.checkpoint_every: 0.1\n"))
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "surfview", "sweep", str(sweep), "--out", str(out),
            "--no-record"]
@@ -124,7 +127,8 @@ def test_a_killed_sweep_resumes_without_redoing_finished_runs(tmp_path):
         # kill once the first run has ended and the next one has begun (its summary says
         # "running"), so that there is a run in flight to be killed
         while time.monotonic() < deadline and not (
-                ended(out) and len(list(out.glob("runs/*/summary.json"))) > len(ended(out))):
+                ended(out) and len(list(out.glob("runs/*/summary.json"))) > len(ended(out))
+                and len(list(out.glob("runs/*/checkpoint.npz"))) > len(ended(out))):
             time.sleep(0.05)
         first = ended(out)
         assert len(first) == 1, "the first run never finished"
@@ -146,6 +150,9 @@ def test_a_killed_sweep_resumes_without_redoing_finished_runs(tmp_path):
     assert first[0].read_text() == kept  # not redone
     table = rows(out)
     assert len(table) == 4 and all(r["status"] == "completed" for r in table)
+    resumed = [s for s in map(json.loads, (p.read_text() for p in out.glob("runs/*/summary.json")))
+               if s["resumes"]]
+    assert len(resumed) == 1 and resumed[0]["resumes"][0]["from_time"] > 0
 
 
 def child_processes(pid: int) -> list[int]:
@@ -199,6 +206,9 @@ def test_sigterm_ends_a_sweep_and_its_workers_and_a_resume_redoes_only_the_run_c
     assert "2 finished earlier" in done.stderr
     assert [path.read_text() for path in first] == kept
     assert [r["status"] for r in rows(out)] == ["completed"] * 3
+    again = [json.loads(p.read_text()) for p in out.glob("runs/*/summary.json")]
+    went_on = [s["resumes"] for s in again if s["resumes"]]  # from where SIGTERM stopped it
+    assert [[r["from_time"] for r in resumes] for resumes in went_on] == [[cut["sim_time"]]]
 
 
 def ended(out: Path) -> list[Path]:
