@@ -5,6 +5,10 @@ default action ends the process at once: a run would keep the ``running`` summar
 periodic write, no figures and an open recording. Every long-running command therefore turns
 SIGTERM into :class:`Terminated`, a ``KeyboardInterrupt``, so that the one path Ctrl-C takes
 (the run ends ``interrupted``, its outputs closed, exit 130) serves both.
+
+Inside a run loop (:func:`deferred`) neither raises where it lands: the interrupt is kept and
+raised at the next step boundary, where the run's state is whole, so that the run can save a
+checkpoint of it before it ends (docs/checkpoints.md).
 """
 
 from __future__ import annotations
@@ -25,7 +29,8 @@ def interrupt_reason(err: BaseException) -> str:
 
 def sigterm_as_interrupt() -> None:
     """From now on the first SIGTERM raises :class:`Terminated` in the main thread, between two
-    of its Python instructions (a compiled call of many steps ends first); later ones are
+    of its Python instructions (a compiled call of many steps ends first; in a run loop, at the
+    next step boundary: :func:`deliver`); later ones are
     ignored, so that a second SIGTERM cannot cut short the closing of the outputs (SIGKILL
     still ends the process). Call it from the main thread."""
 

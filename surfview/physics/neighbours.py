@@ -405,7 +405,10 @@ class NeighbourGrid:
         the cell offsets and the counters (room, capacity, rows in view, chunk length, largest
         offset), for a checkpoint of a pair list kept over steps
         (:meth:`surfview.physics.kept_pairs.VerletPairs.checkpoint`)."""
-        saved = {name: buffer[:rows].copy() for name, buffer in self.buffers.items()}
+        saved = {name: buffer[:rows].copy() for name, buffer in self._buffers.items()}
+        # only the pairs found, row after row (pairs[s, :count[s]]): the rest of each row is
+        # room, which nothing reads (a quarter of the buffer's size on spheric2)
+        saved["pairs"] = self._pairs_buffer[:rows][self._found(saved["count"])]
         saved.update(cell_start=self.cell_start.copy(), fluid_before=self.fluid_before.copy(),
                      box=self.box.copy(),
                      counters=np.array([self._room, self.capacity, self.order.shape[0],
@@ -415,9 +418,11 @@ class NeighbourGrid:
     def restore(self, saved: dict[str, np.ndarray]) -> None:
         """Take a :meth:`checkpoint`: buffers of its room and capacity, its rows in them."""
         room, capacity, in_view, chunk_len, max_offset = (int(v) for v in saved["counters"])
-        self._room, self.capacity = room, capacity  # (the saved pairs are capacity wide)
+        self._room, self.capacity = room, capacity
         self._buffers = {name: _room_for(saved[name], room) for name in self._buffers}
-        self._pairs_buffer = _room_for(saved["pairs"], room)
+        self._pairs_buffer = np.zeros((room, capacity), dtype=np.int32)
+        rows = saved["count"].shape[0]
+        self._pairs_buffer[:rows][self._found(saved["count"])] = saved["pairs"]
         for name, buffer in self._buffers.items():
             setattr(self, name, buffer[:in_view])
         self.pairs = self._pairs_buffer[:in_view]
@@ -425,6 +430,11 @@ class NeighbourGrid:
         self.fluid_before[:] = saved["fluid_before"]
         self.box[:] = saved["box"]
         self.chunk_len, self.max_offset = chunk_len, max_offset
+
+    def _found(self, count: np.ndarray) -> np.ndarray:
+        """Where the pair list holds a pair: ``[rows, capacity]``, row s true up to
+        ``count[s]`` (in row order, the order of :meth:`checkpoint`'s packed pairs)."""
+        return np.arange(self.capacity)[None, :] < count[:, None]
 
     def fit_capacity(self, capacity: int) -> None:
         """Room for ``capacity`` partners a slot in the pair list (kept when larger)."""

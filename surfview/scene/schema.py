@@ -235,10 +235,12 @@ class RunConfig:
         doc="steps between two recorded fluid frames: the file grows as 1/k (docs/viewer.md, "
         "Recording)")
     checkpoint_every: float = param(
-        1.0, unit="s", ge=0.0, le=1.0e4,
+        2.0, unit="s", ge=0.0, le=1.0e4,
         doc="simulated time between two checkpoints of a headless run (checkpoint.npz in its "
         "folder, which surfview run --resume DIR goes on from; one is also written on Ctrl-C, "
-        "SIGTERM and at the end); 0: only those (docs/checkpoints.md)")
+        "SIGTERM and at the end); 0: only those. Every 2 s costs under 1 % of the run's time on "
+        "the surf preview, the fastest scene, far less at a scene's own resolution "
+        "(docs/checkpoints.md)")
     recording_limit_mb: float = param(
         0.0, unit="MB", ge=0.0, le=1.0e7,
         doc="past this size the recording stops taking fluid frames and keeps the metrics, the "

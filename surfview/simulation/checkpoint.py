@@ -75,14 +75,16 @@ class Checkpointing:
     every ``every`` seconds of simulated time (0: only on Ctrl-C, SIGTERM and at the end),
     to the file ``path`` (None: none) and to ``keep`` (a callable taking each checkpoint and
     why it was taken: a viewer keeps recent ones in memory). ``written`` counts the files
-    written, ``write_s`` their wall time, ``last`` says of the last one."""
+    written, ``save_s`` the wall time they took (the copy of the state and the write),
+    ``last`` says of the last one."""
 
     def __init__(self, every: float, path: Path | None = None, keep=None):
         self.every, self.path, self.keep = float(every), path, keep
-        self.written, self.write_s = 0, 0.0
+        self.written, self.save_s = 0, 0.0
         self.last: dict | None = None
 
-    def save(self, checkpoint: Checkpoint, why: str) -> None:
+    def save(self, checkpoint: Checkpoint, why: str, capture_s: float = 0.0) -> None:
+        """Keep and write ``checkpoint`` (taken ``capture_s`` seconds of wall time ago)."""
         checkpoint.meta["why"] = why  # every, interrupted, stopped, end
         if self.keep is not None:
             self.keep(checkpoint, why)
@@ -90,16 +92,16 @@ class Checkpointing:
             return
         began = time.perf_counter()
         size = write(self.path, checkpoint)
-        spent = time.perf_counter() - began
+        spent = time.perf_counter() - began + capture_s
         self.written += 1
-        self.write_s += spent
+        self.save_s += spent
         self.last = {"why": why, "t": checkpoint.time, "step": checkpoint.steps,
-                     "bytes": size, "write_s": spent, "path": str(self.path)}
+                     "bytes": size, "save_s": spent, "path": str(self.path)}
 
     def as_dict(self) -> dict:
         """summary.json's ``checkpoints``."""
         return {"every": self.every, "path": str(self.path) if self.path else None,
-                "written": self.written, "write_s": self.write_s, "last": self.last}
+                "written": self.written, "save_s": self.save_s, "last": self.last}
 
 
 def capture(sim: Simulation, loop: dict | None = None,

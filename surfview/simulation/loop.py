@@ -19,8 +19,7 @@ from typing import Protocol
 
 import numpy as np
 
-from .. import interrupts
-from ..interrupts import interrupt_reason
+from ..interrupts import at_step_boundary, between_steps, deferred, interrupt_reason, raise_pending
 from ..physics.particles import FLUID
 from ..physics.stepper import StepStats
 from . import checkpoint, watchdog
@@ -130,8 +129,8 @@ def advance(sim: Simulation, until: float, control: RunControl | None = None,
     due run. Stops half a step early, so that rounding never adds a step past the end. A stop
     or a failed check raises :class:`_Stopped`, its reason prefixed with ``stage``."""
     while sim.time < until - 0.5 * sim.next_dt():
-        with interrupts.at_step_boundary():  # Ctrl-C and SIGTERM are taken here
-            interrupts.raise_pending()
+        with at_step_boundary():  # Ctrl-C and SIGTERM are taken here
+            raise_pending()
             if control is not None and not control.between_steps(sim):
                 raise _Stopped(watchdog.STOPPED, f"stopped{' ' + stage if stage else ''}")
         stats = sim.step_many(_steps_allowed(sim, until, control, step_observers, schedules,
@@ -255,7 +254,7 @@ def run(sim: Simulation, duration: float, observers: list[Observer] = (),
     sampled = state.sampler = _Sampler(observers, state.sample_last)
     state.plan_checkpoints(sim, checkpoints, observers)
     try:
-        with interrupts.deferred():
+        with deferred():
             if sim.time < 0:
                 sim.relaxation = relax(sim, control, step_observers, state)
             if state.release_time is None:
@@ -277,7 +276,7 @@ def run(sim: Simulation, duration: float, observers: list[Observer] = (),
     except KeyboardInterrupt as err:  # Ctrl-C, or SIGTERM where the command turned it into one
         status, reason = watchdog.INTERRUPTED, interrupt_reason(err)
         failed_at = {"step": sim.steps, "time": sim.time}
-        if interrupts.between_steps(err):  # (an interrupt anywhere else leaves half a step)
+        if between_steps(err):  # (an interrupt anywhere else leaves half a step)
             _save_or_warn(state, sim, "interrupted")
     except OSError as err:  # an observer could not write (disk full): end as a run, not a crash
         failure = watchdog.output_failure(err)
@@ -410,9 +409,11 @@ class _RunState:
         without)."""
         if self._saving is None:
             return
+        began = time.perf_counter()
         states = {type(obs).__name__: obs.checkpoint_state(sim) for obs in self._observers
                   if hasattr(obs, "checkpoint_state")}
-        self._saving.save(checkpoint.capture(sim, self.as_dict(), states), why)
+        taken = checkpoint.capture(sim, self.as_dict(), states)
+        self._saving.save(taken, why, capture_s=time.perf_counter() - began)
 
 
 class _Sampler:

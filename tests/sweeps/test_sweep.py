@@ -116,7 +116,8 @@ def test_a_killed_sweep_resumes_without_redoing_finished_runs(tmp_path):
     """SIGKILL to the sweep and its workers mid-run: run again, the sweep keeps the finished
     run and goes on with the one killed from its last checkpoint, not from t = 0."""
     sweep = write(tmp_path, TINY.format(duration=0.6).replace(
-        "  relaxation.duration: 0.02\n", "  relaxation.duration: 0.02\n  run.checkpoint_every: 0.1\n"))
+        "  relaxation.duration: 0.02\n",
+        "  relaxation.duration: 0.02\n  run.checkpoint_every: 0.1\n"))
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "surfview", "sweep", str(sweep), "--out", str(out),
            "--no-record"]
