@@ -55,7 +55,8 @@ def default_run_folder(config) -> Path:
 
 
 def run_headless(config, out: Path, overrides: list[str] | tuple[str, ...] = (),
-                 observers: list = (), out_name: str = "--out", resume=None):
+                 observers: list = (), out_name: str = "--out", resume=None,
+                 fresh: bool = False):
     """One headless run of ``config`` (a :class:`~surfview.scene.schema.SceneConfig`) for its
     ``run.duration`` into the folder ``out``, as ``surfview run`` and :func:`run` make it: the
     recorder (when the scene records) and the run folder observe the loop, and the run saves
@@ -65,10 +66,13 @@ def run_headless(config, out: Path, overrides: list[str] | tuple[str, ...] = (),
     log names as set on the command line; ``observers`` (a progress bar) see the run after the
     outputs do; ``out_name`` is what an error about the folder calls it (the option or argument
     the caller took it from); ``resume``: a checkpoint of the run in ``out``
-    (:func:`resume_checkpoint`), which the run goes on from."""
+    (:func:`resume_checkpoint`), which the run goes on from. A scene that relaxes starts from
+    its relaxed state when one is kept for ``config`` (:mod:`surfview.simulation.relaxed_start`)
+    unless ``fresh``, and keeps its own otherwise."""
     from .files import check_output_folder
     from .record.observers import observers_for
-    from .simulation import checkpoint
+    from .scene.schema import Backend
+    from .simulation import checkpoint, relaxed_start
     from .simulation.loop import run as run_loop
     from .simulation.simulation import Simulation
 
@@ -77,16 +81,21 @@ def run_headless(config, out: Path, overrides: list[str] | tuple[str, ...] = (),
     if config.run.record:
         check_output_folder(Path(config.run.recordings), "run.recordings")
     sim = Simulation(config)
-    if resume is not None:
-        checkpoint.restore(sim, resume)
-    saving = checkpoint.Checkpointing(config.run.checkpoint_every, out / checkpoint.FILE_NAME)
+    start = None if resume is not None or fresh else relaxed_start.load(config)
+    for saved in (resume, start):
+        if saved is not None:
+            checkpoint.restore(sim, saved)
+    keeper = relaxed_start.Keeper(config) if resume is None and start is None else None
+    on_cpu = config.physics.backend == Backend.CPU  # (the cuda backend's runs keep none)
+    saving = (checkpoint.Checkpointing(config.run.checkpoint_every, out / checkpoint.FILE_NAME)
+              if on_cpu else None)
     made = observers_for(config, out, overrides, checkpoints=saving)
     recording = made.recording
     if resume is not None:  # the recording the run began, which it goes on with
         recording = resume.meta["observers"].get("RerunRecorder", {}).get("path")
         recording = Path(recording) if recording else None
     result = run_loop(sim, config.run.duration, [*made.observers, *observers],
-                      checkpoints=saving, resume=resume)
+                      checkpoints=saving, resume=resume, start=start, on_release=keeper)
     return result, made.writer.summary, recording
 
 
@@ -115,7 +124,7 @@ def resume_checkpoint(folder: str | Path, scene: str | None = None,
 def run(scene: str = "surf", *, set: Mapping[str, Any] | None = None,
         duration: float | None = None, out: str | Path | None = None,
         record: bool | None = None, preset: str = "scene",
-        resume: str | Path | None = None) -> RunOutput:
+        resume: str | Path | None = None, fresh: bool = False) -> RunOutput:
     """Run ``scene`` (a bundled name or a YAML file) headless to its end.
 
     ``set`` overrides dotted keys as ``--set`` does ({"controller.sigma": 20}); ``duration`` is
@@ -123,7 +132,9 @@ def run(scene: str = "surf", *, set: Mapping[str, Any] | None = None,
     false writes no rerun recording (default: as the scene says, which records); ``preset`` as
     ``--preset`` (:mod:`surfview.scene.presets`; ``set`` wins over it). ``resume``: the folder
     of a run stopped part-way, which goes on from its checkpoint to its duration (or to
-    ``duration``); ``scene`` and ``set`` are then the checkpoint's.
+    ``duration``); ``scene`` and ``set`` are then the checkpoint's. A scene that relaxes starts
+    from its relaxed state when one is kept for the same configuration; ``fresh`` relaxes it
+    again (docs/checkpoints.md, "A relaxed start").
     """
     from .record.outputs import read_timeseries
     from .scene.loader import load_scene
@@ -144,7 +155,8 @@ def run(scene: str = "surf", *, set: Mapping[str, Any] | None = None,
         overrides["run.record"] = bool(record)
     config = load_scene(scene, overrides)
     folder = Path(out) if out is not None else default_run_folder(config)
-    result, summary, recording = run_headless(config, folder, overrides, out_name="out")
+    result, summary, recording = run_headless(config, folder, overrides, out_name="out",
+                                              fresh=fresh)
     t, series = read_timeseries(folder / "timeseries.csv")
     return RunOutput(status=result.status, summary=summary, timeseries={"t": t, **series},
                      folder=folder, recording=recording)

@@ -43,10 +43,15 @@ def _overrides(args) -> dict:
     return with_preset(getattr(args, "preset", "scene"), parse_overrides(args.overrides))
 
 
-def _add_backend_arg(p: argparse.ArgumentParser) -> None:
+def _add_backend_arg(p: argparse.ArgumentParser, fresh: bool = False) -> None:
     p.add_argument("--backend", choices=("cpu", "cuda"),
                    help="where the fluid step runs (physics.backend): cpu, or cuda on an NVIDIA "
                    "GPU (pip install -e '.[cuda]')")
+    if fresh:  # (a command that starts a run)
+        p.add_argument("--fresh", action="store_true",
+                       help="relax the scene again even when its relaxed state is kept (a "
+                       "scene that relaxes starts from the one its configuration saved last, "
+                       "in ~/.cache/surfview/relaxed or $SURFVIEW_CACHE_DIR)")
 
 
 def _load(args):
@@ -153,7 +158,12 @@ def cmd_run(args) -> int:
               file=sys.stderr)
     progress = [] if args.quiet else [ProgressBar(config.run.duration)]
     result, summary, recording = run_headless(config, out, _overrides(args) if resume is None
-                                              else {}, progress, resume=resume)
+                                              else {}, progress, resume=resume,
+                                              fresh=args.fresh)
+    kept = summary.get("relaxation", {}).get("kept_from")
+    if kept:
+        print(f"started at the release from the relaxed state kept in {kept} (--fresh relaxes "
+              f"again)", file=sys.stderr)
     if result.status == watchdog.OUTPUT_FAILED:
         print(f"error: at t = {result.sim_time:.4f} s (step {result.steps}), {result.reason}; "
               f"{out}/ keeps every whole row and summary written before", file=sys.stderr)
@@ -228,7 +238,8 @@ def cmd_serve(args) -> int:
         app = ViewerApp(args.scene, overrides, host=args.host, port=args.port,
                         record=not args.no_record, out_root=Path(args.out), preset=args.preset,
                         allowed_origins=args.allowed_origins,
-                        recording_limit_mb=args.recording_limit, threads=args.threads)
+                        recording_limit_mb=args.recording_limit, threads=args.threads,
+                        fresh=args.fresh)
     except PortInUse as err:
         print(f"error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -409,8 +420,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--allow-unstable", action="store_true",
                    help="run a fixed time step even above its stability limit")
     p.add_argument("--threads", type=int, metavar="N", help="numba threads (default: all cores)")
-    _add_backend_arg(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_backend_arg(p, fresh=True)
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("serve", help="the live viewer in the browser (default scene: surf)")
@@ -436,7 +447,7 @@ def build_parser() -> argparse.ArgumentParser:
                    metavar="URL", help="another web origin (scheme://host[:port]) whose pages "
                    "may connect, for a page that embeds the viewer (repeatable; by default "
                    "only the viewer's own page may)")
-    _add_backend_arg(p)
+    _add_backend_arg(p, fresh=True)
     p.set_defaults(func=cmd_serve)
 
     p = sub.add_parser("sweep", help="many headless runs over a grid of keys (resumable)")

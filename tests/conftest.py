@@ -17,6 +17,11 @@ os.environ.setdefault("OMP_WAIT_POLICY", "passive")
 os.environ.setdefault("HYPOTHESIS_STORAGE_DIRECTORY",
                       __import__("tempfile").mkdtemp(prefix="surfview-hypothesis-"))
 
+# A scene that relaxes keeps its relaxed state in the user's cache and the next run of the same
+# configuration starts from it: the suite keeps its own (a test that must relax, relaxes), and
+# each test a fresh one (fixture below), so that no test starts from another's relaxation
+os.environ["SURFVIEW_CACHE_DIR"] = tempfile.mkdtemp(prefix="surfview-cache-")
+
 from helpers import REPO, run_cli
 
 # what installing and importing the package writes beside it; anything else is a test's output
@@ -239,3 +244,7 @@ def cli():
     return run_cli
 
 
+@pytest.fixture(autouse=True)
+def _own_relaxed_starts(tmp_path_factory, monkeypatch):
+    """Each test its own cache of relaxed starts (surfview.simulation.relaxed_start)."""
+    monkeypatch.setenv("SURFVIEW_CACHE_DIR", str(tmp_path_factory.mktemp("cache")))

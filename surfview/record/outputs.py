@@ -17,6 +17,7 @@ import io
 import json
 import math
 import os
+import shutil
 import socket
 import time
 from pathlib import Path
@@ -77,6 +78,7 @@ class RunDirectory:
         self.checkpoints = checkpoints  # the run's Checkpointing (summary.json says of it)
         self.rows: list[dict[str, float]] = []
         self.resumes: list[dict] = []  # each time the run went on from a checkpoint
+        self.branches: list[dict] = []  # each time a live run went back and branched
         self.summary: dict | None = None
 
     def on_start(self, sim: Simulation) -> None:
@@ -98,7 +100,8 @@ class RunDirectory:
         rows = np.array([[row[k] for k in self.columns] for row in self.rows], dtype=np.float64)
         return {"csv_bytes": self._whole_bytes, "columns": self.columns,
                 "rows": rows.reshape(len(self.rows), len(self.columns)),
-                "started": self.started, "resumes": self.resumes, "extra": self.extra}
+                "started": self.started, "resumes": self.resumes, "branches": self.branches,
+                "extra": self.extra}
 
     def on_resume(self, sim: Simulation, state: dict) -> None:
         """Go on from a checkpoint: ``timeseries.csv`` cut back to the rows it had then (the
@@ -123,6 +126,7 @@ class RunDirectory:
         self.rows = [{k: float(v) for k, v in zip(columns, row, strict=True)}
                      for row in state["rows"]]
         self.started = str(state["started"])
+        self.branches = list(state.get("branches", []))
         self.extra = dict(state["extra"])  # (the recording the run began, its sweep point)
         self.resumes = [*state["resumes"], {
             "utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "from_step": sim.steps,
@@ -130,6 +134,28 @@ class RunDirectory:
         self._wall_start = time.perf_counter()
         self._process = {"pid": os.getpid(), "pid_started": process_start(os.getpid()),
                          "host": socket.gethostname()}
+        self._write_progress(sim)
+
+    def on_rewind(self, sim: Simulation, saved) -> None:
+        """The run went back to ``saved`` (a live branch): the rows so far are kept whole in
+        ``timeseries.branch-<k>.csv``, ``timeseries.csv`` is cut back to the rows up to the
+        checkpoint's time and goes on with the new branch, and ``branches`` in the summary
+        says from which step and time, with which live values, and where the earlier rows are."""
+        path = self.out / "timeseries.csv"
+        earlier = self.out / f"timeseries.branch-{len(self.branches)}.csv"
+        self._file.flush()
+        shutil.copyfile(path, earlier)
+        keep = sum(1 for row in self.rows if row["t"] <= saved.time)
+        lines = path.read_bytes().split(b"\r\n")
+        whole = sum(len(line) + 2 for line in lines[:1 + keep])
+        self._file.truncate(whole)
+        self._file.seek(whole)
+        self._whole_bytes = whole
+        self.rows = self.rows[:keep]
+        self.branches.append({
+            "branch": len(self.branches) + 1, "from_step": sim.steps, "from_time": sim.time,
+            "utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            "values": sim.live.as_dict(), "earlier_rows": earlier.name})
         self._write_progress(sim)
 
     def steps_until_due(self, sim: Simulation) -> int:
@@ -227,6 +253,7 @@ class RunDirectory:
                                   for step, t, key, value, source in sim.parameter_log],
             "checkpoints": self.checkpoints.as_dict() if self.checkpoints else None,
             "resumes": self.resumes,
+            "branches": self.branches,
             **self.extra,
         }
 

@@ -86,6 +86,7 @@ class RerunRecorder:
         self._logged_changes = 0
         self._last_rate = (None, None)
         self._segment: Path | None = None  # a resumed run's segment of the recording
+        self.branch = 0  # a live run's branch: its metrics go under .../branch<k> (k > 0)
 
     # -- observer -----------------------------------------------------------------------------
 
@@ -122,7 +123,7 @@ class RerunRecorder:
         changes logged, the budget's state."""
         return {"path": str(self.path), "logged_changes": self._logged_changes,
                 "limit_reached": self.limit_reached, "fluid_every": self.fluid_every,
-                "limit_mb": self.limit_mb}
+                "limit_mb": self.limit_mb, "branch": self.branch}
 
     def on_resume(self, sim, state: dict) -> None:
         """Go on with the recording a checkpoint names: a new segment beside it, of the same
@@ -133,6 +134,7 @@ class RerunRecorder:
         self._logged_changes = int(state["logged_changes"])
         self.limit_reached = state["limit_reached"]
         self.fluid_every, self.limit_mb = int(state["fluid_every"]), state["limit_mb"]
+        self.branch = int(state.get("branch", 0))
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._segment = _next_segment(self.path)
         self.rec = rr.RecordingStream("surfview", recording_id=self.path.stem)
@@ -143,6 +145,24 @@ class RerunRecorder:
         self.rec.log("params", rr.TextLog(
             f"resumed from the checkpoint of step {sim.steps}, t = {sim.time:.4f} s",
             level="INFO"))
+        self._log_changes(sim)
+        if self.limit_reached is None:
+            self._log_fluid(sim)
+        self._log_board(sim)
+
+    def on_rewind(self, sim, saved) -> None:
+        """The run went back to ``saved`` and branches: its metrics from now on are logged
+        beside the earlier branch's, as ``<metric>/branch<k>`` (one plot shows both), and the
+        branch is logged (from which step and time, with which live values)."""
+        import rerun as rr
+
+        self.branch += 1
+        self._logged_changes = len(saved.meta["simulation"]["parameter_log"])
+        self._time(sim)
+        values = ", ".join(f"{k} = {v:g}" for k, v in sim.live.as_dict().items())
+        self.rec.log("params", rr.TextLog(
+            f"branch {self.branch}: back to step {sim.steps}, t = {sim.time:.4f} s, with "
+            f"{values}", level="INFO"))
         self._log_changes(sim)
         if self.limit_reached is None:
             self._log_fluid(sim)
@@ -176,9 +196,12 @@ class RerunRecorder:
             self.rec.log(self._metric_name(sim, key), rr.Scalars(value))
         board = sim.board
         if board is not None and board.controller is not None:
-            self.rec.log("metrics/position/Z_target", rr.Scalars(board.controller.z_target))
-            self.rec.log("metrics/gains/sigma", rr.Scalars(sim.parameter("controller.sigma")))
-            self.rec.log("metrics/gains/mu", rr.Scalars(sim.parameter("controller.mu")))
+            self.rec.log(self._branched("metrics/position/Z_target"),
+                         rr.Scalars(board.controller.z_target))
+            self.rec.log(self._branched("metrics/gains/sigma"),
+                         rr.Scalars(sim.parameter("controller.sigma")))
+            self.rec.log(self._branched("metrics/gains/mu"),
+                         rr.Scalars(sim.parameter("controller.mu")))
         wall = time.perf_counter()
         last_wall, last_time = self._last_rate
         if last_wall is not None and wall > last_wall:
@@ -187,13 +210,17 @@ class RerunRecorder:
         self._last_rate = (wall, sim.time)
         self._log_board(sim)
 
-    @staticmethod
-    def _metric_name(sim, key: str) -> str:
+    def _metric_name(self, sim, key: str) -> str:
         if key in sim.observables.pressure_names:
-            return f"metrics/pressure/{key}"
-        if key in sim.observables.height_names:
-            return f"metrics/height/{key}"
-        return METRIC_NAMES.get(key, f"metrics/observables/{key}")
+            name = f"metrics/pressure/{key}"
+        elif key in sim.observables.height_names:
+            name = f"metrics/height/{key}"
+        else:
+            name = METRIC_NAMES.get(key, f"metrics/observables/{key}")
+        return self._branched(name)
+
+    def _branched(self, name: str) -> str:
+        return f"{name}/branch{self.branch}" if self.branch else name
 
     def on_end(self, sim, result) -> None:
         import rerun as rr

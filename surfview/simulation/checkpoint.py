@@ -172,12 +172,12 @@ def observer_state(checkpoint: Checkpoint, name: str) -> dict:
     return state
 
 
-def write(path: Path, checkpoint: Checkpoint) -> int:
-    """Write ``checkpoint`` to ``path`` whole or not at all (``<name>.part``, flushed, then
-    renamed over the previous one); its size in bytes. An OSError (a full disk) leaves the
-    previous checkpoint and no ``.part``."""
+def write(path: Path, checkpoint: Checkpoint, part: Path | None = None) -> int:
+    """Write ``checkpoint`` to ``path`` whole or not at all (``<name>.part``, or ``part``,
+    flushed, then renamed over the previous one); its size in bytes. An OSError (a full disk)
+    leaves the previous checkpoint and no ``.part``."""
     path = Path(path)
-    part = path.with_name(path.name + ".part")
+    part = Path(part) if part is not None else path.with_name(path.name + ".part")
     try:
         with open(part, "wb") as fh:
             with zipfile.ZipFile(fh, "w", zipfile.ZIP_STORED, allowZip64=True) as archive:
@@ -239,16 +239,18 @@ def read(path: Path) -> Checkpoint:
     return Checkpoint(arrays, meta, path)
 
 
-def refuse_other(checkpoint: Checkpoint, config) -> None:
+def refuse_other(checkpoint: Checkpoint, config,
+                 may_differ: tuple[str, ...] = RESUMABLE_CHANGES) -> None:
     """CheckpointError naming the first key where ``config`` differs from the configuration
-    the checkpoint was saved with (:data:`RESUMABLE_CHANGES` may differ)."""
+    the checkpoint was saved with (the keys ``may_differ`` may; one ending in a dot names
+    every key under it)."""
     where = checkpoint.path or "the checkpoint"
     saved, now = checkpoint.meta.get("config", {}), to_plain(config)
     if checkpoint.meta.get("scene") != config.scene.name:
         raise CheckpointError(f"{where} is of scene {checkpoint.meta.get('scene')!r}, not "
                               f"{config.scene.name!r}")
     for key, (was, is_now) in _differences(saved, now).items():
-        if key not in RESUMABLE_CHANGES:
+        if not any(key == k or (k.endswith(".") and key.startswith(k)) for k in may_differ):
             raise CheckpointError(f"{where} was saved with {key} = {was!r}, this run has "
                                   f"{key} = {is_now!r}: resume with the same settings, or start "
                                   f"a new run")

@@ -64,7 +64,8 @@ class RunControl(Protocol):
     the place to apply parameter changes, to wait while paused; returns False to end the run
     (status ``stopped``). Where the steps run compiled several at a time, it is called before
     each such call, of at most as many steps as its optional ``steps_until_due(sim)`` allows
-    (one step for a control without it)."""
+    (one step for a control without it). It may raise :class:`Rewind` to take the run back to
+    a checkpoint the run kept."""
 
     def between_steps(self, sim: Simulation) -> bool: ...
 
@@ -96,6 +97,7 @@ class Relaxation:
     fluid_at_release: int
     kinetic_energy_change_last_fifth: float | None = None
     kinetic_energy_per_kg: float | None = None
+    kept_from: str | None = None  # a relaxed start: the cached state it was read from
 
     def as_dict(self) -> dict:
         return {k: v for k, v in dataclasses.asdict(self).items() if v is not None}
@@ -232,7 +234,8 @@ class _StepTimer:
 
 def run(sim: Simulation, duration: float, observers: list[Observer] = (),
         control: RunControl | None = None, checkpoints: Checkpointing | None = None,
-        resume: Checkpoint | None = None) -> RunResult:
+        resume: Checkpoint | None = None, start: Checkpoint | None = None,
+        on_release: Callable[[Checkpoint, bool], None] | None = None) -> RunResult:
     """Relax the scene if it asks for it, then advance ``sim`` by ``duration`` seconds of
     simulated time from the release at t = 0 (``math.inf``: until stopped), or until a check
     fails.
@@ -242,13 +245,17 @@ def run(sim: Simulation, duration: float, observers: list[Observer] = (),
     ``checkpoints.every`` seconds of simulated time, on Ctrl-C and SIGTERM (taken between two
     steps) and at its end (:mod:`surfview.simulation.checkpoint`); ``resume``: ``sim`` was
     restored from that checkpoint, and the run goes on from it (each observer with an
-    ``on_resume(sim, state)`` takes what it saved there instead of starting afresh).
+    ``on_resume(sim, state)`` takes what it saved there instead of starting afresh). ``start``:
+    ``sim`` was restored from a state saved at the release (:mod:`.relaxed_start`), which the
+    run starts from as if it had relaxed, its observers afresh. ``on_release`` is handed the
+    state at the release of a run that relaxed, and whether a live value changed on the way.
     """
     config = sim.config
     status, reason, failed_at = watchdog.COMPLETED, "", None
-    start = time.perf_counter()
+    began = time.perf_counter()
     timer = _StepTimer()
-    state = _RunState.resumed(resume, sim, observers) if resume else _RunState()
+    state = _RunState.starting(sim, resume, start)
+    changes_before = len(sim.parameter_log)
     _start_observers(sim, observers, resume)
     step_observers = [obs for obs in observers if hasattr(obs, "on_step")]
     sampled = state.sampler = _Sampler(observers, state.sample_last)
@@ -257,6 +264,9 @@ def run(sim: Simulation, duration: float, observers: list[Observer] = (),
         with deferred():
             if sim.time < 0:
                 sim.relaxation = relax(sim, control, step_observers, state)
+                if on_release is not None:  # (before the row at the release, as a start has it)
+                    on_release(checkpoint.capture(sim, state.as_dict()),
+                               len(sim.parameter_log) > changes_before)
             if state.release_time is None:
                 sampled(sim)  # the state at the release
                 state.release_time = max(sim.time, 0.0)
@@ -264,9 +274,15 @@ def run(sim: Simulation, duration: float, observers: list[Observer] = (),
                                                  sim.time + config.observe.sample_interval)
             if state.sample_next is not None:
                 sampling.next_time = state.sample_next
-            advance(sim, state.release_time + duration, control, [*step_observers, timer],
-                    [sampling, *state.saving_schedule], check_every=config.watchdog.every)
-            state.save(sim, "end")  # before a last row off the schedule (Sampler.finish)
+            while True:
+                try:
+                    advance(sim, state.release_time + duration, control,
+                            [*step_observers, timer], [sampling, *state.saving_schedule],
+                            check_every=config.watchdog.every)
+                    break
+                except Rewind as back:
+                    state.rewind(sim, back.checkpoint, observers)
+            _save_or_warn(state, sim, "end")  # before a last row off the schedule (finish)
     except _Stopped as stop:
         status, reason = stop.status, stop.reason
         failed_at = {"step": sim.steps, "time": sim.time}
@@ -295,7 +311,7 @@ def run(sim: Simulation, duration: float, observers: list[Observer] = (),
     stepping = end - timer.after_first if timer.after_first is not None else 0.0
     timed = sim.particle_steps - timer.first_particle_steps
     rate = timed / stepping if stepping > 0 and timed > 0 else 0.0
-    result = RunResult(status, reason, sim.steps, sim.time, end - start, stepping, rate, failed_at)
+    result = RunResult(status, reason, sim.steps, sim.time, end - began, stepping, rate, failed_at)
     for obs in observers:  # every observer closes its files, even when one of them cannot
         try:
             obs.on_end(sim, result)
@@ -338,12 +354,15 @@ def _start_observers(sim: Simulation, observers: list[Observer],
 
 
 def _save_or_warn(state: _RunState, sim: Simulation, why: str) -> None:
-    """A checkpoint as the run ends (stopped, interrupted); one that cannot be written is
-    said, and the previous one stays."""
+    """A checkpoint (every so often, or as the run ends); one that cannot be written (a full
+    disk) is said, once a run, the previous one stays, and the run goes on."""
     try:
         state.save(sim, why)
     except OSError as err:
-        log.warning("could not write the checkpoint: %s; the previous one is kept", err)
+        if not state.save_failed:
+            log.warning("could not write the checkpoint at t = %.4f s: %s; the previous one is "
+                        "kept and the run goes on", sim.time, err)
+        state.save_failed = True
 
 
 class _RunState:
@@ -362,11 +381,28 @@ class _RunState:
         self.release_time: float | None = None
         self.checkpoint_next: float | None = None
         self.saving_schedule: list[Schedule] = []
+        self.save_failed = False  # a checkpoint could not be written (said once)
         self._saving: Checkpointing | None = None
         self._observers: list[Observer] = []
 
     @classmethod
-    def resumed(cls, saved: Checkpoint, sim: Simulation, observers) -> _RunState:
+    def starting(cls, sim: Simulation, resume: Checkpoint | None,
+                 start: Checkpoint | None) -> _RunState:
+        """A run's state as it starts: ``resume``'s, a relaxed ``start``'s (its checkpoints
+        planned from now), or new."""
+        if resume is not None:
+            return cls.resumed(resume, sim)
+        if start is None:
+            return cls()
+        state = cls.resumed(start, sim)
+        state.checkpoint_next = None  # (saved from now on, as the run's own setting has it)
+        if sim.relaxation is not None:
+            kept = str(start.path) if start.path is not None else "the release a run kept"
+            sim.relaxation = dataclasses.replace(sim.relaxation, kept_from=kept)
+        return state
+
+    @classmethod
+    def resumed(cls, saved: Checkpoint, sim: Simulation) -> _RunState:
         """The state a checkpoint saved (the simulation restored from it already)."""
         state = cls()
         loop = saved.meta["loop"]
@@ -386,8 +422,9 @@ class _RunState:
         self._saving, self._observers = saving, observers
         if saving is None or not saving.every:
             return
-        schedule = Schedule(saving.every, lambda s: self.save(s, "every"),
-                            sim.time + saving.every)
+        # at whole multiples of the interval from the release (t = 0): 2, 4, 6 s
+        first = (math.floor(sim.time / saving.every + 1e-9) + 1) * saving.every
+        schedule = Schedule(saving.every, lambda s: _save_or_warn(self, s, "every"), first)
         if self.checkpoint_next is not None:
             schedule.next_time = self.checkpoint_next
         self.saving_schedule = [schedule]
@@ -406,14 +443,30 @@ class _RunState:
 
     def save(self, sim: Simulation, why: str) -> None:
         """A checkpoint of the run as it stands between two steps, to ``saving`` (none
-        without)."""
+        without). One kept only in memory, to go back to within this run (:class:`Rewind`),
+        holds no observer's state: the observers keep their own, and cut it back by time."""
         if self._saving is None:
             return
         began = time.perf_counter()
         states = {type(obs).__name__: obs.checkpoint_state(sim) for obs in self._observers
-                  if hasattr(obs, "checkpoint_state")}
+                  if hasattr(obs, "checkpoint_state")} if self._saving.path is not None else {}
         taken = checkpoint.capture(sim, self.as_dict(), states)
         self._saving.save(taken, why, capture_s=time.perf_counter() - began)
+
+
+    def rewind(self, sim: Simulation, saved: Checkpoint, observers: list[Observer]) -> None:
+        """Back to ``saved``, a checkpoint this run took after its release: the simulation, the
+        schedules as they stood then, then each observer's ``on_rewind``."""
+        checkpoint.restore(sim, saved)
+        loop = saved.meta["loop"]
+        self.sampling.next_time = loop["sample_next"]
+        self.sampler.last = loop["sample_last"]
+        if self.saving_schedule and loop["checkpoint_next"] is not None:
+            self.saving_schedule[0].next_time = loop["checkpoint_next"]
+        for obs in observers:
+            on_rewind = getattr(obs, "on_rewind", None)
+            if on_rewind is not None:
+                on_rewind(sim, saved)
 
 
 class _Sampler:
@@ -447,6 +500,17 @@ class _Sampler:
 def _finite_state(sim: Simulation) -> bool:
     s = sim.state
     return bool(np.isfinite(s.pos).all() and np.isfinite(s.vel).all() and np.isfinite(s.rho).all())
+
+
+class Rewind(Exception):
+    """Raised by a :class:`RunControl` between two steps to take the run back to ``checkpoint``
+    (one this run kept, at or after the release) and on from there: the run restores it and
+    its schedules as they stood then, and each observer with an ``on_rewind(sim, checkpoint)``
+    takes the going back (a live view branches, the run folder keeps the earlier rows)."""
+
+    def __init__(self, checkpoint: Checkpoint):
+        super().__init__(f"back to t = {checkpoint.time:.4f} s")
+        self.checkpoint = checkpoint
 
 
 class _Stopped(Exception):

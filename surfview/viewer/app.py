@@ -33,7 +33,9 @@ from ..scene.live import LiveParameter, live_parameters
 from ..scene.loader import as_overrides, bundled_scenes, resolve_scene
 from ..scene.presets import PRESETS, expected_at, with_preset
 from ..scene.schema import SceneConfig, Stepping
-from .session import Frame, LiveRun, default_output
+from ..simulation import relaxed_start
+from .plots import LivePlots
+from .session import KEEP_EVERY_S, Frame, LiveRun, default_output
 from .walls import wall_mesh
 
 log = logging.getLogger(__name__)
@@ -45,9 +47,6 @@ CORES_LEFT_TO_A_LOCAL_BROWSER = 1
 SERVE_RECORDING_LIMIT_MB = 500.0  # a serve's recording stops taking fluid frames past this
 WALL_OPACITY = 0.18  # side walls: the water shows through them
 RAMP_OPACITY = 0.55  # the bed: seen, and the sheet on it stands out
-PROBE_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2",
-                "#7f7f7f")
-PLOT_POINTS = 1500  # the live plots show at most this many samples (evenly thinned)
 RESOLUTIONS = ("scene", "live preview")
 
 
@@ -122,7 +121,8 @@ class ViewerApp:
     def __init__(self, scene: str, overrides: list[str] = (), host: str = "127.0.0.1",
                  port: int = 8080, record: bool = True, out_root: Path = Path("runs"),
                  preset: str = "scene", allowed_origins=(),
-                 recording_limit_mb: float = SERVE_RECORDING_LIMIT_MB, threads: int | None = None):
+                 recording_limit_mb: float = SERVE_RECORDING_LIMIT_MB, threads: int | None = None,
+                 fresh: bool = False):
         import viser
 
         from .origin import OriginGuard, guarded_serve
@@ -130,6 +130,7 @@ class ViewerApp:
         self.cli_scene = scene
         self.cli_overrides = as_overrides(overrides)
         self.threads = threads  # numba threads of every run's stepping thread (None: fitted)
+        self.fresh = fresh  # relax the first run even when its relaxed state is kept
         self.recording_limit_mb = recording_limit_mb
         self.record = record
         self.out_root = Path(out_root)
@@ -190,15 +191,23 @@ class ViewerApp:
         config, self.scaled_step = resolve_scene(scene, overrides)
         return config
 
-    def _start(self, config: SceneConfig, initial_changes=()) -> None:
+    def _start(self, config: SceneConfig, initial_changes=(), release=None) -> None:
+        """A new run of ``config``: from ``release`` (the state at t = 0 a run of the same
+        configuration kept: a reset), else from the relaxed state kept in the cache (unless
+        ``--fresh``), else relaxing and keeping its own there."""
+        start = release
+        if start is None and not self.fresh:
+            start = relaxed_start.load(config)
+        self.fresh = False  # (only the first run: a reset goes back to the release)
+        keeper = relaxed_start.Keeper(config) if start is None else None
         out = default_output(config, self.out_root)
         overrides = self.cli_overrides if self.scene_name == self.cli_scene else {}
         # a viewer left running records without end: the scene's own limit, else serve's
         made = observers_for(config, out, overrides, {"mode": "serve"},
                              limit_mb=config.run.recording_limit_mb or self.recording_limit_mb)
         self.recording, self.recorder = made.recording, made.recorder
-        self.live = LiveRun(config, made.observers, initial_changes,
-                            self._threads_now()).start()
+        self.live = LiveRun(config, made.observers, initial_changes, self._threads_now(),
+                            start=start, on_release=keeper).start()
         self.output_dir = out
 
     def _threads_now(self) -> int:
@@ -210,7 +219,8 @@ class ViewerApp:
 
     def reset(self, scene: str | None = None, resolution: str | None = None) -> None:
         """End the current run (its outputs are closed) and start a new one. On the same scene
-        the new run starts with the live values the sliders hold now."""
+        the new run starts with the live values the sliders hold now, and at the same
+        resolution from the release (t = 0) the current run kept, without relaxing again."""
         with self._lock:
             old = self.live
             same_scene = scene is None or scene == self.scene_name
@@ -225,10 +235,23 @@ class ViewerApp:
             if same_scene and old is not None:
                 for key, value in old.changed_values().items():
                     changes.append((key, value, "slider"))
+            release = None
+            if same_scene and resolution == self.resolution and old is not None:
+                release = old.release
             if old is not None:
                 old.stop()
             self.scene_name, self.resolution = scene, resolution
-            self._start(config, changes)
+            self._start(config, changes, release)
+
+    def branch(self, at: float) -> None:
+        """Go back to the state kept nearest ``at`` and branch from it with the sliders as they
+        are (:meth:`LiveRun.branch`)."""
+        try:
+            went = self.live.branch(float(at))
+        except ValueError as err:
+            self._notify("Nothing to go back to yet", str(err))
+            return
+        self.back_slider.value = went
 
     def stop(self) -> None:
         """Stop publishing, end the run (outputs closed) and free the port."""
@@ -256,8 +279,9 @@ class ViewerApp:
                     self.wall_cloud.visible = self.wall_particles_box.value
 
             self.pause_button = gui.add_button("Pause", hint="stop or continue the simulated time")
-            self.reset_button = gui.add_button("Reset",
-                                               hint="start a new run (a new output folder)")
+            self.reset_button = gui.add_button(
+                "Reset", hint="start a new run (a new output folder) from the release (t = 0), "
+                "without relaxing again")
             names = list(bundled_scenes())
             if self.scene_name not in names:
                 names.insert(0, self.scene_name)
@@ -266,10 +290,19 @@ class ViewerApp:
                 "Resolution", RESOLUTIONS, initial_value=self.resolution,
                 hint=f"live preview (--preset live): {PRESETS['live'].summary}; 'scene' keeps "
                      f"the scene's h")
+            self.back_slider = gui.add_slider(
+                "Go back to t [s]", 0.0, KEEP_EVERY_S, KEEP_EVERY_S, 0.0, disabled=True,
+                hint=f"a state kept every {KEEP_EVERY_S:g} s of simulated time since the "
+                     f"release (t = 0)")
+            self.branch_button = gui.add_button(
+                "Branch here", disabled=True,
+                hint="go back to that time and go on from there with the sliders as they are "
+                     "now; the plots keep the earlier branch's Z and |Z - Z̃| as faded lines")
             self.readout_md = gui.add_markdown("")
         gui.add_html(speed_scale_html())
         self.pause_button.on_click(lambda _: self._toggle_pause())
         self.reset_button.on_click(lambda _: self.reset())
+        self.branch_button.on_click(lambda _: self.branch(self.back_slider.value))
 
         @self.scene_dropdown.on_update
         def _(_event) -> None:
@@ -297,8 +330,10 @@ class ViewerApp:
         """The widgets that depend on the scene: sliders and plots for what it has."""
         for folder in self._run_widgets:  # removing a folder removes what it holds
             folder.remove()
-        self._run_widgets, self._sliders, self._plots = [], {}, {}
+        self._run_widgets, self._sliders = [], {}
         gui = self.server.gui
+        self.plots = LivePlots(gui)
+        self._plots = self.plots.handles
         params = live_parameters(live.config)
         if params:
             folder = gui.add_folder("Controls")
@@ -310,13 +345,14 @@ class ViewerApp:
             folder = gui.add_folder("Plots")
             self._run_widgets.append(folder)
             with folder:
-                self._add_plots()
+                self.plots.add_controller_plots()
         observables = live.sim.observables if live.sim is not None else None
         if observables is not None and (observables.pressure_names or observables.height_names):
             folder = gui.add_folder("Probes")
             self._run_widgets.append(folder)
             with folder:
-                self._add_probe_plots(observables.pressure_names, observables.height_names)
+                self.plots.add_probe_plots(observables.pressure_names,
+                                           observables.height_names)
 
     def _add_slider(self, live: LiveRun, p: LiveParameter) -> None:
         gui = self.server.gui
@@ -368,46 +404,6 @@ class ViewerApp:
                                                  log_slider.min, log_slider.max))
         finally:
             self._syncing = False
-
-    def _add_plots(self) -> None:
-        import viser.uplot as uplot
-
-        gui = self.server.gui
-        empty = np.zeros(1)
-        specs = {
-            "position": ("Z(t) and Z̃ [m]", ("Z", "#1f77b4"), ("Z̃", "#d62728")),
-            "error": ("|Z − Z̃| [m]", ("|Z − Z̃|", "#ff7f0e")),
-            "inclination": ("θ (target) and θ̂ (observed) [rad]", ("θ", "#2ca02c"),
-                            ("θ̂", "#9467bd")),
-            "weight": ("T (weight ratio on the nose)", ("T", "#8c564b")),
-        }
-        for key, (title, *series) in specs.items():
-            handle = gui.add_uplot(
-                data=(empty, *[empty for _ in series]),
-                series=(uplot.Series(label="t [s]"),
-                        *[uplot.Series(label=name, stroke=color, width=2)
-                          for name, color in series]),
-                title=title, aspect=2.0, legend=uplot.Legend(show=True))
-            self._plots[key] = handle
-
-    def _add_probe_plots(self, pressures: list[str], heights: list[str]) -> None:
-        """One plot of the pressure probes [kPa] and one of the height probes [m], a line each,
-        named as the scene names them."""
-        import viser.uplot as uplot
-
-        empty = np.zeros(1)
-        for key, title, names in (("probe_pressure", "pressure at the probes [kPa]", pressures),
-                                  ("probe_height", "water height at the probes [m]", heights)):
-            if not names:
-                continue
-            colors = [PROBE_COLORS[k % len(PROBE_COLORS)] for k in range(len(names))]
-            handle = self.server.gui.add_uplot(
-                data=(empty, *[empty for _ in names]),
-                series=(uplot.Series(label="t [s]"),
-                        *[uplot.Series(label=n, stroke=c, width=1.5)
-                          for n, c in zip(names, colors, strict=True)]),
-                title=title, aspect=2.0, legend=uplot.Legend(show=True))
-            self._plots[key] = (handle, names)
 
     # -- scene objects ------------------------------------------------------------------------
 
@@ -517,7 +513,8 @@ class ViewerApp:
                     self._update_text(live)
                     last_text = started
                 if started - last_plots > 0.5 and self._plots and live is self._scene_run:
-                    self._update_plots(live)
+                    earlier = live.earlier_branches()
+                    self.plots.update(live.history(), earlier[-1] if earlier else None)
                     last_plots = started
             except Exception:  # keep publishing; a bad frame must not end the viewer
                 log.exception("publishing a frame failed")
@@ -553,6 +550,16 @@ class ViewerApp:
         self.readout_md.content = "\n".join(["| | |", "|---|---|"]
                                             + [f"| {k} | {v} |" for k, v in rows])
         self.pause_button.label = "Resume" if live.paused else "Pause"
+        self._update_timeline(live)
+
+    def _update_timeline(self, live: LiveRun) -> None:
+        """The go-back slider spans the states kept so far (none before the release)."""
+        times = live.timeline()
+        kept = bool(times)
+        if kept and self.back_slider.max != max(times[-1], KEEP_EVERY_S):
+            self.back_slider.max = max(times[-1], KEEP_EVERY_S)
+        if self.back_slider.disabled == kept:
+            self.back_slider.disabled = self.branch_button.disabled = not kept
 
     def _expected_rows(self, config: SceneConfig) -> list[tuple[str, str]]:
         """What the study of error against run time measured at this resolution, for the
@@ -569,30 +576,6 @@ class ViewerApp:
         if self.threads is None and used < cores:
             return f"{used} of {cores} (a core left to the browser on this machine)"
         return f"{used} of {cores}"
-
-    def _update_plots(self, live: LiveRun) -> None:
-        hist = live.history()
-        t = hist.get("t")
-        if t is None or len(t) < 2:
-            return
-        pick = np.unique(np.linspace(0, len(t) - 1, min(len(t), PLOT_POINTS)).astype(int))
-
-        def col(key):
-            values = hist.get(key)
-            if values is not None and len(values) == len(t):
-                return values[pick]
-            return np.full(len(pick), np.nan)
-
-        t = t[pick]
-        if "position" in self._plots:
-            self._plots["position"].data = (t, col("z"), col("z_target"))
-            self._plots["error"].data = (t, col("abs_error"))
-            self._plots["inclination"].data = (t, col("theta_target"), col("theta_observed"))
-            self._plots["weight"].data = (t, col("T"))
-        for key, scale in (("probe_pressure", 1e-3), ("probe_height", 1.0)):
-            if key in self._plots:
-                handle, names = self._plots[key]
-                handle.data = (t, *[col(n) * scale for n in names])
 
 
 __all__ = ["ViewerApp", "PortInUse", "check_port_free", "is_loopback", "SPEED_SCALE_MAX"]

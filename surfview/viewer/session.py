@@ -25,8 +25,9 @@ from ..errors import ConfigError
 from ..physics.particles import FLUID, WALL
 from ..scene.live import check_live_value
 from ..scene.schema import SceneConfig
-from ..simulation import loop
-from ..simulation.loop import RunResult, run
+from ..simulation import checkpoint, loop
+from ..simulation.checkpoint import Checkpoint, Checkpointing
+from ..simulation.loop import Rewind, RunResult, run
 from ..simulation.simulation import Simulation
 from ..simulation.threads import use_numba_threads
 
@@ -34,6 +35,9 @@ log = logging.getLogger(__name__)
 
 # what the live plots show, when the scene has it
 PLOTTED = ("z", "abs_error", "theta_target", "theta_observed", "T")
+KEEP_EVERY_S = 0.25  # simulated time between two of the checkpoints a live run keeps
+KEEP_MB = 400.0  # what they may hold together: past it the older half is thinned out
+EARLIER_SHOWN = 2  # earlier branches whose lines the plots keep
 
 
 @dataclass
@@ -95,8 +99,18 @@ class LiveRun:
     """
 
     def __init__(self, config: SceneConfig, observers=(), initial_changes=(),
-                 threads: int | None = None):
+                 threads: int | None = None, start: Checkpoint | None = None,
+                 on_release=None, keep_every: float = KEEP_EVERY_S):
         self.config = config
+        # the state at the release (t = 0): a start's (a reset, a relaxed start) or the run's
+        self.start_state = start
+        self.release: Checkpoint | None = start
+        self._on_release = on_release  # also hands the release on (a relaxed start's keeper)
+        self._kept: list[Checkpoint] = []  # recent states, from the release on, by time
+        self._keeping = Checkpointing(keep_every, keep=self._keep)
+        self._rewind_to: Checkpoint | None = None
+        self.branches: list[dict] = []  # each branch: from which time, with which values
+        self._earlier: list[dict[str, np.ndarray]] = []  # the earlier branches' series
         # numba's thread count is per thread: the stepping thread sets its own (None: all)
         self.threads = threads
         self.numba_threads: int | None = None  # as the stepping thread found it
@@ -180,6 +194,28 @@ class LiveRun:
             changed.update((key, value) for key, value, _ in self._pending)
         return changed
 
+    def timeline(self) -> list[float]:
+        """The simulated times of the states kept to go back to (the release first)."""
+        with self._lock:
+            return [cp.time for cp in self._kept]
+
+    def branch(self, at: float) -> float:
+        """Go back to the kept state nearest ``at`` and go on from there with the live values
+        as they are now (queued ones included): the run branches, between two steps. Returns
+        the time gone back to; ValueError when nothing is kept yet (before the release)."""
+        with self._lock:
+            if not self._kept:
+                raise ValueError("nothing to go back to before the release (t = 0)")
+            chosen = min(self._kept, key=lambda cp: abs(cp.time - at))
+            self._rewind_to = chosen
+        self._paused.clear()  # (a paused run branches too)
+        return chosen.time
+
+    def earlier_branches(self) -> list[dict[str, np.ndarray]]:
+        """The series of the last :data:`EARLIER_SHOWN` branches the run left, newest last."""
+        with self._lock:
+            return list(self._earlier)
+
     def use_threads(self, threads: int) -> None:
         """Step with ``threads`` numba threads from the next compiled call on (at most the
         pool's size). The pairs and sums stay the same; only how the slots are cut into chunks
@@ -214,9 +250,14 @@ class LiveRun:
             self.numba_threads = use_numba_threads(self.threads)
             self.status = "compiling"
             self.sim = Simulation(self.config)
+            if self.start_state is not None:
+                checkpoint.restore(self.sim, self.start_state)
+                self._keep(self.start_state, "release")
             self.status = "relaxing" if self.sim.time < 0 else "running"
             self._make_frame(self.sim)
-            self.result = run(self.sim, math.inf, [self, *self.observers], control=self)
+            self.result = run(self.sim, math.inf, [self, *self.observers], control=self,
+                              checkpoints=self._keeping, start=self.start_state,
+                              on_release=self._released)
             self.status, self.reason = self.result.status, self.result.reason
         except ConfigError as err:
             self.status, self.error = "bad_input", str(err)
@@ -228,7 +269,35 @@ class LiveRun:
         # a change or a frame waits for at most one compiled call of the loop's largest size
         return loop.MAX_STEPS_PER_CALL
 
+    def _released(self, state: Checkpoint, changed: bool) -> None:
+        self.release = state
+        self._keep(state, "release")
+        if self._on_release is not None:
+            self._on_release(state, changed)
+
+    def _keep(self, state: Checkpoint, why: str) -> None:
+        """Keep a state to go back to (from the release on), within :data:`KEEP_MB`: past it
+        every second one of the older half goes, so that recent times stay finely kept."""
+        if state.time < 0 or why in ("end", "stopped", "interrupted"):
+            return
+        with self._lock:
+            if self._kept and state.time <= self._kept[-1].time:
+                return
+            self._kept.append(state)
+            size = sum(a.nbytes for a in state.arrays.values())
+            if len(self._kept) > 2 and len(self._kept) * size > KEEP_MB * 1e6:
+                half = len(self._kept) // 2
+                self._kept = [*self._kept[:half:2], *self._kept[half:]]
+
     def between_steps(self, sim: Simulation) -> bool:
+        if self._rewind_to is not None and not self._stop.is_set():
+            with self._lock:
+                target, self._rewind_to = self._rewind_to, None
+                # the values the sliders hold now, which the branch goes on with
+                self._branch_values = {key: self.parameter_now(sim, key)
+                                       for key in sim.live.as_dict()}
+                self._pending = []  # (in those values)
+            raise Rewind(target)
         self._serve(sim)
         # Paused, the run still applies changes and draws the frames asked for, in this loop:
         # the publisher asks for frames all along, and a paused run must last any time.
@@ -284,10 +353,35 @@ class LiveRun:
         s = self.sim.state
         return s.pos[s.kind == WALL].astype(np.float32)
 
+    def parameter_now(self, sim: Simulation, key: str) -> float:
+        """``key``'s value as the user last set it (a change still queued wins); under the
+        lock."""
+        queued = [value for k, value, _ in self._pending if k == key]
+        return queued[-1] if queued else sim.parameter(key)
+
     # -- observer ----------------------------------------------------------------------------
 
     def on_start(self, sim: Simulation) -> None:
         pass
+
+    def on_rewind(self, sim: Simulation, saved: Checkpoint) -> None:
+        """Back at ``saved``: the values the sliders held go on (logged as the branch's), the
+        series so far become an earlier branch's, cut back to ``saved``'s time for this one,
+        and the states kept after it go (they were the earlier branch's)."""
+        for key, value in self._branch_values.items():
+            if value != sim.parameter(key):
+                sim.apply_checked(key, value, "branch")
+        with self._lock:
+            self._earlier = [*self._earlier, {k: np.asarray(v) for k, v in
+                                              self._history.items()}][-EARLIER_SHOWN:]
+            t = self._history.get("t", [])
+            keep = sum(1 for v in t if v <= saved.time)
+            self._history = {k: v[:keep] for k, v in self._history.items()}
+            self._kept = [cp for cp in self._kept if cp.time <= saved.time]
+            self.branches.append({"branch": len(self.branches) + 1, "from_time": saved.time,
+                                  "from_step": saved.steps, "values": sim.live.as_dict()})
+        self._rates.reset()
+        self._make_frame(sim)
 
     def on_sample(self, sim: Simulation, row: dict[str, float]) -> None:
         if row["t"] < 0:

@@ -77,10 +77,10 @@ def straight(tmp_path_factory):
 def test_a_run_killed_after_a_slider_change_and_resumed_gives_the_rows_of_one_run(
         straight, tmp_path):
     folder = tmp_path / "killed"
-    assert _run(folder, Steer(change_at=60, kill_at=150)) is None
+    assert _run(folder, Steer(change_at=60, kill_at=145)) is None
     rows_at_kill = (folder / "timeseries.csv").read_bytes()
     saved = checkpoint.read(folder)
-    assert 0 < saved.time < 150 * 0.0011  # the last periodic checkpoint, before the kill
+    assert 0 < saved.time < 145 * 0.0011  # the last periodic checkpoint, before the kill
     assert len(rows_at_kill) > saved.meta["observers"]["RunDirectory"]["csv_bytes"]
     config, saved = resume_checkpoint(folder)
     result = _run(folder, Steer(change_at=60), config, saved)

@@ -125,11 +125,11 @@ def test_a_killed_sweep_resumes_without_redoing_finished_runs(tmp_path):
                             start_new_session=True)
     try:
         deadline = time.monotonic() + 300
-        # kill once the first run has ended and the next one has begun (its summary says
-        # "running"), so that there is a run in flight to be killed
+        # kill once the first run has ended and the next one has saved itself past its
+        # release, so that there is a run in flight to be killed and gone on with
         while time.monotonic() < deadline and not (
-                ended(out) and len(list(out.glob("runs/*/summary.json"))) > len(ended(out))
-                and len(list(out.glob("runs/*/checkpoint.npz"))) > len(ended(out))):
+                ended(out) and any(saved_time(p) > 0 for p in out.glob("runs/*/checkpoint.npz")
+                                   if p.parent / "summary.json" not in ended(out))):
             time.sleep(0.05)
         first = ended(out)
         assert len(first) == 1, "the first run never finished"
@@ -210,6 +210,16 @@ def test_sigterm_ends_a_sweep_and_its_workers_and_a_resume_redoes_only_the_run_c
     again = [json.loads(p.read_text()) for p in out.glob("runs/*/summary.json")]
     went_on = [s["resumes"] for s in again if s["resumes"]]  # from where SIGTERM stopped it
     assert [[r["from_time"] for r in resumes] for resumes in went_on] == [[cut["sim_time"]]]
+
+
+def saved_time(path: Path) -> float:
+    """The simulated time of a checkpoint (-1 while it is not whole)."""
+    from surfview.simulation.checkpoint import CheckpointError, read
+
+    try:
+        return read(path).time
+    except CheckpointError:
+        return -1.0
 
 
 def ended(out: Path) -> list[Path]:
