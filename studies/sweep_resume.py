@@ -1,6 +1,7 @@
 """A sweep killed half-way: going on from the runs' checkpoints against running them again.
 
     python studies/sweep_resume.py [--duration 30] [--at 15] [--folder /tmp/sweep-resume]
+                                   [--set KEY=VALUE ...]
 
 Runs a sweep of two `surf` runs at the live preset's resolution (sigma = 10, Z~ = -0.4 and
 -0.3, ``--duration`` s each, one worker), kills it and its worker with SIGKILL once the first
@@ -8,7 +9,8 @@ run has finished and the second has saved a checkpoint at ``--at`` s or later, a
 sweep folder. In the copy the killed run's checkpoint is deleted, so that its resume starts it
 from t = 0 as a sweep did before checkpoints. Both folders are then resumed with the same
 command, one after the other, and the wall time of each resume is printed, with whether the
-killed run's time series came out byte for byte the same both ways.
+killed run's time series came out byte for byte the same both ways. ``--set`` adds keys to the
+sweep's ``set`` (a coarser h, a shorter relaxation, checkpoints more often for short runs).
 """
 
 from __future__ import annotations
@@ -24,18 +26,20 @@ import time
 import zipfile
 from pathlib import Path
 
-SWEEP = """\
-scene: surf
-name: sweep-resume
-set:
-  physics.h: 0.035
-  physics.sound_speed: 15.0
-  time.dt: 0.0011
-  run.duration: {duration}
+# the live preset's resolution (surfview/scene/presets.py), Table 1's sigma = 10
+SETTINGS = {"physics.h": "0.035", "physics.sound_speed": "15.0", "time.dt": "0.0011"}
+GRID = """\
 grid:
   controller.sigma: [10]
   controller.z_target: [-0.4, -0.3]
 """
+
+
+def sweep_file(duration: float, overrides: list[str]) -> str:
+    settings = {**SETTINGS, "run.duration": str(duration),
+                **dict(item.split("=", 1) for item in overrides)}
+    lines = [f"  {key}: {value}" for key, value in settings.items()]
+    return "\n".join(["scene: surf", "name: sweep-resume", "set:", *lines, GRID])
 
 
 def saved_time(path: Path) -> float:
@@ -64,11 +68,13 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=30.0)
     parser.add_argument("--at", type=float, default=15.0)
     parser.add_argument("--folder", type=Path, default=Path("/tmp/sweep-resume"))
+    parser.add_argument("--set", dest="overrides", action="append", default=[],
+                        metavar="KEY=VALUE")
     args = parser.parse_args()
     shutil.rmtree(args.folder, ignore_errors=True)
     args.folder.mkdir(parents=True)
     spec = args.folder / "sweep.yaml"
-    spec.write_text(SWEEP.format(duration=args.duration))
+    spec.write_text(sweep_file(args.duration, args.overrides))
     out, again = args.folder / "out", args.folder / "out-from-zero"
 
     began = time.monotonic()
@@ -76,14 +82,14 @@ def main() -> None:
                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     while True:
         runs = [p for p in out.glob("runs/*") if p.is_dir()]
-        finished = [r for r in runs if status(r) == "completed"]
+        finished = [r for r in runs if status(r) not in ("", "running")]
         in_flight = [r for r in runs if r not in finished
                      and saved_time(r / "checkpoint.npz") >= args.at]
         if finished and in_flight:
             break
         if sweep.poll() is not None:
             sys.exit("the sweep ended before it could be killed half-way: raise --duration")
-        time.sleep(0.2)
+        time.sleep(0.05)
     os.killpg(sweep.pid, signal.SIGKILL)
     sweep.wait()
     killed = in_flight[0]

@@ -124,6 +124,17 @@ def test_the_kernel_timings_run_on_a_coarse_surf(background, name):
     assert "particles in the step" in done.stdout
 
 
+@pytest.mark.background("study-sweep_resume", "python", "studies/sweep_resume.py",
+                        "--duration", "1", "--at", "0.2", "--folder", "{out}",
+                        "--set", "physics.h=0.04", "--set", "run.checkpoint_every=0.1",
+                        cost=30)
+def test_the_sweep_resume_study_kills_a_sweep_and_resumes_it_both_ways(background):
+    done = background("study-sweep_resume")
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "resumed from its checkpoint" in done.stdout and "resumed from t = 0" in done.stdout
+    assert "byte for byte the same both ways: True" in done.stdout
+
+
 # run only with --help: it drives a headless Chromium against a live viewer for minutes, and
 # what it calls is the viewer's, which tests/viewer/test_viewer.py runs
 HELP_ONLY = ("viewer_render_cost",)
