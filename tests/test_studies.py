@@ -124,12 +124,15 @@ def test_the_kernel_timings_run_on_a_coarse_surf(background, name):
     assert "particles in the step" in done.stdout
 
 
-@pytest.mark.background("study-sweep_resume", "python", "studies/sweep_resume.py",
+SWEEP_RESUME = "sweep_resume"
+
+
+@pytest.mark.background(f"study-{SWEEP_RESUME}", "python", f"studies/{SWEEP_RESUME}.py",
                         "--duration", "1", "--at", "0.2", "--folder", "{out}",
                         "--set", "physics.h=0.04", "--set", "run.checkpoint_every=0.1",
                         cost=30)
 def test_the_sweep_resume_study_kills_a_sweep_and_resumes_it_both_ways(background):
-    done = background("study-sweep_resume")
+    done = background(f"study-{SWEEP_RESUME}")
     assert done.returncode == 0, done.stderr[-3000:]
     assert "resumed from its checkpoint" in done.stdout and "resumed from t = 0" in done.stdout
     assert "byte for byte the same both ways: True" in done.stdout

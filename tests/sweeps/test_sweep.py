@@ -113,8 +113,9 @@ def assert_index_page(out: Path, table: list[dict]) -> None:
 
 
 def test_a_killed_sweep_resumes_without_redoing_finished_runs(tmp_path):
-    """SIGKILL to the sweep and its workers mid-run: run again, the sweep keeps the finished
-    run and goes on with the one killed from its last checkpoint, not from t = 0."""
+    """SIGKILL to the sweep and its workers mid-run: run again (on a Dask cluster), the sweep
+    keeps the finished run and goes on with the one killed from its last checkpoint, not from
+    t = 0."""
     sweep = write(tmp_path, TINY.format(duration=0.6).replace(
         "  relaxation.duration: 0.02\n",
         "  relaxation.duration: 0.02\n  run.checkpoint_every: 0.1\n"))
@@ -145,7 +146,13 @@ def test_a_killed_sweep_resumes_without_redoing_finished_runs(tmp_path):
     report = run_cli("report", str(out))
     assert report.returncode == 0, report.stderr
     assert "1 completed" in report.stdout and "1 killed" in report.stdout, report.stdout
-    done = run_cli("sweep", str(sweep), "--out", str(out), "--no-record")
+    # resumed on a Dask cluster (the SIGTERM test below resumes on the local pool)
+    from dask.distributed import LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=None) as cluster:
+        done = run_cli("sweep", str(sweep), "--out", str(out), "--no-record",
+                       "--scheduler", cluster.scheduler_address)
     assert done.returncode == 0, done.stderr
     assert "1 finished earlier" in done.stderr
     assert first[0].read_text() == kept  # not redone
