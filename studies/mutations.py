@@ -337,8 +337,8 @@ MUTATIONS = [
              ("tests/sweeps/test_sweep.py::test_sigterm_ends_a_sweep_and_its_workers_and_a_resume_"
               "redoes_only_the_run_cut_short",)),
     Mutation("sweep: a worker waiting for its next run dies of the interrupt with a traceback",
-             "surfview/interrupts.py", '        if _WORKER["busy"]:\n            raise err',
-             "        if True:\n            raise err",
+             "surfview/interrupts.py", '        if _WORKER["busy"]:\n            deliver(err)',
+             "        if True:\n            deliver(err)",
              ("tests/sweeps/test_sweep.py::test_sigterm_ends_a_sweep_and_its_workers_and_a_resume_"
               "redoes_only_the_run_cut_short",)),
     Mutation("an interrupt while a row is handed out: the observers after it never get it",
@@ -492,6 +492,12 @@ MUTATIONS = [
              "            return -np.inf",
              ("tests/physics/test_open_boundary.py::test_without_an_inflow_a_particle_beyond_h_below_the_"
               "region_is_removed",)),
+    Mutation("checkpoint: the live values not restored (a slider's change lost on resume)",
+             "surfview/simulation/checkpoint.py",
+             'sim.live.values[:] = checkpoint.arrays["live"]',
+             'pass',
+             ("tests/simulation/test_checkpoints.py::test_a_run_killed_after_a_slider_change_and_"
+              "resumed_gives_the_rows_of_one_run",)),
 ]
 
 

@@ -1,29 +1,29 @@
-"""The board's compiled step against the same step written plainly in Python, over a run.
+"""The board's compiled step against the same step written plainly in Python, at every step
+of a run.
 
 :func:`surfview.simulation.board.advance_board` does the board's whole step in one compiled call:
 loads, contact, controller (Eq. 22), weight shift (Eq. 25 or PID), rigid body. ``reference_advance``
 below is that step as a sequence of plain calls (``tests/helpers/reference.py``'s controller
 step and weight shift, ``RigidBody.step``, numpy products), as the board stepped before it was
-compiled. Two runs of ``surf`` at the live preview's h, one with each, board free and the
-controller on, must agree over 2,000 steps within 1e-9. Both do the same operations in the same
-order with the same helpers (R r by ``matvec`` in both), and agree bit for bit on this machine;
-the tolerance leaves room for another compiler's round-off, which SPH amplifies step by step
-(an R r written with ``@`` in one of them parts the runs from the release on, by 4e-9 after
-2,000 steps).
+compiled. ``surf`` at the live preview's h runs 2,000 compiled steps, board free and the
+controller on, a slider moved half-way; after each, the board is put back as it was before the
+step and ``reference_advance`` takes the same step from it, with the fluid's load that step
+found; the two must agree within 1e-9 (they do the same operations in the same order, R r by
+``matvec`` in both, and agree bit for bit on this machine; the tolerance leaves room for another
+compiler's round-off). The compiled run then goes on from its own state. Comparing each step
+from one state, rather than two runs, keeps the fluid out of it: the CPU's step is compiled
+whole, so a second run could not take the board's step any other way.
 """
-
-import types
 
 import numpy as np
 import pytest
-from helpers import board_state
 from helpers.reference import controller_integrate, controller_step, shift_ratio_of
 
 from surfview.control.weight_shift import unclipped_ratio
 from surfview.physics.rigid_body import Hold, cross3, matvec
 from surfview.scene.loader import load_scene
 from surfview.scene.schema import HoldMode
-from surfview.simulation.board import LOAD_NAMES, TRACK_ERROR_STEPS, TRACK_ERROR_SUM
+from surfview.simulation.board import FLUID_LOAD, LOAD_NAMES, TRACK_ERROR_STEPS, TRACK_ERROR_SUM
 from surfview.simulation.simulation import Simulation
 
 STEPS = 2000
@@ -76,34 +76,36 @@ def reference_advance(board, dt: float, released: bool) -> None:
         board.tracking[TRACK_ERROR_STEPS] += 1
 
 
-def pair(extra=()):
-    compiled = Simulation(load_scene("surf", [*PREVIEW, *extra]))
-    plain = Simulation(load_scene("surf", [*PREVIEW, *extra]))
-    plain.board.advance = types.MethodType(reference_advance, plain.board)
-    return compiled, plain
-
-
 LAWS = {"proportional": [], "pid": ["controller.law=pid", "controller.ki=20", "controller.kd=0.05"],
         "integral": ["controller.integral=2"]}
+COMPARED = ("com", "com_velocity", "omega_body", "orientation", "controller_state",
+            "law_state", "load_rows", "tracking", "touching")
 
 
 @pytest.mark.parametrize("law", sorted(LAWS))
 def test_the_compiled_board_step_follows_the_python_one_over_2000_steps(law):
-    extra = LAWS[law]
-    compiled, plain = pair(extra)
-    for sim in (compiled, plain):
-        for step in range(STEPS):
-            if step == STEPS // 2:  # a slider moved half-way: both read it from the same place
-                sim.set_parameter("controller.sigma", 20.0, "test")
-                sim.set_parameter("surfer.weight", 3.0, "test")
-            sim.step()
-    assert compiled.released and compiled.board.error_steps > STEPS // 2
-    a, b = board_state(compiled), board_state(plain)
-    assert np.allclose(a, b, rtol=1e-9, atol=1e-12), np.abs(a - b).max()
-    assert compiled.state.n == plain.state.n
-    assert np.allclose(compiled.state.pos, plain.state.pos, rtol=1e-9, atol=1e-12)
+    sim = Simulation(load_scene("surf", [*PREVIEW, *LAWS[law]]))
+    board = sim.board
+    for step in range(STEPS):
+        if step == STEPS // 2:  # a slider moved half-way: both read it from the same place
+            sim.set_parameter("controller.sigma", 20.0, "test")
+            sim.set_parameter("surfer.weight", 3.0, "test")
+        dt, released = sim.next_dt(), sim.released
+        before = board.checkpoint()
+        sim.step()
+        after, motion = board.checkpoint(), board.stepper.body_motion.copy()
+        board.restore(before)  # the same step again, from the same state, in Python
+        board.load_rows[FLUID_LOAD] = after["load_rows"][FLUID_LOAD]  # (the step's fluid load)
+        reference_advance(board, dt, released)
+        again = board.checkpoint()
+        for key in COMPARED:
+            assert np.allclose(again[key], after[key], rtol=1e-9, atol=1e-12), (step, key)
+        assert np.allclose(board.stepper.body_motion, motion, rtol=1e-9, atol=1e-12), step
+        board.restore(after)  # the compiled run goes on from its own state
+        board.stepper.body_motion[:] = motion
+    assert sim.released and board.error_steps > STEPS // 2
     # the controller did act: theta left its trim, T left 0.5
-    assert compiled.board.controller.theta != pytest.approx(-0.07, abs=1e-4)
-    assert compiled.board.weight_ratio != 0.5
+    assert board.controller.theta != pytest.approx(-0.07, abs=1e-4)
+    assert board.weight_ratio != 0.5
     if law == "integral":  # the outer integral moved the target
-        assert compiled.board.controller.integral != 0.0
+        assert board.controller.integral != 0.0
