@@ -49,19 +49,25 @@ def _start(out):
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
 
 
-def test_surf_killed_with_sigkill_and_resumed_gives_the_rows_of_one_run(straight, tmp_path):
-    out = tmp_path / "run"
+def _stop_once_saved(out, at: float, signum) -> int:
+    """Start the run into ``out``, send it ``signum`` once it has saved a checkpoint at ``at``
+    s or later, and return its exit code."""
     proc = _start(out)
     try:
         deadline = time.monotonic() + 300
-        while _checkpoint_time(out) < 0.2 and time.monotonic() < deadline:
-            assert proc.poll() is None, f"the run ended before the kill: {proc.stderr.read()}"
+        while _checkpoint_time(out) < at and time.monotonic() < deadline:
+            assert proc.poll() is None, f"the run ended before {signum!r}: {proc.stderr.read()}"
             time.sleep(0.02)
-        proc.send_signal(signal.SIGKILL)
-        proc.wait(30)
+        proc.send_signal(signum)
+        return proc.wait(60)
     finally:
         if proc.poll() is None:
             proc.kill()
+
+
+def test_surf_killed_with_sigkill_and_resumed_gives_the_rows_of_one_run(straight, tmp_path):
+    out = tmp_path / "run"
+    _stop_once_saved(out, 0.2, signal.SIGKILL)
     assert json.loads((out / "summary.json").read_text())["status"] == "running"
     resumed = run_cli("run", "--resume", str(out))
     assert resumed.returncode == 0, resumed.stderr
@@ -78,17 +84,7 @@ def test_surf_killed_with_sigkill_and_resumed_gives_the_rows_of_one_run(straight
 
 def test_sigterm_writes_a_checkpoint_the_run_goes_on_from(straight, tmp_path):
     out = tmp_path / "run"
-    proc = _start(out)
-    try:
-        deadline = time.monotonic() + 300
-        while _checkpoint_time(out) < 0.1 and time.monotonic() < deadline:
-            assert proc.poll() is None, f"the run ended before SIGTERM: {proc.stderr.read()}"
-            time.sleep(0.02)
-        proc.send_signal(signal.SIGTERM)
-        assert proc.wait(60) == 130
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    assert _stop_once_saved(out, 0.1, signal.SIGTERM) == 130
     with np.load(out / "checkpoint.npz") as npz:
         meta = json.loads(npz["meta.json"])
     summary = json.loads((out / "summary.json").read_text())
