@@ -74,9 +74,10 @@ FLUID_CONTINUITY = (FLUID + "continuity_matches_naive",)
 BOARD = "tests/simulation/test_board_forces.py::test_"
 BOARD_MASS = (BOARD + "the_surfers_mass_rides_on_the_board_in_its_mass_and_inertia",)
 BOARD_ARCHIMEDES = (BOARD + "a_held_submerged_box_feels_archimedes_from_the_first_step",)
-BOARD_LOADS = (BOARD + "each_load_acts_where_it_should_and_the_weight_on_the_nose_turns_it_down",)
-BOARD_LIVE_W = (BOARD + "a_live_change_of_w_changes_the_weight_and_the_carried_mass_keeping_the_"
-                "motion",)
+# the board's step alone against its Python reference: a slip in it compiles the board's step,
+# not the whole compiled step (60 s a mutation instead of 8; tests/simulation/test_board_step.py)
+BOARD_ALONE = ("tests/simulation/test_board_step.py::test_the_board_step_alone_follows_the_python_"
+               "one_from_each_state",)
 RUN_CONTROL = "tests/simulation/test_run_control.py::test_"
 # (the rules themselves: the suite's test_each_edge_of_the_watchdog_ends_a_compiled_call_... shows
 # that both the compiled steps and the step-by-step loop end where they say)
@@ -270,19 +271,18 @@ MUTATIONS = [
              "surfview/simulation/board.py",
              "NOSE_LOAD, nose, cross3(arm + matvec(rotation, board.nose_local), nose))",
              "NOSE_LOAD, nose, cross3(arm + matvec(rotation, board.tail_local), nose))",
-             BOARD_LOADS),
+             BOARD_ALONE),
     Mutation("board's weight: its torque about the centre of mass with the wrong arm",
              "surfview/simulation/board.py",
              "_set_load(loads, WEIGHT_LOAD, weight, cross3(arm, weight))",
-             "_set_load(loads, WEIGHT_LOAD, weight, cross3(-arm, weight))", BOARD_LOADS),
+             "_set_load(loads, WEIGHT_LOAD, weight, cross3(-arm, weight))", BOARD_ALONE),
     Mutation("board step: the tail carries T W instead of (1 - T) W",
              "surfview/simulation/board.py", "tail = (1.0 - ratio) * w * board.down",
-             "tail = ratio * w * board.down", BOARD_LIVE_W),
+             "tail = ratio * w * board.down", BOARD_ALONE),
     Mutation("board step: the controller reads the board's height instead of its Z",
              "surfview/simulation/board.py",
              "theta += dt * theta_rate(position[2], v[2], theta,",
-             "theta += dt * theta_rate(position[1], v[2], theta,",
-             ("tests/simulation/test_board_step.py",)),
+             "theta += dt * theta_rate(position[1], v[2], theta,", BOARD_ALONE),
     Mutation("boundary pass: ghosts' p/rho^2 and volume not set",
              "surfview/physics/fluid.py", "if kind[i] == FLUID or kind[i] == GHOST:\n",
              "if kind[i] == FLUID:\n", FLUID_BOUNDARY),

@@ -109,3 +109,53 @@ def test_the_compiled_board_step_follows_the_python_one_over_2000_steps(law):
     assert board.weight_ratio != 0.5
     if law == "integral":  # the outer integral moved the target
         assert board.controller.integral != 0.0
+
+
+class SpringLoad:
+    """The fluid's load on a board without a fluid step: a spring and a damper about where the
+    board starts, in height, along the wave and in pitch, so that the board moves, the
+    controller sees its Z change and the weight shift acts, at the cost of the board's step
+    alone (no compiled fluid step: a planted slip in the board's step then compiles only it)."""
+
+    def __init__(self, board):
+        self.board, self.rest = board, board.body.position.copy()
+        self.weight = board.board_mass * float(np.linalg.norm(board.gravity))
+
+    def __call__(self, paper: bool, scale: float, center) -> np.ndarray:
+        b = self.board.body
+        off, v = b.position - self.rest, b.velocity
+        force = np.array([0.0, self.weight * (1.2 - 40.0 * off[1]) - 5.0 * v[1],
+                          -20.0 * off[2] + 8.0 - 2.0 * v[2]])
+        torque = np.array([-3.0 * b.pitch() - 0.3 * b.omega[0], 0.0, 0.0])
+        return np.concatenate([force, torque])
+
+
+@pytest.mark.parametrize("law", sorted(LAWS))
+def test_the_board_step_alone_follows_the_python_one_from_each_state(law):
+    """The same comparison on the board's step alone (``BoardSystem.advance``, the compiled
+    :func:`advance_board`), driven by :class:`SpringLoad`: 600 steps, a slider moved half-way;
+    loads by name, controller, weight shift and motion agree with the reference to 1e-9."""
+    sim = Simulation(load_scene("surf", [*PREVIEW, *LAWS[law]]))
+    board = sim.board
+    board.stepper.body_resultant = SpringLoad(board)
+    dt = sim.config.time.dt
+    ratios, thetas = set(), set()
+    for step in range(600):
+        if step == 300:
+            sim.set_parameter("controller.sigma", 20.0, "test")
+            sim.set_parameter("surfer.weight", 3.0, "test")
+        before = board.checkpoint()
+        board.advance(dt, True)
+        after, motion = board.checkpoint(), board.stepper.body_motion.copy()
+        board.restore(before)
+        board.load_rows[FLUID_LOAD] = after["load_rows"][FLUID_LOAD]
+        reference_advance(board, dt, True)
+        again = board.checkpoint()
+        for key in COMPARED:
+            assert np.allclose(again[key], after[key], rtol=1e-9, atol=1e-12), (step, key)
+        assert np.allclose(board.stepper.body_motion, motion, rtol=1e-9, atol=1e-12), step
+        board.restore(after)
+        board.stepper.body_motion[:] = motion
+        ratios.add(round(board.weight_ratio, 6))
+        thetas.add(round(board.controller.theta, 6))
+    assert len(ratios) > 10 and len(thetas) > 10  # the weight shift and the controller acted
