@@ -249,10 +249,11 @@ class LiveRun:
         try:
             self.numba_threads = use_numba_threads(self.threads)
             self.status = "compiling"
-            self.sim = Simulation(self.config)
-            if self.start_state is not None:
-                checkpoint.restore(self.sim, self.start_state)
+            sim = Simulation(self.config)
+            if self.start_state is not None:  # (before the viewer sees it: it starts at t = 0)
+                checkpoint.restore(sim, self.start_state)
                 self._keep(self.start_state, "release")
+            self.sim = sim
             self.status = "relaxing" if self.sim.time < 0 else "running"
             self._make_frame(self.sim)
             self.result = run(self.sim, math.inf, [self, *self.observers], control=self,
