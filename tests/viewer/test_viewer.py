@@ -304,8 +304,10 @@ def test_pause_stops_sim_time_resume_continues_it_reset_starts_a_new_run(browser
         assert (old_output / "summary.json").exists()  # the old run's outputs are complete
         wait_for(lambda: app.live.sim is not None, 60, "the new run to build")
         assert app.live.steps < old_steps
-        # the new run keeps the values the sliders hold
-        assert app.live.sim.board.controller.z_target == -0.3
+        # the new run keeps the values the sliders hold (applied before its first step)
+        assert app.live.parameter("controller.z_target") == -0.3
+        wait_for(lambda: app.live.sim.board.controller.z_target == -0.3, 20,
+                 "Z~ = -0.3 in the new run's controller")
     finally:
         app.live.pause()  # the new run, as the module's run waits between the tests
         page.close()
