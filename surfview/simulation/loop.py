@@ -262,7 +262,9 @@ def run(sim: Simulation, duration: float, observers: list[Observer] = (),
     state.plan_checkpoints(sim, checkpoints, observers)
     try:
         with deferred():
-            if sim.time < 0:
+            # (a start is a state at the release: the relaxation, which ends up to half a step
+            # before t = 0, is done)
+            if sim.time < 0 and start is None:
                 sim.relaxation = relax(sim, control, step_observers, state)
                 if on_release is not None:  # (before the row at the release, as a start has it)
                     on_release(checkpoint.capture(sim, state.as_dict()),

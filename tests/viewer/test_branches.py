@@ -75,7 +75,8 @@ def test_branch_with_another_sigma_keeps_both_and_reset_needs_no_relaxation(brow
                  "the reset run")
         again = viewer.live
         assert again.start_state is live.release  # from the release, no relaxing again
-        assert again.sim.time >= 0 and again.steps >= release_steps
+        # (the relaxation ends up to half a step before t = 0: the release's time, not 0)
+        assert again.sim.time >= live.release.time and again.steps >= release_steps > 0
         assert again.sim.parameter("controller.sigma") == 20.0  # the sliders' values
         page.close()
     finally:
@@ -99,6 +100,9 @@ def test_branch_with_another_sigma_keeps_both_and_reset_needs_no_relaxation(brow
         assert second.live.start_state is not None
         assert second.live.start_state.path.parent.name == "relaxed"
         wait_for(lambda: second.live.sim is not None, 60, "the second viewer's run")
-        assert second.live.sim.time >= 0 and second.live.status != "relaxing"
+        kept = second.live.start_state
+        assert second.live.sim.time >= kept.time and second.live.steps >= kept.steps > 0
+        wait_for(lambda: second.live.sim_time > 0.05, 60, "the second viewer's run to step")
+        assert second.live.sim.relaxation.kept_from == str(kept.path)
     finally:
         second.stop()
