@@ -71,7 +71,6 @@ def run_headless(config, out: Path, overrides: list[str] | tuple[str, ...] = (),
     unless ``fresh``, and keeps its own otherwise."""
     from .files import check_output_folder
     from .record.observers import observers_for
-    from .scene.schema import Backend
     from .simulation import checkpoint, relaxed_start
     from .simulation.loop import run as run_loop
     from .simulation.simulation import Simulation
@@ -86,9 +85,8 @@ def run_headless(config, out: Path, overrides: list[str] | tuple[str, ...] = (),
         if saved is not None:
             checkpoint.restore(sim, saved)
     keeper = relaxed_start.Keeper(config) if resume is None and start is None else None
-    on_cpu = config.physics.backend == Backend.CPU  # (the cuda backend's runs keep none)
     saving = (checkpoint.Checkpointing(config.run.checkpoint_every, out / checkpoint.FILE_NAME)
-              if on_cpu else None)
+              if checkpoint.kept_for(config) else None)
     made = observers_for(config, out, overrides, checkpoints=saving)
     recording = made.recording
     if resume is not None:  # the recording the run began, which it goes on with

@@ -43,7 +43,7 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
-from .particles import BODY, FLUID, GHOST, WALL  # noqa: F401 (the kernels below read them)
+from .particles import BODY, FLUID, GHOST, WALL, room_for  # noqa: F401 (the kernels read them)
 
 # Only pairs with at least one fluid particle are listed: walls, the board and ghosts do not
 # interact with each other.
@@ -419,7 +419,7 @@ class NeighbourGrid:
         """Take a :meth:`checkpoint`: buffers of its room and capacity, its rows in them."""
         room, capacity, in_view, chunk_len, max_offset = (int(v) for v in saved["counters"])
         self._room, self.capacity = room, capacity
-        self._buffers = {name: _room_for(saved[name], room) for name in self._buffers}
+        self._buffers = {name: room_for(saved[name], room) for name in self._buffers}
         self._pairs_buffer = np.zeros((room, capacity), dtype=np.int32)
         rows = saved["count"].shape[0]
         self._pairs_buffer[:rows][self._found(saved["count"])] = saved["pairs"]
@@ -453,9 +453,3 @@ class NeighbourGrid:
                 sets[j].add(i)
         return sets
 
-
-def _room_for(rows: np.ndarray, room: int) -> np.ndarray:
-    """A buffer of ``room`` rows (of ``rows``' width and type) holding ``rows`` first."""
-    buffer = np.zeros((room, *rows.shape[1:]), dtype=rows.dtype)
-    buffer[:len(rows)] = rows
-    return buffer

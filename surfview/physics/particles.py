@@ -234,12 +234,18 @@ class ParticleState:
         buffers grow at the same appends as in the run saved)."""
         n, capacity, next_id, appended, reallocations = (int(v) for v in saved["counters"])
         for name in self.FIELDS:
-            rows = np.asarray(saved[name])
-            buffer = np.zeros((capacity, *rows.shape[1:]), dtype=self._buffers[name].dtype)
-            buffer[:n] = rows
-            self._buffers[name] = buffer
+            self._buffers[name] = room_for(
+                np.asarray(saved[name], dtype=self._buffers[name].dtype), capacity)
         self._n, self._next_id = n, next_id
         self.appended, self.reallocations = appended, reallocations
+
+
+def room_for(rows: np.ndarray, room: int) -> np.ndarray:
+    """A buffer of ``room`` rows (of ``rows``' width and type) holding ``rows`` first: a
+    checkpoint's rows put back in buffers of the room the run had."""
+    buffer = np.zeros((room, *rows.shape[1:]), dtype=rows.dtype)
+    buffer[:len(rows)] = rows
+    return buffer
 
 
 def _field(name: str) -> property:

@@ -120,9 +120,7 @@ class RunDirectory:
                 f"folder is not the checkpoint's; start the run again")
         self.columns = columns
         self._file = open(str(path), "r+b", buffering=0)
-        self._file.truncate(whole)
-        self._file.seek(whole)
-        self._whole_bytes = whole
+        self._cut_back(whole)
         self.rows = [{k: float(v) for k, v in zip(columns, row, strict=True)}
                      for row in state["rows"]]
         self.started = str(state["started"])
@@ -147,16 +145,20 @@ class RunDirectory:
         shutil.copyfile(path, earlier)
         keep = sum(1 for row in self.rows if row["t"] <= saved.time)
         lines = path.read_bytes().split(b"\r\n")
-        whole = sum(len(line) + 2 for line in lines[:1 + keep])
-        self._file.truncate(whole)
-        self._file.seek(whole)
-        self._whole_bytes = whole
+        self._cut_back(sum(len(line) + 2 for line in lines[:1 + keep]))
         self.rows = self.rows[:keep]
         self.branches.append({
             "branch": len(self.branches) + 1, "from_step": sim.steps, "from_time": sim.time,
             "utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             "values": sim.live.as_dict(), "earlier_rows": earlier.name})
         self._write_progress(sim)
+
+    def _cut_back(self, whole: int) -> None:
+        """``timeseries.csv`` cut back to its first ``whole`` bytes, the next row written
+        there."""
+        self._file.truncate(whole)
+        self._file.seek(whole)
+        self._whole_bytes = whole
 
     def steps_until_due(self, sim: Simulation) -> int:
         return 1_000_000  # its progress file is written by the wall clock, not by the step

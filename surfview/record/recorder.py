@@ -145,10 +145,7 @@ class RerunRecorder:
         self.rec.log("params", rr.TextLog(
             f"resumed from the checkpoint of step {sim.steps}, t = {sim.time:.4f} s",
             level="INFO"))
-        self._log_changes(sim)
-        if self.limit_reached is None:
-            self._log_fluid(sim)
-        self._log_board(sim)
+        self._log_where_it_stands(sim)
 
     def on_rewind(self, sim, saved) -> None:
         """The run went back to ``saved`` and branches: its metrics from now on are logged
@@ -163,6 +160,11 @@ class RerunRecorder:
         self.rec.log("params", rr.TextLog(
             f"branch {self.branch}: back to step {sim.steps}, t = {sim.time:.4f} s, with "
             f"{values}", level="INFO"))
+        self._log_where_it_stands(sim)
+
+    def _log_where_it_stands(self, sim) -> None:
+        """After a resume or a branch: the changes not logged yet, the fluid (within the
+        budget) and the board as they stand."""
         self._log_changes(sim)
         if self.limit_reached is None:
             self._log_fluid(sim)

@@ -33,6 +33,7 @@ import numpy as np
 from ..errors import ConfigError
 from ..physics.stepper import FluidStepper, StepStats
 from ..scene.loader import to_plain
+from ..scene.schema import Backend
 from .simulation import Simulation
 
 FORMAT = "surfview-checkpoint"
@@ -42,6 +43,12 @@ META = "meta.json"
 # keys a resumed run may set otherwise than the run saved: how long it goes on, and how
 # often it saves (neither changes a step)
 RESUMABLE_CHANGES = ("run.duration", "run.checkpoint_every")
+
+
+def kept_for(config) -> bool:
+    """Whether runs of ``config`` can be saved: the cpu backend's, whose state a checkpoint
+    holds (:func:`capture` refuses the cuda backend's stepper)."""
+    return config.physics.backend == Backend.CPU
 
 
 class CheckpointError(ConfigError):

@@ -172,9 +172,8 @@ def _steps_allowed(sim: Simulation, until: float, control: RunControl | None, st
     return max(allowed, 1)
 
 
-def relax(sim: Simulation, control: RunControl | None = None,
-          step_observers: list[StepObserver] = (), resumed: _RunState | None = None
-          ) -> Relaxation | None:
+def relax(sim: Simulation, control: RunControl | None, step_observers: list[StepObserver],
+          state: _RunState) -> Relaxation | None:
     """Run the relaxation stage (t < 0, board held) and say how settled it ended.
 
     Settled means that over the last fifth of the stage the fluid's kinetic energy changed by
@@ -182,12 +181,12 @@ def relax(sim: Simulation, control: RunControl | None = None,
     or stayed below SETTLED_ENERGY (water at rest). The energy is sampled every
     RELAXATION_SAMPLE_INTERVAL, or 25 times over a shorter stage, so that its last fifth holds
     several samples; with fewer than three there (a stage of a few steps) only the energy level
-    can tell. A failed check raises :class:`_Stopped`.
+    can tell. A failed check raises :class:`_Stopped`. ``state`` keeps the energy samples and
+    their schedule (a checkpoint saves them; a run resumed in its relaxation goes on with them).
     """
     if sim.time >= 0:
         return None
     duration = -sim.start_time
-    state = resumed if resumed is not None else _RunState()
     energies = state.relax_energies
 
     def sample_energy(s: Simulation) -> None:
@@ -454,7 +453,6 @@ class _RunState:
                   if hasattr(obs, "checkpoint_state")} if self._saving.path is not None else {}
         taken = checkpoint.capture(sim, self.as_dict(), states)
         self._saving.save(taken, why, capture_s=time.perf_counter() - began)
-
 
     def rewind(self, sim: Simulation, saved: Checkpoint, observers: list[Observer]) -> None:
         """Back to ``saved``, a checkpoint this run took after its release: the simulation, the

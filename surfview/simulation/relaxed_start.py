@@ -28,7 +28,6 @@ import numpy as np
 
 from ..compile_cache import source_digests
 from ..scene.loader import to_plain
-from ..scene.schema import Backend
 from . import checkpoint
 from .checkpoint import Checkpoint, CheckpointError
 
@@ -68,7 +67,7 @@ def relaxes(config) -> bool:
     """Whether ``config`` has a relaxation a cached state could spare (on the cpu backend,
     whose state a checkpoint holds)."""
     return (config.relaxation is not None and config.relaxation.duration > 0
-            and config.physics.backend == Backend.CPU)
+            and checkpoint.kept_for(config))
 
 
 def load(config) -> Checkpoint | None:

@@ -275,7 +275,7 @@ class SweepRun:
                 shutil.rmtree(self.out)  # a run cut off before its first checkpoint: again
             self.sim = Simulation(config, batch=batch)
             self.saving = None
-            if config.physics.backend == Backend.CPU:  # (a batch's runs keep no checkpoint)
+            if checkpoint.kept_for(config):  # (a batch's runs keep no checkpoint)
                 self.saving = checkpoint.Checkpointing(config.run.checkpoint_every,
                                                        self.out / checkpoint.FILE_NAME)
             if self.resume is not None:
@@ -295,7 +295,7 @@ class SweepRun:
         it can go on from (it is then run again from the start)."""
         from ..simulation import checkpoint
 
-        if config.physics.backend != Backend.CPU or not (self.out / checkpoint.FILE_NAME).exists():
+        if not checkpoint.kept_for(config) or not (self.out / checkpoint.FILE_NAME).exists():
             return None
         try:
             saved = checkpoint.read(self.out)

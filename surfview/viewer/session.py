@@ -176,9 +176,9 @@ class LiveRun:
         """The value of ``key`` as the user last set it: a change still queued, else the run's
         value in force (:attr:`Simulation.live`), else the scene's."""
         with self._lock:
-            queued = [value for k, value, _ in self._pending if k == key]
-        if queued:
-            return queued[-1]
+            queued = self._queued(key)
+        if queued is not None:
+            return queued
         sim = self.sim
         if sim is not None:
             return sim.parameter(key)
@@ -295,8 +295,8 @@ class LiveRun:
             with self._lock:
                 target, self._rewind_to = self._rewind_to, None
                 # the values the sliders hold now, which the branch goes on with
-                self._branch_values = {key: self.parameter_now(sim, key)
-                                       for key in sim.live.as_dict()}
+                self._branch_values = {**sim.live.as_dict(),
+                                       **{key: value for key, value, _ in self._pending}}
                 self._pending = []  # (in those values)
             raise Rewind(target)
         self._serve(sim)
@@ -354,11 +354,10 @@ class LiveRun:
         s = self.sim.state
         return s.pos[s.kind == WALL].astype(np.float32)
 
-    def parameter_now(self, sim: Simulation, key: str) -> float:
-        """``key``'s value as the user last set it (a change still queued wins); under the
-        lock."""
+    def _queued(self, key: str) -> float | None:
+        """The last change of ``key`` still queued, or None; under the lock."""
         queued = [value for k, value, _ in self._pending if k == key]
-        return queued[-1] if queued else sim.parameter(key)
+        return queued[-1] if queued else None
 
     # -- observer ----------------------------------------------------------------------------
 
