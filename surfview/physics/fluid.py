@@ -64,6 +64,11 @@ DIFFUSION_ANTUONO = 3
 DIFFUSION_CODES = {"none": DIFFUSION_NONE, "molteni": DIFFUSION_MOLTENI,
                    "fourtakas": DIFFUSION_FOURTAKAS, "antuono": DIFFUSION_ANTUONO}
 
+# physics.scheme: the equations above, or the Riemann solver's (:mod:`surfview.physics.riemann`)
+SCHEME_MONAGHAN = 0
+SCHEME_RIEMANN = 1
+SCHEME_CODES = {"monaghan": SCHEME_MONAGHAN, "riemann": SCHEME_RIEMANN}
+
 
 class FluidConstants(NamedTuple):
     """The fluid model's constants as the kernels take them (one argument, not a dozen)."""
@@ -81,6 +86,7 @@ class FluidConstants(NamedTuple):
     delta: float  # delta-SPH coefficient
     shifting: float = 0.0  # particle shifting coefficient A (0: none)
     shift_limit: float = 0.0  # the largest shift of a step [m]
+    scheme: int = SCHEME_MONAGHAN  # SCHEME_* code: these equations, or the Riemann solver's
 
     @property
     def needs_moments(self) -> bool:
@@ -92,9 +98,11 @@ class FluidConstants(NamedTuple):
 @nb.njit(cache=True, nogil=True)
 def moments_needed(k) -> bool:
     """Whether a step with the constants ``k`` runs the kernel sums of
-    :mod:`surfview.physics.regularisation`: Antuono's diffusion needs their gradient, shifting
-    their grad C and div r, either alone."""
-    return k.diffusion == DIFFUSION_ANTUONO or k.shifting > 0.0
+    :mod:`surfview.physics.regularisation`: Antuono's diffusion needs their gradient (in the
+    present scheme: the Riemann scheme reads no diffusion), shifting their grad C and div r,
+    either alone."""
+    antuono = k.diffusion == DIFFUSION_ANTUONO and k.scheme == SCHEME_MONAGHAN
+    return antuono or k.shifting > 0.0
 
 
 @nb.njit(inline="always")

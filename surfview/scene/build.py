@@ -37,7 +37,8 @@ def fluid_constants(config: SceneConfig) -> fluid_eqs.FluidConstants:
         gravity=tuple(float(g) for g in ph.gravity), alpha=float(ph.viscosity_alpha),
         beta=float(ph.viscosity_beta), wall_viscosity=float(ph.wall_viscosity),
         diffusion=fluid_eqs.DIFFUSION_CODES[ph.density_diffusion], delta=float(ph.delta),
-        shifting=float(ph.shifting), shift_limit=float(SHIFT_LIMIT * ph.dx))
+        shifting=float(ph.shifting), shift_limit=float(SHIFT_LIMIT * ph.dx),
+        scheme=fluid_eqs.SCHEME_CODES[ph.scheme])
 
 
 SHIFT_LIMIT = 0.1  # the largest particle shift of a step, in dx (DualSPHysics' recommendation)

@@ -39,7 +39,7 @@ class Backend(StrEnum):
 
 class HoldMode(StrEnum):
     """``relaxation.hold``: how the board is held while the water settles (the names of
-    :class:`surfview.physics.rigid_body.Hold` that a scene may choose)."""
+    :class:`surfview.physics.rigid_body.Hold` a scene may choose)."""
 
     FLOATING = "floating"
     FIXED = "fixed"
@@ -148,8 +148,7 @@ class PhysicsConfig:
         "given h a larger ratio puts ratio^3 more particles of mass rho0 dx^3 in the same "
         "kernel; spheric2 runs at 1.6 (docs/smoothing-ratio.md)",
     )
-    rho0: float = param(1000.0, unit="kg/m^3", gt=0.0,
-                        doc="reference density of the fluid (Tait EOS)")
+    rho0: float = param(1000.0, unit="kg/m^3", gt=0.0, doc="reference density (Tait EOS)")
     sound_speed: float = param(
         20.0, unit="m/s", gt=0.0, le=1.0e4,
         doc="artificial speed of sound c of the Tait EOS; keep it >= 10x the fastest flow",
@@ -169,12 +168,18 @@ class PhysicsConfig:
     viscosity_beta: float = param(
         0.0, ge=0.0, le=2.0, doc="Monaghan artificial viscosity beta (quadratic term, for shocks)"
     )
+    scheme: str = param(
+        "monaghan", choices=("monaghan", "riemann"),
+        doc="monaghan: the paper's momentum with artificial viscosity and density diffusion; "
+        "riemann: Zhang, Hu & Adams (2017), a low-dissipation Riemann solver per pair and at "
+        "the walls, which reads no viscosity_*, wall_viscosity, density_diffusion or delta "
+        "(cpu backend only)",
+    )
     density_diffusion: str = param(
         "fourtakas", choices=("none", "molteni", "fourtakas", "antuono"),
-        doc="delta-SPH density diffusion in the continuity equation: none, Molteni & Colagrossi "
-        "(2009), Fourtakas et al. (2019), which leaves a hydrostatic column untouched, or "
-        "Antuono et al. (2010), which leaves any linear density field untouched through "
-        "renormalised density gradients (a pass more a step; cpu backend only)",
+        doc="delta-SPH density diffusion: none, Molteni & Colagrossi (2009), Fourtakas et al. "
+        "(2019), which leaves a hydrostatic column untouched, or Antuono et al. (2010), any "
+        "linear density field (renormalised gradients: a pass more a step; cpu backend only)",
     )
     delta: float = param(0.1, ge=0.0, le=1.0, doc="delta-SPH coefficient")
     shifting: float = param(

@@ -57,6 +57,9 @@ def _cpu_only_on_cuda(config: SceneConfig) -> str | None:
     ph = config.physics
     if ph.backend != "cuda":
         return None
+    if ph.scheme == "riemann":
+        return ("physics.scheme = riemann runs on the cpu backend only (the cuda step has "
+                "no Riemann solver); use physics.scheme = monaghan, or physics.backend = cpu")
     if ph.density_diffusion == "antuono":
         return ("physics.density_diffusion = antuono runs on the cpu backend only (its "
                 "renormalised density gradient is a pass the cuda step does not have); use "

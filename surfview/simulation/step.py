@@ -37,7 +37,7 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
-from ..physics import fluid, regularisation
+from ..physics import fluid, regularisation, riemann
 from ..physics.fluid import FluidConstants
 from ..physics.kept_pairs import (
     KEPT_BUILT,
@@ -277,13 +277,19 @@ def boundary_pass(run, m):
 
 @nb.njit(cache=True, nogil=True)
 def momentum_pass(run, m):
-    """The momentum equation (:func:`fluid.momentum`), and with the paper's coupling Eq. 20's
-    pressure sum on the board particles."""
+    """The momentum equation (:func:`fluid.momentum`, or :func:`riemann.momentum` with
+    ``physics.scheme: riemann``), and with the paper's coupling Eq. 20's pressure sum on the
+    board particles."""
     p, w, g = run.particles, run.work, run.grid
     cl = run.chunk_len[0]
-    fluid.momentum(p.pos[:m], p.vel[:m], p.rho[:m], p.mass[:m], p.kind[:m], w.p_over_rho2[:m],
-                   g.order[:m], g.pairs[:m], g.count[:m], g.solid_from[:m], cl, run.constants,
-                   w.acc[:m])
+    if run.constants.scheme == fluid.SCHEME_RIEMANN:
+        riemann.momentum(p.pos[:m], p.vel[:m], p.rho[:m], p.mass[:m], p.kind[:m],
+                         w.p_over_rho2[:m], g.order[:m], g.pairs[:m], g.count[:m],
+                         g.solid_from[:m], cl, run.constants, w.body_motion, w.acc[:m])
+    else:
+        fluid.momentum(p.pos[:m], p.vel[:m], p.rho[:m], p.mass[:m], p.kind[:m],
+                       w.p_over_rho2[:m], g.order[:m], g.pairs[:m], g.count[:m],
+                       g.solid_from[:m], cl, run.constants, w.acc[:m])
     if run.paper_coupling:
         fluid.paper_body_pressure(p.pos[:m], p.mass[:m], p.kind[:m], w.p_over_rho2[:m],
                                   g.order[:m], g.pairs[:m], g.count[:m], g.solid_from[:m], cl,
@@ -367,8 +373,13 @@ def fluid_update(run, m, dt, last):
         shifted = regularisation.finish_moments(w.moments[:m], v_m, k_m, k, dt,
                                                 w.density_gradient[:m], w.shift[:m])
         last = _lap(run, PHASE_MOMENTS, last)
-    fluid.continuity(p_m, v_m, rho_m, w.volume[:m], w.density_gradient, k_m, g.order[:m],
-                     g.pairs[:m], g.count[:m], cl, k, w.drho[:m])
+    if k.scheme == fluid.SCHEME_RIEMANN:
+        riemann.continuity(p_m, v_m, rho_m, p.mass[:m], w.volume[:m], w.p_over_rho2[:m], k_m,
+                           g.order[:m], g.pairs[:m], g.count[:m], cl, k, w.body_motion,
+                           w.drho[:m])
+    else:
+        fluid.continuity(p_m, v_m, rho_m, w.volume[:m], w.density_gradient, k_m, g.order[:m],
+                         g.pairs[:m], g.count[:m], cl, k, w.drho[:m])
     last = _lap(run, PHASE_CONTINUITY, last)
     if k.shifting > 0.0:
         regularisation.apply_shift(p_m, w.shift[:m], k_m)

@@ -288,6 +288,8 @@ def test_a_full_disk_mid_run_ends_it_with_one_error_line(tmp_path):
      "physics.density_diffusion = antuono runs on the cpu backend only"),
     ("still-tank", "physics.backend=cuda\nphysics.shifting=2",
      "physics.shifting = 2 runs on the cpu backend only"),
+    ("still-tank", "physics.backend=cuda\nphysics.scheme=riemann",
+     "physics.scheme = riemann runs on the cpu backend only"),
 ])
 def test_a_scene_that_cannot_be_built_is_refused_alike_by_run_and_check(scene, override, said):
     """One refusal (surfview/scene/validate.py), the same words from the run and from check."""

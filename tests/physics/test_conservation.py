@@ -1,21 +1,25 @@
 """Invariants of the discrete equations: momentum and angular momentum of an isolated fluid."""
 
 import numpy as np
+import pytest
 
 from surfview.scene.loader import load_scene
 from surfview.simulation.simulation import Simulation
 
 
-def test_total_momentum_and_angular_momentum_conserved_without_gravity(tmp_path):
+@pytest.mark.parametrize("scheme", ["monaghan", "riemann"])
+def test_total_momentum_and_angular_momentum_conserved_without_gravity(tmp_path, scheme):
     """A blob of fluid with random velocities, no gravity and nothing to push against. The
-    pressure and viscous forces of a pair are equal, opposite and along r_ij, so the kick
-    conserves P = sum m u and L = sum m x x u exactly; the drift x += dt u^{n+1} leaves L
-    unchanged too (u x u = 0). Both hold to round-off over 200 steps, while the forces change
-    every particle's velocity by far more than that."""
+    pressure and viscous forces of a pair (or its Riemann problem's interface pressure) are
+    equal, opposite and along r_ij, so the kick conserves P = sum m u and L = sum m x x u
+    exactly; the drift x += dt u^{n+1} leaves L unchanged too (u x u = 0). Both hold to
+    round-off over 200 steps, while the forces change every particle's velocity by far more
+    than that."""
     scene = tmp_path / "blob.yaml"
     scene.write_text(
         "scene: {name: blob}\n"
-        "physics: {gravity: [0, 0, 0], viscosity_alpha: 0.1, density_diffusion: fourtakas}\n"
+        "physics: {gravity: [0, 0, 0], viscosity_alpha: 0.1, density_diffusion: fourtakas, "
+        f"scheme: {scheme}}}\n"
         "domain: {min: [-0.5, -0.5, -0.5], max: [0.7, 0.7, 0.7]}\n"
         "fluid:\n  - {min: [0, 0, 0], max: [0.2, 0.2, 0.2], hydrostatic: false}\n"
     )

@@ -121,11 +121,13 @@ def test_removals_by_the_watchdog_cut_a_compiled_call_and_run_the_same(monkeypat
     ["physics.density_diffusion=antuono"],
     ["physics.shifting=2"],
     ["physics.density_diffusion=antuono", "physics.shifting=2"],
-], ids=["antuono", "shifting", "both"])
+    ["physics.scheme=riemann"],
+], ids=["antuono", "shifting", "both", "riemann"])
 def test_antuono_diffusion_and_shifting_each_alone_run_the_same_compiled(monkeypatch, options):
     """The pass of renormalised gradients and shifts inside the compiled steps as in the
     step-by-step loop, for each option alone and both together (the pass runs when either is
-    on); each changed the run (against the scene's Fourtakas diffusion and no shifting)."""
+    on), and the Riemann scheme's equations; each changed the run (against the scene's
+    Fourtakas diffusion, no shifting and the present scheme)."""
     a, b = both_ways(monkeypatch, "dambreak", [*options, "run.record=false"], 0.1)
     assert_same_particles(a, b)
     plain = Simulation(load_scene("dambreak", ["run.record=false"]))
