@@ -107,8 +107,9 @@ def print_spheric2(rows: list[dict]) -> None:
           f"{(spheric2.DOOR_X - spheric2.H3_X) / spheric2.COLUMN_HEIGHT:.2f} |")
     for r in rows:
         f = r["figures"]
-        heights = " | ".join(number(figure(f, f"{n}_mean_abs_error_m") if r["sim_time"] > 5.9
-                                    else math.nan, "{:.3f}") for n in spheric2.HEIGHTS)
+        # (over 0-6 s, or over the run when it is shorter: the run's "simulated" column)
+        heights = " | ".join(number(figure(f, f"{n}_mean_abs_error_m"), "{:.3f}")
+                             for n in spheric2.HEIGHTS)
         print(f"| {label(r)} | {r['sim_time']:.2f} | {r['particles']:,} | {r['wall_min']:.1f} "
               f"| {number(r['rate'] / 1e6, '{:.2f}')} "
               f"| {number(figure(f, 'P1_arrival_s'), '{:.3f}')} "

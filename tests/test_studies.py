@@ -138,6 +138,24 @@ def test_the_sweep_resume_study_kills_a_sweep_and_resumes_it_both_ways(backgroun
     assert "byte for byte the same both ways: True" in done.stdout
 
 
+# the run tests/validation/test_spheric2.py reads (the same command: one run for both)
+SPHERIC2_COARSE = pytest.mark.background(
+    "spheric2-coarse-0.6s", "surfview", "run", "spheric2", "--set",
+    f"physics.h={1.6 * (0.55 / 15)}", "--duration", "0.6", "--out", "{out}", "--no-record",
+    "--quiet", "--threads", "1", cost=60)
+
+
+@SPHERIC2_COARSE
+def test_the_arrival_study_reads_a_spheric2_run(background, capsys):
+    done = background("spheric2-coarse-0.6s")
+    assert done.returncode == 0, done.stderr
+    out = study("spheric2_arrival", str(done.out), capsys=capsys)
+    lines = out.splitlines()
+    assert lines[2].startswith("| experiment | 0.190 | 0.194 |")  # H3's first 0.5 and 1 cm
+    assert lines[3].startswith("| 15 particles, h/dx = 1.6, monaghan | ")
+    assert lines[3].count(" ms)") >= 8  # every probe's depths and P1, each against the record
+
+
 # run only with --help: it drives a headless Chromium against a live viewer for minutes, and
 # what it calls is the viewer's, which tests/viewer/test_viewer.py runs
 HELP_ONLY = ("viewer_render_cost",)

@@ -43,7 +43,12 @@ solver", J. Comput. Phys. 335, 605-620, the scheme SPHinXsys runs. Indices and f
   the present scheme a solid never pulls fluid: p_f enters clamped at 0. The walls'
   extrapolated pressure of :func:`surfview.physics.fluid.boundary_pressure` is not read
   here. Each such pair's force acts on the fluid and, reversed, on a board particle, so the
-  board feels exactly the reaction of what the fluid receives.
+  board feels exactly the reaction of what the fluid receives. The jump that P*'s dissipation
+  takes is the approach along the wall's normal n_f at the fluid particle,
+      U_L - U_R = 2 max((u_f - u_w) . n_f, 0),   n_f = sum_w grad_f W_fw / |sum_w grad_f W_fw|
+  (pointing into the solids, :func:`wall_normals`), as SPHinXsys takes it: along each pair's
+  e, a fluid sliding along a bed approaches every bed particle ahead of it, and the
+  dissipation, which acts on approach only, held SPHERIC Test 2's surge back by 0.2 s.
 
 The time integration, the neighbour list and the equation of state are the present scheme's
 (:mod:`surfview.physics.stepper`); the paper's own position-Verlet integration and density
@@ -90,15 +95,46 @@ def wall_acceleration_along(i_is_fluid, dx, dy, dz, r, gx, gy, gz, kind_w, body_
 
 
 @nb.njit(cache=True, nogil=True, parallel=True, fastmath=True)
+def wall_normals(pos, kind, order, pairs, count, solid_from, chunk_len, h, normal):
+    """n_f = sum_w grad_f W_fw / |...| of every fluid particle over its wall and board
+    neighbours: the solids' normal at it, pointing into them (0 with none near)."""
+    n = pos.shape[0]
+    for i in nb.prange(n):
+        normal[i, 0] = 0.0
+        normal[i, 1] = 0.0
+        normal[i, 2] = 0.0
+    for colour in range(2):
+        for q in nb.prange(coloured_chunks(n, chunk_len, colour)):
+            for s in range(*chunk_slots(q, colour, chunk_len, n)):
+                i = order[s]
+                i_is_fluid = kind[i] == FLUID
+                for slot in range(solid_from[s], count[s]):  # (the pairs with a solid end)
+                    j = pairs[s, slot]
+                    dx, dy, dz, r2 = offset_to(pos[i, 0], pos[i, 1], pos[i, 2], pos, j)
+                    f = cubic_dwdr_over_r(math.sqrt(r2), h)
+                    fl = i if i_is_fluid else j
+                    sign = 1.0 if i_is_fluid else -1.0  # grad_f W_fw = f r_fw
+                    normal[fl, 0] += sign * f * dx
+                    normal[fl, 1] += sign * f * dy
+                    normal[fl, 2] += sign * f * dz
+    for i in nb.prange(n):
+        size = math.sqrt(normal[i, 0] ** 2 + normal[i, 1] ** 2 + normal[i, 2] ** 2)
+        if size > 0.0:
+            normal[i, 0] /= size
+            normal[i, 1] /= size
+            normal[i, 2] /= size
+
+
+@nb.njit(cache=True, nogil=True, parallel=True, fastmath=True)
 def momentum(pos, vel, rho, mass, kind, p_over_rho2, order, pairs, count, solid_from, chunk_len,
-             k, body_motion, acc):
+             k, body_motion, normal, acc):
     """Acceleration of every fluid particle, du_i/dt = -2 sum_j m_j P*/(rho_i rho_j) grad_i
     W_ij + g, and of every board particle (the same sum, without gravity); walls and ghosts
     receive nothing. Each listed pair is evaluated once and acts on both ends, equal and
     opposite (the loop of :func:`surfview.physics.fluid.momentum`); ``p_over_rho2`` is p/rho^2
     of the fluid and ghosts (:func:`~surfview.physics.fluid.boundary_pressure` sets it),
-    ``body_motion`` the board's motion for a_w. ``k`` is the
-    :class:`~surfview.physics.fluid.FluidConstants`."""
+    ``body_motion`` the board's motion for a_w, ``normal`` the walls' normals of
+    :func:`wall_normals`. ``k`` is the :class:`~surfview.physics.fluid.FluidConstants`."""
     n = pos.shape[0]
     h, c = k.h, k.c
     gx, gy, gz = k.gravity
@@ -143,8 +179,12 @@ def momentum(pos, vel, rho, mass, kind, p_over_rho2, order, pairs, count, solid_
                             along = wall_acceleration_along(i_is_fluid, dx, dy, dz, r, gx, gy,
                                                             gz, kind[w], body_motion, pos[w, 0],
                                                             pos[w, 1], pos[w, 2])
+                            nx, ny, nz = normal[fl, 0], normal[fl, 1], normal[fl, 2]
+                            approach = ((vel[fl, 0] - vel[w, 0]) * nx
+                                        + (vel[fl, 1] - vel[w, 1]) * ny
+                                        + (vel[fl, 2] - vel[w, 2]) * nz)
                             two_p = twice_interface_pressure(p_f, p_f + rho_f * r * along,
-                                                             rho_f, -2.0 * vr / r, c)
+                                                             rho_f, 2.0 * approach, c)
                             sij = two_p / (rho_f * rho_f) * f
                         sj = mass[j] * sij
                         ax -= sj * dx

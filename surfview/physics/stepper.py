@@ -100,6 +100,7 @@ class WorkArrays(NamedTuple):
     density_gradient: np.ndarray  # [rows, 3] (one row without one)
     shift: np.ndarray             # [rows, 3] (one row without one)
     body_motion: np.ndarray       # [MOTION_SIZE] the board's motion, for its boundary pressure
+    wall_normal: np.ndarray       # [rows, 3] the Riemann scheme's walls' normals (one row else)
 
 
 class Stepper(Protocol):
@@ -264,10 +265,11 @@ class FluidStepper:
     # work arrays, one row per particle: views of buffers as large as the state's
     WORK = {"acc": 3, "body_pressure": 3, "drho": 0, "p_over_rho2": 0, "volume": 0,
             "_weight": 0, "_p_sum": 0, "_g_sum": 0, "moments": regularisation.N_MOMENTS,
-            "density_gradient": 3, "shift": 3}
-    # read only with Antuono's diffusion or shifting (FluidConstants.needs_moments); otherwise
-    # a row each, which the kernels take and do not read
+            "density_gradient": 3, "shift": 3, "wall_normal": 3}
+    # read only with Antuono's diffusion or shifting (FluidConstants.needs_moments), and with
+    # the Riemann scheme; otherwise a row each, which the kernels take and do not read
     MOMENT_WORK = ("moments", "density_gradient", "shift")
+    RIEMANN_WORK = ("wall_normal",)
 
     def particles_changed(self) -> None:
         """Fit the work arrays to the particles after particles were added, removed, reordered
@@ -288,10 +290,12 @@ class FluidStepper:
         buffers = getattr(self, "_work", None)
         if buffers is None or len(buffers["acc"]) < s.capacity:
             size = s.capacity
-            moment_rows = size if self.constants.needs_moments else 1
+            rows = {name: size if self.constants.needs_moments else 1
+                    for name in self.MOMENT_WORK}
+            rows.update({name: size if self.constants.scheme == fluid.SCHEME_RIEMANN else 1
+                         for name in self.RIEMANN_WORK})
             buffers = self._work = {
-                name: np.zeros(((moment_rows if name in self.MOMENT_WORK else size), width)
-                               if width else size)
+                name: np.zeros((rows.get(name, size), width) if width else size)
                 for name, width in self.WORK.items()}
         for name in self.WORK:
             # no clearing: every step's kernels write these before anything reads them
@@ -304,7 +308,8 @@ class FluidStepper:
         w = self._work
         return WorkArrays(w["acc"], w["body_pressure"], w["drho"], w["p_over_rho2"],
                           w["volume"], w["_weight"], w["_p_sum"], w["_g_sum"], w["moments"],
-                          w["density_gradient"], w["shift"], self.body_motion)
+                          w["density_gradient"], w["shift"], self.body_motion,
+                          w["wall_normal"])
 
     @property
     def park_marks(self) -> tuple[np.ndarray, np.ndarray]:

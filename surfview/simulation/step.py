@@ -283,9 +283,12 @@ def momentum_pass(run, m):
     p, w, g = run.particles, run.work, run.grid
     cl = run.chunk_len[0]
     if run.constants.scheme == fluid.SCHEME_RIEMANN:
+        riemann.wall_normals(p.pos[:m], p.kind[:m], g.order[:m], g.pairs[:m], g.count[:m],
+                             g.solid_from[:m], cl, run.constants.h, w.wall_normal[:m])
         riemann.momentum(p.pos[:m], p.vel[:m], p.rho[:m], p.mass[:m], p.kind[:m],
                          w.p_over_rho2[:m], g.order[:m], g.pairs[:m], g.count[:m],
-                         g.solid_from[:m], cl, run.constants, w.body_motion, w.acc[:m])
+                         g.solid_from[:m], cl, run.constants, w.body_motion,
+                         w.wall_normal[:m], w.acc[:m])
     else:
         fluid.momentum(p.pos[:m], p.vel[:m], p.rho[:m], p.mass[:m], p.kind[:m],
                        w.p_over_rho2[:m], g.order[:m], g.pairs[:m], g.count[:m],

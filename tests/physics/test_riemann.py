@@ -61,7 +61,8 @@ def rigid_acceleration(pos, kind):
 
 def riemann_pairs(pos, vel, rho, kind):
     """For every ordered pair (i, j) with a fluid i: r_ij, e_ij, rho_j, P*, U*, U_L and which
-    pairs interact, from the states the docstring gives (a solid j mirrors i)."""
+    pairs interact, from the states the docstring gives (a solid j mirrors i; P*'s jump
+    there is the approach along the solids' normal at i)."""
     rij = pos[:, None, :] - pos[None, :, :]
     r = np.sqrt((rij**2).sum(axis=2))
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -79,8 +80,15 @@ def riemann_pairs(pos, vel, rho, kind):
     u_right = np.where(solid_j, 2 * (vel[None, :, :] * e).sum(axis=2) - u_left, u_right)
     rho_ij = 0.5 * (rho[:, None] + rho_right)
     jump = u_left - u_right
-    beta = np.minimum(ETA * np.maximum(jump, 0.0), C)
-    p_star = 0.5 * (p_left + p_right) + 0.5 * beta * rho_ij * jump
+    # P*'s jump at a solid: the approach along the solids' normal at i, sum grad_i W_iw
+    grad = kernel_gradients(rij.reshape(-1, 3), H).reshape(rij.shape)
+    towards = (np.where(solid_j[:, :, None], grad, 0.0)).sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        normal = np.nan_to_num(towards / np.linalg.norm(towards, axis=1, keepdims=True))
+    approach = ((vel[:, None, :] - vel[None, :, :]) * normal[:, None, :]).sum(axis=2)
+    jump_p = np.where(solid_j, 2 * approach, jump)
+    beta = np.minimum(ETA * np.maximum(jump_p, 0.0), C)
+    p_star = 0.5 * (p_left + p_right) + 0.5 * beta * rho_ij * jump_p
     # U*'s diffusion acts on the departure from hydrostatic: rho_ij g . r_ij between fluid
     # particles, the mirror's own rho_i |r| max(g . e, 0) at a solid
     hydro = np.where(solid_j, -rho[:, None] * r * np.maximum(e @ G, 0.0), rho_ij * (rij @ G))
@@ -132,9 +140,11 @@ def grid_of(pos, kind):
 def kernel_rates(pos, vel, rho, mass, kind):
     grid = grid_of(pos, kind)
     p_over_rho2 = tait(rho) / rho**2
-    acc, drho = np.zeros_like(pos), np.zeros(len(pos))
+    acc, drho, normal = np.zeros_like(pos), np.zeros(len(pos)), np.zeros_like(pos)
+    riemann.wall_normals(pos, kind, grid.order, grid.pairs, grid.count, grid.solid_from,
+                         grid.chunk_len, H, normal)
     riemann.momentum(pos, vel, rho, mass, kind, p_over_rho2, grid.order, grid.pairs, grid.count,
-                     grid.solid_from, grid.chunk_len, constants(), BODY_MOTION, acc)
+                     grid.solid_from, grid.chunk_len, constants(), BODY_MOTION, normal, acc)
     riemann.continuity(pos, vel, rho, mass, mass / rho, p_over_rho2, kind, grid.order,
                        grid.pairs, grid.count, grid.chunk_len, constants(), BODY_MOTION, drho)
     return acc, drho
@@ -178,26 +188,50 @@ def test_the_limiter_and_the_pressure_diffusion_act(particles):
     assert np.corrcoef(excess[inner], drho[inner])[0, 1] < -0.5
 
 
-def test_still_water_on_a_bed_is_in_balance():
-    """A lattice column in hydrostatic balance on a wall, at rest: the mirrored wall pressure
-    p_f + rho_f g |r| continues the column into the bed, so inside the column (away from its
-    free surface and its open sides) the pressure gradient holds the weight, du/dt = 0, and
-    the continuity rate is zero to the first-order density's error."""
+def column_on_a_bed():
+    """A lattice column 13.5 spacings deep on a bed two layers thick, in hydrostatic balance
+    (dp/dy = -rho(p) g, Tait's rho(p)), and its core away from the free surface and the open
+    sides."""
     k = np.arange(-4, 5)
     x, y, z = np.meshgrid(k, np.arange(-2, 14), k, indexing="ij")
     pos = np.stack([x.ravel(), y.ravel(), z.ravel()], axis=1) * H
     kind = np.full(len(pos), FLUID, dtype=np.int8)
     kind[pos[:, 1] < -0.5 * H] = WALL
-    depth = 13.5 * H
-    # in balance, dp/dy = -rho(p) g with Tait's rho(p): integrated, the column's pressure is
-    # B ((1 + (gamma - 1)/(gamma B) rho0 g (depth - y))^(gamma/(gamma - 1)) - 1)
-    head = RHO0 * 9.81 * (depth - pos[:, 1])
+    head = RHO0 * 9.81 * (13.5 * H - pos[:, 1])
     p = B * ((1 + (GAMMA - 1) / (GAMMA * B) * head) ** (GAMMA / (GAMMA - 1)) - 1)
     rho = RHO0 * (p / B + 1) ** (1 / GAMMA)
-    n = len(pos)
-    acc, drho = kernel_rates(pos, np.zeros((n, 3)), rho, np.full(n, RHO0 * H**3), kind)
     core = ((kind == FLUID) & (np.abs(pos[:, 0]) < 1.5 * H) & (np.abs(pos[:, 2]) < 1.5 * H)
             & (pos[:, 1] < 9.5 * H))
+    return pos, rho, kind, core
+
+
+def test_water_sliding_along_a_bed_feels_no_drag():
+    """The column moving as one at 3 m/s along its bed: every pair of fluid is at rest
+    relative to the other, and along the bed's normal the water neither approaches nor leaves
+    it, so no dissipation acts and the bed pulls nothing back (free slip): the core's
+    acceleration is what the column at rest has. Along each pair's e_ij instead, the water
+    approaches every bed particle ahead of it at up to 3 m/s, and the limiter's dissipation
+    would hold it back by hundreds of m/s^2."""
+    pos, rho, kind, core = column_on_a_bed()
+    n = len(pos)
+    mass = np.full(n, RHO0 * H**3)
+    vel = np.zeros((n, 3))
+    still, _ = kernel_rates(pos, vel, rho, mass, kind)
+    vel[kind == FLUID, 0] = 3.0
+    sliding, _ = kernel_rates(pos, vel, rho, mass, kind)
+    bottom = core & (pos[:, 1] < 0.5 * H)
+    assert bottom.sum() == 9
+    assert np.abs(sliding[core] - still[core]).max() < 1e-9 * 9.81
+
+
+def test_still_water_on_a_bed_is_in_balance():
+    """A lattice column in hydrostatic balance on a wall, at rest: the mirrored wall pressure
+    p_f + rho_f g |r| continues the column into the bed, so inside the column (away from its
+    free surface and its open sides) the pressure gradient holds the weight, du/dt = 0 to
+    1 % of g, and the continuity rate is zero."""
+    pos, rho, kind, core = column_on_a_bed()
+    n = len(pos)
+    acc, drho = kernel_rates(pos, np.zeros((n, 3)), rho, np.full(n, RHO0 * H**3), kind)
     assert core.sum() >= 90
     assert np.abs(acc[core]).max() < 0.02 * 9.81
     # one side of the bed's share alone is rho0 g / c a neighbour (490 kg/m^3/s): 1 % of it

@@ -22,6 +22,13 @@ STILL_TANK = pytest.mark.background("still-tank-2.5s", "surfview", "run", "still
                                     "--duration", "2.5", *QUIET, cost=25)
 DAMBREAK = pytest.mark.background("dambreak-0.32s", "surfview", "run", "dambreak", "--duration",
                                   "0.32", *QUIET, cost=10)
+RIEMANN = ("--set", "physics.scheme=riemann")
+STILL_TANK_RIEMANN = pytest.mark.background("still-tank-riemann-2.5s", "surfview", "run",
+                                            "still-tank", "--duration", "2.5", *RIEMANN,
+                                            *QUIET, cost=25)
+DAMBREAK_RIEMANN = pytest.mark.background("dambreak-riemann-0.32s", "surfview", "run",
+                                          "dambreak", "--duration", "0.32", *RIEMANN, *QUIET,
+                                          cost=25)
 
 
 @pytest.fixture
@@ -97,3 +104,41 @@ def test_dambreak_front_against_martin_moyce(dambreak):
         assert p["relative_error"] == pytest.approx(readme[p["T"]], abs=0.01), p
     assert figures["front_release_delay_T"] == pytest.approx(0.2, abs=0.05)
     assert figures["front_max_relative_error_after_delay"] < 0.016  # README's 1.5 %
+
+
+@pytest.mark.slow
+@STILL_TANK_RIEMANN
+def test_the_riemann_scheme_holds_a_still_tank_hydrostatic(background):
+    """The Riemann scheme (its mirrored walls, its pressure diffusion on the departure from
+    hydrostatic) in the same tank, 2.5 s: every probe within 3 % of rho0 g d (1.3 % at most
+    when measured) and the surface within a spacing. The low-dissipation scheme damps the
+    lattice's first settling near the walls more slowly than the artificial viscosity does
+    (0.23 m/s at most, measured, against the present scheme's 6 % of sqrt(g H)); it decays."""
+    done = background("still-tank-riemann-2.5s")
+    assert done.returncode == 0, done.stderr
+    summary = json.loads((done.out / "summary.json").read_text())
+    assert summary["parameters"]["physics"]["scheme"] == "riemann"
+    for probe in summary["scene_figures"]["pressure_probes"]:
+        assert probe["relative_error"] < 0.03, probe
+    series = read_series(done.out / "timeseries.csv")
+    assert series["max_speed"].max() < 0.15 * np.sqrt(9.81 * 0.3)
+    assert np.abs(series["surface"] - 0.3).max() < 0.02
+    ke = series["kinetic_energy"]
+    assert ke[series["t"] > series["t"][-1] - 0.5].mean() < 0.35 * ke.max()
+
+
+@pytest.mark.slow
+@DAMBREAK_RIEMANN
+def test_the_riemann_scheme_s_dam_break_against_martin_moyce(background):
+    """The Riemann scheme's front, released at once, leads the experiment as the present
+    scheme's does (16 % at most against 13.5 %, docs/validation.md: its free-slip bed holds
+    the front back less) and after the gate's delay (T = 0.235) lies within 2 % of it at
+    every point up to T = 3 (0.9 % measured)."""
+    done = background("dambreak-riemann-0.32s")
+    assert done.returncode == 0, done.stderr
+    figures = json.loads((done.out / "summary.json").read_text())["scene_figures"]
+    points = figures["front_vs_martin_moyce"]
+    assert all(p["Z_simulated"] > p["Z_experiment"] for p in points)
+    assert figures["front_max_relative_error_T_le_3"] < 0.17
+    assert figures["front_release_delay_T"] == pytest.approx(0.235, abs=0.05)
+    assert figures["front_max_relative_error_after_delay"] < 0.02
