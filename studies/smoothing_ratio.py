@@ -81,12 +81,15 @@ def label(row: dict) -> str:
 
 def print_dambreak(rows: list[dict]) -> None:
     print("\ndam break (front_x / a against Martin & Moyce up to T = 3)")
-    print("| particles over a | h/dx | h [m] | particles | wall time [min] | M particle-steps/s "
-          "| largest error as it is | release delay T | largest error after it |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| particles over a | h/dx | option | h [m] | particles | wall time [min] "
+          "| M particle-steps/s | largest error as it is | release delay T "
+          "| largest error after it |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         f = r["figures"]
-        print(f"| {r['resolution']:.0f} | {r['ratio']:g} | {r['h']:.4g} | {r['particles']:,} "
+        option = ", ".join(f"{k.split('.')[-1]}={v}" for k, v in r["extra"].items()) or "-"
+        print(f"| {r['resolution']:.0f} | {r['ratio']:g} | {option} | {r['h']:.4g} "
+              f"| {r['particles']:,} "
               f"| {r['wall_min']:.2f} | {number(r['rate'] / 1e6, '{:.2f}')} "
               f"| {number(figure(f, 'front_max_relative_error_T_le_3'), '{:.1%}')} "
               f"| {number(figure(f, 'front_release_delay_T'), '{:.2f}')} "
