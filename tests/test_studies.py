@@ -151,9 +151,11 @@ def test_the_arrival_study_reads_a_spheric2_run(background, capsys):
     assert done.returncode == 0, done.stderr
     out = study("spheric2_arrival", str(done.out), capsys=capsys)
     lines = out.splitlines()
-    assert lines[2].startswith("| experiment | 0.190 | 0.194 |")  # H3's first 0.5 and 1 cm
+    # the record's front at H3 and H2, then H3's first 0.5 and 1 cm
+    assert lines[2].startswith("| experiment | 0.186 | 0.351 | 0.190 | 0.194 |")
     assert lines[3].startswith("| 15 particles, h/dx = 1.6, monaghan | ")
-    assert lines[3].count(" ms)") >= 8  # every probe's depths and P1, each against the record
+    # the fronts, every probe's depths and P1, each against the record (the run ends at 0.6 s)
+    assert lines[3].count(" ms)") == 11, lines[3]
 
 
 # run only with --help: it drives a headless Chromium against a live viewer for minutes, and
