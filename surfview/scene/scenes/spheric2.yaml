@@ -26,6 +26,10 @@
 #   delta-SPH makes the peak worse (+127 %) and particle shifting at A = 2 better (+54 %), still
 #   out of band, with its effect on P1's mean unmeasured, and neither runs on the cuda backend
 #   (docs/smoothing-ratio.md); --set physics.shifting=2 on the CPU.
+# - scheme = monaghan (the default): the Riemann solver's scheme (--set physics.scheme=riemann,
+#   Zhang, Hu & Adams 2017) brings P1's arrival 6-10 ms nearer at h = dx and makes the peak,
+#   P1's mean and the heights worse; at h = 1.6 dx it is worse on every figure at 30 particles
+#   (sweeps/scheme-spheric2.yaml, docs/smoothing-ratio.md).
 # - sound_speed = 45 m/s: the fastest water is the surge front, about 2 sqrt(g H) = 4.6 m/s, and
 #   c >= 10 u_max keeps the density within about 1 % (Mach^2); each step costs in proportion to c.
 # - wall_viscosity = 0 (free slip): at the flow's Reynolds number (3 m/s over 0.1 m in water,
