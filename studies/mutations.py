@@ -288,8 +288,8 @@ MUTATIONS = [
              "if kind[i] == FLUID:\n", FLUID_BOUNDARY),
     Mutation("regularisation: its pass only when Antuono's diffusion and shifting are both on",
              "surfview/physics/fluid.py",
-             "return k.diffusion == DIFFUSION_ANTUONO or k.shifting > 0.0",
-             "return k.diffusion == DIFFUSION_ANTUONO and k.shifting > 0.0",
+             "return antuono or k.shifting > 0.0",
+             "return antuono and k.shifting > 0.0",
              ("tests/physics/test_regularisation.py::test_the_moments_pass_runs_for_antuono_s_diffusion_"
               "or_for_shifting_each_alone",)),
     Mutation("compiled steps (and a GPU batch's): a particle outside the domain does not end "
@@ -498,6 +498,17 @@ MUTATIONS = [
              'pass',
              ("tests/simulation/test_checkpoints.py::test_a_run_killed_after_a_slider_change_and_"
               "resumed_gives_the_rows_of_one_run",)),
+    Mutation("riemann: P*'s jump at a wall taken along the pair, not the wall's normal",
+             "surfview/physics/riemann.py",
+             "rho_f, 2.0 * approach, c)",
+             "rho_f, -2.0 * vr / r, c)",
+             ("tests/physics/test_riemann.py::test_water_sliding_along_a_bed_feels_no_drag",)),
+    Mutation("riemann: U*'s diffusion on the whole pressure difference, not its departure "
+             "from hydrostatic",
+             "surfview/physics/riemann.py",
+             "spread = r * (p_i - p_j - rho_ij * g_dot_r) / (rho_ij * c)",
+             "spread = r * (p_i - p_j) / (rho_ij * c)",
+             ("tests/physics/test_riemann.py::test_still_water_on_a_bed_is_in_balance",)),
 ]
 
 
