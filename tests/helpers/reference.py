@@ -39,6 +39,14 @@ def mixed_block(rng: np.random.Generator, spacing: float) -> tuple[np.ndarray, n
     return pos, kind
 
 
+def close(actual: np.ndarray, expected: np.ndarray, tol: float = 1e-9) -> bool:
+    """A kernel's result against its naive transcription: equal within ``tol`` of the
+    expected values' largest magnitude (which must not be zero: a test of nothing)."""
+    scale = np.abs(expected).max()
+    assert scale > 0
+    return np.allclose(actual, expected, rtol=tol, atol=tol * scale)
+
+
 def brute_force_neighbours(pos: np.ndarray, radius: float) -> list[set[int]]:
     """O(N^2) reference: for each particle the set of others closer than ``radius``."""
     d2 = ((pos[:, None, :] - pos[None, :, :]) ** 2).sum(axis=2)

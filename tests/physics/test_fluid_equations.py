@@ -9,7 +9,7 @@ far above round-off. Each transcription is written from the formulas in
 
 import numpy as np
 import pytest
-from helpers.reference import kernel_gradients, kernel_values, mixed_block
+from helpers.reference import close, kernel_gradients, kernel_values, mixed_block
 
 from surfview.physics import fluid
 from surfview.physics.neighbours import NeighbourGrid
@@ -172,12 +172,6 @@ def kernel_continuity(pos, vel, rho, mass, kind, diffusion):
     fluid.continuity(pos, vel, rho, mass / rho, NO_GRADIENT, kind, grid.order, grid.pairs,
                      grid.count, grid.chunk_len, constants(diffusion), drho)
     return drho
-
-
-def close(actual, expected, tol=1e-9):
-    scale = np.abs(expected).max()
-    assert scale > 0
-    return np.allclose(actual, expected, rtol=tol, atol=tol * scale)
 
 
 def test_momentum_matches_naive(particles):

@@ -9,7 +9,7 @@ velocities and densities, some in tension.
 
 import numpy as np
 import pytest
-from helpers.reference import kernel_gradients, mixed_block
+from helpers.reference import close, kernel_gradients, mixed_block
 
 from surfview.physics import fluid, riemann
 from surfview.physics.neighbours import NeighbourGrid
@@ -148,12 +148,6 @@ def kernel_rates(pos, vel, rho, mass, kind):
     riemann.continuity(pos, vel, rho, mass, mass / rho, p_over_rho2, kind, grid.order,
                        grid.pairs, grid.count, grid.chunk_len, constants(), BODY_MOTION, drho)
     return acc, drho
-
-
-def close(actual, expected, tol=1e-9):
-    scale = np.abs(expected).max()
-    assert scale > 0
-    return np.allclose(actual, expected, rtol=tol, atol=tol * scale)
 
 
 def test_riemann_momentum_and_continuity_match_naive(particles):
