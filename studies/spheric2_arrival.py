@@ -18,15 +18,12 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from smoothing_ratio import read_timeseries  # noqa: E402
-
-from surfview.validation import spheric2  # noqa: E402
+from surfview.record.outputs import read_timeseries
+from surfview.validation import spheric2
 
 PROBES = ("H3", "H2")
 PROBE_X = {"H3": 1.488, "H2": 0.992}  # m

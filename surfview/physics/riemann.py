@@ -24,12 +24,14 @@ solver", J. Comput. Phys. 335, 605-620, the scheme SPHinXsys runs. Indices and f
   pressure's departure from hydrostatic, p_i - p_j - rho_ij g . r_ij, in U* only (P* keeps
   the whole pressures), as Fourtakas et al. (2019) correct Molteni's density diffusion: with
   the whole difference the free surface, whose neighbours all lie below it, gains density
-  without end, and a still tank's pressure rose by 110 Pa a second (0.3 m deep, c = 20 m/s,
-  21 % over hydrostatic after 2.5 s); with rho0 for rho_ij the bed's particles, where water
-  in balance has dp/dy = -rho g, not -rho0 g, still gained 2 kg/m^3 a second. At a solid the
-  departure is taken from the mirrored state's own hydrostatic part, max(g . e, 0) (walls
-  above a particle push nothing): taken from g . e unclamped, the side walls' upper particles
-  fed the tank 16 % of pressure in 2.5 s.
+  without end (`python studies/mutations.py --only 87` plants it; the still column's test
+  catches it), and `surfview run still-tank --duration 2.5` rose 21 % over hydrostatic with
+  it; with rho0 for rho_ij the bed's particles, where water in balance has dp/dy = -rho g,
+  not -rho0 g, gained 2 kg/m^3 a second. At a solid the departure is taken from the mirrored
+  state's own hydrostatic part, max(g . e, 0) (walls above a particle push nothing): taken
+  from g . e unclamped, the side walls' upper particles fed the tank 16 % of pressure in
+  2.5 s. (These three figures are of those variants, measured while the scheme was written;
+  no option of the code makes them.)
   There is no artificial viscosity and no delta-SPH term: the solver's dissipation stands in
   for both, so ``viscosity_alpha``, ``viscosity_beta``, ``wall_viscosity``, ``density_diffusion``
   and ``delta`` are not read. (Particle shifting, a correction of the drift, still applies.)
@@ -48,7 +50,9 @@ solver", J. Comput. Phys. 335, 605-620, the scheme SPHinXsys runs. Indices and f
       U_L - U_R = 2 max((u_f - u_w) . n_f, 0),   n_f = sum_w grad_f W_fw / |sum_w grad_f W_fw|
   (pointing into the solids, :func:`wall_normals`), as SPHinXsys takes it: along each pair's
   e, a fluid sliding along a bed approaches every bed particle ahead of it, and the
-  dissipation, which acts on approach only, held SPHERIC Test 2's surge back by 0.2 s.
+  dissipation, which acts on approach only, held SPHERIC Test 2's surge back by 0.2 s (20
+  particles over the column, h = 1.6 dx; `--only 86` plants that variant and the sliding
+  test catches it).
 
 The time integration, the neighbour list and the equation of state are the present scheme's
 (:mod:`surfview.physics.stepper`); the paper's own position-Verlet integration and density
